@@ -1,0 +1,53 @@
+//! # dgv-ipc — the wire contract of `dgvd`
+//!
+//! Every message that crosses shared memory between `dgvd`, the arm drivers, the perception
+//! front end and the tools is defined here, once:
+//!
+//! | service (under a namespace) | type | direction |
+//! |---|---|---|
+//! | `joint_state` | [`JointState`] | driver → dgvd |
+//! | `perception_priors` | [`PerceptionPriors`] | perception (VLM) → dgvd |
+//! | `task_command` | [`TaskCommand`] | operator → dgvd |
+//! | `action_increments` | [`ActionIncrements`] | dgvd → drivers |
+//! | `diagnostics` | [`Diagnostics`] | dgvd → monitors |
+//!
+//! All types are `#[repr(C)]`, contain only fixed-size arrays of plain numbers (sized by the
+//! constants in [`limits`]), have no implicit padding, and carry an explicit versioned
+//! iceoryx2 type name (`dgv.v1.*`), so that a C or Python peer with the same layout
+//! interoperates. [`layout`] describes every field (offset, size, element type) so that mirrors
+//! in other languages can be checked against it (`dgv schema --json`).
+//!
+//! ```
+//! use dgv_ipc::{JointState, ServiceNames, limits::JOINT_COUNT};
+//!
+//! let names = ServiceNames::new("dgv").unwrap();
+//! assert_eq!(names.joint_state.as_str(), "dgv/joint_state");
+//!
+//! let mut state = JointState::zeroed();
+//! state.position_rad = [0.1; JOINT_COUNT];
+//! state.arm_valid = [1, 1];
+//! assert!(state.validate().is_ok());
+//! state.velocity_rad_s[3] = f64::NAN;
+//! assert_eq!(state.validate(), Err(dgv_ipc::RejectReason::NonFinite));
+//! ```
+
+pub mod codes;
+pub mod layout;
+pub mod limits;
+mod messages;
+mod services;
+mod validate;
+
+pub use codes::{
+    Affordance, Arms, InputFlags, PlannerStatus, RejectReason, SafetyReason, Stage, StatusReason,
+    TaskCommandKind,
+};
+pub use messages::{
+    ActionIncrements, Diagnostics, JointState, ObjectPrior, PerceptionPriors, TaskCommand,
+};
+pub use services::{
+    open_publisher, open_subscriber, NamespaceError, OpenPortError, ServiceNames, Topic,
+};
+
+/// Version of the wire contract; part of every iceoryx2 type name (`dgv.v1.…`).
+pub const CONTRACT_VERSION: u32 = 1;

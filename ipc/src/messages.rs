@@ -1,0 +1,235 @@
+//! The message types. Units are in the field names; all times are `CLOCK_MONOTONIC`
+//! nanoseconds of the robot PC, all poses are in the world frame of the robot cell.
+
+use iceoryx2::prelude::ZeroCopySend;
+
+use crate::limits::{
+    AFFORDANCE_COUNT, ARM_COUNT, INSTRUCTION_CAPACITY, JOINT_COUNT, MAX_INCREMENT_SAMPLES,
+    MAX_OBJECTS, REJECT_REASON_COUNT, SAFETY_REASON_COUNT, STAGE_COUNT,
+};
+
+macro_rules! zeroed_constructor {
+    ($($ty:ty),+) => {$(
+        impl $ty {
+            /// A message with every field zero (for the output types: a valid "hold").
+            pub const fn zeroed() -> Self {
+                // SAFETY: the type is repr(C) and made only of integers and floats, for which
+                // the all-zero bit pattern is a valid value.
+                unsafe { core::mem::zeroed() }
+            }
+        }
+    )+};
+}
+
+/// Measured state of both arms, published by the arm drivers at their own rate.
+///
+/// Joint `j` of arm `a` is at index `a * 7 + j`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("dgv.v1.JointState")]
+pub struct JointState {
+    /// Increases by one per message from one publisher.
+    pub sequence: u64,
+    /// When the state was measured (`CLOCK_MONOTONIC`, ns).
+    pub timestamp_ns: u64,
+    /// Joint positions (rad).
+    pub position_rad: [f64; JOINT_COUNT],
+    /// Joint velocities (rad/s).
+    pub velocity_rad_s: [f64; JOINT_COUNT],
+    /// Gripper opening per arm (m, 0 = closed).
+    pub gripper_width_m: [f64; ARM_COUNT],
+    /// 1 when the arm's driver vouches for the values, 0 otherwise.
+    pub arm_valid: [u8; ARM_COUNT],
+    /// Zero.
+    pub reserved: [u8; 6],
+}
+
+/// One object from the VLM (paper §4.1): geometry, manipulation semantics, alignment.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("dgv.v1.ObjectPrior")]
+pub struct ObjectPrior {
+    /// Stable track id of the object across messages.
+    pub id: u32,
+    /// Object class (the perception front end's label index).
+    pub class_id: u32,
+    /// Centre pose p_v: `[x, y, z, qx, qy, qz, qw]` (m, unit quaternion).
+    pub pose: [f64; 7],
+    /// Bounding box f¹ in the object frame: `[min_x, min_y, min_z, max_x, max_y, max_z]` (m).
+    pub box_m: [f64; 6],
+    /// Affordance scores f² in [0, 1], indexed by [`Affordance`](crate::Affordance).
+    pub affordance: [f64; AFFORDANCE_COUNT],
+    /// Semantic alignment α with the instruction, in [0, 1].
+    pub alignment: f64,
+    /// Detection confidence in [0, 1].
+    pub confidence: f64,
+    /// Target indicator f³: 1 for a task target, 0 for an obstacle / bystander.
+    pub target: u8,
+    /// Zero.
+    pub reserved: [u8; 7],
+}
+
+/// The VLM's object list for one perception update.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("dgv.v1.PerceptionPriors")]
+pub struct PerceptionPriors {
+    /// Increases by one per message.
+    pub sequence: u64,
+    /// When the images were captured (`CLOCK_MONOTONIC`, ns).
+    pub timestamp_ns: u64,
+    /// Valid entries at the front of `objects`.
+    pub object_count: u32,
+    /// Zero.
+    pub reserved: u32,
+    /// The objects; entries at and after `object_count` are ignored.
+    pub objects: [ObjectPrior; MAX_OBJECTS],
+}
+
+/// Operator / task-sequencer command.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("dgv.v1.TaskCommand")]
+pub struct TaskCommand {
+    /// Increases by one per message.
+    pub sequence: u64,
+    /// When the command was issued (`CLOCK_MONOTONIC`, ns).
+    pub timestamp_ns: u64,
+    /// Caller-chosen id, echoed in every [`ActionIncrements`] of the task.
+    pub task_id: u64,
+    /// A [`TaskCommandKind`](crate::TaskCommandKind) value.
+    pub command: u32,
+    /// An [`Arms`](crate::Arms) mask.
+    pub arms: u32,
+    /// Bytes used in `instruction`.
+    pub instruction_len: u32,
+    /// Zero.
+    pub reserved: u32,
+    /// Natural-language instruction l, UTF-8, not NUL-terminated.
+    pub instruction: [u8; INSTRUCTION_CAPACITY],
+}
+
+/// The time-parameterized plan for the drivers, published once per planning cycle.
+///
+/// Sample `k` (0-based) is due at `t0_ns + (k + 1) * sample_period_ns`; its commanded
+/// position is `start_position_rad + Σ_{i ≤ k} position_increment_rad[i]`. A driver that misses
+/// the next message keeps executing the remaining samples, then holds.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("dgv.v1.ActionIncrements")]
+pub struct ActionIncrements {
+    /// Planning cycle that produced this message.
+    pub cycle_sequence: u64,
+    /// `sequence` of the [`JointState`] the plan starts from (0: none yet).
+    pub joint_state_sequence: u64,
+    /// `sequence` of the [`PerceptionPriors`] the plan used (0: none yet).
+    pub priors_sequence: u64,
+    /// `task_id` of the active task (0: none).
+    pub task_id: u64,
+    /// Time the plan starts at (`CLOCK_MONOTONIC`, ns): the cycle's scheduled wake-up.
+    pub t0_ns: u64,
+    /// Time between samples (ns), the driver's rate.
+    pub sample_period_ns: u64,
+    /// Valid samples at the front of the arrays.
+    pub sample_count: u32,
+    /// A [`PlannerStatus`](crate::PlannerStatus) value.
+    pub status: u32,
+    /// A [`StatusReason`](crate::StatusReason) value.
+    pub reason: u32,
+    /// [`InputFlags`](crate::InputFlags) bits describing the inputs used.
+    pub input_flags: u32,
+    /// Joint positions the increments are relative to (rad).
+    pub start_position_rad: [f64; JOINT_COUNT],
+    /// Gripper command per arm in [0, 1]: 0 fully open, 1 fully closed.
+    pub gripper_command: [f64; ARM_COUNT],
+    /// Per-sample joint position increments from the previous sample (rad).
+    pub position_increment_rad: [[f64; JOINT_COUNT]; MAX_INCREMENT_SAMPLES],
+    /// Per-sample joint velocities (rad/s).
+    pub velocity_rad_s: [[f64; JOINT_COUNT]; MAX_INCREMENT_SAMPLES],
+}
+
+/// Per-cycle health of the daemon. Counters ending in `_total` are cumulative since start.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("dgv.v1.Diagnostics")]
+pub struct Diagnostics {
+    /// Planning cycle this report belongs to.
+    pub cycle_sequence: u64,
+    /// Absolute deadline the loop slept until (`CLOCK_MONOTONIC`, ns).
+    pub scheduled_wakeup_ns: u64,
+    /// When the loop actually woke up (`CLOCK_MONOTONIC`, ns).
+    pub actual_wakeup_ns: u64,
+    /// Wall time of the whole cycle, wake-up to publish (ns).
+    pub cycle_compute_ns: u64,
+    /// Time per [`Stage`](crate::Stage) in this cycle (ns).
+    pub stage_compute_ns: [u64; STAGE_COUNT],
+    /// Cycles that ended after their period's deadline.
+    pub deadline_misses_total: u64,
+    /// Periods skipped to re-align after overruns (never executed late).
+    pub skipped_periods_total: u64,
+    /// Cycles that found the joint state stale.
+    pub stale_joint_state_total: u64,
+    /// Cycles that found the priors stale (objects inherited).
+    pub stale_priors_total: u64,
+    /// Joint states accepted.
+    pub joint_states_received_total: u64,
+    /// Priors accepted.
+    pub priors_received_total: u64,
+    /// Task commands accepted.
+    pub task_commands_received_total: u64,
+    /// Sequence numbers skipped by input publishers (messages lost upstream).
+    pub sequence_gaps_total: u64,
+    /// Rejected inputs per [`RejectReason`](crate::RejectReason).
+    pub rejected_total: [u64; REJECT_REASON_COUNT],
+    /// Safety-filter interventions per [`SafetyReason`](crate::SafetyReason).
+    pub safety_interventions_total: [u64; SAFETY_REASON_COUNT],
+    /// Object nodes with δ_v > τ in this cycle.
+    pub perturbed_node_count: u32,
+    /// Object nodes in the newest graph step.
+    pub object_count: u32,
+    /// The [`PlannerStatus`](crate::PlannerStatus) published this cycle.
+    pub status: u32,
+    /// The [`StatusReason`](crate::StatusReason) published this cycle.
+    pub reason: u32,
+    /// [`InputFlags`](crate::InputFlags) bits.
+    pub input_flags: u32,
+    /// Zero.
+    pub reserved: u32,
+}
+
+zeroed_constructor!(
+    JointState,
+    ObjectPrior,
+    PerceptionPriors,
+    TaskCommand,
+    ActionIncrements,
+    Diagnostics
+);
+
+impl TaskCommand {
+    /// The instruction bytes in use (clamped to the buffer).
+    pub fn instruction_bytes(&self) -> &[u8] {
+        let len = (self.instruction_len as usize).min(INSTRUCTION_CAPACITY);
+        &self.instruction[..len]
+    }
+
+    /// Copies `text` into the instruction buffer; `false` (and nothing written) when it does
+    /// not fit.
+    pub fn set_instruction(&mut self, text: &str) -> bool {
+        let bytes = text.as_bytes();
+        if bytes.len() > INSTRUCTION_CAPACITY {
+            return false;
+        }
+        self.instruction = [0; INSTRUCTION_CAPACITY];
+        self.instruction[..bytes.len()].copy_from_slice(bytes);
+        self.instruction_len = bytes.len() as u32;
+        true
+    }
+}
+
+impl PerceptionPriors {
+    /// The valid objects (clamped to the array).
+    pub fn objects(&self) -> &[ObjectPrior] {
+        &self.objects[..(self.object_count as usize).min(MAX_OBJECTS)]
+    }
+}

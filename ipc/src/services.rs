@@ -1,0 +1,264 @@
+//! Service names under a namespace, and the one place that opens ports with the contract's
+//! quality of service (so every process, Rust or Python, opens the same service the same way).
+
+use core::fmt;
+
+use iceoryx2::port::backpressure_strategy::BackpressureStrategy;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use iceoryx2::service::builder::publish_subscribe::{
+    PublishSubscribeOpenError, PublishSubscribeOpenOrCreateError,
+};
+use iceoryx2::service::service_name::ServiceName;
+
+/// Quality of service every dgv service is created and opened with.
+pub mod qos {
+    /// Publishers per service (a redundant driver, a replay tool, tests).
+    pub const MAX_PUBLISHERS: usize = 4;
+    /// Subscribers per service (drivers, monitors, recorders).
+    pub const MAX_SUBSCRIBERS: usize = 16;
+    /// Nodes per service.
+    pub const MAX_NODES: usize = 32;
+    /// Samples a late-joining subscriber receives (the newest one).
+    pub const HISTORY_SIZE: usize = 1;
+    /// Samples queued per subscriber; the oldest is overwritten (safe overflow).
+    pub const SUBSCRIBER_BUFFER_SIZE: usize = 4;
+}
+
+/// The five topics of the contract.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Topic {
+    /// [`JointState`](crate::JointState).
+    JointState,
+    /// [`PerceptionPriors`](crate::PerceptionPriors).
+    PerceptionPriors,
+    /// [`TaskCommand`](crate::TaskCommand).
+    TaskCommand,
+    /// [`ActionIncrements`](crate::ActionIncrements).
+    ActionIncrements,
+    /// [`Diagnostics`](crate::Diagnostics).
+    Diagnostics,
+}
+
+impl Topic {
+    /// Every topic.
+    pub const ALL: [Topic; 5] = [
+        Topic::JointState,
+        Topic::PerceptionPriors,
+        Topic::TaskCommand,
+        Topic::ActionIncrements,
+        Topic::Diagnostics,
+    ];
+
+    /// The last element of the service name.
+    pub const fn suffix(self) -> &'static str {
+        match self {
+            Topic::JointState => "joint_state",
+            Topic::PerceptionPriors => "perception_priors",
+            Topic::TaskCommand => "task_command",
+            Topic::ActionIncrements => "action_increments",
+            Topic::Diagnostics => "diagnostics",
+        }
+    }
+
+    /// The topic with the given suffix.
+    pub fn from_suffix(suffix: &str) -> Option<Topic> {
+        Topic::ALL.into_iter().find(|t| t.suffix() == suffix)
+    }
+}
+
+impl fmt::Display for Topic {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.suffix())
+    }
+}
+
+/// A namespace that cannot be used.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct NamespaceError {
+    /// The rejected namespace.
+    pub namespace: String,
+}
+
+impl fmt::Display for NamespaceError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "namespace `{}` is invalid: allowed are 1..=64 characters of [A-Za-z0-9_-], \
+             segments separated by single '/'",
+            self.namespace
+        )
+    }
+}
+
+impl core::error::Error for NamespaceError {}
+
+/// The service name of every topic under one namespace (`<namespace>/<topic>`).
+#[derive(Debug, Clone)]
+pub struct ServiceNames {
+    /// `<namespace>/joint_state`
+    pub joint_state: ServiceName,
+    /// `<namespace>/perception_priors`
+    pub perception_priors: ServiceName,
+    /// `<namespace>/task_command`
+    pub task_command: ServiceName,
+    /// `<namespace>/action_increments`
+    pub action_increments: ServiceName,
+    /// `<namespace>/diagnostics`
+    pub diagnostics: ServiceName,
+}
+
+impl ServiceNames {
+    /// Names under `namespace` (1–64 characters of `[A-Za-z0-9_-]`, `/`-separated segments).
+    pub fn new(namespace: &str) -> Result<Self, NamespaceError> {
+        let valid = !namespace.is_empty()
+            && namespace.len() <= 64
+            && namespace.split('/').all(|segment| {
+                !segment.is_empty()
+                    && segment
+                        .bytes()
+                        .all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-')
+            });
+        let error = || NamespaceError {
+            namespace: namespace.to_owned(),
+        };
+        if !valid {
+            return Err(error());
+        }
+        let name = |topic: Topic| {
+            ServiceName::new(&format!("{namespace}/{}", topic.suffix())).map_err(|_| error())
+        };
+        Ok(Self {
+            joint_state: name(Topic::JointState)?,
+            perception_priors: name(Topic::PerceptionPriors)?,
+            task_command: name(Topic::TaskCommand)?,
+            action_increments: name(Topic::ActionIncrements)?,
+            diagnostics: name(Topic::Diagnostics)?,
+        })
+    }
+
+    /// The service name of `topic`.
+    pub fn of(&self, topic: Topic) -> &ServiceName {
+        match topic {
+            Topic::JointState => &self.joint_state,
+            Topic::PerceptionPriors => &self.perception_priors,
+            Topic::TaskCommand => &self.task_command,
+            Topic::ActionIncrements => &self.action_increments,
+            Topic::Diagnostics => &self.diagnostics,
+        }
+    }
+}
+
+/// Why a publisher or subscriber could not be opened.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct OpenPortError {
+    /// The service that failed.
+    pub service: String,
+    /// What failed, in words.
+    pub what: String,
+}
+
+impl fmt::Display for OpenPortError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "cannot open service `{}`: {}", self.service, self.what)
+    }
+}
+
+impl core::error::Error for OpenPortError {}
+
+fn describe_open_error(error: &PublishSubscribeOpenOrCreateError) -> String {
+    use PublishSubscribeOpenError as E;
+    match error {
+        PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(E::IncompatibleTypes) => {
+            "the service exists with a different message type — the peer speaks another \
+             contract version (this side: dgv.v1)"
+                .to_owned()
+        }
+        PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(
+            E::ServiceInCorruptedState | E::VersionMismatch,
+        ) => "the service was created by an incompatible iceoryx2 version or is corrupted \
+              (remove stale files under /tmp/iceoryx2 once no peer runs)"
+            .to_owned(),
+        PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(
+            E::InsufficientPermissions,
+        ) => "insufficient permissions on the shared memory (run as the dgvd user or group)"
+            .to_owned(),
+        other => format!("{other:?}"),
+    }
+}
+
+fn open_service<S: iceoryx2::service::Service, T: fmt::Debug + ZeroCopySend>(
+    node: &Node<S>,
+    name: &ServiceName,
+) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<S, T, ()>, OpenPortError>
+{
+    node.service_builder(name)
+        .publish_subscribe::<T>()
+        .max_publishers(qos::MAX_PUBLISHERS)
+        .max_subscribers(qos::MAX_SUBSCRIBERS)
+        .max_nodes(qos::MAX_NODES)
+        .history_size(qos::HISTORY_SIZE)
+        .subscriber_max_buffer_size(qos::SUBSCRIBER_BUFFER_SIZE)
+        .enable_safe_overflow(true)
+        .open_or_create()
+        .map_err(|e| OpenPortError {
+            service: name.as_str().to_owned(),
+            what: describe_open_error(&e),
+        })
+}
+
+/// Opens (creating when needed) the service `name` for `T` and a publisher on it that never
+/// blocks: a subscriber with a full buffer loses its oldest sample, the publisher goes on.
+pub fn open_publisher<S: iceoryx2::service::Service, T: fmt::Debug + ZeroCopySend>(
+    node: &Node<S>,
+    name: &ServiceName,
+) -> Result<Publisher<S, T, ()>, OpenPortError> {
+    open_service::<S, T>(node, name)?
+        .publisher_builder()
+        .backpressure_strategy(BackpressureStrategy::DiscardData)
+        .create()
+        .map_err(|e| OpenPortError {
+            service: name.as_str().to_owned(),
+            what: format!("publisher: {e:?}"),
+        })
+}
+
+/// Opens (creating when needed) the service `name` for `T` and a subscriber on it.
+pub fn open_subscriber<S: iceoryx2::service::Service, T: fmt::Debug + ZeroCopySend>(
+    node: &Node<S>,
+    name: &ServiceName,
+) -> Result<Subscriber<S, T, ()>, OpenPortError> {
+    open_service::<S, T>(node, name)?
+        .subscriber_builder()
+        .create()
+        .map_err(|e| OpenPortError {
+            service: name.as_str().to_owned(),
+            what: format!("subscriber: {e:?}"),
+        })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn namespaces_prefix_every_service_name() {
+        let names = ServiceNames::new("cell-3/dgv").unwrap();
+        for topic in Topic::ALL {
+            assert_eq!(
+                names.of(topic).as_str(),
+                format!("cell-3/dgv/{}", topic.suffix())
+            );
+            assert_eq!(Topic::from_suffix(topic.suffix()), Some(topic));
+        }
+    }
+
+    #[test]
+    fn malformed_namespaces_are_refused_with_the_allowed_form() {
+        for bad in ["", "a//b", "/a", "a/", "sp ace", &"x".repeat(65)] {
+            let err = ServiceNames::new(bad).unwrap_err();
+            assert!(err.to_string().contains("1..=64"), "{err}");
+        }
+    }
+}
