@@ -1,1 +1,14 @@
+//! # dgv-daemon — the DGV planning daemon as a library
+//!
+//! The [`pipeline`] wires the stages in data-flow order; each stage is a module with one job
+//! and sees plain data only. [`runtime`] is the daemon around it (IPC, loop clock, lifecycle)
+//! and the `dgvd` binary is a thin CLI over [`runtime::Daemon`].
 
+pub mod clock;
+pub mod config;
+pub mod hold;
+pub mod inputs;
+pub mod pipeline;
+pub mod robot;
+pub mod rt;
+pub mod runtime;

@@ -1,0 +1,74 @@
+//! `dgvd` — the DGV dual-arm planning daemon.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::Parser;
+use dgv_daemon::config::Config;
+use dgv_daemon::runtime::{termination_flag, Daemon};
+
+/// Real-time dual-arm task planner: reads joint states, perception priors and task commands
+/// from shared memory (iceoryx2) and publishes time-parameterized action increments at a fixed
+/// rate.
+#[derive(Parser, Debug)]
+#[command(version)]
+struct Args {
+    /// Config file, merged over the embedded default (configs/dual_panda.toml).
+    #[arg(long, short)]
+    config: Option<PathBuf>,
+    /// Stop after this many cycles (benchmarks); default: run until SIGINT/SIGTERM.
+    #[arg(long)]
+    cycles: Option<u64>,
+    /// Validate the config and the files it names, then exit.
+    #[arg(long)]
+    check: bool,
+}
+
+fn load(path: Option<&PathBuf>) -> Result<Config, dgv_daemon::config::ConfigError> {
+    match path {
+        Some(p) => Config::from_file(p),
+        None => Config::embedded_default(),
+    }
+}
+
+fn main() -> ExitCode {
+    let args = Args::parse();
+    // iceoryx2 warns when no iceoryx2.toml is installed; its defaults are what dgv expects.
+    iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
+    let config = match load(args.config.as_ref()) {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("dgvd: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    if args.check {
+        println!("dgvd: config OK");
+        return ExitCode::SUCCESS;
+    }
+    let stop = termination_flag();
+    for warning in Daemon::apply_realtime(&config) {
+        eprintln!("dgvd: warning: {warning}");
+    }
+    let mut daemon = match Daemon::new(&config) {
+        Ok(d) => d,
+        Err(e) => {
+            eprintln!("dgvd: {e}");
+            return ExitCode::from(1);
+        }
+    };
+    eprintln!(
+        "dgvd: running at {} Hz, namespace `{}`, {} samples per message at {} Hz, planner: {}",
+        config.daemon.rate_hz,
+        config.daemon.namespace,
+        config.samples_per_message(),
+        config.output.sample_rate_hz,
+        config.model.path.as_ref().map_or("hold (no model configured)".to_owned(), |p| p.display().to_string()),
+    );
+    let summary = daemon.run(stop, args.cycles);
+    eprintln!(
+        "dgvd: stopped after {} cycles ({} deadline misses, {} periods skipped); final hold published",
+        summary.cycles, summary.deadline_misses, summary.skipped_periods
+    );
+    ExitCode::SUCCESS
+}

@@ -1,0 +1,306 @@
+//! Input stage: accepts or rejects each received message, keeps the newest accepted copy of
+//! every input, and tells how old each is. Rejections are counted per
+//! [`RejectReason`]; nothing here allocates after [`InputTracker::new`].
+
+use dgv_ipc::limits::{JOINT_COUNT, REJECT_REASON_COUNT};
+use dgv_ipc::{
+    Arms, JointState, PerceptionPriors, RejectReason, TaskCommand, TaskCommandKind,
+};
+
+use crate::config::Config;
+use crate::robot::JointLimits;
+
+/// Tolerance on joint position limits (rad): encoders may read slightly past a limit.
+pub const POSITION_LIMIT_TOLERANCE_RAD: f64 = 0.02;
+/// Tolerance on joint velocity limits, as a factor.
+pub const VELOCITY_LIMIT_FACTOR: f64 = 1.1;
+
+/// Age limits and sizes the tracker enforces.
+#[derive(Debug, Clone, PartialEq)]
+pub struct InputLimits {
+    /// Joint state older than this is stale (ns).
+    pub joint_state_max_age_ns: u64,
+    /// Priors older than this are inherited (ns).
+    pub priors_max_age_ns: u64,
+    /// Priors older than this make the planner hold (ns).
+    pub priors_hold_after_ns: u64,
+    /// Timestamps further in the future are rejected (ns).
+    pub future_tolerance_ns: u64,
+    /// Most objects per priors message.
+    pub max_objects: usize,
+    /// Joint limits from the URDF.
+    pub joints: JointLimits,
+}
+
+impl InputLimits {
+    /// Limits from a validated config and the robot's joint limits.
+    pub fn new(config: &Config, joints: JointLimits) -> Self {
+        let ms = |v: f64| (v * 1e6).round() as u64;
+        Self {
+            joint_state_max_age_ns: ms(config.inputs.joint_state_max_age_ms),
+            priors_max_age_ns: ms(config.inputs.priors_max_age_ms),
+            priors_hold_after_ns: ms(config.inputs.priors_hold_after_ms),
+            future_tolerance_ns: ms(config.inputs.future_tolerance_ms),
+            max_objects: config.graph.max_objects,
+            joints,
+        }
+    }
+}
+
+/// Sequence/timestamp bookkeeping of one input stream.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+struct Stream {
+    seen: bool,
+    last_sequence: u64,
+    last_timestamp_ns: u64,
+}
+
+impl Stream {
+    /// Checks ordering; returns the sequence gap on success. A lower sequence with a newer
+    /// timestamp is a restarted publisher and is accepted.
+    fn check(&self, sequence: u64, timestamp_ns: u64) -> Result<u64, RejectReason> {
+        if !self.seen {
+            return Ok(0);
+        }
+        if sequence == self.last_sequence {
+            return Err(RejectReason::SequenceDuplicate);
+        }
+        if timestamp_ns < self.last_timestamp_ns {
+            return Err(RejectReason::TimestampBackwards);
+        }
+        Ok(sequence.saturating_sub(self.last_sequence + 1))
+    }
+
+    fn commit(&mut self, sequence: u64, timestamp_ns: u64) {
+        *self = Stream {
+            seen: true,
+            last_sequence: sequence,
+            last_timestamp_ns: timestamp_ns,
+        };
+    }
+}
+
+/// The task the operator started, if any.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TaskState {
+    /// A task is running (started and not stopped or reset).
+    pub active: bool,
+    /// The operator asked to hold.
+    pub holding: bool,
+    /// Id of the task (0: none).
+    pub task_id: u64,
+    /// [`Arms`] mask.
+    pub arms: u32,
+}
+
+impl TaskState {
+    const IDLE: TaskState = TaskState {
+        active: false,
+        holding: false,
+        task_id: 0,
+        arms: Arms::BOTH,
+    };
+}
+
+/// How fresh the inputs are at one instant.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct InputStatus {
+    /// Age of the newest accepted joint state (ns); `None` if none yet.
+    pub joint_state_age_ns: Option<u64>,
+    /// The joint state is older than its limit.
+    pub joint_state_stale: bool,
+    /// Age of the newest accepted priors (ns); `None` if none yet.
+    pub priors_age_ns: Option<u64>,
+    /// Priors are older than `priors_max_age_ms`: objects are inherited.
+    pub priors_inherited: bool,
+    /// Priors are older than `priors_hold_after_ms`.
+    pub priors_too_old: bool,
+    /// The newest joint state message was rejected (and no good one came after it).
+    pub joint_state_rejected: bool,
+}
+
+/// Newest accepted inputs and input counters.
+#[derive(Debug, Clone)]
+pub struct InputTracker {
+    limits: InputLimits,
+    joint_state: JointState,
+    joint_stream: Stream,
+    joint_state_rejected: bool,
+    priors: PerceptionPriors,
+    priors_stream: Stream,
+    task_stream: Stream,
+    task: TaskState,
+    /// Rejected messages per [`RejectReason`].
+    pub rejected_total: [u64; REJECT_REASON_COUNT],
+    /// Sequence numbers skipped upstream.
+    pub sequence_gaps_total: u64,
+    /// Accepted joint states.
+    pub joint_states_received_total: u64,
+    /// Accepted priors.
+    pub priors_received_total: u64,
+    /// Accepted task commands.
+    pub task_commands_received_total: u64,
+}
+
+impl InputTracker {
+    /// An empty tracker.
+    pub fn new(limits: InputLimits) -> Self {
+        Self {
+            limits,
+            joint_state: JointState::zeroed(),
+            joint_stream: Stream::default(),
+            joint_state_rejected: false,
+            priors: PerceptionPriors::zeroed(),
+            priors_stream: Stream::default(),
+            task_stream: Stream::default(),
+            task: TaskState::IDLE,
+            rejected_total: [0; REJECT_REASON_COUNT],
+            sequence_gaps_total: 0,
+            joint_states_received_total: 0,
+            priors_received_total: 0,
+            task_commands_received_total: 0,
+        }
+    }
+
+    /// The limits in force.
+    pub fn limits(&self) -> &InputLimits {
+        &self.limits
+    }
+
+    fn reject(&mut self, reason: RejectReason) -> RejectReason {
+        self.rejected_total[reason as usize] += 1;
+        reason
+    }
+
+    fn check_future(&self, timestamp_ns: u64, now_ns: u64) -> Result<(), RejectReason> {
+        if timestamp_ns > now_ns.saturating_add(self.limits.future_tolerance_ns) {
+            Err(RejectReason::TimestampInFuture)
+        } else {
+            Ok(())
+        }
+    }
+
+    fn check_joint_limits(&self, state: &JointState) -> Result<(), RejectReason> {
+        let l = &self.limits.joints;
+        for j in 0..JOINT_COUNT {
+            let q = state.position_rad[j];
+            if q < l.position_min_rad[j] - POSITION_LIMIT_TOLERANCE_RAD
+                || q > l.position_max_rad[j] + POSITION_LIMIT_TOLERANCE_RAD
+            {
+                return Err(RejectReason::JointOutOfLimits);
+            }
+            if state.velocity_rad_s[j].abs() > l.velocity_max_rad_s[j] * VELOCITY_LIMIT_FACTOR {
+                return Err(RejectReason::JointVelocityOutOfLimits);
+            }
+        }
+        Ok(())
+    }
+
+    /// Offers a received joint state; the newest accepted one is kept.
+    pub fn offer_joint_state(&mut self, state: &JointState, now_ns: u64) -> Result<(), RejectReason> {
+        let verdict = state
+            .validate()
+            .and_then(|()| self.check_future(state.timestamp_ns, now_ns))
+            .and_then(|()| self.check_joint_limits(state))
+            .and_then(|()| self.joint_stream.check(state.sequence, state.timestamp_ns));
+        match verdict {
+            Ok(gap) => {
+                self.sequence_gaps_total += gap;
+                self.joint_stream.commit(state.sequence, state.timestamp_ns);
+                self.joint_state = *state;
+                self.joint_state_rejected = false;
+                self.joint_states_received_total += 1;
+                Ok(())
+            }
+            Err(reason) => {
+                // A duplicate of an accepted message says nothing bad about the state itself.
+                if reason != RejectReason::SequenceDuplicate {
+                    self.joint_state_rejected = true;
+                }
+                Err(self.reject(reason))
+            }
+        }
+    }
+
+    /// Offers received priors; the newest accepted ones are kept.
+    pub fn offer_priors(&mut self, priors: &PerceptionPriors, now_ns: u64) -> Result<(), RejectReason> {
+        let verdict = priors
+            .validate(self.limits.max_objects)
+            .and_then(|()| self.check_future(priors.timestamp_ns, now_ns))
+            .and_then(|()| self.priors_stream.check(priors.sequence, priors.timestamp_ns));
+        match verdict {
+            Ok(gap) => {
+                self.sequence_gaps_total += gap;
+                self.priors_stream.commit(priors.sequence, priors.timestamp_ns);
+                self.priors = *priors;
+                self.priors_received_total += 1;
+                Ok(())
+            }
+            Err(reason) => Err(self.reject(reason)),
+        }
+    }
+
+    /// Offers a received task command and applies it.
+    pub fn offer_task_command(&mut self, command: &TaskCommand, now_ns: u64) -> Result<TaskCommandKind, RejectReason> {
+        let verdict = command
+            .validate()
+            .and_then(|kind| self.check_future(command.timestamp_ns, now_ns).map(|()| kind))
+            .and_then(|kind| {
+                self.task_stream
+                    .check(command.sequence, command.timestamp_ns)
+                    .map(|gap| (kind, gap))
+            });
+        match verdict {
+            Ok((kind, gap)) => {
+                self.sequence_gaps_total += gap;
+                self.task_stream.commit(command.sequence, command.timestamp_ns);
+                self.task_commands_received_total += 1;
+                self.task = match kind {
+                    TaskCommandKind::Start => TaskState {
+                        active: true,
+                        holding: false,
+                        task_id: command.task_id,
+                        arms: command.arms,
+                    },
+                    TaskCommandKind::Hold => TaskState {
+                        holding: true,
+                        ..self.task
+                    },
+                    TaskCommandKind::Stop | TaskCommandKind::Reset => TaskState::IDLE,
+                };
+                Ok(kind)
+            }
+            Err(reason) => Err(self.reject(reason)),
+        }
+    }
+
+    /// Newest accepted joint state, if any.
+    pub fn joint_state(&self) -> Option<&JointState> {
+        self.joint_stream.seen.then_some(&self.joint_state)
+    }
+
+    /// Newest accepted priors, if any.
+    pub fn priors(&self) -> Option<&PerceptionPriors> {
+        self.priors_stream.seen.then_some(&self.priors)
+    }
+
+    /// The task state.
+    pub fn task(&self) -> TaskState {
+        self.task
+    }
+
+    /// Freshness of the inputs at `now_ns`.
+    pub fn status(&self, now_ns: u64) -> InputStatus {
+        let age = |s: &Stream| s.seen.then(|| now_ns.saturating_sub(s.last_timestamp_ns));
+        let joint_state_age_ns = age(&self.joint_stream);
+        let priors_age_ns = age(&self.priors_stream);
+        InputStatus {
+            joint_state_age_ns,
+            joint_state_stale: joint_state_age_ns.is_some_and(|a| a > self.limits.joint_state_max_age_ns),
+            priors_age_ns,
+            priors_inherited: priors_age_ns.is_some_and(|a| a > self.limits.priors_max_age_ns),
+            priors_too_old: priors_age_ns.is_some_and(|a| a > self.limits.priors_hold_after_ns),
+            joint_state_rejected: self.joint_state_rejected,
+        }
+    }
+}

@@ -1,0 +1,141 @@
+#!/usr/bin/env python3
+"""Writes configs/robots/dual_panda*.urdf: two Franka Panda arms from Franka's published
+modified-DH kinematics (Craig) and joint limits, with capsule collision geometry per link, the
+hand and a grasp frame.
+
+Base placements are robosuite 1.5.2's TwoArmLift layouts (read off env.sim for
+env_configuration "opposed" and "parallel"): robot0 / robot1 base position and yaw.
+
+    python3 tools/robot/make_dual_panda_urdf.py   # rewrites both files
+"""
+import math
+import pathlib
+
+# a_{i-1}, d_i, alpha_{i-1} per joint (m, m, rad) — Franka documentation, modified DH.
+DH = [
+    (0.0, 0.333, 0.0),
+    (0.0, 0.0, -math.pi / 2),
+    (0.0, 0.316, math.pi / 2),
+    (0.0825, 0.0, math.pi / 2),
+    (-0.0825, 0.384, -math.pi / 2),
+    (0.0, 0.0, math.pi / 2),
+    (0.088, 0.0, math.pi / 2),
+]
+FLANGE_D = 0.107
+Q_MIN = [-2.8973, -1.7628, -2.8973, -3.0718, -2.8973, -0.0175, -2.8973]
+Q_MAX = [2.8973, 1.7628, 2.8973, -0.0698, 2.8973, 3.7525, 2.8973]
+VEL = [2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61]
+ACC = [15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0]
+JERK = [7500.0, 3750.0, 5000.0, 6250.0, 7500.0, 10000.0, 10000.0]
+EFFORT = [87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0]
+# Franka hand: mounted on the flange rotated -45° about z; grasp point 0.1034 m along its z.
+HAND_YAW = -math.pi / 4
+GRASP_Z = 0.1034
+
+# Conservative capsules per link, in the link frame: (start xyz, end xyz, radius) in m.
+CAPSULES = {
+    "link0": ((-0.04, 0.0, 0.05), (-0.04, 0.0, 0.18), 0.09),
+    "link1": ((0.0, 0.0, -0.19), (0.0, 0.0, -0.05), 0.07),
+    "link2": ((0.0, 0.0, 0.0), (0.0, -0.2, 0.0), 0.07),
+    "link3": ((0.0, 0.0, -0.13), (0.0, 0.0, -0.02), 0.065),
+    "link4": ((0.0, 0.0, 0.0), (-0.08, 0.12, 0.0), 0.065),
+    "link5": ((0.0, 0.0, -0.26), (0.0, 0.0, -0.02), 0.06),
+    "link6": ((0.0, 0.0, -0.02), (0.088, 0.0, 0.0), 0.06),
+    "link7": ((0.0, 0.0, -0.03), (0.0, 0.0, 0.08), 0.05),
+    "hand": ((0.0, -0.07, 0.05), (0.0, 0.07, 0.05), 0.04),
+}
+
+LAYOUTS = {
+    # arm prefix: (x, y, z, yaw)
+    "opposed": {"arm0": (0.0, -0.56, 0.912, math.pi / 2), "arm1": (0.0, 0.56, 0.912, -math.pi / 2)},
+    "parallel": {"arm0": (-0.56, -0.25, 0.912, 0.0), "arm1": (-0.56, 0.25, 0.912, 0.0)},
+}
+
+
+def f(x):
+    return f"{x:.10g}"
+
+
+def capsule_geometry(start, end, radius):
+    """URDF <collision> for a capsule between two points: origin at the midpoint, z along the
+    segment (urdf-rs reads <capsule radius length>)."""
+    mid = [(s + e) / 2 for s, e in zip(start, end)]
+    d = [e - s for s, e in zip(start, end)]
+    length = math.sqrt(sum(c * c for c in d))
+    # Rotation taking z to d: pitch about y, then yaw about z (rpy = 0, pitch, yaw).
+    yaw = math.atan2(d[1], d[0])
+    pitch = math.atan2(math.hypot(d[0], d[1]), d[2])
+    return (
+        f'    <collision>\n      <origin xyz="{f(mid[0])} {f(mid[1])} {f(mid[2])}" '
+        f'rpy="0 {f(pitch)} {f(yaw)}"/>\n'
+        f'      <geometry><capsule radius="{f(radius)}" length="{f(length)}"/></geometry>\n'
+        f"    </collision>\n"
+    )
+
+
+def link(name, capsule_key=None):
+    body = capsule_geometry(*CAPSULES[capsule_key]) if capsule_key else ""
+    return f'  <link name="{name}">\n{body}  </link>\n'
+
+
+def arm(prefix, base):
+    x, y, z, yaw = base
+    out = [link(f"{prefix}_link0", "link0")]
+    out.append(
+        f'  <joint name="{prefix}_base_joint" type="fixed">\n'
+        f'    <parent link="world"/><child link="{prefix}_link0"/>\n'
+        f'    <origin xyz="{f(x)} {f(y)} {f(z)}" rpy="0 0 {f(yaw)}"/>\n  </joint>\n'
+    )
+    for i, (a, d, alpha) in enumerate(DH):
+        n = i + 1
+        out.append(link(f"{prefix}_link{n}", f"link{n}"))
+        out.append(
+            f'  <joint name="{prefix}_joint{n}" type="revolute">\n'
+            f'    <parent link="{prefix}_link{n - 1}"/><child link="{prefix}_link{n}"/>\n'
+            f'    <origin xyz="{f(a)} {f(-d * math.sin(alpha))} {f(d * math.cos(alpha))}" '
+            f'rpy="{f(alpha)} 0 0"/>\n'
+            f'    <axis xyz="0 0 1"/>\n'
+            f'    <limit lower="{f(Q_MIN[i])}" upper="{f(Q_MAX[i])}" effort="{f(EFFORT[i])}" '
+            f'velocity="{f(VEL[i])}" acceleration="{f(ACC[i])}" jerk="{f(JERK[i])}"/>\n'
+            f"  </joint>\n"
+        )
+    out.append(link(f"{prefix}_flange"))
+    out.append(
+        f'  <joint name="{prefix}_flange_joint" type="fixed">\n'
+        f'    <parent link="{prefix}_link7"/><child link="{prefix}_flange"/>\n'
+        f'    <origin xyz="0 0 {f(FLANGE_D)}" rpy="0 0 0"/>\n  </joint>\n'
+    )
+    out.append(link(f"{prefix}_hand", "hand"))
+    out.append(
+        f'  <joint name="{prefix}_hand_joint" type="fixed">\n'
+        f'    <parent link="{prefix}_flange"/><child link="{prefix}_hand"/>\n'
+        f'    <origin xyz="0 0 0" rpy="0 0 {f(HAND_YAW)}"/>\n  </joint>\n'
+    )
+    out.append(link(f"{prefix}_grasp"))
+    out.append(
+        f'  <joint name="{prefix}_grasp_joint" type="fixed">\n'
+        f'    <parent link="{prefix}_hand"/><child link="{prefix}_grasp"/>\n'
+        f'    <origin xyz="0 0 {f(GRASP_Z)}" rpy="0 0 0"/>\n  </joint>\n'
+    )
+    return "".join(out)
+
+
+def urdf(layout):
+    bases = LAYOUTS[layout]
+    return (
+        '<?xml version="1.0"?>\n'
+        "<!-- Generated by tools/robot/make_dual_panda_urdf.py; do not edit by hand. -->\n"
+        f'<robot name="dual_panda_{layout}" version="1.2">\n'
+        '  <link name="world"/>\n' + arm("arm0", bases["arm0"]) + arm("arm1", bases["arm1"]) + "</robot>\n"
+    )
+
+
+def main():
+    out_dir = pathlib.Path(__file__).resolve().parents[2] / "configs" / "robots"
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / "dual_panda.urdf").write_text(urdf("opposed"))
+    (out_dir / "dual_panda_parallel.urdf").write_text(urdf("parallel"))
+
+
+if __name__ == "__main__":
+    main()
