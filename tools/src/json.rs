@@ -1,0 +1,165 @@
+//! JSON-lines forms of the input messages for `dgv pub`, and readable forms for `dgv echo`.
+//! Missing fields take safe defaults; `sequence` and `timestamp_ns` are filled by the
+//! publisher when absent.
+
+use dgv_ipc::limits::{AFFORDANCE_COUNT, ARM_COUNT, JOINT_COUNT, MAX_OBJECTS};
+use dgv_ipc::{Arms, JointState, ObjectPrior, PerceptionPriors, TaskCommand, TaskCommandKind};
+use serde::Deserialize;
+
+fn default_valid() -> [u8; ARM_COUNT] {
+    [1; ARM_COUNT]
+}
+
+/// `{"position_rad": [14 numbers], "velocity_rad_s": [...], "gripper_width_m": [a, b], "arm_valid": [1, 1]}`
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct JointStateLine {
+    sequence: Option<u64>,
+    timestamp_ns: Option<u64>,
+    position_rad: [f64; JOINT_COUNT],
+    #[serde(default)]
+    velocity_rad_s: [f64; JOINT_COUNT],
+    #[serde(default)]
+    gripper_width_m: [f64; ARM_COUNT],
+    #[serde(default = "default_valid")]
+    arm_valid: [u8; ARM_COUNT],
+}
+
+fn identity_pose() -> [f64; 7] {
+    [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+/// One object of a priors line.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ObjectLine {
+    id: u32,
+    #[serde(default)]
+    class_id: u32,
+    #[serde(default = "identity_pose")]
+    pose: [f64; 7],
+    #[serde(default)]
+    box_m: [f64; 6],
+    #[serde(default)]
+    affordance: [f64; AFFORDANCE_COUNT],
+    #[serde(default)]
+    alignment: f64,
+    #[serde(default = "one")]
+    confidence: f64,
+    #[serde(default)]
+    target: u8,
+}
+
+/// `{"objects": [{"id": 1, "pose": [...], ...}]}`
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PriorsLine {
+    sequence: Option<u64>,
+    timestamp_ns: Option<u64>,
+    objects: Vec<ObjectLine>,
+}
+
+/// `{"command": "start", "arms": "both", "task_id": 7, "instruction": "lift the pot"}`
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TaskLine {
+    sequence: Option<u64>,
+    timestamp_ns: Option<u64>,
+    command: String,
+    #[serde(default)]
+    arms: Option<String>,
+    #[serde(default)]
+    task_id: u64,
+    #[serde(default)]
+    instruction: String,
+}
+
+/// Fills sequence/timestamp defaults.
+fn stamp(sequence: Option<u64>, timestamp_ns: Option<u64>, next_sequence: u64, now_ns: u64) -> (u64, u64) {
+    (sequence.unwrap_or(next_sequence), timestamp_ns.unwrap_or(now_ns))
+}
+
+impl JointStateLine {
+    /// The wire message.
+    pub fn to_wire(&self, next_sequence: u64, now_ns: u64) -> JointState {
+        let mut m = JointState::zeroed();
+        (m.sequence, m.timestamp_ns) = stamp(self.sequence, self.timestamp_ns, next_sequence, now_ns);
+        m.position_rad = self.position_rad;
+        m.velocity_rad_s = self.velocity_rad_s;
+        m.gripper_width_m = self.gripper_width_m;
+        m.arm_valid = self.arm_valid;
+        m
+    }
+}
+
+impl PriorsLine {
+    /// The wire message; more than [`MAX_OBJECTS`] objects is an error.
+    pub fn to_wire(&self, next_sequence: u64, now_ns: u64) -> Result<PerceptionPriors, String> {
+        if self.objects.len() > MAX_OBJECTS {
+            return Err(format!("{} objects: the message holds at most {MAX_OBJECTS}", self.objects.len()));
+        }
+        let mut m = PerceptionPriors::zeroed();
+        (m.sequence, m.timestamp_ns) = stamp(self.sequence, self.timestamp_ns, next_sequence, now_ns);
+        m.object_count = self.objects.len() as u32;
+        for (slot, o) in m.objects.iter_mut().zip(&self.objects) {
+            *slot = ObjectPrior {
+                id: o.id,
+                class_id: o.class_id,
+                pose: o.pose,
+                box_m: o.box_m,
+                affordance: o.affordance,
+                alignment: o.alignment,
+                confidence: o.confidence,
+                target: o.target,
+                reserved: [0; 7],
+            };
+        }
+        Ok(m)
+    }
+}
+
+/// Parses an arm name: `left`/`arm0`, `right`/`arm1`, `both`.
+pub fn parse_arms(name: &str) -> Result<u32, String> {
+    match name {
+        "left" | "arm0" => Ok(Arms::LEFT),
+        "right" | "arm1" => Ok(Arms::RIGHT),
+        "both" => Ok(Arms::BOTH),
+        other => Err(format!("unknown arm `{other}`: allowed left, right, both")),
+    }
+}
+
+/// Parses a command name.
+pub fn parse_command(name: &str) -> Result<TaskCommandKind, String> {
+    TaskCommandKind::ALL
+        .iter()
+        .copied()
+        .find(|k| k.name() == name)
+        .ok_or_else(|| format!("unknown command `{name}`: allowed start, stop, hold, reset"))
+}
+
+/// Builds a task command.
+pub fn task_command(kind: TaskCommandKind, arms: u32, task_id: u64, instruction: &str, sequence: u64, now_ns: u64) -> Result<TaskCommand, String> {
+    let mut m = TaskCommand::zeroed();
+    m.sequence = sequence;
+    m.timestamp_ns = now_ns;
+    m.command = kind.as_u32();
+    m.arms = arms;
+    m.task_id = task_id;
+    if !m.set_instruction(instruction) {
+        return Err(format!("instruction is {} bytes: at most {} fit", instruction.len(), m.instruction.len()));
+    }
+    Ok(m)
+}
+
+impl TaskLine {
+    /// The wire message.
+    pub fn to_wire(&self, next_sequence: u64, now_ns: u64) -> Result<TaskCommand, String> {
+        let (sequence, timestamp_ns) = stamp(self.sequence, self.timestamp_ns, next_sequence, now_ns);
+        let arms = parse_arms(self.arms.as_deref().unwrap_or("both"))?;
+        task_command(parse_command(&self.command)?, arms, self.task_id, &self.instruction, sequence, timestamp_ns)
+    }
+}

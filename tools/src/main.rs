@@ -1,0 +1,512 @@
+//! `dgv` — command-line clients of the dgvd shared-memory contract.
+//!
+//! ```text
+//! dgv schema --json                       # the wire layout, for mirrors in other languages
+//! dgv check-config configs/dual_panda.toml
+//! dgv echo action_increments --count 5
+//! dgv pub joint_state --generate --rate 100
+//! dgv pub task_command --command start --arms both --instruction "lift the pot"
+//! dgv top
+//! ```
+
+mod json;
+
+use std::io::BufRead;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Duration;
+
+use clap::{Parser, Subcommand};
+use dgv_daemon::clock::{monotonic_ns, sleep_until_ns};
+use dgv_daemon::config::Config;
+use dgv_daemon::robot::JointLimits;
+use dgv_ipc::limits::{JOINTS_PER_ARM, JOINT_COUNT};
+use dgv_ipc::{
+    open_publisher, open_subscriber, ActionIncrements, Affordance, Diagnostics, JointState,
+    PerceptionPriors, PlannerStatus, RejectReason, ServiceNames, Stage, StatusReason, TaskCommand,
+    TaskCommandKind, Topic,
+};
+use iceoryx2::prelude::*;
+
+#[derive(Parser, Debug)]
+#[command(version, about = "Clients of the dgvd shared-memory contract")]
+struct Cli {
+    /// Service namespace (daemon.namespace in the config).
+    #[arg(long, short, global = true, default_value = "dgv")]
+    namespace: String,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Print the wire layout of every message.
+    Schema {
+        /// As JSON (sizes, offsets, element types, shapes).
+        #[arg(long)]
+        json: bool,
+    },
+    /// Validate a config (merged over the embedded default) and the robot model it names.
+    CheckConfig {
+        /// Config file; the embedded default when absent.
+        file: Option<PathBuf>,
+    },
+    /// Print messages of a topic, decoded.
+    Echo {
+        /// joint_state, perception_priors, task_command, action_increments, diagnostics.
+        topic: String,
+        /// Stop after this many messages.
+        #[arg(long)]
+        count: Option<u64>,
+        /// Give up after this many seconds without a message.
+        #[arg(long)]
+        timeout_s: Option<f64>,
+    },
+    /// Publish joint states, priors or task commands (from JSON lines or a generator).
+    Pub {
+        /// joint_state, perception_priors or task_command.
+        topic: String,
+        /// JSON-lines file, `-` for stdin.
+        #[arg(long)]
+        file: Option<PathBuf>,
+        /// Generate plausible messages instead of reading a file.
+        #[arg(long)]
+        generate: bool,
+        /// Messages per second.
+        #[arg(long, default_value_t = 100.0)]
+        rate: f64,
+        /// Stop after this many messages (generator; default: until interrupted).
+        #[arg(long)]
+        count: Option<u64>,
+        /// Objects per generated priors message.
+        #[arg(long, default_value_t = 4)]
+        objects: usize,
+        /// task_command: start, stop, hold, reset.
+        #[arg(long)]
+        command: Option<String>,
+        /// task_command: left, right, both.
+        #[arg(long, default_value = "both")]
+        arms: String,
+        /// task_command: task id.
+        #[arg(long, default_value_t = 1)]
+        task_id: u64,
+        /// task_command: instruction text.
+        #[arg(long, default_value = "")]
+        instruction: String,
+        /// Keep the publisher alive this long after the last message (ms).
+        #[arg(long, default_value_t = 500)]
+        linger_ms: u64,
+    },
+    /// Live cycle statistics from the daemon's diagnostics.
+    Top {
+        /// Seconds between reports.
+        #[arg(long, default_value_t = 1.0)]
+        interval_s: f64,
+        /// Stop after this many reports.
+        #[arg(long)]
+        reports: Option<u64>,
+    },
+}
+
+type Error = Box<dyn std::error::Error>;
+
+fn node() -> Result<Node<ipc::Service>, Error> {
+    Ok(NodeBuilder::new().create::<ipc::Service>().map_err(|e| format!("iceoryx2 node: {e:?}"))?)
+}
+
+fn topic(name: &str) -> Result<Topic, Error> {
+    Topic::from_suffix(name).ok_or_else(|| {
+        let all: Vec<_> = Topic::ALL.iter().map(|t| t.suffix()).collect();
+        format!("unknown topic `{name}`: allowed {}", all.join(", ")).into()
+    })
+}
+
+fn schema(as_json: bool) {
+    let types = dgv_ipc::layout::all();
+    if as_json {
+        let types: Vec<_> = types
+            .iter()
+            .map(|t| {
+                serde_json::json!({
+                    "rust_name": t.rust_name, "type_name": t.type_name, "size": t.size, "align": t.align,
+                    "fields": t.fields.iter().map(|f| serde_json::json!({
+                        "name": f.name, "offset": f.offset, "size": f.size, "element": f.element, "shape": f.shape,
+                    })).collect::<Vec<_>>(),
+                })
+            })
+            .collect();
+        let doc = serde_json::json!({"contract_version": dgv_ipc::CONTRACT_VERSION, "types": types});
+        println!("{}", serde_json::to_string_pretty(&doc).expect("JSON of plain values"));
+        return;
+    }
+    for t in types {
+        println!("{} ({}): {} bytes, align {}", t.rust_name, t.type_name, t.size, t.align);
+        for f in t.fields {
+            println!("  {:>6}  {:<28} {}{:?}", f.offset, f.name, f.element, f.shape);
+        }
+    }
+}
+
+fn check_config(file: Option<PathBuf>) -> Result<(), Error> {
+    let config = match &file {
+        Some(f) => Config::from_file(f)?,
+        None => Config::embedded_default()?,
+    };
+    JointLimits::from_urdf_file(&config.robot.urdf)?;
+    println!(
+        "config OK: {} Hz, W={}, max_objects={}, urdf {}, model {}",
+        config.daemon.rate_hz,
+        config.graph.window,
+        config.graph.max_objects,
+        config.robot.urdf.display(),
+        config.model.path.as_ref().map_or("(none: hold planner)".into(), |p| p.display().to_string())
+    );
+    Ok(())
+}
+
+fn status_text(status: u32, reason: u32) -> String {
+    let s = PlannerStatus::from_u32(status).map_or(format!("status?{status}"), |s| s.to_string());
+    let r = StatusReason::from_u32(reason).map_or(format!("reason?{reason}"), |r| r.to_string());
+    format!("{s}/{r}")
+}
+
+fn age_ms(timestamp_ns: u64) -> f64 {
+    (monotonic_ns() as f64 - timestamp_ns as f64) / 1e6
+}
+
+fn round3(values: &[f64]) -> Vec<f64> {
+    values.iter().map(|v| (v * 1000.0).round() / 1000.0).collect()
+}
+
+fn describe_joint_state(m: &JointState) -> String {
+    format!(
+        "seq={} age={:.1}ms valid={:?} q_arm0={:?} q_arm1={:?} gripper_m={:?}",
+        m.sequence,
+        age_ms(m.timestamp_ns),
+        m.arm_valid,
+        round3(&m.position_rad[..JOINTS_PER_ARM]),
+        round3(&m.position_rad[JOINTS_PER_ARM..]),
+        round3(&m.gripper_width_m)
+    )
+}
+
+fn describe_priors(m: &PerceptionPriors) -> String {
+    let mut s = format!("seq={} age={:.1}ms objects={}", m.sequence, age_ms(m.timestamp_ns), m.object_count);
+    for o in m.objects() {
+        let best = Affordance::ALL
+            .iter()
+            .max_by(|a, b| o.affordance[**a as usize].total_cmp(&o.affordance[**b as usize]))
+            .expect("affordances exist");
+        s += &format!(
+            "\n  id={} class={} xyz={:?} target={} alpha={:.2} conf={:.2} top_affordance={}",
+            o.id, o.class_id, round3(&o.pose[..3]), o.target, o.alignment, o.confidence, best
+        );
+    }
+    s
+}
+
+fn describe_task(m: &TaskCommand) -> String {
+    let kind = TaskCommandKind::from_u32(m.command).map_or(format!("?{}", m.command), |k| k.to_string());
+    format!(
+        "seq={} task_id={} command={} arms={} instruction={:?}",
+        m.sequence,
+        m.task_id,
+        kind,
+        m.arms,
+        String::from_utf8_lossy(m.instruction_bytes())
+    )
+}
+
+fn describe_increments(m: &ActionIncrements) -> String {
+    let n = (m.sample_count as usize).min(m.position_increment_rad.len());
+    let mut total = [0.0; JOINT_COUNT];
+    for inc in &m.position_increment_rad[..n] {
+        for (t, d) in total.iter_mut().zip(inc) {
+            *t += d;
+        }
+    }
+    let peak_velocity = m.velocity_rad_s[..n].iter().flatten().fold(0.0f64, |a, v| a.max(v.abs()));
+    format!(
+        "cycle={} {} js_seq={} priors_seq={} task={} samples={}x{:.1}ms flags={:#x} total_increment_rad={:?} peak_velocity={:.3}rad/s gripper={:?}",
+        m.cycle_sequence,
+        status_text(m.status, m.reason),
+        m.joint_state_sequence,
+        m.priors_sequence,
+        m.task_id,
+        m.sample_count,
+        m.sample_period_ns as f64 / 1e6,
+        m.input_flags,
+        round3(&total),
+        peak_velocity,
+        round3(&m.gripper_command)
+    )
+}
+
+fn describe_diagnostics(m: &Diagnostics) -> String {
+    let rejected: Vec<String> = RejectReason::ALL
+        .iter()
+        .filter(|r| m.rejected_total[**r as usize] > 0)
+        .map(|r| format!("{r}={}", m.rejected_total[*r as usize]))
+        .collect();
+    format!(
+        "cycle={} {} wake_latency={:.1}us compute={:.1}us misses={} skipped={} stale_js={} stale_priors={} objects={} perturbed={} rejected=[{}]",
+        m.cycle_sequence,
+        status_text(m.status, m.reason),
+        (m.actual_wakeup_ns as f64 - m.scheduled_wakeup_ns as f64) / 1e3,
+        m.cycle_compute_ns as f64 / 1e3,
+        m.deadline_misses_total,
+        m.skipped_periods_total,
+        m.stale_joint_state_total,
+        m.stale_priors_total,
+        m.object_count,
+        m.perturbed_node_count,
+        rejected.join(" ")
+    )
+}
+
+fn echo_topic<T: std::fmt::Debug + ZeroCopySend + 'static>(name: &iceoryx2::service::service_name::ServiceName, describe: fn(&T) -> String, count: Option<u64>, timeout_s: Option<f64>) -> Result<(), Error> {
+    let node = node()?;
+    let sub = open_subscriber::<_, T>(&node, name)?;
+    let mut seen = 0;
+    let mut last = monotonic_ns();
+    loop {
+        while let Some(sample) = sub.receive().map_err(|e| format!("receive: {e:?}"))? {
+            println!("{}", describe(sample.payload()));
+            seen += 1;
+            last = monotonic_ns();
+            if count.is_some_and(|c| seen >= c) {
+                return Ok(());
+            }
+        }
+        if timeout_s.is_some_and(|t| (monotonic_ns() - last) as f64 / 1e9 > t) {
+            return Err(format!("no message on `{}` for {} s", name.as_str(), timeout_s.unwrap_or_default()).into());
+        }
+        if node.wait(Duration::from_millis(1)).is_err() {
+            return Ok(());
+        }
+    }
+}
+
+fn echo(names: &ServiceNames, name: &str, count: Option<u64>, timeout_s: Option<f64>) -> Result<(), Error> {
+    let t = topic(name)?;
+    let service = names.of(t);
+    match t {
+        Topic::JointState => echo_topic(service, describe_joint_state, count, timeout_s),
+        Topic::PerceptionPriors => echo_topic(service, describe_priors, count, timeout_s),
+        Topic::TaskCommand => echo_topic(service, describe_task, count, timeout_s),
+        Topic::ActionIncrements => echo_topic(service, describe_increments, count, timeout_s),
+        Topic::Diagnostics => echo_topic(service, describe_diagnostics, count, timeout_s),
+    }
+}
+
+/// Franka's "ready" pose, both arms.
+const HOME_RAD: [f64; JOINTS_PER_ARM] = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785];
+
+fn generated_joint_state(k: u64, rate: f64) -> JointState {
+    let t = k as f64 / rate;
+    let mut m = JointState::zeroed();
+    for j in 0..JOINT_COUNT {
+        let w = 0.5 + 0.05 * j as f64;
+        m.position_rad[j] = HOME_RAD[j % JOINTS_PER_ARM] + 0.1 * (w * t).sin();
+        m.velocity_rad_s[j] = 0.1 * w * (w * t).cos();
+    }
+    m.gripper_width_m = [0.04, 0.04];
+    m.arm_valid = [1, 1];
+    m
+}
+
+fn generated_priors(k: u64, rate: f64, objects: usize) -> PerceptionPriors {
+    let t = k as f64 / rate;
+    let mut m = PerceptionPriors::zeroed();
+    let n = objects.min(m.objects.len());
+    m.object_count = n as u32;
+    for (i, o) in m.objects[..n].iter_mut().enumerate() {
+        let angle = i as f64 * 0.7;
+        o.id = i as u32 + 1;
+        o.class_id = i as u32;
+        o.pose = [0.15 * angle.cos() + 0.02 * (0.3 * t).sin(), 0.15 * angle.sin(), 0.83, 0.0, 0.0, 0.0, 1.0];
+        o.box_m = [-0.02, -0.02, -0.02, 0.02, 0.02, 0.02];
+        o.target = (i == 0) as u8;
+        o.affordance[Affordance::Graspable as usize] = if i == 0 { 0.9 } else { 0.3 };
+        o.affordance[Affordance::Liftable as usize] = if i == 0 { 0.8 } else { 0.1 };
+        o.affordance[Affordance::Obstacle as usize] = if i == 0 { 0.0 } else { 0.7 };
+        o.alignment = if i == 0 { 0.95 } else { 0.1 };
+        o.confidence = 0.9;
+    }
+    m
+}
+
+struct Pacer {
+    period_ns: u64,
+    next_ns: u64,
+}
+
+impl Pacer {
+    fn new(rate: f64) -> Self {
+        let period_ns = (1e9 / rate.max(1e-3)) as u64;
+        Self { period_ns, next_ns: monotonic_ns() }
+    }
+    fn tick(&mut self) {
+        self.next_ns += self.period_ns;
+        sleep_until_ns(self.next_ns);
+    }
+}
+
+fn publish_all<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(name: &iceoryx2::service::service_name::ServiceName, rate: f64, linger_ms: u64, mut next: impl FnMut(u64, u64) -> Result<Option<T>, Error>) -> Result<u64, Error> {
+    let node = node()?;
+    let publisher = open_publisher::<_, T>(&node, name)?;
+    // Give subscribers of the daemon a moment to connect to a freshly created publisher.
+    std::thread::sleep(Duration::from_millis(50));
+    let mut pacer = Pacer::new(rate);
+    let mut sent = 0u64;
+    while let Some(message) = next(sent + 1, monotonic_ns())? {
+        publisher.send_copy(message).map_err(|e| format!("send: {e:?}"))?;
+        sent += 1;
+        pacer.tick();
+    }
+    std::thread::sleep(Duration::from_millis(linger_ms));
+    Ok(sent)
+}
+
+fn read_lines(file: &PathBuf) -> Result<Box<dyn Iterator<Item = std::io::Result<String>>>, Error> {
+    if file.as_os_str() == "-" {
+        Ok(Box::new(std::io::stdin().lock().lines()))
+    } else {
+        let f = std::fs::File::open(file).map_err(|e| format!("{}: {e}", file.display()))?;
+        Ok(Box::new(std::io::BufReader::new(f).lines()))
+    }
+}
+
+fn next_line<L: serde::de::DeserializeOwned>(lines: &mut dyn Iterator<Item = std::io::Result<String>>, line_no: &mut usize) -> Result<Option<L>, Error> {
+    for line in lines {
+        *line_no += 1;
+        let line = line?;
+        if line.trim().is_empty() || line.trim_start().starts_with('#') {
+            continue;
+        }
+        return Ok(Some(serde_json::from_str(&line).map_err(|e| format!("line {line_no}: {e}"))?));
+    }
+    Ok(None)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn publish(names: &ServiceNames, name: &str, file: Option<PathBuf>, generate: bool, rate: f64, count: Option<u64>, objects: usize, command: Option<String>, arms: String, task_id: u64, instruction: String, linger_ms: u64) -> Result<(), Error> {
+    let t = topic(name)?;
+    let service = names.of(t);
+    let mut lines = match (&file, generate) {
+        (Some(f), false) => Some(read_lines(f)?),
+        (None, true) => None,
+        (None, false) if t == Topic::TaskCommand => None,
+        _ => return Err("give exactly one of --file or --generate".into()),
+    };
+    let within = |seq: u64| count.is_none_or(|c| seq <= c);
+    let mut line_no = 0;
+    let sent = match t {
+        Topic::JointState => publish_all::<JointState>(service, rate, linger_ms, |seq, now| match &mut lines {
+            Some(l) => Ok(next_line::<json::JointStateLine>(l.as_mut(), &mut line_no)?.map(|j| j.to_wire(seq, now))),
+            None => Ok(within(seq).then(|| JointState { sequence: seq, timestamp_ns: now, ..generated_joint_state(seq, rate) })),
+        })?,
+        Topic::PerceptionPriors => publish_all::<PerceptionPriors>(service, rate, linger_ms, |seq, now| match &mut lines {
+            Some(l) => next_line::<json::PriorsLine>(l.as_mut(), &mut line_no)?.map(|p| p.to_wire(seq, now).map_err(Into::into)).transpose(),
+            None => Ok(within(seq).then(|| PerceptionPriors { sequence: seq, timestamp_ns: now, ..generated_priors(seq, rate, objects) })),
+        })?,
+        Topic::TaskCommand => publish_all::<TaskCommand>(service, rate, linger_ms, |seq, now| match &mut lines {
+            Some(l) => next_line::<json::TaskLine>(l.as_mut(), &mut line_no)?.map(|c| c.to_wire(seq, now).map_err(Into::into)).transpose(),
+            None if seq == 1 => {
+                let kind = json::parse_command(command.as_deref().ok_or("task_command needs --command or --file")?)?;
+                Ok(Some(json::task_command(kind, json::parse_arms(&arms)?, task_id, &instruction, seq, now)?))
+            }
+            None => Ok(None),
+        })?,
+        other => return Err(format!("`{other}` is published by dgvd, not by clients").into()),
+    };
+    eprintln!("dgv pub: sent {sent} message(s) on `{}`", service.as_str());
+    Ok(())
+}
+
+fn percentile(sorted: &[f64], p: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    sorted[((sorted.len() - 1) as f64 * p).round() as usize]
+}
+
+fn top(names: &ServiceNames, interval_s: f64, reports: Option<u64>) -> Result<(), Error> {
+    let node = node()?;
+    let sub = open_subscriber::<_, Diagnostics>(&node, &names.diagnostics)?;
+    let mut latencies = Vec::new();
+    let mut computes = Vec::new();
+    let mut last: Option<Diagnostics> = None;
+    let mut report_start = monotonic_ns();
+    let mut done = 0;
+    println!("{:>8} {:>7} {:>10} {:>10} {:>10} {:>10} {:>7} {:>7} {:>8} {:>8}  status", "cycle", "Hz", "wake_p50us", "wake_p99us", "wake_maxus", "comp_p50us", "misses", "skipped", "rejected", "objects");
+    loop {
+        while let Some(sample) = sub.receive().map_err(|e| format!("receive: {e:?}"))? {
+            let d = *sample.payload();
+            latencies.push((d.actual_wakeup_ns as f64 - d.scheduled_wakeup_ns as f64) / 1e3);
+            computes.push(d.cycle_compute_ns as f64 / 1e3);
+            last = Some(d);
+        }
+        let now = monotonic_ns();
+        if (now - report_start) as f64 / 1e9 >= interval_s {
+            let elapsed_s = (now - report_start) as f64 / 1e9;
+            latencies.sort_by(f64::total_cmp);
+            computes.sort_by(f64::total_cmp);
+            match &last {
+                Some(d) => println!(
+                    "{:>8} {:>7.1} {:>10.1} {:>10.1} {:>10.1} {:>10.1} {:>7} {:>7} {:>8} {:>8}  {} stages_us[{}]",
+                    d.cycle_sequence,
+                    latencies.len() as f64 / elapsed_s,
+                    percentile(&latencies, 0.5),
+                    percentile(&latencies, 0.99),
+                    latencies.last().copied().unwrap_or(f64::NAN),
+                    percentile(&computes, 0.5),
+                    d.deadline_misses_total,
+                    d.skipped_periods_total,
+                    d.rejected_total.iter().sum::<u64>(),
+                    d.object_count,
+                    status_text(d.status, d.reason),
+                    Stage::ALL.iter().map(|s| format!("{s}={:.1}", d.stage_compute_ns[*s as usize] as f64 / 1e3)).collect::<Vec<_>>().join(" "),
+                ),
+                None => println!("(no diagnostics on `{}` yet — is dgvd running with namespace `{}`?)", names.diagnostics.as_str(), names.diagnostics.as_str().rsplit_once('/').map_or("", |p| p.0)),
+            }
+            latencies.clear();
+            computes.clear();
+            report_start = now;
+            done += 1;
+            if reports.is_some_and(|r| done >= r) {
+                return Ok(());
+            }
+        }
+        if node.wait(Duration::from_millis(5)).is_err() {
+            return Ok(());
+        }
+    }
+}
+
+fn run(cli: Cli) -> Result<(), Error> {
+    let names = || ServiceNames::new(&cli.namespace);
+    match cli.command {
+        Command::Schema { json } => {
+            schema(json);
+            Ok(())
+        }
+        Command::CheckConfig { file } => check_config(file),
+        Command::Echo { topic, count, timeout_s } => echo(&names()?, &topic, count, timeout_s),
+        Command::Pub { topic, file, generate, rate, count, objects, command, arms, task_id, instruction, linger_ms } => {
+            publish(&names()?, &topic, file, generate, rate, count, objects, command, arms, task_id, instruction, linger_ms)
+        }
+        Command::Top { interval_s, reports } => top(&names()?, interval_s, reports),
+    }
+}
+
+fn main() -> ExitCode {
+    iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
+    match run(Cli::parse()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("dgv: {e}");
+            ExitCode::from(2)
+        }
+    }
+}
