@@ -1,0 +1,148 @@
+//! The real-time loop allocates nothing after start-up: counted, not argued.
+
+use dgv_daemon::clock::{monotonic_ns, Wakeup};
+use dgv_daemon::config::Config;
+use dgv_daemon::inputs::{InputLimits, InputTracker};
+use dgv_daemon::pipeline::{CycleContext, Pipeline};
+use dgv_daemon::robot::JointLimits;
+use dgv_daemon::runtime::Daemon;
+use dgv_ipc::{
+    open_publisher, ActionIncrements, Arms, JointState, PerceptionPriors, ServiceNames,
+    TaskCommand, TaskCommandKind,
+};
+use dgv_rt_tests::{count_allocations, CountingAllocator};
+use iceoryx2::prelude::*;
+
+#[global_allocator]
+static ALLOCATOR: CountingAllocator = CountingAllocator;
+
+const CYCLES: u64 = 10_000;
+const OBJECTS: usize = 16;
+const PERIOD_NS: u64 = 50_000_000;
+
+fn joint_state(k: u64, t_ns: u64) -> JointState {
+    let mut s = JointState::zeroed();
+    s.sequence = k;
+    s.timestamp_ns = t_ns;
+    for j in 0..14 {
+        s.position_rad[j] = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785][j % 7] + 0.01 * ((k + j as u64) as f64 * 0.1).sin();
+    }
+    s.gripper_width_m = [0.04, 0.04];
+    s.arm_valid = [1, 1];
+    s
+}
+
+/// 16 objects; every 50th message the target jumps 10 cm (a perturbation) and every 200th an
+/// object vanishes or reappears.
+fn priors(k: u64, t_ns: u64) -> PerceptionPriors {
+    let mut p = PerceptionPriors::zeroed();
+    p.sequence = k;
+    p.timestamp_ns = t_ns;
+    p.object_count = if (k / 200) % 2 == 0 { OBJECTS as u32 } else { OBJECTS as u32 - 1 };
+    for (i, o) in p.objects[..OBJECTS].iter_mut().enumerate() {
+        o.id = i as u32 + 1;
+        let jump = if i == 0 && (k / 50) % 2 == 1 { 0.1 } else { 0.0 };
+        o.pose = [0.1 * i as f64 + jump, 0.0, 0.85, 0.0, 0.0, 0.0, 1.0];
+        o.box_m = [-0.02, -0.02, -0.02, 0.02, 0.02, 0.02];
+        o.alignment = if i == 0 { 0.9 } else { 0.1 };
+        o.confidence = 0.9;
+        o.target = (i == 0) as u8;
+    }
+    p
+}
+
+fn task(k: u64, t_ns: u64) -> TaskCommand {
+    let mut c = TaskCommand::zeroed();
+    c.sequence = k;
+    c.timestamp_ns = t_ns;
+    c.command = if k % 2 == 1 { TaskCommandKind::Start } else { TaskCommandKind::Hold }.as_u32();
+    c.arms = Arms::BOTH;
+    c.task_id = k;
+    c.set_instruction("lift the pot with both arms");
+    c
+}
+
+#[test]
+fn the_daemon_cycle_allocates_nothing_over_10000_cycles_with_16_objects_and_perturbations() {
+    let config = Config::embedded_default().unwrap();
+    let limits = JointLimits::from_urdf_file(&config.robot.urdf).unwrap();
+    let mut inputs = InputTracker::new(InputLimits::new(&config, limits));
+    let mut pipeline = Pipeline::new(&config);
+    let mut out = Box::new(ActionIncrements::zeroed());
+    // Messages are built outside the counted region, as they arrive in shared memory.
+    let t0 = 10 * PERIOD_NS;
+    let messages: Vec<_> = (1..=CYCLES)
+        .map(|k| {
+            let t = t0 + k * PERIOD_NS;
+            (joint_state(k, t), priors(k, t), task(k / 100 + 1, t))
+        })
+        .collect();
+
+    let mut reasons_seen = [false; 16];
+    let (_, count) = count_allocations(|| {
+        for (k, (js, pr, tc)) in messages.iter().enumerate() {
+            let now = js.timestamp_ns + 1_000;
+            let _ = inputs.offer_joint_state(js, now);
+            if k % 2 == 0 {
+                let _ = inputs.offer_priors(pr, now);
+            }
+            if k % 100 == 0 {
+                let _ = inputs.offer_task_command(tc, now);
+            }
+            // Every 1000th cycle the joint state goes stale: the brake path runs too.
+            let now = if k % 1000 == 999 { now + 200 * 1_000_000 } else { now };
+            let report = pipeline.plan(&CycleContext { cycle_sequence: k as u64 + 1, t0_ns: now, now_ns: now }, &inputs, &mut out);
+            reasons_seen[report.reason as usize] = true;
+        }
+    });
+    assert_eq!(count.allocations, 0, "daemon code allocated {count:?} over {CYCLES} cycles");
+    assert_eq!(inputs.joint_states_received_total, CYCLES);
+    assert!(reasons_seen.iter().filter(|&&r| r).count() >= 3, "several planner paths ran");
+}
+
+#[test]
+fn the_whole_cycle_with_iceoryx2_allocates_only_iceoryx2s_48_byte_loan_bookkeeping() {
+    let namespace = format!("rt{}_alloc", std::process::id());
+    let config = Config::from_toml_str(&format!("[daemon]\nnamespace = \"{namespace}\"\n[realtime]\nlock_memory = false\npriority = 0\n"), None).unwrap();
+    let mut daemon = Daemon::new(&config).unwrap();
+    let names = ServiceNames::new(&namespace).unwrap();
+    let node = NodeBuilder::new().create::<ipc::Service>().unwrap();
+    let joint_pub = open_publisher::<_, JointState>(&node, &names.joint_state).unwrap();
+    let priors_pub = open_publisher::<_, PerceptionPriors>(&node, &names.perception_priors).unwrap();
+    let task_pub = open_publisher::<_, TaskCommand>(&node, &names.task_command).unwrap();
+    task_pub.send_copy(task(1, monotonic_ns())).unwrap();
+
+    // Cycle 0 is start-up: iceoryx2 sets up the connections to the peers that exist now (about
+    // 110 allocations, 5.6 KB). A peer that connects later costs the same once, in the loop.
+    let mut total = dgv_rt_tests::AllocationCount::default();
+    for k in 0..=CYCLES {
+        let now = monotonic_ns();
+        joint_pub.send_copy(joint_state(k + 1, now)).unwrap();
+        if k % 2 == 0 {
+            priors_pub.send_copy(priors(k, now)).unwrap();
+        }
+        let wake = Wakeup { scheduled_ns: now, actual_ns: now, slept_fully: true };
+        let ((), count) = count_allocations(|| daemon.run_cycle(wake));
+        if k == 0 {
+            println!("start-up cycle incl. iceoryx2 connection set-up: {count:?}");
+            continue;
+        }
+        if count.allocations != 2 && std::env::var_os("DGV_DEBUG_ALLOC").is_some() {
+            eprintln!("cycle {k}: {count:?}");
+        }
+        total.allocations += count.allocations;
+        total.bytes += count.bytes;
+    }
+    println!(
+        "whole cycle incl. iceoryx2: {} allocations / {} bytes over {CYCLES} cycles ({:.2} per cycle, 2 loans per cycle)",
+        total.allocations,
+        total.bytes,
+        total.allocations as f64 / CYCLES as f64
+    );
+    assert_eq!(daemon.inputs().joint_states_received_total, CYCLES + 1);
+    assert_eq!(daemon.publish_failures(), 0);
+    // DESIGN.md: iceoryx2 0.10 `loan_uninit` makes one 48-byte allocation per loan; the cycle
+    // loans twice (increments, diagnostics). Anything beyond that would be ours.
+    assert!(total.allocations <= 2 * CYCLES, "{total:?}");
+    assert_eq!(total.bytes, 48 * total.allocations, "{total:?}");
+}
