@@ -267,9 +267,10 @@ fn merge(base: &mut toml::Table, user: toml::Table, prefix: &str) -> Result<(), 
 }
 
 fn parse_table(text: &str) -> Result<toml::Table, ConfigError> {
-    text.parse::<toml::Table>().map_err(|e| ConfigError::Syntax {
-        message: e.to_string().trim_end().to_owned(),
-    })
+    text.parse::<toml::Table>()
+        .map_err(|e| ConfigError::Syntax {
+            message: e.to_string().trim_end().to_owned(),
+        })
 }
 
 fn check_range<T: PartialOrd + fmt::Display>(
@@ -365,28 +366,75 @@ impl Config {
     }
 
     fn validate(&self) -> Result<(), ConfigError> {
-        dgv_ipc::ServiceNames::new(&self.daemon.namespace).map_err(|_| ConfigError::OutOfRange {
-            key: "daemon.namespace".into(),
-            value: format!("\"{}\"", self.daemon.namespace),
-            allowed: "1..=64 characters of [A-Za-z0-9_-], segments separated by '/'".into(),
+        dgv_ipc::ServiceNames::new(&self.daemon.namespace).map_err(|_| {
+            ConfigError::OutOfRange {
+                key: "daemon.namespace".into(),
+                value: format!("\"{}\"", self.daemon.namespace),
+                allowed: "1..=64 characters of [A-Za-z0-9_-], segments separated by '/'".into(),
+            }
         })?;
-        check_range("daemon.rate_hz", self.daemon.rate_hz, 1.0, 1000.0, "1..=1000 (Hz)")?;
+        check_range(
+            "daemon.rate_hz",
+            self.daemon.rate_hz,
+            1.0,
+            1000.0,
+            "1..=1000 (Hz)",
+        )?;
         let i = &self.inputs;
-        check_range("inputs.joint_state_max_age_ms", i.joint_state_max_age_ms, 1.0, 10_000.0, "1..=10000 (ms)")?;
-        check_range("inputs.priors_max_age_ms", i.priors_max_age_ms, 1.0, 60_000.0, "1..=60000 (ms)")?;
+        check_range(
+            "inputs.joint_state_max_age_ms",
+            i.joint_state_max_age_ms,
+            1.0,
+            10_000.0,
+            "1..=10000 (ms)",
+        )?;
+        check_range(
+            "inputs.priors_max_age_ms",
+            i.priors_max_age_ms,
+            1.0,
+            60_000.0,
+            "1..=60000 (ms)",
+        )?;
         check_range(
             "inputs.priors_hold_after_ms",
             i.priors_hold_after_ms,
             i.priors_max_age_ms,
             600_000.0,
-            &format!("inputs.priors_max_age_ms ({})..=600000 (ms)", i.priors_max_age_ms),
+            &format!(
+                "inputs.priors_max_age_ms ({})..=600000 (ms)",
+                i.priors_max_age_ms
+            ),
         )?;
-        check_range("inputs.future_tolerance_ms", i.future_tolerance_ms, 0.0, 10_000.0, "0..=10000 (ms)")?;
+        check_range(
+            "inputs.future_tolerance_ms",
+            i.future_tolerance_ms,
+            0.0,
+            10_000.0,
+            "0..=10000 (ms)",
+        )?;
         let g = &self.graph;
         check_range("graph.window", g.window, 1, 64, "1..=64 (steps)")?;
-        check_range("graph.max_objects", g.max_objects, 1, MAX_OBJECTS, &format!("1..={MAX_OBJECTS}"))?;
-        check_range("graph.perturbation_threshold", g.perturbation_threshold, 1e-9, 100.0, "(0, 100]")?;
-        check_range("graph.operating_distance_m", g.operating_distance_m, 1e-3, 5.0, "0.001..=5 (m)")?;
+        check_range(
+            "graph.max_objects",
+            g.max_objects,
+            1,
+            MAX_OBJECTS,
+            &format!("1..={MAX_OBJECTS}"),
+        )?;
+        check_range(
+            "graph.perturbation_threshold",
+            g.perturbation_threshold,
+            1e-9,
+            100.0,
+            "(0, 100]",
+        )?;
+        check_range(
+            "graph.operating_distance_m",
+            g.operating_distance_m,
+            1e-3,
+            5.0,
+            "0.001..=5 (m)",
+        )?;
         if let Some(path) = &self.model.path {
             check_file("model.path", path)?;
         }
@@ -399,7 +447,13 @@ impl Config {
             10_000.0,
             &format!("daemon.rate_hz ({})..=10000 (Hz)", self.daemon.rate_hz),
         )?;
-        check_range("output.coverage_periods", o.coverage_periods, 1.0, 10.0, "1..=10")?;
+        check_range(
+            "output.coverage_periods",
+            o.coverage_periods,
+            1.0,
+            10.0,
+            "1..=10",
+        )?;
         let samples = self.samples_per_message();
         if samples > MAX_INCREMENT_SAMPLES {
             let max_coverage =
@@ -413,10 +467,24 @@ impl Config {
                 ),
             });
         }
-        check_range("safety.collision_margin_m", self.safety.collision_margin_m, 0.0, 0.5, "0..=0.5 (m)")?;
+        check_range(
+            "safety.collision_margin_m",
+            self.safety.collision_margin_m,
+            0.0,
+            0.5,
+            "0..=0.5 (m)",
+        )?;
         let r = &self.realtime;
-        check_range("realtime.priority", r.priority, 0, 99, "0..=99 (0: no SCHED_FIFO)")?;
-        let cpus = std::thread::available_parallelism().map_or(1, |n| n.get()).max(1);
+        check_range(
+            "realtime.priority",
+            r.priority,
+            0,
+            99,
+            "0..=99 (0: no SCHED_FIFO)",
+        )?;
+        let cpus = std::thread::available_parallelism()
+            .map_or(1, |n| n.get())
+            .max(1);
         for (index, &cpu) in r.cpu_affinity.iter().enumerate() {
             check_range(
                 &format!("realtime.cpu_affinity[{index}]"),

@@ -70,7 +70,11 @@ pub struct Pipeline {
 }
 
 /// Why no plan can be made from `status`, in priority order; `None` when planning may run.
-pub fn fallback(status: &InputStatus, inputs: &InputTracker, has_model: bool) -> Option<(PlannerStatus, StatusReason)> {
+pub fn fallback(
+    status: &InputStatus,
+    inputs: &InputTracker,
+    has_model: bool,
+) -> Option<(PlannerStatus, StatusReason)> {
     let Some(state) = inputs.joint_state() else {
         return Some((PlannerStatus::Hold, StatusReason::JointStateMissing));
     };
@@ -80,7 +84,7 @@ pub fn fallback(status: &InputStatus, inputs: &InputTracker, has_model: bool) ->
     if status.joint_state_rejected {
         return Some((PlannerStatus::Brake, StatusReason::JointStateRejected));
     }
-    if state.arm_valid.iter().any(|&v| v == 0) {
+    if state.arm_valid.contains(&0) {
         return Some((PlannerStatus::Brake, StatusReason::ArmInvalid));
     }
     let task = inputs.task();
@@ -115,7 +119,12 @@ impl Pipeline {
     }
 
     /// Plans one cycle into `out`, which the caller provides (the loaned shared-memory sample).
-    pub fn plan(&mut self, cycle: &CycleContext, inputs: &InputTracker, out: &mut ActionIncrements) -> PlanReport {
+    pub fn plan(
+        &mut self,
+        cycle: &CycleContext,
+        inputs: &InputTracker,
+        out: &mut ActionIncrements,
+    ) -> PlanReport {
         let status = inputs.status(cycle.now_ns);
         let task = inputs.task();
         let mut flags = 0;
@@ -141,7 +150,13 @@ impl Pipeline {
 
         let (planner_status, reason) = fallback(&status, inputs, self.has_model)
             .unwrap_or((PlannerStatus::Hold, StatusReason::NoModel));
-        write_hold(out, inputs.joint_state(), self.samples_per_message, planner_status, reason);
+        write_hold(
+            out,
+            inputs.joint_state(),
+            self.samples_per_message,
+            planner_status,
+            reason,
+        );
         PlanReport {
             status: planner_status,
             reason,

@@ -56,7 +56,10 @@ impl fmt::Display for RobotModelError {
                 write!(f, "robot URDF {path} cannot be read: {error}")
             }
             RobotModelError::MissingJoint { joint } => {
-                write!(f, "robot URDF has no joint `{joint}` (expected arm0_joint1..arm1_joint7)")
+                write!(
+                    f,
+                    "robot URDF has no joint `{joint}` (expected arm0_joint1..arm1_joint7)"
+                )
             }
             RobotModelError::BadLimit {
                 joint,

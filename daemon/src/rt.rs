@@ -41,7 +41,10 @@ impl fmt::Display for RtWarning {
                  normal scheduling (grant LimitRTPRIO / CAP_SYS_NICE)"
             ),
             RtWarning::Affinity { cpus, error } => {
-                write!(f, "realtime.cpu_affinity: cannot pin to CPUs {cpus:?} ({error})")
+                write!(
+                    f,
+                    "realtime.cpu_affinity: cannot pin to CPUs {cpus:?} ({error})"
+                )
             }
         }
     }

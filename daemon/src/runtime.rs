@@ -168,7 +168,10 @@ impl Daemon {
     }
 
     /// Loans an increments sample, zeroes it and lets `fill` write it, then sends it.
-    fn publish_increments(&mut self, fill: impl FnOnce(&mut Pipeline, &InputTracker, &mut ActionIncrements) -> PlanReport) -> Option<PlanReport> {
+    fn publish_increments(
+        &mut self,
+        fill: impl FnOnce(&mut Pipeline, &InputTracker, &mut ActionIncrements) -> PlanReport,
+    ) -> Option<PlanReport> {
         let Ok(mut sample) = self.increments.loan_uninit() else {
             self.publish_failures += 1;
             return None;
@@ -203,7 +206,8 @@ impl Daemon {
             t0_ns: wake.scheduled_ns,
             now_ns: t_plan,
         };
-        let report = self.publish_increments(|pipeline, inputs, out| pipeline.plan(&cycle, inputs, out));
+        let report =
+            self.publish_increments(|pipeline, inputs, out| pipeline.plan(&cycle, inputs, out));
         let t_end = monotonic_ns();
         if let Some(report) = &report {
             for (total, stage) in stage_ns.iter_mut().zip(report.stage_compute_ns) {
@@ -225,7 +229,14 @@ impl Daemon {
         }
     }
 
-    fn record_diagnostics(&mut self, wake: Wakeup, end_ns: u64, stage_ns: [u64; STAGE_COUNT], report: Option<&PlanReport>, overrun: Overrun) {
+    fn record_diagnostics(
+        &mut self,
+        wake: Wakeup,
+        end_ns: u64,
+        stage_ns: [u64; STAGE_COUNT],
+        report: Option<&PlanReport>,
+        overrun: Overrun,
+    ) {
         let d = &mut self.diagnostics;
         let i = &self.inputs;
         let status = i.status(wake.actual_ns);
@@ -244,12 +255,23 @@ impl Daemon {
         d.sequence_gaps_total = i.sequence_gaps_total;
         d.rejected_total = i.rejected_total;
         let (status, reason, flags, perturbed, objects) = match report {
-            Some(r) => (r.status, r.reason, r.input_flags, r.perturbed_node_count, r.object_count),
+            Some(r) => (
+                r.status,
+                r.reason,
+                r.input_flags,
+                r.perturbed_node_count,
+                r.object_count,
+            ),
             None => (PlannerStatus::Fault, StatusReason::None, 0, 0, 0),
         };
         d.status = status.as_u32();
         d.reason = reason.as_u32();
-        d.input_flags = flags | if overrun.missed_deadline { dgv_ipc::InputFlags::OVERRUN } else { 0 };
+        d.input_flags = flags
+            | if overrun.missed_deadline {
+                dgv_ipc::InputFlags::OVERRUN
+            } else {
+                0
+            };
         d.perturbed_node_count = perturbed;
         d.object_count = objects;
     }
@@ -265,7 +287,13 @@ impl Daemon {
         };
         self.publish_increments(|pipeline, inputs, out| {
             let mut report = pipeline.plan(&cycle, inputs, out);
-            write_hold(out, inputs.joint_state(), pipeline.samples_per_message(), PlannerStatus::Hold, StatusReason::Shutdown);
+            write_hold(
+                out,
+                inputs.joint_state(),
+                pipeline.samples_per_message(),
+                PlannerStatus::Hold,
+                StatusReason::Shutdown,
+            );
             report.status = PlannerStatus::Hold;
             report.reason = StatusReason::Shutdown;
             report

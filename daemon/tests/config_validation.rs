@@ -3,7 +3,9 @@
 use dgv_daemon::config::{Config, ConfigError};
 
 fn error_of(text: &str) -> String {
-    Config::from_toml_str(text, None).expect_err(text).to_string()
+    Config::from_toml_str(text, None)
+        .expect_err(text)
+        .to_string()
 }
 
 #[test]
@@ -41,7 +43,10 @@ fn out_of_range_values_name_the_key_and_the_allowed_range() {
 #[test]
 fn unknown_keys_are_refused_with_their_full_path_and_the_allowed_keys() {
     let message = error_of("[realtime]\npriorty = 3");
-    assert!(message.contains("unknown config key `realtime.priorty`"), "{message}");
+    assert!(
+        message.contains("unknown config key `realtime.priorty`"),
+        "{message}"
+    );
     assert!(message.contains("priority"), "{message}");
     let message = error_of("[dameon]\nrate_hz = 3.0");
     assert!(message.contains("unknown config key `dameon`"), "{message}");
@@ -49,21 +54,44 @@ fn unknown_keys_are_refused_with_their_full_path_and_the_allowed_keys() {
 
 #[test]
 fn values_of_the_wrong_type_are_refused_naming_the_expected_type() {
-    assert_eq!(error_of("[daemon]\nrate_hz = \"fast\""), "config key `daemon.rate_hz` must be a number");
-    assert_eq!(error_of("[realtime]\nlock_memory = 1"), "config key `realtime.lock_memory` must be a boolean");
-    assert_eq!(error_of("daemon = 3"), "config key `daemon` must be a table");
+    assert_eq!(
+        error_of("[daemon]\nrate_hz = \"fast\""),
+        "config key `daemon.rate_hz` must be a number"
+    );
+    assert_eq!(
+        error_of("[realtime]\nlock_memory = 1"),
+        "config key `realtime.lock_memory` must be a boolean"
+    );
+    assert_eq!(
+        error_of("daemon = 3"),
+        "config key `daemon` must be a table"
+    );
     // An integer where a float is expected is fine.
-    assert_eq!(Config::from_toml_str("[daemon]\nrate_hz = 10", None).unwrap().daemon.rate_hz, 10.0);
+    assert_eq!(
+        Config::from_toml_str("[daemon]\nrate_hz = 10", None)
+            .unwrap()
+            .daemon
+            .rate_hz,
+        10.0
+    );
 }
 
 #[test]
 fn missing_files_are_refused_with_the_resolved_path() {
-    let err = Config::from_toml_str("[model]\npath = \"no/such/model.safetensors\"", Some(std::path::Path::new("/etc/dgv"))).unwrap_err();
+    let err = Config::from_toml_str(
+        "[model]\npath = \"no/such/model.safetensors\"",
+        Some(std::path::Path::new("/etc/dgv")),
+    )
+    .unwrap_err();
     assert_eq!(
         err,
-        ConfigError::MissingFile { key: "model.path".into(), path: "/etc/dgv/no/such/model.safetensors".into() }
+        ConfigError::MissingFile {
+            key: "model.path".into(),
+            path: "/etc/dgv/no/such/model.safetensors".into()
+        }
     );
-    assert!(error_of("[robot]\nurdf = \"/nonexistent.urdf\"").contains("`robot.urdf`: file /nonexistent.urdf does not exist"));
+    assert!(error_of("[robot]\nurdf = \"/nonexistent.urdf\"")
+        .contains("`robot.urdf`: file /nonexistent.urdf does not exist"));
 }
 
 #[test]

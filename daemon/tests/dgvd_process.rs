@@ -68,7 +68,8 @@ fn dgvd_publishes_increments_and_diagnostics_at_its_rate_and_holds_on_sigterm() 
     let node = NodeBuilder::new().create::<ipc::Service>().unwrap();
     let joint_pub = open_publisher::<_, JointState>(&node, &names.joint_state).unwrap();
     let task_pub = open_publisher::<_, TaskCommand>(&node, &names.task_command).unwrap();
-    let increments = open_subscriber::<_, ActionIncrements>(&node, &names.action_increments).unwrap();
+    let increments =
+        open_subscriber::<_, ActionIncrements>(&node, &names.action_increments).unwrap();
     let diagnostics = open_subscriber::<_, Diagnostics>(&node, &names.diagnostics).unwrap();
 
     let mut received: Vec<ActionIncrements> = Vec::new();
@@ -104,40 +105,83 @@ fn dgvd_publishes_increments_and_diagnostics_at_its_rate_and_holds_on_sigterm() 
     unsafe { libc::kill(dgvd.id() as i32, libc::SIGTERM) };
     let status = dgvd.wait().unwrap();
     let mut stderr = String::new();
-    dgvd.stderr.take().unwrap().read_to_string(&mut stderr).unwrap();
+    dgvd.stderr
+        .take()
+        .unwrap()
+        .read_to_string(&mut stderr)
+        .unwrap();
     assert!(status.success(), "dgvd exit {status:?}: {stderr}");
     while let Some(s) = increments.receive().unwrap() {
         received.push(*s.payload());
     }
 
     // At 50 Hz for 1.5 s, ~75 cycles; allow a loaded machine to lose a good part of them.
-    assert!(received.len() >= 30, "only {} increments: {stderr}", received.len());
+    assert!(
+        received.len() >= 30,
+        "only {} increments: {stderr}",
+        received.len()
+    );
     let last = received.last().unwrap();
-    assert_eq!(PlannerStatus::from_u32(last.status), Some(PlannerStatus::Hold));
-    assert_eq!(StatusReason::from_u32(last.reason), Some(StatusReason::Shutdown));
+    assert_eq!(
+        PlannerStatus::from_u32(last.status),
+        Some(PlannerStatus::Hold)
+    );
+    assert_eq!(
+        StatusReason::from_u32(last.reason),
+        Some(StatusReason::Shutdown)
+    );
 
     let cycles = &received[..received.len() - 1];
     for pair in cycles.windows(2) {
-        assert_eq!(pair[1].cycle_sequence, pair[0].cycle_sequence + 1, "cycles are consecutive");
+        assert_eq!(
+            pair[1].cycle_sequence,
+            pair[0].cycle_sequence + 1,
+            "cycles are consecutive"
+        );
         let dt = pair[1].t0_ns - pair[0].t0_ns;
         assert_eq!(dt % PERIOD_NS, 0, "plans start on the period grid");
         assert!(pair[1].joint_state_sequence >= pair[0].joint_state_sequence);
     }
-    let on_grid = cycles.windows(2).filter(|p| p[1].t0_ns - p[0].t0_ns == PERIOD_NS).count();
-    assert!(on_grid * 10 >= (cycles.len() - 1) * 9, "periods skipped too often");
+    let on_grid = cycles
+        .windows(2)
+        .filter(|p| p[1].t0_ns - p[0].t0_ns == PERIOD_NS)
+        .count();
+    assert!(
+        on_grid * 10 >= (cycles.len() - 1) * 9,
+        "periods skipped too often"
+    );
     // Every plan names an input it was computed from, never a future one.
     for inc in cycles.iter().filter(|i| i.joint_state_sequence > 0) {
         assert!(inc.joint_state_sequence <= sequence);
         assert_eq!(inc.sample_count, 40, "2 periods at 1 kHz");
         assert_eq!(inc.sample_period_ns, 1_000_000);
         assert_eq!(inc.start_position_rad, home_state(0).position_rad);
-        assert!(inc.position_increment_rad[..40].iter().flatten().all(|d| *d == 0.0));
+        assert!(inc.position_increment_rad[..40]
+            .iter()
+            .flatten()
+            .all(|d| *d == 0.0));
     }
-    let reasons: Vec<_> = cycles.iter().map(|i| StatusReason::from_u32(i.reason).unwrap()).collect();
-    assert!(reasons.contains(&StatusReason::NoTask), "before the task started");
-    let after_start = cycles.iter().find(|i| i.task_id == 42).expect("task start seen");
-    assert_eq!(StatusReason::from_u32(after_start.reason), Some(StatusReason::NoModel));
-    assert_eq!(after_start.gripper_command, [0.0, 1.0], "open and closed grippers held");
+    let reasons: Vec<_> = cycles
+        .iter()
+        .map(|i| StatusReason::from_u32(i.reason).unwrap())
+        .collect();
+    assert!(
+        reasons.contains(&StatusReason::NoTask),
+        "before the task started"
+    );
+    let after_start = cycles
+        .iter()
+        .find(|i| i.task_id == 42)
+        .expect("task start seen");
+    assert_eq!(
+        StatusReason::from_u32(after_start.reason),
+        Some(StatusReason::NoModel)
+    );
+    assert_eq!(
+        after_start.gripper_command,
+        [0.0, 1.0],
+        "open and closed grippers held"
+    );
 
     // Diagnostics: one per cycle, same sequence numbers, counting the accepted inputs.
     assert!(!diag.is_empty());
@@ -158,13 +202,34 @@ fn dgvd_publishes_increments_and_diagnostics_at_its_rate_and_holds_on_sigterm() 
 #[test]
 fn dgvd_refuses_a_bad_config_with_the_key_and_a_nonzero_exit() {
     for (name, body, expected) in [
-        ("range", "[daemon]\nrate_hz = 0.5\n", "`daemon.rate_hz` = 0.5 is out of range: allowed 1..=1000"),
-        ("unknown", "[realtime]\npriorty = 3\n", "unknown config key `realtime.priorty`"),
-        ("missing", "[robot]\nurdf = \"nope.urdf\"\n", "`robot.urdf`: file"),
-        ("type", "[graph]\nwindow = \"8\"\n", "`graph.window` must be an integer"),
+        (
+            "range",
+            "[daemon]\nrate_hz = 0.5\n",
+            "`daemon.rate_hz` = 0.5 is out of range: allowed 1..=1000",
+        ),
+        (
+            "unknown",
+            "[realtime]\npriorty = 3\n",
+            "unknown config key `realtime.priorty`",
+        ),
+        (
+            "missing",
+            "[robot]\nurdf = \"nope.urdf\"\n",
+            "`robot.urdf`: file",
+        ),
+        (
+            "type",
+            "[graph]\nwindow = \"8\"\n",
+            "`graph.window` must be an integer",
+        ),
     ] {
         let config = write_config(name, body);
-        let out = Command::new(env!("CARGO_BIN_EXE_dgvd")).arg("--config").arg(&config).arg("--check").output().unwrap();
+        let out = Command::new(env!("CARGO_BIN_EXE_dgvd"))
+            .arg("--config")
+            .arg(&config)
+            .arg("--check")
+            .output()
+            .unwrap();
         let stderr = String::from_utf8_lossy(&out.stderr);
         assert_eq!(out.status.code(), Some(2), "{name}: {stderr}");
         assert!(stderr.contains(expected), "{name}: {stderr}");

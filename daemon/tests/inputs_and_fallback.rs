@@ -14,14 +14,19 @@ const MS: u64 = 1_000_000;
 fn tracker() -> (InputTracker, Pipeline) {
     let config = Config::embedded_default().unwrap();
     let limits = JointLimits::from_urdf_file(&config.robot.urdf).unwrap();
-    (InputTracker::new(InputLimits::new(&config, limits)), Pipeline::new(&config))
+    (
+        InputTracker::new(InputLimits::new(&config, limits)),
+        Pipeline::new(&config),
+    )
 }
 
 fn state(sequence: u64, timestamp_ns: u64) -> JointState {
     let mut s = JointState::zeroed();
     s.sequence = sequence;
     s.timestamp_ns = timestamp_ns;
-    s.position_rad = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785, 0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785];
+    s.position_rad = [
+        0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785, 0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785,
+    ];
     s.arm_valid = [1, 1];
     s
 }
@@ -36,9 +41,21 @@ fn command(kind: TaskCommandKind, sequence: u64, timestamp_ns: u64) -> TaskComma
     c
 }
 
-fn plan(pipeline: &mut Pipeline, inputs: &InputTracker, now_ns: u64) -> (PlannerStatus, StatusReason, u32) {
+fn plan(
+    pipeline: &mut Pipeline,
+    inputs: &InputTracker,
+    now_ns: u64,
+) -> (PlannerStatus, StatusReason, u32) {
     let mut out = ActionIncrements::zeroed();
-    let r = pipeline.plan(&CycleContext { cycle_sequence: 1, t0_ns: now_ns, now_ns }, inputs, &mut out);
+    let r = pipeline.plan(
+        &CycleContext {
+            cycle_sequence: 1,
+            t0_ns: now_ns,
+            now_ns,
+        },
+        inputs,
+        &mut out,
+    );
     assert_eq!(out.status, r.status.as_u32());
     (r.status, r.reason, r.input_flags)
 }
@@ -48,13 +65,35 @@ fn duplicates_backward_timestamps_and_future_stamps_are_rejected_and_counted() {
     let (mut t, _) = tracker();
     let now = 1_000 * MS;
     assert_eq!(t.offer_joint_state(&state(5, now - 10 * MS), now), Ok(()));
-    assert_eq!(t.offer_joint_state(&state(5, now - 5 * MS), now), Err(RejectReason::SequenceDuplicate));
-    assert_eq!(t.offer_joint_state(&state(6, now - 20 * MS), now), Err(RejectReason::TimestampBackwards));
-    assert_eq!(t.offer_joint_state(&state(7, now + 100 * MS), now), Err(RejectReason::TimestampInFuture));
-    assert_eq!(t.rejected_total[RejectReason::SequenceDuplicate as usize], 1);
-    assert_eq!(t.rejected_total[RejectReason::TimestampBackwards as usize], 1);
-    assert_eq!(t.rejected_total[RejectReason::TimestampInFuture as usize], 1);
-    assert_eq!(t.joint_state().unwrap().sequence, 5, "the last good state is kept");
+    assert_eq!(
+        t.offer_joint_state(&state(5, now - 5 * MS), now),
+        Err(RejectReason::SequenceDuplicate)
+    );
+    assert_eq!(
+        t.offer_joint_state(&state(6, now - 20 * MS), now),
+        Err(RejectReason::TimestampBackwards)
+    );
+    assert_eq!(
+        t.offer_joint_state(&state(7, now + 100 * MS), now),
+        Err(RejectReason::TimestampInFuture)
+    );
+    assert_eq!(
+        t.rejected_total[RejectReason::SequenceDuplicate as usize],
+        1
+    );
+    assert_eq!(
+        t.rejected_total[RejectReason::TimestampBackwards as usize],
+        1
+    );
+    assert_eq!(
+        t.rejected_total[RejectReason::TimestampInFuture as usize],
+        1
+    );
+    assert_eq!(
+        t.joint_state().unwrap().sequence,
+        5,
+        "the last good state is kept"
+    );
 }
 
 #[test]
@@ -74,10 +113,16 @@ fn joint_positions_and_velocities_beyond_the_urdf_limits_are_rejected() {
     let now = 1_000 * MS;
     let mut s = state(1, now);
     s.position_rad[3] = -0.01; // joint 4 upper limit is -0.0698
-    assert_eq!(t.offer_joint_state(&s, now), Err(RejectReason::JointOutOfLimits));
+    assert_eq!(
+        t.offer_joint_state(&s, now),
+        Err(RejectReason::JointOutOfLimits)
+    );
     let mut s = state(1, now);
     s.velocity_rad_s[12] = 3.5; // 2.61 rad/s limit
-    assert_eq!(t.offer_joint_state(&s, now), Err(RejectReason::JointVelocityOutOfLimits));
+    assert_eq!(
+        t.offer_joint_state(&s, now),
+        Err(RejectReason::JointVelocityOutOfLimits)
+    );
 }
 
 #[test]
@@ -88,46 +133,80 @@ fn the_planner_falls_back_in_order_missing_stale_rejected_task_hold_model() {
         let (s, r, _) = plan(p, t, now);
         (s, r)
     };
-    assert_eq!(status_reason(&t, &mut p, now), (PlannerStatus::Hold, StatusReason::JointStateMissing));
+    assert_eq!(
+        status_reason(&t, &mut p, now),
+        (PlannerStatus::Hold, StatusReason::JointStateMissing)
+    );
 
     t.offer_joint_state(&state(1, now - 500 * MS), now).unwrap();
-    assert_eq!(status_reason(&t, &mut p, now), (PlannerStatus::Brake, StatusReason::JointStateStale));
+    assert_eq!(
+        status_reason(&t, &mut p, now),
+        (PlannerStatus::Brake, StatusReason::JointStateStale)
+    );
 
     let mut bad = state(2, now);
     bad.position_rad[0] = f64::NAN;
     assert!(t.offer_joint_state(&bad, now).is_err());
-    t.offer_joint_state(&state(3, now - 500 * MS + 1), now).unwrap();
+    t.offer_joint_state(&state(3, now - 500 * MS + 1), now)
+        .unwrap();
     let mut bad = state(4, now);
     bad.position_rad[0] = 10.0;
     assert!(t.offer_joint_state(&bad, now).is_err());
     let now = now - 400 * MS;
-    assert_eq!(status_reason(&t, &mut p, now), (PlannerStatus::Brake, StatusReason::JointStateRejected));
+    assert_eq!(
+        status_reason(&t, &mut p, now),
+        (PlannerStatus::Brake, StatusReason::JointStateRejected)
+    );
 
     t.offer_joint_state(&state(5, now), now).unwrap();
-    assert_eq!(status_reason(&t, &mut p, now), (PlannerStatus::Hold, StatusReason::NoTask));
+    assert_eq!(
+        status_reason(&t, &mut p, now),
+        (PlannerStatus::Hold, StatusReason::NoTask)
+    );
 
     let mut invalid_arm = state(6, now);
     invalid_arm.arm_valid = [1, 0];
     t.offer_joint_state(&invalid_arm, now).unwrap();
-    assert_eq!(status_reason(&t, &mut p, now), (PlannerStatus::Brake, StatusReason::ArmInvalid));
+    assert_eq!(
+        status_reason(&t, &mut p, now),
+        (PlannerStatus::Brake, StatusReason::ArmInvalid)
+    );
     t.offer_joint_state(&state(7, now), now).unwrap();
 
-    t.offer_task_command(&command(TaskCommandKind::Start, 1, now), now).unwrap();
-    assert_eq!(status_reason(&t, &mut p, now), (PlannerStatus::Hold, StatusReason::NoModel));
-    t.offer_task_command(&command(TaskCommandKind::Hold, 2, now), now).unwrap();
-    assert_eq!(status_reason(&t, &mut p, now), (PlannerStatus::Hold, StatusReason::OperatorHold));
-    t.offer_task_command(&command(TaskCommandKind::Start, 3, now), now).unwrap();
+    t.offer_task_command(&command(TaskCommandKind::Start, 1, now), now)
+        .unwrap();
+    assert_eq!(
+        status_reason(&t, &mut p, now),
+        (PlannerStatus::Hold, StatusReason::NoModel)
+    );
+    t.offer_task_command(&command(TaskCommandKind::Hold, 2, now), now)
+        .unwrap();
+    assert_eq!(
+        status_reason(&t, &mut p, now),
+        (PlannerStatus::Hold, StatusReason::OperatorHold)
+    );
+    t.offer_task_command(&command(TaskCommandKind::Start, 3, now), now)
+        .unwrap();
 
     let mut priors = PerceptionPriors::zeroed();
     priors.sequence = 1;
     priors.timestamp_ns = now;
     t.offer_priors(&priors, now).unwrap();
     let (_, _, flags) = plan(&mut p, &t, now + 600 * MS);
-    assert_ne!(flags & InputFlags::PRIORS_INHERITED, 0, "old priors are inherited and flagged");
-    t.offer_joint_state(&state(8, now + 6_000 * MS), now + 6_000 * MS).unwrap();
-    assert_eq!(status_reason(&t, &mut p, now + 6_000 * MS), (PlannerStatus::Hold, StatusReason::PriorsStale));
+    assert_ne!(
+        flags & InputFlags::PRIORS_INHERITED,
+        0,
+        "old priors are inherited and flagged"
+    );
+    t.offer_joint_state(&state(8, now + 6_000 * MS), now + 6_000 * MS)
+        .unwrap();
+    assert_eq!(
+        status_reason(&t, &mut p, now + 6_000 * MS),
+        (PlannerStatus::Hold, StatusReason::PriorsStale)
+    );
 
-    t.offer_task_command(&command(TaskCommandKind::Stop, 4, now), now).unwrap();
+    t.offer_task_command(&command(TaskCommandKind::Stop, 4, now), now)
+        .unwrap();
     assert!(!t.task().active);
 }
 
@@ -140,10 +219,22 @@ fn a_hold_commands_the_measured_position_with_zero_increments() {
     t.offer_joint_state(&s, now).unwrap();
     let mut out = ActionIncrements::zeroed();
     out.position_increment_rad[3][2] = 1.0; // garbage from a previous use of the buffer
-    p.plan(&CycleContext { cycle_sequence: 3, t0_ns: now, now_ns: now }, &t, &mut out);
+    p.plan(
+        &CycleContext {
+            cycle_sequence: 3,
+            t0_ns: now,
+            now_ns: now,
+        },
+        &t,
+        &mut out,
+    );
     assert_eq!(out.start_position_rad, s.position_rad);
     assert_eq!(out.sample_count, 100);
-    assert!(out.position_increment_rad.iter().flatten().all(|d| *d == 0.0));
+    assert!(out
+        .position_increment_rad
+        .iter()
+        .flatten()
+        .all(|d| *d == 0.0));
     assert_eq!(out.gripper_command, [0.5, 0.0]);
     assert_eq!(out.joint_state_sequence, 1);
     assert_eq!(out.cycle_sequence, 3);

@@ -75,7 +75,11 @@ pub struct TypeLayout {
     pub fields: Vec<FieldLayout>,
 }
 
-fn field<S, F: WireField>(_project: fn(&S) -> &F, name: &'static str, offset: usize) -> FieldLayout {
+fn field<S, F: WireField>(
+    _project: fn(&S) -> &F,
+    name: &'static str,
+    offset: usize,
+) -> FieldLayout {
     FieldLayout {
         name,
         offset,
@@ -189,25 +193,49 @@ mod tests {
         for ty in all() {
             let mut expected_offset = 0;
             for f in &ty.fields {
-                assert_eq!(f.offset, expected_offset, "{}.{} has padding before it", ty.rust_name, f.name);
+                assert_eq!(
+                    f.offset, expected_offset,
+                    "{}.{} has padding before it",
+                    ty.rust_name, f.name
+                );
                 expected_offset += f.size;
             }
-            assert_eq!(expected_offset, ty.size, "{} has trailing padding", ty.rust_name);
+            assert_eq!(
+                expected_offset, ty.size,
+                "{} has trailing padding",
+                ty.rust_name
+            );
         }
     }
 
     #[test]
     fn every_type_name_is_versioned_and_matches_the_rust_name() {
         for ty in all() {
-            assert_eq!(ty.type_name, format!("dgv.v{}.{}", crate::CONTRACT_VERSION, ty.rust_name));
+            assert_eq!(
+                ty.type_name,
+                format!("dgv.v{}.{}", crate::CONTRACT_VERSION, ty.rust_name)
+            );
         }
     }
 
     #[test]
     fn nested_arrays_report_their_full_shape() {
-        let inc = all().into_iter().find(|t| t.rust_name == "ActionIncrements").unwrap();
-        let f = inc.fields.iter().find(|f| f.name == "position_increment_rad").unwrap();
-        assert_eq!(f.shape, vec![crate::limits::MAX_INCREMENT_SAMPLES, crate::limits::JOINT_COUNT]);
+        let inc = all()
+            .into_iter()
+            .find(|t| t.rust_name == "ActionIncrements")
+            .unwrap();
+        let f = inc
+            .fields
+            .iter()
+            .find(|f| f.name == "position_increment_rad")
+            .unwrap();
+        assert_eq!(
+            f.shape,
+            vec![
+                crate::limits::MAX_INCREMENT_SAMPLES,
+                crate::limits::JOINT_COUNT
+            ]
+        );
         assert_eq!(f.element, "f64");
     }
 }

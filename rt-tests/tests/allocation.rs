@@ -25,7 +25,8 @@ fn joint_state(k: u64, t_ns: u64) -> JointState {
     s.sequence = k;
     s.timestamp_ns = t_ns;
     for j in 0..14 {
-        s.position_rad[j] = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785][j % 7] + 0.01 * ((k + j as u64) as f64 * 0.1).sin();
+        s.position_rad[j] = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785][j % 7]
+            + 0.01 * ((k + j as u64) as f64 * 0.1).sin();
     }
     s.gripper_width_m = [0.04, 0.04];
     s.arm_valid = [1, 1];
@@ -38,10 +39,18 @@ fn priors(k: u64, t_ns: u64) -> PerceptionPriors {
     let mut p = PerceptionPriors::zeroed();
     p.sequence = k;
     p.timestamp_ns = t_ns;
-    p.object_count = if (k / 200) % 2 == 0 { OBJECTS as u32 } else { OBJECTS as u32 - 1 };
+    p.object_count = if (k / 200).is_multiple_of(2) {
+        OBJECTS as u32
+    } else {
+        OBJECTS as u32 - 1
+    };
     for (i, o) in p.objects[..OBJECTS].iter_mut().enumerate() {
         o.id = i as u32 + 1;
-        let jump = if i == 0 && (k / 50) % 2 == 1 { 0.1 } else { 0.0 };
+        let jump = if i == 0 && !(k / 50).is_multiple_of(2) {
+            0.1
+        } else {
+            0.0
+        };
         o.pose = [0.1 * i as f64 + jump, 0.0, 0.85, 0.0, 0.0, 0.0, 1.0];
         o.box_m = [-0.02, -0.02, -0.02, 0.02, 0.02, 0.02];
         o.alignment = if i == 0 { 0.9 } else { 0.1 };
@@ -55,7 +64,12 @@ fn task(k: u64, t_ns: u64) -> TaskCommand {
     let mut c = TaskCommand::zeroed();
     c.sequence = k;
     c.timestamp_ns = t_ns;
-    c.command = if k % 2 == 1 { TaskCommandKind::Start } else { TaskCommandKind::Hold }.as_u32();
+    c.command = if !k.is_multiple_of(2) {
+        TaskCommandKind::Start
+    } else {
+        TaskCommandKind::Hold
+    }
+    .as_u32();
     c.arms = Arms::BOTH;
     c.task_id = k;
     c.set_instruction("lift the pot with both arms");
@@ -90,14 +104,32 @@ fn the_daemon_cycle_allocates_nothing_over_10000_cycles_with_16_objects_and_pert
                 let _ = inputs.offer_task_command(tc, now);
             }
             // Every 1000th cycle the joint state goes stale: the brake path runs too.
-            let now = if k % 1000 == 999 { now + 200 * 1_000_000 } else { now };
-            let report = pipeline.plan(&CycleContext { cycle_sequence: k as u64 + 1, t0_ns: now, now_ns: now }, &inputs, &mut out);
+            let now = if k % 1000 == 999 {
+                now + 200 * 1_000_000
+            } else {
+                now
+            };
+            let report = pipeline.plan(
+                &CycleContext {
+                    cycle_sequence: k as u64 + 1,
+                    t0_ns: now,
+                    now_ns: now,
+                },
+                &inputs,
+                &mut out,
+            );
             reasons_seen[report.reason as usize] = true;
         }
     });
-    assert_eq!(count.allocations, 0, "daemon code allocated {count:?} over {CYCLES} cycles");
+    assert_eq!(
+        count.allocations, 0,
+        "daemon code allocated {count:?} over {CYCLES} cycles"
+    );
     assert_eq!(inputs.joint_states_received_total, CYCLES);
-    assert!(reasons_seen.iter().filter(|&&r| r).count() >= 3, "several planner paths ran");
+    assert!(
+        reasons_seen.iter().filter(|&&r| r).count() >= 3,
+        "several planner paths ran"
+    );
 }
 
 #[test]
@@ -108,7 +140,8 @@ fn the_whole_cycle_with_iceoryx2_allocates_only_iceoryx2s_48_byte_loan_bookkeepi
     let names = ServiceNames::new(&namespace).unwrap();
     let node = NodeBuilder::new().create::<ipc::Service>().unwrap();
     let joint_pub = open_publisher::<_, JointState>(&node, &names.joint_state).unwrap();
-    let priors_pub = open_publisher::<_, PerceptionPriors>(&node, &names.perception_priors).unwrap();
+    let priors_pub =
+        open_publisher::<_, PerceptionPriors>(&node, &names.perception_priors).unwrap();
     let task_pub = open_publisher::<_, TaskCommand>(&node, &names.task_command).unwrap();
     task_pub.send_copy(task(1, monotonic_ns())).unwrap();
 
@@ -121,7 +154,11 @@ fn the_whole_cycle_with_iceoryx2_allocates_only_iceoryx2s_48_byte_loan_bookkeepi
         if k % 2 == 0 {
             priors_pub.send_copy(priors(k, now)).unwrap();
         }
-        let wake = Wakeup { scheduled_ns: now, actual_ns: now, slept_fully: true };
+        let wake = Wakeup {
+            scheduled_ns: now,
+            actual_ns: now,
+            slept_fully: true,
+        };
         let ((), count) = count_allocations(|| daemon.run_cycle(wake));
         if k == 0 {
             println!("start-up cycle incl. iceoryx2 connection set-up: {count:?}");

@@ -79,15 +79,24 @@ pub struct TaskLine {
 }
 
 /// Fills sequence/timestamp defaults.
-fn stamp(sequence: Option<u64>, timestamp_ns: Option<u64>, next_sequence: u64, now_ns: u64) -> (u64, u64) {
-    (sequence.unwrap_or(next_sequence), timestamp_ns.unwrap_or(now_ns))
+fn stamp(
+    sequence: Option<u64>,
+    timestamp_ns: Option<u64>,
+    next_sequence: u64,
+    now_ns: u64,
+) -> (u64, u64) {
+    (
+        sequence.unwrap_or(next_sequence),
+        timestamp_ns.unwrap_or(now_ns),
+    )
 }
 
 impl JointStateLine {
     /// The wire message.
     pub fn to_wire(&self, next_sequence: u64, now_ns: u64) -> JointState {
         let mut m = JointState::zeroed();
-        (m.sequence, m.timestamp_ns) = stamp(self.sequence, self.timestamp_ns, next_sequence, now_ns);
+        (m.sequence, m.timestamp_ns) =
+            stamp(self.sequence, self.timestamp_ns, next_sequence, now_ns);
         m.position_rad = self.position_rad;
         m.velocity_rad_s = self.velocity_rad_s;
         m.gripper_width_m = self.gripper_width_m;
@@ -100,10 +109,14 @@ impl PriorsLine {
     /// The wire message; more than [`MAX_OBJECTS`] objects is an error.
     pub fn to_wire(&self, next_sequence: u64, now_ns: u64) -> Result<PerceptionPriors, String> {
         if self.objects.len() > MAX_OBJECTS {
-            return Err(format!("{} objects: the message holds at most {MAX_OBJECTS}", self.objects.len()));
+            return Err(format!(
+                "{} objects: the message holds at most {MAX_OBJECTS}",
+                self.objects.len()
+            ));
         }
         let mut m = PerceptionPriors::zeroed();
-        (m.sequence, m.timestamp_ns) = stamp(self.sequence, self.timestamp_ns, next_sequence, now_ns);
+        (m.sequence, m.timestamp_ns) =
+            stamp(self.sequence, self.timestamp_ns, next_sequence, now_ns);
         m.object_count = self.objects.len() as u32;
         for (slot, o) in m.objects.iter_mut().zip(&self.objects) {
             *slot = ObjectPrior {
@@ -142,7 +155,14 @@ pub fn parse_command(name: &str) -> Result<TaskCommandKind, String> {
 }
 
 /// Builds a task command.
-pub fn task_command(kind: TaskCommandKind, arms: u32, task_id: u64, instruction: &str, sequence: u64, now_ns: u64) -> Result<TaskCommand, String> {
+pub fn task_command(
+    kind: TaskCommandKind,
+    arms: u32,
+    task_id: u64,
+    instruction: &str,
+    sequence: u64,
+    now_ns: u64,
+) -> Result<TaskCommand, String> {
     let mut m = TaskCommand::zeroed();
     m.sequence = sequence;
     m.timestamp_ns = now_ns;
@@ -150,7 +170,11 @@ pub fn task_command(kind: TaskCommandKind, arms: u32, task_id: u64, instruction:
     m.arms = arms;
     m.task_id = task_id;
     if !m.set_instruction(instruction) {
-        return Err(format!("instruction is {} bytes: at most {} fit", instruction.len(), m.instruction.len()));
+        return Err(format!(
+            "instruction is {} bytes: at most {} fit",
+            instruction.len(),
+            m.instruction.len()
+        ));
     }
     Ok(m)
 }
@@ -158,8 +182,16 @@ pub fn task_command(kind: TaskCommandKind, arms: u32, task_id: u64, instruction:
 impl TaskLine {
     /// The wire message.
     pub fn to_wire(&self, next_sequence: u64, now_ns: u64) -> Result<TaskCommand, String> {
-        let (sequence, timestamp_ns) = stamp(self.sequence, self.timestamp_ns, next_sequence, now_ns);
+        let (sequence, timestamp_ns) =
+            stamp(self.sequence, self.timestamp_ns, next_sequence, now_ns);
         let arms = parse_arms(self.arms.as_deref().unwrap_or("both"))?;
-        task_command(parse_command(&self.command)?, arms, self.task_id, &self.instruction, sequence, timestamp_ns)
+        task_command(
+            parse_command(&self.command)?,
+            arms,
+            self.task_id,
+            &self.instruction,
+            sequence,
+            timestamp_ns,
+        )
     }
 }

@@ -111,7 +111,9 @@ enum Command {
 type Error = Box<dyn std::error::Error>;
 
 fn node() -> Result<Node<ipc::Service>, Error> {
-    Ok(NodeBuilder::new().create::<ipc::Service>().map_err(|e| format!("iceoryx2 node: {e:?}"))?)
+    Ok(NodeBuilder::new()
+        .create::<ipc::Service>()
+        .map_err(|e| format!("iceoryx2 node: {e:?}"))?)
 }
 
 fn topic(name: &str) -> Result<Topic, Error> {
@@ -135,14 +137,24 @@ fn schema(as_json: bool) {
                 })
             })
             .collect();
-        let doc = serde_json::json!({"contract_version": dgv_ipc::CONTRACT_VERSION, "types": types});
-        println!("{}", serde_json::to_string_pretty(&doc).expect("JSON of plain values"));
+        let doc =
+            serde_json::json!({"contract_version": dgv_ipc::CONTRACT_VERSION, "types": types});
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&doc).expect("JSON of plain values")
+        );
         return;
     }
     for t in types {
-        println!("{} ({}): {} bytes, align {}", t.rust_name, t.type_name, t.size, t.align);
+        println!(
+            "{} ({}): {} bytes, align {}",
+            t.rust_name, t.type_name, t.size, t.align
+        );
         for f in t.fields {
-            println!("  {:>6}  {:<28} {}{:?}", f.offset, f.name, f.element, f.shape);
+            println!(
+                "  {:>6}  {:<28} {}{:?}",
+                f.offset, f.name, f.element, f.shape
+            );
         }
     }
 }
@@ -159,7 +171,11 @@ fn check_config(file: Option<PathBuf>) -> Result<(), Error> {
         config.graph.window,
         config.graph.max_objects,
         config.robot.urdf.display(),
-        config.model.path.as_ref().map_or("(none: hold planner)".into(), |p| p.display().to_string())
+        config
+            .model
+            .path
+            .as_ref()
+            .map_or("(none: hold planner)".into(), |p| p.display().to_string())
     );
     Ok(())
 }
@@ -175,7 +191,10 @@ fn age_ms(timestamp_ns: u64) -> f64 {
 }
 
 fn round3(values: &[f64]) -> Vec<f64> {
-    values.iter().map(|v| (v * 1000.0).round() / 1000.0).collect()
+    values
+        .iter()
+        .map(|v| (v * 1000.0).round() / 1000.0)
+        .collect()
 }
 
 fn describe_joint_state(m: &JointState) -> String {
@@ -191,7 +210,12 @@ fn describe_joint_state(m: &JointState) -> String {
 }
 
 fn describe_priors(m: &PerceptionPriors) -> String {
-    let mut s = format!("seq={} age={:.1}ms objects={}", m.sequence, age_ms(m.timestamp_ns), m.object_count);
+    let mut s = format!(
+        "seq={} age={:.1}ms objects={}",
+        m.sequence,
+        age_ms(m.timestamp_ns),
+        m.object_count
+    );
     for o in m.objects() {
         let best = Affordance::ALL
             .iter()
@@ -199,14 +223,21 @@ fn describe_priors(m: &PerceptionPriors) -> String {
             .expect("affordances exist");
         s += &format!(
             "\n  id={} class={} xyz={:?} target={} alpha={:.2} conf={:.2} top_affordance={}",
-            o.id, o.class_id, round3(&o.pose[..3]), o.target, o.alignment, o.confidence, best
+            o.id,
+            o.class_id,
+            round3(&o.pose[..3]),
+            o.target,
+            o.alignment,
+            o.confidence,
+            best
         );
     }
     s
 }
 
 fn describe_task(m: &TaskCommand) -> String {
-    let kind = TaskCommandKind::from_u32(m.command).map_or(format!("?{}", m.command), |k| k.to_string());
+    let kind =
+        TaskCommandKind::from_u32(m.command).map_or(format!("?{}", m.command), |k| k.to_string());
     format!(
         "seq={} task_id={} command={} arms={} instruction={:?}",
         m.sequence,
@@ -225,7 +256,10 @@ fn describe_increments(m: &ActionIncrements) -> String {
             *t += d;
         }
     }
-    let peak_velocity = m.velocity_rad_s[..n].iter().flatten().fold(0.0f64, |a, v| a.max(v.abs()));
+    let peak_velocity = m.velocity_rad_s[..n]
+        .iter()
+        .flatten()
+        .fold(0.0f64, |a, v| a.max(v.abs()));
     format!(
         "cycle={} {} js_seq={} priors_seq={} task={} samples={}x{:.1}ms flags={:#x} total_increment_rad={:?} peak_velocity={:.3}rad/s gripper={:?}",
         m.cycle_sequence,
@@ -264,7 +298,12 @@ fn describe_diagnostics(m: &Diagnostics) -> String {
     )
 }
 
-fn echo_topic<T: std::fmt::Debug + ZeroCopySend + 'static>(name: &iceoryx2::service::service_name::ServiceName, describe: fn(&T) -> String, count: Option<u64>, timeout_s: Option<f64>) -> Result<(), Error> {
+fn echo_topic<T: std::fmt::Debug + ZeroCopySend + 'static>(
+    name: &iceoryx2::service::service_name::ServiceName,
+    describe: fn(&T) -> String,
+    count: Option<u64>,
+    timeout_s: Option<f64>,
+) -> Result<(), Error> {
     let node = node()?;
     let sub = open_subscriber::<_, T>(&node, name)?;
     let mut seen = 0;
@@ -279,7 +318,12 @@ fn echo_topic<T: std::fmt::Debug + ZeroCopySend + 'static>(name: &iceoryx2::serv
             }
         }
         if timeout_s.is_some_and(|t| (monotonic_ns() - last) as f64 / 1e9 > t) {
-            return Err(format!("no message on `{}` for {} s", name.as_str(), timeout_s.unwrap_or_default()).into());
+            return Err(format!(
+                "no message on `{}` for {} s",
+                name.as_str(),
+                timeout_s.unwrap_or_default()
+            )
+            .into());
         }
         if node.wait(Duration::from_millis(1)).is_err() {
             return Ok(());
@@ -287,7 +331,12 @@ fn echo_topic<T: std::fmt::Debug + ZeroCopySend + 'static>(name: &iceoryx2::serv
     }
 }
 
-fn echo(names: &ServiceNames, name: &str, count: Option<u64>, timeout_s: Option<f64>) -> Result<(), Error> {
+fn echo(
+    names: &ServiceNames,
+    name: &str,
+    count: Option<u64>,
+    timeout_s: Option<f64>,
+) -> Result<(), Error> {
     let t = topic(name)?;
     let service = names.of(t);
     match t {
@@ -324,7 +373,15 @@ fn generated_priors(k: u64, rate: f64, objects: usize) -> PerceptionPriors {
         let angle = i as f64 * 0.7;
         o.id = i as u32 + 1;
         o.class_id = i as u32;
-        o.pose = [0.15 * angle.cos() + 0.02 * (0.3 * t).sin(), 0.15 * angle.sin(), 0.83, 0.0, 0.0, 0.0, 1.0];
+        o.pose = [
+            0.15 * angle.cos() + 0.02 * (0.3 * t).sin(),
+            0.15 * angle.sin(),
+            0.83,
+            0.0,
+            0.0,
+            0.0,
+            1.0,
+        ];
         o.box_m = [-0.02, -0.02, -0.02, 0.02, 0.02, 0.02];
         o.target = (i == 0) as u8;
         o.affordance[Affordance::Graspable as usize] = if i == 0 { 0.9 } else { 0.3 };
@@ -344,7 +401,10 @@ struct Pacer {
 impl Pacer {
     fn new(rate: f64) -> Self {
         let period_ns = (1e9 / rate.max(1e-3)) as u64;
-        Self { period_ns, next_ns: monotonic_ns() }
+        Self {
+            period_ns,
+            next_ns: monotonic_ns(),
+        }
     }
     fn tick(&mut self) {
         self.next_ns += self.period_ns;
@@ -352,7 +412,12 @@ impl Pacer {
     }
 }
 
-fn publish_all<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(name: &iceoryx2::service::service_name::ServiceName, rate: f64, linger_ms: u64, mut next: impl FnMut(u64, u64) -> Result<Option<T>, Error>) -> Result<u64, Error> {
+fn publish_all<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
+    name: &iceoryx2::service::service_name::ServiceName,
+    rate: f64,
+    linger_ms: u64,
+    mut next: impl FnMut(u64, u64) -> Result<Option<T>, Error>,
+) -> Result<u64, Error> {
     let node = node()?;
     let publisher = open_publisher::<_, T>(&node, name)?;
     // Give subscribers of the daemon a moment to connect to a freshly created publisher.
@@ -360,7 +425,9 @@ fn publish_all<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(name: &iceory
     let mut pacer = Pacer::new(rate);
     let mut sent = 0u64;
     while let Some(message) = next(sent + 1, monotonic_ns())? {
-        publisher.send_copy(message).map_err(|e| format!("send: {e:?}"))?;
+        publisher
+            .send_copy(message)
+            .map_err(|e| format!("send: {e:?}"))?;
         sent += 1;
         pacer.tick();
     }
@@ -377,20 +444,38 @@ fn read_lines(file: &PathBuf) -> Result<Box<dyn Iterator<Item = std::io::Result<
     }
 }
 
-fn next_line<L: serde::de::DeserializeOwned>(lines: &mut dyn Iterator<Item = std::io::Result<String>>, line_no: &mut usize) -> Result<Option<L>, Error> {
+fn next_line<L: serde::de::DeserializeOwned>(
+    lines: &mut dyn Iterator<Item = std::io::Result<String>>,
+    line_no: &mut usize,
+) -> Result<Option<L>, Error> {
     for line in lines {
         *line_no += 1;
         let line = line?;
         if line.trim().is_empty() || line.trim_start().starts_with('#') {
             continue;
         }
-        return Ok(Some(serde_json::from_str(&line).map_err(|e| format!("line {line_no}: {e}"))?));
+        return Ok(Some(
+            serde_json::from_str(&line).map_err(|e| format!("line {line_no}: {e}"))?,
+        ));
     }
     Ok(None)
 }
 
 #[allow(clippy::too_many_arguments)]
-fn publish(names: &ServiceNames, name: &str, file: Option<PathBuf>, generate: bool, rate: f64, count: Option<u64>, objects: usize, command: Option<String>, arms: String, task_id: u64, instruction: String, linger_ms: u64) -> Result<(), Error> {
+fn publish(
+    names: &ServiceNames,
+    name: &str,
+    file: Option<PathBuf>,
+    generate: bool,
+    rate: f64,
+    count: Option<u64>,
+    objects: usize,
+    command: Option<String>,
+    arms: String,
+    task_id: u64,
+    instruction: String,
+    linger_ms: u64,
+) -> Result<(), Error> {
     let t = topic(name)?;
     let service = names.of(t);
     let mut lines = match (&file, generate) {
@@ -402,22 +487,55 @@ fn publish(names: &ServiceNames, name: &str, file: Option<PathBuf>, generate: bo
     let within = |seq: u64| count.is_none_or(|c| seq <= c);
     let mut line_no = 0;
     let sent = match t {
-        Topic::JointState => publish_all::<JointState>(service, rate, linger_ms, |seq, now| match &mut lines {
-            Some(l) => Ok(next_line::<json::JointStateLine>(l.as_mut(), &mut line_no)?.map(|j| j.to_wire(seq, now))),
-            None => Ok(within(seq).then(|| JointState { sequence: seq, timestamp_ns: now, ..generated_joint_state(seq, rate) })),
-        })?,
-        Topic::PerceptionPriors => publish_all::<PerceptionPriors>(service, rate, linger_ms, |seq, now| match &mut lines {
-            Some(l) => next_line::<json::PriorsLine>(l.as_mut(), &mut line_no)?.map(|p| p.to_wire(seq, now).map_err(Into::into)).transpose(),
-            None => Ok(within(seq).then(|| PerceptionPriors { sequence: seq, timestamp_ns: now, ..generated_priors(seq, rate, objects) })),
-        })?,
-        Topic::TaskCommand => publish_all::<TaskCommand>(service, rate, linger_ms, |seq, now| match &mut lines {
-            Some(l) => next_line::<json::TaskLine>(l.as_mut(), &mut line_no)?.map(|c| c.to_wire(seq, now).map_err(Into::into)).transpose(),
-            None if seq == 1 => {
-                let kind = json::parse_command(command.as_deref().ok_or("task_command needs --command or --file")?)?;
-                Ok(Some(json::task_command(kind, json::parse_arms(&arms)?, task_id, &instruction, seq, now)?))
-            }
-            None => Ok(None),
-        })?,
+        Topic::JointState => {
+            publish_all::<JointState>(service, rate, linger_ms, |seq, now| match &mut lines {
+                Some(l) => Ok(next_line::<json::JointStateLine>(l.as_mut(), &mut line_no)?
+                    .map(|j| j.to_wire(seq, now))),
+                None => Ok(within(seq).then(|| JointState {
+                    sequence: seq,
+                    timestamp_ns: now,
+                    ..generated_joint_state(seq, rate)
+                })),
+            })?
+        }
+        Topic::PerceptionPriors => publish_all::<PerceptionPriors>(
+            service,
+            rate,
+            linger_ms,
+            |seq, now| match &mut lines {
+                Some(l) => next_line::<json::PriorsLine>(l.as_mut(), &mut line_no)?
+                    .map(|p| p.to_wire(seq, now).map_err(Into::into))
+                    .transpose(),
+                None => Ok(within(seq).then(|| PerceptionPriors {
+                    sequence: seq,
+                    timestamp_ns: now,
+                    ..generated_priors(seq, rate, objects)
+                })),
+            },
+        )?,
+        Topic::TaskCommand => {
+            publish_all::<TaskCommand>(service, rate, linger_ms, |seq, now| match &mut lines {
+                Some(l) => next_line::<json::TaskLine>(l.as_mut(), &mut line_no)?
+                    .map(|c| c.to_wire(seq, now).map_err(Into::into))
+                    .transpose(),
+                None if seq == 1 => {
+                    let kind = json::parse_command(
+                        command
+                            .as_deref()
+                            .ok_or("task_command needs --command or --file")?,
+                    )?;
+                    Ok(Some(json::task_command(
+                        kind,
+                        json::parse_arms(&arms)?,
+                        task_id,
+                        &instruction,
+                        seq,
+                        now,
+                    )?))
+                }
+                None => Ok(None),
+            })?
+        }
         other => return Err(format!("`{other}` is published by dgvd, not by clients").into()),
     };
     eprintln!("dgv pub: sent {sent} message(s) on `{}`", service.as_str());
@@ -439,7 +557,19 @@ fn top(names: &ServiceNames, interval_s: f64, reports: Option<u64>) -> Result<()
     let mut last: Option<Diagnostics> = None;
     let mut report_start = monotonic_ns();
     let mut done = 0;
-    println!("{:>8} {:>7} {:>10} {:>10} {:>10} {:>10} {:>7} {:>7} {:>8} {:>8}  status", "cycle", "Hz", "wake_p50us", "wake_p99us", "wake_maxus", "comp_p50us", "misses", "skipped", "rejected", "objects");
+    println!(
+        "{:>8} {:>7} {:>10} {:>10} {:>10} {:>10} {:>7} {:>7} {:>8} {:>8}  status",
+        "cycle",
+        "Hz",
+        "wake_p50us",
+        "wake_p99us",
+        "wake_maxus",
+        "comp_p50us",
+        "misses",
+        "skipped",
+        "rejected",
+        "objects"
+    );
     loop {
         while let Some(sample) = sub.receive().map_err(|e| format!("receive: {e:?}"))? {
             let d = *sample.payload();
@@ -492,11 +622,41 @@ fn run(cli: Cli) -> Result<(), Error> {
             Ok(())
         }
         Command::CheckConfig { file } => check_config(file),
-        Command::Echo { topic, count, timeout_s } => echo(&names()?, &topic, count, timeout_s),
-        Command::Pub { topic, file, generate, rate, count, objects, command, arms, task_id, instruction, linger_ms } => {
-            publish(&names()?, &topic, file, generate, rate, count, objects, command, arms, task_id, instruction, linger_ms)
-        }
-        Command::Top { interval_s, reports } => top(&names()?, interval_s, reports),
+        Command::Echo {
+            topic,
+            count,
+            timeout_s,
+        } => echo(&names()?, &topic, count, timeout_s),
+        Command::Pub {
+            topic,
+            file,
+            generate,
+            rate,
+            count,
+            objects,
+            command,
+            arms,
+            task_id,
+            instruction,
+            linger_ms,
+        } => publish(
+            &names()?,
+            &topic,
+            file,
+            generate,
+            rate,
+            count,
+            objects,
+            command,
+            arms,
+            task_id,
+            instruction,
+            linger_ms,
+        ),
+        Command::Top {
+            interval_s,
+            reports,
+        } => top(&names()?, interval_s, reports),
     }
 }
 

@@ -63,7 +63,13 @@ fn main() -> ExitCode {
         config.daemon.namespace,
         config.samples_per_message(),
         config.output.sample_rate_hz,
-        config.model.path.as_ref().map_or("hold (no model configured)".to_owned(), |p| p.display().to_string()),
+        config
+            .model
+            .path
+            .as_ref()
+            .map_or("hold (no model configured)".to_owned(), |p| p
+                .display()
+                .to_string()),
     );
     let summary = daemon.run(stop, args.cycles);
     eprintln!(

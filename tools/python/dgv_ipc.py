@@ -1,0 +1,208 @@
+"""Python mirror of the dgv wire contract (ipc/ in the Rust workspace).
+
+One ``ctypes.Structure`` per message, with the same field names, order and iceoryx2 type
+names (``dgv.v1.*``) as the Rust types, plus helpers that open services with the contract's
+quality of service. ``tools/python/test_layout.py`` checks every size and offset against
+``dgv schema --json`` so the two cannot drift apart.
+
+    import iceoryx2 as iox
+    import dgv_ipc
+    node = iox.NodeBuilder.new().create(iox.ServiceType.Ipc)
+    pub = dgv_ipc.publisher(node, "dgv", dgv_ipc.JointState)
+"""
+import ctypes
+import time
+
+CONTRACT_VERSION = 1
+
+ARM_COUNT = 2
+JOINTS_PER_ARM = 7
+JOINT_COUNT = ARM_COUNT * JOINTS_PER_ARM
+MAX_OBJECTS = 64
+AFFORDANCE_COUNT = 8
+MAX_INCREMENT_SAMPLES = 200
+INSTRUCTION_CAPACITY = 256
+STAGE_COUNT = 8
+REJECT_REASON_COUNT = 16
+SAFETY_REASON_COUNT = 8
+
+# Quality of service of every dgv service (ipc/src/services.rs, `qos`).
+MAX_PUBLISHERS = 4
+MAX_SUBSCRIBERS = 16
+MAX_NODES = 32
+HISTORY_SIZE = 1
+SUBSCRIBER_BUFFER_SIZE = 4
+
+# Codes (ipc/src/codes.rs).
+PLANNER_STATUS = {0: "hold", 1: "planning", 2: "brake", 3: "fault"}
+STATUS_REASON = {
+    0: "none", 1: "no_task", 2: "no_model", 3: "joint_state_missing", 4: "joint_state_stale",
+    5: "joint_state_rejected", 6: "operator_hold", 7: "shutdown", 8: "priors_stale",
+    9: "safety_hold", 10: "arm_invalid",
+}
+TASK_START, TASK_STOP, TASK_HOLD, TASK_RESET = 1, 2, 3, 4
+ARM_LEFT, ARM_RIGHT, ARM_BOTH = 1, 2, 3
+AFFORDANCES = ["graspable", "liftable", "pushable", "hand_over", "insertable", "receptacle", "support", "obstacle"]
+
+F64 = ctypes.c_double
+U64 = ctypes.c_uint64
+U32 = ctypes.c_uint32
+U8 = ctypes.c_uint8
+
+
+class _Message(ctypes.Structure):
+    @classmethod
+    def type_name(cls) -> str:
+        return f"dgv.v{CONTRACT_VERSION}.{cls.__name__}"
+
+
+class JointState(_Message):
+    """Measured state of both arms (joint j of arm a at index a*7+j)."""
+
+    _fields_ = [
+        ("sequence", U64),
+        ("timestamp_ns", U64),
+        ("position_rad", F64 * JOINT_COUNT),
+        ("velocity_rad_s", F64 * JOINT_COUNT),
+        ("gripper_width_m", F64 * ARM_COUNT),
+        ("arm_valid", U8 * ARM_COUNT),
+        ("reserved", U8 * 6),
+    ]
+
+
+class ObjectPrior(_Message):
+    """One VLM object: pose [x y z qx qy qz qw], box [min xyz, max xyz] in the object frame."""
+
+    _fields_ = [
+        ("id", U32),
+        ("class_id", U32),
+        ("pose", F64 * 7),
+        ("box_m", F64 * 6),
+        ("affordance", F64 * AFFORDANCE_COUNT),
+        ("alignment", F64),
+        ("confidence", F64),
+        ("target", U8),
+        ("reserved", U8 * 7),
+    ]
+
+
+class PerceptionPriors(_Message):
+    _fields_ = [
+        ("sequence", U64),
+        ("timestamp_ns", U64),
+        ("object_count", U32),
+        ("reserved", U32),
+        ("objects", ObjectPrior * MAX_OBJECTS),
+    ]
+
+
+class TaskCommand(_Message):
+    _fields_ = [
+        ("sequence", U64),
+        ("timestamp_ns", U64),
+        ("task_id", U64),
+        ("command", U32),
+        ("arms", U32),
+        ("instruction_len", U32),
+        ("reserved", U32),
+        ("instruction", U8 * INSTRUCTION_CAPACITY),
+    ]
+
+    def set_instruction(self, text: str) -> None:
+        data = text.encode("utf-8")
+        if len(data) > INSTRUCTION_CAPACITY:
+            raise ValueError(f"instruction is {len(data)} bytes; at most {INSTRUCTION_CAPACITY} fit")
+        ctypes.memset(ctypes.addressof(self.instruction), 0, INSTRUCTION_CAPACITY)
+        ctypes.memmove(ctypes.addressof(self.instruction), data, len(data))
+        self.instruction_len = len(data)
+
+
+class ActionIncrements(_Message):
+    """Sample k is due at t0_ns + (k+1)*sample_period_ns; its position is
+    start_position_rad + sum of position_increment_rad[0..=k]."""
+
+    _fields_ = [
+        ("cycle_sequence", U64),
+        ("joint_state_sequence", U64),
+        ("priors_sequence", U64),
+        ("task_id", U64),
+        ("t0_ns", U64),
+        ("sample_period_ns", U64),
+        ("sample_count", U32),
+        ("status", U32),
+        ("reason", U32),
+        ("input_flags", U32),
+        ("start_position_rad", F64 * JOINT_COUNT),
+        ("gripper_command", F64 * ARM_COUNT),
+        ("position_increment_rad", (F64 * JOINT_COUNT) * MAX_INCREMENT_SAMPLES),
+        ("velocity_rad_s", (F64 * JOINT_COUNT) * MAX_INCREMENT_SAMPLES),
+    ]
+
+
+class Diagnostics(_Message):
+    _fields_ = [
+        ("cycle_sequence", U64),
+        ("scheduled_wakeup_ns", U64),
+        ("actual_wakeup_ns", U64),
+        ("cycle_compute_ns", U64),
+        ("stage_compute_ns", U64 * STAGE_COUNT),
+        ("deadline_misses_total", U64),
+        ("skipped_periods_total", U64),
+        ("stale_joint_state_total", U64),
+        ("stale_priors_total", U64),
+        ("joint_states_received_total", U64),
+        ("priors_received_total", U64),
+        ("task_commands_received_total", U64),
+        ("sequence_gaps_total", U64),
+        ("rejected_total", U64 * REJECT_REASON_COUNT),
+        ("safety_interventions_total", U64 * SAFETY_REASON_COUNT),
+        ("perturbed_node_count", U32),
+        ("object_count", U32),
+        ("status", U32),
+        ("reason", U32),
+        ("input_flags", U32),
+        ("reserved", U32),
+    ]
+
+
+MESSAGES = [JointState, ObjectPrior, PerceptionPriors, TaskCommand, ActionIncrements, Diagnostics]
+TOPICS = {
+    "joint_state": JointState,
+    "perception_priors": PerceptionPriors,
+    "task_command": TaskCommand,
+    "action_increments": ActionIncrements,
+    "diagnostics": Diagnostics,
+}
+
+
+def monotonic_ns() -> int:
+    """CLOCK_MONOTONIC, the clock of every timestamp in the contract."""
+    return time.monotonic_ns()
+
+
+def _service(node, namespace: str, message_type):
+    import iceoryx2 as iox
+
+    topic = next(name for name, t in TOPICS.items() if t is message_type)
+    name = iox.ServiceName.new(f"{namespace}/{topic}")
+    return (
+        node.service_builder(name)
+        .publish_subscribe(message_type)
+        .max_publishers(MAX_PUBLISHERS)
+        .max_subscribers(MAX_SUBSCRIBERS)
+        .max_nodes(MAX_NODES)
+        .history_size(HISTORY_SIZE)
+        .subscriber_max_buffer_size(SUBSCRIBER_BUFFER_SIZE)
+        .enable_safe_overflow(True)
+        .open_or_create()
+    )
+
+
+def publisher(node, namespace: str, message_type):
+    """A publisher of ``message_type`` on ``<namespace>/<topic>``, with the contract's QoS."""
+    return _service(node, namespace, message_type).publisher_builder().create()
+
+
+def subscriber(node, namespace: str, message_type):
+    """A subscriber of ``message_type`` on ``<namespace>/<topic>``, with the contract's QoS."""
+    return _service(node, namespace, message_type).subscriber_builder().create()

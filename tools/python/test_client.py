@@ -1,0 +1,40 @@
+"""A Python client and a real dgvd process exchange messages through iceoryx2 shared memory."""
+import os
+import pathlib
+import signal
+import subprocess
+import sys
+import tempfile
+import unittest
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+DGVD = os.environ.get("DGVD_BIN", str(ROOT / "target" / "release" / "dgvd"))
+
+
+class PythonClientTest(unittest.TestCase):
+    def test_example_client_gets_increments_computed_from_its_joint_states(self):
+        namespace = f"pytest{os.getpid()}"
+        with tempfile.TemporaryDirectory() as tmp:
+            config = pathlib.Path(tmp) / "dgvd.toml"
+            config.write_text(
+                f'[daemon]\nnamespace = "{namespace}"\n'
+                f'[robot]\nurdf = "{ROOT / "configs/robots/dual_panda.urdf"}"\n'
+                "[realtime]\nlock_memory = false\npriority = 0\n"
+            )
+            dgvd = subprocess.Popen([DGVD, "--config", str(config)], stderr=subprocess.PIPE, text=True)
+            try:
+                out = subprocess.run(
+                    [sys.executable, str(ROOT / "tools/python/example_client.py"), "--namespace", namespace, "--seconds", "1.5"],
+                    capture_output=True, text=True, timeout=60,
+                )
+            finally:
+                dgvd.send_signal(signal.SIGTERM)
+                _, stderr = dgvd.communicate(timeout=10)
+            self.assertEqual(out.returncode, 0, out.stdout + out.stderr)
+            self.assertIn("hold/no_model", out.stdout, "task started, no model: hold")
+            self.assertEqual(dgvd.returncode, 0, stderr)
+            self.assertIn("final hold published", stderr)
+
+
+if __name__ == "__main__":
+    unittest.main()

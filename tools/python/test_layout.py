@@ -1,0 +1,59 @@
+"""The Python mirror has exactly the Rust layout: sizes, alignment, field names, offsets,
+element types and array shapes, compared with `dgv schema --json`.
+
+    python3 -m unittest discover -s tools/python -p 'test_*.py'
+"""
+import ctypes
+import json
+import os
+import pathlib
+import subprocess
+import unittest
+
+import dgv_ipc
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+DGV = os.environ.get("DGV_BIN", str(ROOT / "target" / "release" / "dgv"))
+
+ELEMENTS = {"u8": ctypes.c_uint8, "u32": ctypes.c_uint32, "u64": ctypes.c_uint64, "f64": ctypes.c_double}
+
+
+def element_and_shape(ctype):
+    shape = []
+    while hasattr(ctype, "_length_"):
+        shape.append(ctype._length_)
+        ctype = ctype._type_
+    return ctype, shape
+
+
+class MirrorLayoutTest(unittest.TestCase):
+    @classmethod
+    def setUpClass(cls):
+        out = subprocess.run([DGV, "schema", "--json"], check=True, capture_output=True, text=True)
+        cls.schema = json.loads(out.stdout)
+
+    def test_contract_versions_match(self):
+        self.assertEqual(self.schema["contract_version"], dgv_ipc.CONTRACT_VERSION)
+
+    def test_every_rust_type_has_a_mirror_of_identical_layout(self):
+        mirrors = {m.__name__: m for m in dgv_ipc.MESSAGES}
+        self.assertEqual(sorted(mirrors), sorted(t["rust_name"] for t in self.schema["types"]))
+        for rust in self.schema["types"]:
+            py = mirrors[rust["rust_name"]]
+            with self.subTest(type=rust["rust_name"]):
+                self.assertEqual(py.type_name(), rust["type_name"])
+                self.assertEqual(ctypes.sizeof(py), rust["size"])
+                self.assertEqual(ctypes.alignment(py), rust["align"])
+                py_fields = [(name, ctype) for name, ctype in py._fields_]
+                self.assertEqual([n for n, _ in py_fields], [f["name"] for f in rust["fields"]])
+                for (name, ctype), f in zip(py_fields, rust["fields"]):
+                    self.assertEqual(getattr(py, name).offset, f["offset"], name)
+                    self.assertEqual(getattr(py, name).size, f["size"], name)
+                    element, shape = element_and_shape(ctype)
+                    self.assertEqual(shape, f["shape"], name)
+                    expected = ELEMENTS.get(f["element"]) or mirrors[f["element"]]
+                    self.assertIs(element, expected, name)
+
+
+if __name__ == "__main__":
+    unittest.main()
