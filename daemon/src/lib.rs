@@ -8,6 +8,7 @@ pub mod clock;
 pub mod config;
 pub mod hold;
 pub mod inputs;
+pub mod kinematics;
 pub mod pipeline;
 pub mod robot;
 pub mod rt;

@@ -133,6 +133,27 @@ fn the_daemon_cycle_allocates_nothing_over_10000_cycles_with_16_objects_and_pert
 }
 
 #[test]
+fn forward_kinematics_of_both_arms_allocates_nothing() {
+    let config = Config::embedded_default().unwrap();
+    let robot = urdf_rs::read_file(&config.robot.urdf).unwrap();
+    let fk = dgv_daemon::kinematics::Kinematics::from_urdf(&robot).unwrap();
+    let mut frames = fk.frame_buffer();
+    let states: Vec<_> = (1..=CYCLES)
+        .map(|k| joint_state(k, 0).position_rad)
+        .collect();
+    let (checksum, count) = count_allocations(|| {
+        let mut checksum = 0.0;
+        for q in &states {
+            fk.compute(q, &mut frames);
+            checksum += dgv_daemon::kinematics::pose_xyz_rpy(&frames[frames.len() - 1])[0];
+        }
+        checksum
+    });
+    assert_eq!(count.allocations, 0, "{count:?}");
+    assert!(checksum.is_finite());
+}
+
+#[test]
 fn the_whole_cycle_with_iceoryx2_allocates_only_iceoryx2s_48_byte_loan_bookkeeping() {
     let namespace = format!("rt{}_alloc", std::process::id());
     let config = Config::from_toml_str(&format!("[daemon]\nnamespace = \"{namespace}\"\n[realtime]\nlock_memory = false\npriority = 0\n"), None).unwrap();
