@@ -63,40 +63,7 @@ enum Command {
         timeout_s: Option<f64>,
     },
     /// Publish joint states, priors or task commands (from JSON lines or a generator).
-    Pub {
-        /// joint_state, perception_priors or task_command.
-        topic: String,
-        /// JSON-lines file, `-` for stdin.
-        #[arg(long)]
-        file: Option<PathBuf>,
-        /// Generate plausible messages instead of reading a file.
-        #[arg(long)]
-        generate: bool,
-        /// Messages per second.
-        #[arg(long, default_value_t = 100.0)]
-        rate: f64,
-        /// Stop after this many messages (generator; default: until interrupted).
-        #[arg(long)]
-        count: Option<u64>,
-        /// Objects per generated priors message.
-        #[arg(long, default_value_t = 4)]
-        objects: usize,
-        /// task_command: start, stop, hold, reset.
-        #[arg(long)]
-        command: Option<String>,
-        /// task_command: left, right, both.
-        #[arg(long, default_value = "both")]
-        arms: String,
-        /// task_command: task id.
-        #[arg(long, default_value_t = 1)]
-        task_id: u64,
-        /// task_command: instruction text.
-        #[arg(long, default_value = "")]
-        instruction: String,
-        /// Keep the publisher alive this long after the last message (ms).
-        #[arg(long, default_value_t = 500)]
-        linger_ms: u64,
-    },
+    Pub(PubArgs),
     /// Live cycle statistics from the daemon's diagnostics.
     Top {
         /// Seconds between reports.
@@ -106,6 +73,43 @@ enum Command {
         #[arg(long)]
         reports: Option<u64>,
     },
+}
+
+/// Arguments of `dgv pub`.
+#[derive(clap::Args, Debug)]
+struct PubArgs {
+    /// joint_state, perception_priors or task_command.
+    topic: String,
+    /// JSON-lines file, `-` for stdin.
+    #[arg(long)]
+    file: Option<PathBuf>,
+    /// Generate plausible messages instead of reading a file.
+    #[arg(long)]
+    generate: bool,
+    /// Messages per second.
+    #[arg(long, default_value_t = 100.0)]
+    rate: f64,
+    /// Stop after this many messages (generator; default: until interrupted).
+    #[arg(long)]
+    count: Option<u64>,
+    /// Objects per generated priors message.
+    #[arg(long, default_value_t = 4)]
+    objects: usize,
+    /// task_command: start, stop, hold, reset.
+    #[arg(long)]
+    command: Option<String>,
+    /// task_command: left, right, both.
+    #[arg(long, default_value = "both")]
+    arms: String,
+    /// task_command: task id.
+    #[arg(long, default_value_t = 1)]
+    task_id: u64,
+    /// task_command: instruction text.
+    #[arg(long, default_value = "")]
+    instruction: String,
+    /// Keep the publisher alive this long after the last message (ms).
+    #[arg(long, default_value_t = 500)]
+    linger_ms: u64,
 }
 
 type Error = Box<dyn std::error::Error>;
@@ -461,24 +465,11 @@ fn next_line<L: serde::de::DeserializeOwned>(
     Ok(None)
 }
 
-#[allow(clippy::too_many_arguments)]
-fn publish(
-    names: &ServiceNames,
-    name: &str,
-    file: Option<PathBuf>,
-    generate: bool,
-    rate: f64,
-    count: Option<u64>,
-    objects: usize,
-    command: Option<String>,
-    arms: String,
-    task_id: u64,
-    instruction: String,
-    linger_ms: u64,
-) -> Result<(), Error> {
-    let t = topic(name)?;
+fn publish(names: &ServiceNames, args: &PubArgs) -> Result<(), Error> {
+    let (rate, count, linger_ms) = (args.rate, args.count, args.linger_ms);
+    let t = topic(&args.topic)?;
     let service = names.of(t);
-    let mut lines = match (&file, generate) {
+    let mut lines = match (&args.file, args.generate) {
         (Some(f), false) => Some(read_lines(f)?),
         (None, true) => None,
         (None, false) if t == Topic::TaskCommand => None,
@@ -509,7 +500,7 @@ fn publish(
                 None => Ok(within(seq).then(|| PerceptionPriors {
                     sequence: seq,
                     timestamp_ns: now,
-                    ..generated_priors(seq, rate, objects)
+                    ..generated_priors(seq, rate, args.objects)
                 })),
             },
         )?,
@@ -520,15 +511,15 @@ fn publish(
                     .transpose(),
                 None if seq == 1 => {
                     let kind = json::parse_command(
-                        command
+                        args.command
                             .as_deref()
                             .ok_or("task_command needs --command or --file")?,
                     )?;
                     Ok(Some(json::task_command(
                         kind,
-                        json::parse_arms(&arms)?,
-                        task_id,
-                        &instruction,
+                        json::parse_arms(&args.arms)?,
+                        args.task_id,
+                        &args.instruction,
                         seq,
                         now,
                     )?))
@@ -627,32 +618,7 @@ fn run(cli: Cli) -> Result<(), Error> {
             count,
             timeout_s,
         } => echo(&names()?, &topic, count, timeout_s),
-        Command::Pub {
-            topic,
-            file,
-            generate,
-            rate,
-            count,
-            objects,
-            command,
-            arms,
-            task_id,
-            instruction,
-            linger_ms,
-        } => publish(
-            &names()?,
-            &topic,
-            file,
-            generate,
-            rate,
-            count,
-            objects,
-            command,
-            arms,
-            task_id,
-            instruction,
-            linger_ms,
-        ),
+        Command::Pub(args) => publish(&names()?, &args),
         Command::Top {
             interval_s,
             reports,
