@@ -8,8 +8,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use dgv_ipc::limits::STAGE_COUNT;
 use dgv_ipc::{
-    open_publisher, open_subscriber, ActionIncrements, Diagnostics, JointState, OpenPortError,
-    PerceptionPriors, PlannerStatus, ServiceNames, Stage, StatusReason, TaskCommand,
+    open_publisher, open_subscriber, ActionIncrements, Diagnostics, InputFlags, JointState,
+    OpenPortError, PerceptionPriors, PlannerStatus, ServiceNames, Stage, StatusReason, TaskCommand,
 };
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
@@ -239,7 +239,6 @@ impl Daemon {
     ) {
         let d = &mut self.diagnostics;
         let i = &self.inputs;
-        let status = i.status(wake.actual_ns);
         d.cycle_sequence = self.cycle;
         d.scheduled_wakeup_ns = wake.scheduled_ns;
         d.actual_wakeup_ns = wake.actual_ns;
@@ -247,28 +246,23 @@ impl Daemon {
         d.stage_compute_ns = stage_ns;
         d.deadline_misses_total += overrun.missed_deadline as u64;
         d.skipped_periods_total += overrun.skipped_periods;
-        d.stale_joint_state_total += status.joint_state_stale as u64;
-        d.stale_priors_total += status.priors_inherited as u64;
+        let flags = report.map_or(0, |r| r.input_flags);
+        d.stale_joint_state_total += (flags & InputFlags::JOINT_STATE_STALE != 0) as u64;
+        d.stale_priors_total += (flags & InputFlags::PRIORS_INHERITED != 0) as u64;
         d.joint_states_received_total = i.joint_states_received_total;
         d.priors_received_total = i.priors_received_total;
         d.task_commands_received_total = i.task_commands_received_total;
         d.sequence_gaps_total = i.sequence_gaps_total;
         d.rejected_total = i.rejected_total;
-        let (status, reason, flags, perturbed, objects) = match report {
-            Some(r) => (
-                r.status,
-                r.reason,
-                r.input_flags,
-                r.perturbed_node_count,
-                r.object_count,
-            ),
-            None => (PlannerStatus::Fault, StatusReason::None, 0, 0, 0),
+        let (status, reason, perturbed, objects) = match report {
+            Some(r) => (r.status, r.reason, r.perturbed_node_count, r.object_count),
+            None => (PlannerStatus::Fault, StatusReason::None, 0, 0),
         };
         d.status = status.as_u32();
         d.reason = reason.as_u32();
         d.input_flags = flags
             | if overrun.missed_deadline {
-                dgv_ipc::InputFlags::OVERRUN
+                InputFlags::OVERRUN
             } else {
                 0
             };

@@ -547,6 +547,9 @@ fn top(names: &ServiceNames, interval_s: f64, reports: Option<u64>) -> Result<()
     let mut computes = Vec::new();
     let mut last: Option<Diagnostics> = None;
     let mut report_start = monotonic_ns();
+    // Cycle rate from the sequence numbers: a monitor that misses samples still reports the
+    // daemon's true rate (latency percentiles are over the samples it did receive).
+    let mut window_first_cycle: Option<u64> = None;
     let mut done = 0;
     println!(
         "{:>8} {:>7} {:>10} {:>10} {:>10} {:>10} {:>7} {:>7} {:>8} {:>8}  status",
@@ -566,6 +569,7 @@ fn top(names: &ServiceNames, interval_s: f64, reports: Option<u64>) -> Result<()
             let d = *sample.payload();
             latencies.push((d.actual_wakeup_ns as f64 - d.scheduled_wakeup_ns as f64) / 1e3);
             computes.push(d.cycle_compute_ns as f64 / 1e3);
+            window_first_cycle.get_or_insert(d.cycle_sequence);
             last = Some(d);
         }
         let now = monotonic_ns();
@@ -577,7 +581,8 @@ fn top(names: &ServiceNames, interval_s: f64, reports: Option<u64>) -> Result<()
                 Some(d) => println!(
                     "{:>8} {:>7.1} {:>10.1} {:>10.1} {:>10.1} {:>10.1} {:>7} {:>7} {:>8} {:>8}  {} stages_us[{}]",
                     d.cycle_sequence,
-                    latencies.len() as f64 / elapsed_s,
+                    (d.cycle_sequence - window_first_cycle.unwrap_or(d.cycle_sequence)) as f64
+                        / elapsed_s,
                     percentile(&latencies, 0.5),
                     percentile(&latencies, 0.99),
                     latencies.last().copied().unwrap_or(f64::NAN),
@@ -594,12 +599,13 @@ fn top(names: &ServiceNames, interval_s: f64, reports: Option<u64>) -> Result<()
             latencies.clear();
             computes.clear();
             report_start = now;
+            window_first_cycle = last.map(|d| d.cycle_sequence);
             done += 1;
             if reports.is_some_and(|r| done >= r) {
                 return Ok(());
             }
         }
-        if node.wait(Duration::from_millis(5)).is_err() {
+        if node.wait(Duration::from_millis(1)).is_err() {
             return Ok(());
         }
     }

@@ -57,19 +57,19 @@ fn main() -> ExitCode {
             return ExitCode::from(1);
         }
     };
+    if let Some(model) = &config.model.path {
+        eprintln!(
+            "dgvd: warning: model.path = {} is not used yet: the DGV planning core is not part \
+             of this build, the planner holds",
+            model.display()
+        );
+    }
     eprintln!(
-        "dgvd: running at {} Hz, namespace `{}`, {} samples per message at {} Hz, planner: {}",
+        "dgvd: running at {} Hz, namespace `{}`, {} samples per message at {} Hz, planner: hold (safe fallback)",
         config.daemon.rate_hz,
         config.daemon.namespace,
         config.samples_per_message(),
         config.output.sample_rate_hz,
-        config
-            .model
-            .path
-            .as_ref()
-            .map_or("hold (no model configured)".to_owned(), |p| p
-                .display()
-                .to_string()),
     );
     let summary = daemon.run(stop, args.cycles);
     eprintln!(
