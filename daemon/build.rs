@@ -35,7 +35,13 @@ fn from_metadata() -> Option<PathBuf> {
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
     let manifest = PathBuf::from(std::env::var("CARGO_MANIFEST_DIR").ok()?).join("Cargo.toml");
     let out = Command::new(cargo)
-        .args(["metadata", "--format-version", "1", "--offline", "--filter-platform"])
+        .args([
+            "metadata",
+            "--format-version",
+            "1",
+            "--offline",
+            "--filter-platform",
+        ])
         .arg(std::env::var("TARGET").ok()?)
         .arg("--manifest-path")
         .arg(&manifest)
@@ -73,7 +79,12 @@ fn main() {
         "velocity_third_step2.cpp",
     ];
     let mut build = cc::Build::new();
-    build.cpp(true).std("c++20").include(src.join("include")).flag_if_supported("-Wno-unused-parameter").warnings(false);
+    build
+        .cpp(true)
+        .std("c++20")
+        .include(src.join("include"))
+        .flag_if_supported("-Wno-unused-parameter")
+        .warnings(false);
     for file in sources {
         build.file(src.join("src/ruckig").join(file));
     }

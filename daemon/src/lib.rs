@@ -11,6 +11,6 @@ pub mod inputs;
 pub mod kinematics;
 pub mod pipeline;
 pub mod robot;
-pub mod ruckig_shim;
 pub mod rt;
+pub mod ruckig_shim;
 pub mod runtime;

@@ -109,7 +109,12 @@ pub struct RuckigInput<const N: usize> {
 
 impl<const N: usize> RuckigInput<N> {
     /// At rest at `position`, target = `position`, with the given limits.
-    pub fn at_rest(position: &[f64; N], max_velocity: &[f64; N], max_acceleration: &[f64; N], max_jerk: &[f64; N]) -> Self {
+    pub fn at_rest(
+        position: &[f64; N],
+        max_velocity: &[f64; N],
+        max_acceleration: &[f64; N],
+        max_jerk: &[f64; N],
+    ) -> Self {
         Self {
             current_position: *position,
             current_velocity: [0.0; N],
@@ -131,7 +136,8 @@ type SizeFn = unsafe extern "C" fn() -> usize;
 type InitFn = unsafe extern "C" fn(*mut c_void, f64) -> i32;
 type DropFn = unsafe extern "C" fn(*mut c_void);
 type CalculateFn = unsafe extern "C" fn(*mut c_void, *const c_void, *mut f64) -> i32;
-type UpdateFn = unsafe extern "C" fn(*mut c_void, *const c_void, *mut f64, *mut f64, *mut f64) -> i32;
+type UpdateFn =
+    unsafe extern "C" fn(*mut c_void, *const c_void, *mut f64, *mut f64, *mut f64) -> i32;
 type AtTimeFn = unsafe extern "C" fn(*const c_void, f64, *mut f64, *mut f64, *mut f64);
 
 struct Api {
@@ -154,7 +160,13 @@ macro_rules! shim_api {
             fn $init(storage: *mut c_void, delta_time: f64) -> i32;
             fn $drop(storage: *mut c_void);
             fn $calc(storage: *mut c_void, input: *const c_void, duration: *mut f64) -> i32;
-            fn $update(storage: *mut c_void, input: *const c_void, p: *mut f64, v: *mut f64, a: *mut f64) -> i32;
+            fn $update(
+                storage: *mut c_void,
+                input: *const c_void,
+                p: *mut f64,
+                v: *mut f64,
+                a: *mut f64,
+            ) -> i32;
             fn $at(storage: *const c_void, t: f64, p: *mut f64, v: *mut f64, a: *mut f64);
         }
 
@@ -187,21 +199,55 @@ pub struct Ruckig<const N: usize> {
 // SAFETY: the C++ object is owned exclusively by this value and has no thread affinity.
 unsafe impl<const N: usize> Send for Ruckig<N> {}
 
-shim_api!(7, dgv_ruckig7_storage_size, dgv_ruckig7_storage_align, dgv_ruckig7_input_size, dgv_ruckig7_init, dgv_ruckig7_drop, dgv_ruckig7_calculate, dgv_ruckig7_update, dgv_ruckig7_at_time);
-shim_api!(14, dgv_ruckig14_storage_size, dgv_ruckig14_storage_align, dgv_ruckig14_input_size, dgv_ruckig14_init, dgv_ruckig14_drop, dgv_ruckig14_calculate, dgv_ruckig14_update, dgv_ruckig14_at_time);
+shim_api!(
+    7,
+    dgv_ruckig7_storage_size,
+    dgv_ruckig7_storage_align,
+    dgv_ruckig7_input_size,
+    dgv_ruckig7_init,
+    dgv_ruckig7_drop,
+    dgv_ruckig7_calculate,
+    dgv_ruckig7_update,
+    dgv_ruckig7_at_time
+);
+shim_api!(
+    14,
+    dgv_ruckig14_storage_size,
+    dgv_ruckig14_storage_align,
+    dgv_ruckig14_input_size,
+    dgv_ruckig14_init,
+    dgv_ruckig14_drop,
+    dgv_ruckig14_calculate,
+    dgv_ruckig14_update,
+    dgv_ruckig14_at_time
+);
 
 impl<const N: usize> Ruckig<N> {
     fn with_api(api: &'static Api, delta_time_s: f64) -> Self {
         // SAFETY: the size functions have no preconditions.
-        let (size, align, input_size) = unsafe { ((api.storage_size)(), (api.storage_align)(), (api.input_size)()) };
-        assert_eq!(input_size, size_of::<RuckigInput<N>>(), "C shim input layout");
+        let (size, align, input_size) = unsafe {
+            (
+                (api.storage_size)(),
+                (api.storage_align)(),
+                (api.input_size)(),
+            )
+        };
+        assert_eq!(
+            input_size,
+            size_of::<RuckigInput<N>>(),
+            "C shim input layout"
+        );
         let layout = Layout::from_size_align(size, align).expect("ruckig storage layout");
         // SAFETY: layout has a non-zero size (the C++ object is not empty).
         let storage = NonNull::new(unsafe { alloc(layout) }).expect("allocate ruckig storage");
         // SAFETY: storage is fresh, sized and aligned for the C++ object.
         let rc = unsafe { (api.init)(storage.as_ptr().cast(), delta_time_s) };
         assert_eq!(rc, 0, "ruckig construction failed");
-        Self { storage, layout, api }
+        Self {
+            storage,
+            layout,
+            api,
+        }
     }
 
     /// Plans the time-optimal jerk-limited trajectory for `input`; returns the result and its
@@ -210,7 +256,13 @@ impl<const N: usize> Ruckig<N> {
         let mut duration = 0.0;
         // SAFETY: storage holds a constructed planner; input matches the C layout (checked in
         // `new`); duration is a valid out pointer.
-        let code = unsafe { (self.api.calculate)(self.storage.as_ptr().cast(), (input as *const RuckigInput<N>).cast(), &mut duration) };
+        let code = unsafe {
+            (self.api.calculate)(
+                self.storage.as_ptr().cast(),
+                (input as *const RuckigInput<N>).cast(),
+                &mut duration,
+            )
+        };
         (RuckigResult::from_code(code), duration)
     }
 
@@ -218,15 +270,34 @@ impl<const N: usize> Ruckig<N> {
     pub fn at_time(&self, time_s: f64) -> ([f64; N], [f64; N], [f64; N]) {
         let (mut p, mut v, mut a) = ([0.0; N], [0.0; N], [0.0; N]);
         // SAFETY: storage holds a constructed planner; the out arrays have N entries.
-        unsafe { (self.api.at_time)(self.storage.as_ptr().cast(), time_s, p.as_mut_ptr(), v.as_mut_ptr(), a.as_mut_ptr()) };
+        unsafe {
+            (self.api.at_time)(
+                self.storage.as_ptr().cast(),
+                time_s,
+                p.as_mut_ptr(),
+                v.as_mut_ptr(),
+                a.as_mut_ptr(),
+            )
+        };
         (p, v, a)
     }
 
     /// ruckig's online step: the state one control cycle ahead.
-    pub fn update(&mut self, input: &RuckigInput<N>) -> (RuckigResult, [f64; N], [f64; N], [f64; N]) {
+    pub fn update(
+        &mut self,
+        input: &RuckigInput<N>,
+    ) -> (RuckigResult, [f64; N], [f64; N], [f64; N]) {
         let (mut p, mut v, mut a) = ([0.0; N], [0.0; N], [0.0; N]);
         // SAFETY: as in `calculate`; the out arrays have N entries.
-        let code = unsafe { (self.api.update)(self.storage.as_ptr().cast(), (input as *const RuckigInput<N>).cast(), p.as_mut_ptr(), v.as_mut_ptr(), a.as_mut_ptr()) };
+        let code = unsafe {
+            (self.api.update)(
+                self.storage.as_ptr().cast(),
+                (input as *const RuckigInput<N>).cast(),
+                p.as_mut_ptr(),
+                v.as_mut_ptr(),
+                a.as_mut_ptr(),
+            )
+        };
         (RuckigResult::from_code(code), p, v, a)
     }
 }

@@ -28,7 +28,11 @@ fn random_input<const N: usize>(rng: &mut Rng) -> RuckigInput<N> {
         input.current_velocity[i] = rng.range(-0.9, 0.9) * input.max_velocity[i];
         input.current_acceleration[i] = rng.range(-0.5, 0.5) * input.max_acceleration[i];
         input.target_position[i] = rng.range(-2.0, 2.0);
-        input.target_velocity[i] = if rng.next() < 0.3 { rng.range(-0.5, 0.5) * input.max_velocity[i] } else { 0.0 };
+        input.target_velocity[i] = if rng.next() < 0.3 {
+            rng.range(-0.5, 0.5) * input.max_velocity[i]
+        } else {
+            0.0
+        };
     }
     if rng.next() < 0.2 {
         input.minimum_duration = rng.range(0.5, 3.0);
@@ -64,7 +68,11 @@ fn compare<const N: usize>(ours: &mut Ruckig<N>, problems: usize, seed: u64) -> 
         let (result, duration) = ours.calculate(&input);
         let mut reference = crate_input(&input);
         let reference_result = theirs.calculate(&mut reference, &mut trajectory);
-        assert_eq!(format!("{result:?}"), format!("{reference_result:?}"), "case {case}");
+        assert_eq!(
+            format!("{result:?}"),
+            format!("{reference_result:?}"),
+            "case {case}"
+        );
         if !result.is_ok() {
             continue;
         }
@@ -74,12 +82,19 @@ fn compare<const N: usize>(ours: &mut Ruckig<N>, problems: usize, seed: u64) -> 
             let t = duration * k as f64 / 10.0;
             let (p, v, a) = ours.at_time(t);
             let (rp, rv, ra) = trajectory.at_time(t);
-            assert_eq!((p.to_vec(), v.to_vec(), a.to_vec()), (rp, rv, ra), "case {case}, t = {t}");
+            assert_eq!(
+                (p.to_vec(), v.to_vec(), a.to_vec()),
+                (rp, rv, ra),
+                "case {case}, t = {t}"
+            );
             samples += 1;
         }
         let (p, v, _) = ours.at_time(duration);
         for i in 0..N {
-            assert!((p[i] - input.target_position[i]).abs() < 1e-8, "case {case}: reaches the target");
+            assert!(
+                (p[i] - input.target_position[i]).abs() < 1e-8,
+                "case {case}: reaches the target"
+            );
             assert!((v[i] - input.target_velocity[i]).abs() < 1e-8);
         }
     }
@@ -91,7 +106,10 @@ fn the_shim_matches_the_ruckig_crate_bit_for_bit_on_random_problems() {
     let (ok7, samples7) = compare(&mut Ruckig::<7>::new(0.001), 800, 7);
     let (ok14, samples14) = compare(&mut Ruckig::<14>::new(0.001), 600, 14);
     println!("7 DoF: {ok7} trajectories, {samples7} samples; 14 DoF: {ok14} trajectories, {samples14} samples identical");
-    assert!(ok7 + ok14 >= 1000, "{ok7} + {ok14} solved problems compared");
+    assert!(
+        ok7 + ok14 >= 1000,
+        "{ok7} + {ok14} solved problems compared"
+    );
 }
 
 #[test]
@@ -115,7 +133,10 @@ fn a_minimum_duration_stretches_the_trajectory() {
     input.minimum_duration = 2.0;
     let (result, stretched) = otg.calculate(&input);
     assert!(result.is_ok());
-    assert!(fastest < 1.0 && (stretched - 2.0).abs() < 1e-9, "{fastest} {stretched}");
+    assert!(
+        fastest < 1.0 && (stretched - 2.0).abs() < 1e-9,
+        "{fastest} {stretched}"
+    );
 }
 
 #[test]
@@ -136,7 +157,14 @@ fn the_online_update_step_matches_the_ruckig_crate() {
             if !result.is_ok() {
                 break;
             }
-            assert_eq!((p.to_vec(), v.to_vec(), a.to_vec()), (output.new_position.clone(), output.new_velocity.clone(), output.new_acceleration.clone()));
+            assert_eq!(
+                (p.to_vec(), v.to_vec(), a.to_vec()),
+                (
+                    output.new_position.clone(),
+                    output.new_velocity.clone(),
+                    output.new_acceleration.clone()
+                )
+            );
             input.current_position = p;
             input.current_velocity = v;
             input.current_acceleration = a;
