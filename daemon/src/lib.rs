@@ -5,6 +5,7 @@
 //! and the `dgvd` binary is a thin CLI over [`runtime::Daemon`].
 
 pub mod clock;
+pub mod collision;
 pub mod config;
 pub mod hold;
 pub mod inputs;

@@ -154,6 +154,45 @@ fn forward_kinematics_of_both_arms_allocates_nothing() {
 }
 
 #[test]
+fn collision_distances_with_16_objects_allocate_nothing() {
+    use dgv_daemon::collision::{CollisionModel, ObjectBox};
+    let config = Config::embedded_default().unwrap();
+    let robot = urdf_rs::read_file(&config.robot.urdf).unwrap();
+    let fk = dgv_daemon::kinematics::Kinematics::from_urdf(&robot).unwrap();
+    let mut model = CollisionModel::from_urdf(&robot, &fk, 64).unwrap();
+    let mut frames = fk.frame_buffer();
+    // Objects sweep through the workspace, so separated, touching and penetrating pairs occur.
+    let scenes: Vec<(JointState, Vec<ObjectBox>)> = (1..=1000u64)
+        .map(|k| {
+            let p = priors(k, 0);
+            let mut boxes: Vec<_> = p.objects().iter().map(ObjectBox::from_prior).collect();
+            for (i, b) in boxes.iter_mut().enumerate() {
+                b.pose.translation.vector.y =
+                    -0.6 + 1.2 * ((k as f64 * 0.01 + i as f64 * 0.1) % 1.0);
+                b.pose.translation.vector.z = 1.0 + 0.3 * ((k + i as u64) as f64 * 0.05).sin();
+            }
+            (joint_state(k, 0), boxes)
+        })
+        .collect();
+    let (penetrating, count) = count_allocations(|| {
+        let mut penetrating = 0;
+        for _ in 0..10 {
+            for (state, boxes) in &scenes {
+                fk.compute(&state.position_rad, &mut frames);
+                let c = model.clearance(&frames, boxes);
+                penetrating += (c.object_m < 0.0) as u32;
+            }
+        }
+        penetrating
+    });
+    assert_eq!(count.allocations, 0, "{count:?}");
+    assert!(
+        penetrating > 0,
+        "the sweep exercised penetrating (EPA) queries"
+    );
+}
+
+#[test]
 fn the_whole_cycle_with_iceoryx2_allocates_only_iceoryx2s_48_byte_loan_bookkeeping() {
     let namespace = format!("rt{}_alloc", std::process::id());
     let config = Config::from_toml_str(&format!("[daemon]\nnamespace = \"{namespace}\"\n[realtime]\nlock_memory = false\npriority = 0\n"), None).unwrap();

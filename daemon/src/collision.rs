@@ -1,0 +1,398 @@
+//! Collision distances of both arms — self, inter-arm and arm–object — with parry3d-f64
+//! (f64 throughout: f32 GJK over-estimates capsule distances by up to 11 mm, DESIGN.md).
+//!
+//! Links are capsules from the URDF's `<collision><capsule>`; objects are the priors' boxes.
+//! Capsule pairs use the exact segment–segment distance minus the radii (negative: depth of
+//! penetration); capsule–box pairs use GJK with a persistent simplex, and EPA (persistent too)
+//! for the penetration depth. Everything is sized at start-up: [`CollisionModel::clearance`]
+//! allocates nothing.
+//!
+//! ```
+//! use dgv_daemon::{collision::CollisionModel, kinematics::Kinematics};
+//! let robot = urdf_rs::read_file(concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/robots/dual_panda.urdf")).unwrap();
+//! let fk = Kinematics::from_urdf(&robot).unwrap();
+//! let mut model = CollisionModel::from_urdf(&robot, &fk, 64).unwrap();
+//! let mut frames = fk.frame_buffer();
+//! let home = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785];
+//! let q: [f64; 14] = core::array::from_fn(|i| home[i % 7]);
+//! fk.compute(&q, &mut frames);
+//! let clearance = model.clearance(&frames, &[]);
+//! assert!(clearance.self_m > 0.0 && clearance.inter_arm_m > 0.3);
+//! ```
+
+use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
+use parry3d_f64::math::{Pose, Rot3, Vector};
+use parry3d_f64::query::details::distance_segment_segment;
+use parry3d_f64::query::epa::EPA;
+use parry3d_f64::query::gjk::{self, CsoPoint, GJKResult, VoronoiSimplex};
+use parry3d_f64::shape::{Ball, Capsule, Cuboid, Segment};
+
+use crate::kinematics::Kinematics;
+use crate::robot::RobotModelError;
+
+/// Links this close or closer along a chain are never checked against each other: their
+/// capsules overlap at the shared joint by construction.
+pub const MIN_CHAIN_SEPARATION: usize = 3;
+
+/// A link capsule, in its link frame.
+#[derive(Debug, Clone)]
+struct LinkCapsule {
+    frame: usize,
+    arm: usize,
+    chain_position: usize,
+    a: Point3<f64>,
+    b: Point3<f64>,
+    radius: f64,
+    /// The hand and the links just before it, which may touch a grasped target.
+    near_hand: bool,
+}
+
+/// An object box in the world frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ObjectBox {
+    /// Pose of the box centre.
+    pub pose: Isometry3<f64>,
+    /// Half extents along the box axes (m).
+    pub half_extents: Vector3<f64>,
+    /// A task target: the hand may touch it (grasping), the rest of the arm may not.
+    pub target: bool,
+}
+
+impl ObjectBox {
+    /// The box of a prior: pose `[x y z qx qy qz qw]`, box `[min xyz, max xyz]` in the
+    /// object frame.
+    pub fn from_prior(prior: &dgv_ipc::ObjectPrior) -> Self {
+        let p = &prior.pose;
+        let rotation =
+            UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(p[6], p[3], p[4], p[5]));
+        let b = &prior.box_m;
+        let centre_local = Vector3::new(b[0] + b[3], b[1] + b[4], b[2] + b[5]) * 0.5;
+        let half_extents = Vector3::new(b[3] - b[0], b[4] - b[1], b[5] - b[2]) * 0.5;
+        let origin = Isometry3::from_parts(Vector3::new(p[0], p[1], p[2]).into(), rotation);
+        Self {
+            pose: origin * Isometry3::translation(centre_local.x, centre_local.y, centre_local.z),
+            half_extents,
+            target: prior.target == 1,
+        }
+    }
+}
+
+/// Signed distance between two capsules given by segment end points and radii (m; negative:
+/// penetration depth, exact).
+pub fn capsule_capsule_m(
+    a: (Point3<f64>, Point3<f64>),
+    radius_a: f64,
+    b: (Point3<f64>, Point3<f64>),
+    radius_b: f64,
+) -> f64 {
+    let sa = Segment::new(to_parry(&a.0), to_parry(&a.1));
+    let sb = Segment::new(to_parry(&b.0), to_parry(&b.1));
+    distance_segment_segment(&Pose::IDENTITY, &sa, &sb) - radius_a - radius_b
+}
+
+/// Capsule–box signed distance with a persistent GJK simplex and EPA (no allocation per
+/// query once warmed up).
+pub struct CapsuleBoxQuery {
+    simplex: VoronoiSimplex,
+    epa: EPA,
+}
+
+impl Default for CapsuleBoxQuery {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl CapsuleBoxQuery {
+    /// A query object, warmed up so EPA's buffers reach their working size now.
+    pub fn new() -> Self {
+        let mut query = Self {
+            simplex: VoronoiSimplex::new(),
+            epa: EPA::new(),
+        };
+        // EPA's buffers grow with the number of polytope faces a query needs (≤ 100
+        // iterations). Deep, oblique penetrations of thin boxes by fat capsules need the
+        // most; run a spread of them so the buffers reach their working size at start-up.
+        for k in 0..2000 {
+            let t = k as f64;
+            let object = ObjectBox {
+                pose: Isometry3::from_parts(
+                    Vector3::new(
+                        0.03 * (t * 0.7).sin(),
+                        0.03 * (t * 1.3).cos(),
+                        0.02 * (t * 0.3).sin(),
+                    )
+                    .into(),
+                    UnitQuaternion::from_euler_angles(t * 0.37, t * 0.21, t * 0.53),
+                ),
+                half_extents: Vector3::new(
+                    0.01 + 0.2 * (t * 0.11).sin().abs(),
+                    0.01 + 0.2 * (t * 0.17).cos().abs(),
+                    0.01 + 0.2 * (t * 0.05).sin().abs(),
+                ),
+                target: false,
+            };
+            let radius = 0.02 + 0.1 * (t * 0.29).sin().abs();
+            let half = 0.3 * (t * 0.07).cos().abs();
+            let _ = query.signed_distance_m(
+                (Point3::new(-half, 0.0, 0.0), Point3::new(half, 0.0, 0.0)),
+                radius,
+                &object,
+            );
+        }
+        // Round shapes never let EPA converge early: overlapping balls run it to its
+        // iteration limit, which bounds the buffer sizes any capsule–box query can need.
+        for k in 0..64 {
+            let t = k as f64;
+            let pos12 =
+                Pose::from_translation(Vector::new(0.01 * t.sin(), 0.01 * t.cos(), 0.001 * t));
+            let (a, b) = (Ball::new(0.1 + 0.01 * t), Ball::new(0.2));
+            query
+                .simplex
+                .reset(CsoPoint::from_shapes(&pos12, &a, &b, Vector::X));
+            if let GJKResult::Intersection =
+                gjk::closest_points(&pos12, &a, &b, f64::MAX, true, &mut query.simplex)
+            {
+                let _ = query.epa.closest_points(&pos12, &a, &b, &query.simplex);
+            }
+        }
+        query
+    }
+
+    /// Signed distance between a capsule (world end points, radius) and a box (m; negative:
+    /// penetration depth from EPA).
+    pub fn signed_distance_m(
+        &mut self,
+        segment: (Point3<f64>, Point3<f64>),
+        radius: f64,
+        object: &ObjectBox,
+    ) -> f64 {
+        let capsule = Capsule::new(to_parry(&segment.0), to_parry(&segment.1), radius);
+        let he = object.half_extents;
+        self.capsule_cuboid(
+            &capsule,
+            &pose_to_parry(&object.pose),
+            &Cuboid::new(Vector::new(he.x, he.y, he.z)),
+        )
+    }
+
+    fn capsule_cuboid(&mut self, capsule: &Capsule, box_pose: &Pose, cuboid: &Cuboid) -> f64 {
+        let dir = -box_pose.translation;
+        let dir = if dir.length_squared() > 1e-18 {
+            dir.normalize()
+        } else {
+            Vector::X
+        };
+        self.simplex
+            .reset(CsoPoint::from_shapes(box_pose, capsule, cuboid, dir));
+        match gjk::closest_points(box_pose, capsule, cuboid, f64::MAX, true, &mut self.simplex) {
+            GJKResult::ClosestPoints(p1, p2, _) => (p1 - p2).length(),
+            GJKResult::Intersection => {
+                match self
+                    .epa
+                    .closest_points(box_pose, capsule, cuboid, &self.simplex)
+                {
+                    Some((p1, p2, _)) => -(p1 - p2).length(),
+                    None => 0.0,
+                }
+            }
+            GJKResult::NoIntersection(_) | GJKResult::Proximity(_) => 0.0,
+        }
+    }
+}
+
+/// Smallest distances found by one query, with the pair that has it. Negative distances are
+/// penetration depths. `f64::INFINITY` when a class has no pairs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Clearance {
+    /// Between links of the same arm (m).
+    pub self_m: f64,
+    /// Capsules of the closest self pair.
+    pub self_pair: (usize, usize),
+    /// Between the two arms (m).
+    pub inter_arm_m: f64,
+    /// Capsules of the closest inter-arm pair.
+    pub inter_arm_pair: (usize, usize),
+    /// Between an arm and an object (m).
+    pub object_m: f64,
+    /// Capsule and object index of the closest arm–object pair.
+    pub object_pair: (usize, usize),
+}
+
+/// Link capsules, the pairs to check, and the query scratch.
+pub struct CollisionModel {
+    capsules: Vec<LinkCapsule>,
+    self_pairs: Vec<(usize, usize)>,
+    inter_arm_pairs: Vec<(usize, usize)>,
+    world: Vec<Capsule>,
+    /// Capsule × object signed distances of the last query (row-major by capsule).
+    link_object_m: Vec<f64>,
+    max_objects: usize,
+    boxes: CapsuleBoxQuery,
+}
+
+fn to_parry(p: &Point3<f64>) -> Vector {
+    Vector::new(p.x, p.y, p.z)
+}
+
+fn pose_to_parry(pose: &Isometry3<f64>) -> Pose {
+    let t = pose.translation.vector;
+    let q = pose.rotation.quaternion();
+    Pose::from_parts(
+        Vector::new(t.x, t.y, t.z),
+        Rot3::from_xyzw(q.i, q.j, q.k, q.w),
+    )
+}
+
+impl CollisionModel {
+    /// Reads every link capsule on the FK chains; `max_objects` sizes the arm–object table.
+    pub fn from_urdf(
+        robot: &urdf_rs::Robot,
+        fk: &Kinematics,
+        max_objects: usize,
+    ) -> Result<Self, RobotModelError> {
+        let mut capsules = Vec::new();
+        for (frame, name) in fk.frame_names().iter().enumerate() {
+            let link = robot
+                .links
+                .iter()
+                .find(|l| &l.name == name)
+                .ok_or_else(|| RobotModelError::MissingJoint {
+                    joint: format!("(link `{name}`)"),
+                })?;
+            let arm = fk.arm_of_frame(frame);
+            let chain_position = (0..frame).filter(|&f| fk.arm_of_frame(f) == arm).count();
+            for collision in &link.collision {
+                let urdf_rs::Geometry::Capsule { radius, length } = collision.geometry else {
+                    return Err(RobotModelError::BadLimit {
+                        joint: name.clone(),
+                        limit: "collision",
+                        problem: "must be a <capsule radius length> (the planner checks capsules)"
+                            .into(),
+                    });
+                };
+                if !(radius > 0.0 && length >= 0.0) {
+                    return Err(RobotModelError::BadLimit {
+                        joint: name.clone(),
+                        limit: "collision",
+                        problem: format!(
+                            "capsule radius {radius} / length {length} must be positive"
+                        ),
+                    });
+                }
+                let [x, y, z] = collision.origin.xyz.0;
+                let [r, p, yaw] = collision.origin.rpy.0;
+                let origin = Isometry3::from_parts(
+                    Vector3::new(x, y, z).into(),
+                    UnitQuaternion::from_euler_angles(r, p, yaw),
+                );
+                let half = length / 2.0;
+                capsules.push(LinkCapsule {
+                    frame,
+                    arm,
+                    chain_position,
+                    a: origin * Point3::new(0.0, 0.0, -half),
+                    b: origin * Point3::new(0.0, 0.0, half),
+                    radius,
+                    near_hand: name.ends_with("_hand") || name.ends_with("_link7"),
+                });
+            }
+        }
+        let mut self_pairs = Vec::new();
+        let mut inter_arm_pairs = Vec::new();
+        for i in 0..capsules.len() {
+            for j in i + 1..capsules.len() {
+                let (a, b) = (&capsules[i], &capsules[j]);
+                if a.arm != b.arm {
+                    inter_arm_pairs.push((i, j));
+                } else if a.chain_position.abs_diff(b.chain_position) >= MIN_CHAIN_SEPARATION {
+                    self_pairs.push((i, j));
+                }
+            }
+        }
+        let world = capsules
+            .iter()
+            .map(|c| Capsule::new(to_parry(&c.a), to_parry(&c.b), c.radius))
+            .collect();
+        Ok(Self {
+            link_object_m: vec![f64::INFINITY; capsules.len() * max_objects],
+            capsules,
+            self_pairs,
+            inter_arm_pairs,
+            world,
+            max_objects,
+            boxes: CapsuleBoxQuery::new(),
+        })
+    }
+
+    /// Number of link capsules.
+    pub fn capsule_count(&self) -> usize {
+        self.capsules.len()
+    }
+
+    /// FK frame index of capsule `capsule`.
+    pub fn capsule_frame(&self, capsule: usize) -> usize {
+        self.capsules[capsule].frame
+    }
+
+    /// Self-collision and inter-arm pairs checked.
+    pub fn pair_counts(&self) -> (usize, usize) {
+        (self.self_pairs.len(), self.inter_arm_pairs.len())
+    }
+
+    /// Signed distance between capsule `capsule` and object `object` from the last
+    /// [`clearance`](Self::clearance) (m; infinity for objects not in that query).
+    pub fn link_object_m(&self, capsule: usize, object: usize) -> f64 {
+        self.link_object_m[capsule * self.max_objects + object]
+    }
+
+    /// Distances at the configuration whose FK frames are `frames`, against `objects`
+    /// (at most `max_objects`; more are ignored).
+    pub fn clearance(&mut self, frames: &[Isometry3<f64>], objects: &[ObjectBox]) -> Clearance {
+        for (world, c) in self.world.iter_mut().zip(&self.capsules) {
+            let pose = &frames[c.frame];
+            world.segment = Segment::new(to_parry(&(pose * c.a)), to_parry(&(pose * c.b)));
+        }
+        let mut out = Clearance {
+            self_m: f64::INFINITY,
+            self_pair: (0, 0),
+            inter_arm_m: f64::INFINITY,
+            inter_arm_pair: (0, 0),
+            object_m: f64::INFINITY,
+            object_pair: (0, 0),
+        };
+        let capsule_distance = |world: &[Capsule], (i, j): (usize, usize)| {
+            distance_segment_segment(&Pose::IDENTITY, &world[i].segment, &world[j].segment)
+                - world[i].radius
+                - world[j].radius
+        };
+        for &pair in &self.self_pairs {
+            let d = capsule_distance(&self.world, pair);
+            if d < out.self_m {
+                (out.self_m, out.self_pair) = (d, pair);
+            }
+        }
+        for &pair in &self.inter_arm_pairs {
+            let d = capsule_distance(&self.world, pair);
+            if d < out.inter_arm_m {
+                (out.inter_arm_m, out.inter_arm_pair) = (d, pair);
+            }
+        }
+        self.link_object_m.fill(f64::INFINITY);
+        for (o, object) in objects.iter().take(self.max_objects).enumerate() {
+            let box_pose = pose_to_parry(&object.pose);
+            let he = object.half_extents;
+            let cuboid = Cuboid::new(Vector::new(he.x, he.y, he.z));
+            for c in 0..self.capsules.len() {
+                let capsule = self.world[c];
+                let d = self.boxes.capsule_cuboid(&capsule, &box_pose, &cuboid);
+                self.link_object_m[c * self.max_objects + o] = d;
+                let exempt = object.target && self.capsules[c].near_hand;
+                if !exempt && d < out.object_m {
+                    (out.object_m, out.object_pair) = (d, (c, o));
+                }
+            }
+        }
+        out
+    }
+}

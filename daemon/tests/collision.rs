@@ -1,0 +1,159 @@
+//! Collision distances against analytic cases, and the arm model's self / inter-arm /
+//! object classes on configurations whose answer is known.
+
+use dgv_daemon::collision::{capsule_capsule_m, CapsuleBoxQuery, CollisionModel, ObjectBox};
+use dgv_daemon::kinematics::Kinematics;
+use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
+
+const TOLERANCE_M: f64 = 1e-6;
+
+fn p(x: f64, y: f64, z: f64) -> Point3<f64> {
+    Point3::new(x, y, z)
+}
+
+fn cuboid(centre: [f64; 3], yaw: f64, half: [f64; 3]) -> ObjectBox {
+    ObjectBox {
+        pose: Isometry3::from_parts(
+            Vector3::from(centre).into(),
+            UnitQuaternion::from_euler_angles(0.0, 0.0, yaw),
+        ),
+        half_extents: Vector3::from(half),
+        target: false,
+    }
+}
+
+#[test]
+fn capsule_capsule_distances_equal_the_analytic_values() {
+    // Parallel axes 0.5 apart, radii 0.1 each.
+    let d = capsule_capsule_m(
+        (p(0.0, 0.0, 0.0), p(0.0, 0.0, 1.0)),
+        0.1,
+        (p(0.5, 0.0, 0.0), p(0.5, 0.0, 1.0)),
+        0.1,
+    );
+    assert!((d - 0.3).abs() < TOLERANCE_M, "{d}");
+    // Skew (crossing) axes 0.5 apart.
+    let d = capsule_capsule_m(
+        (p(-1.0, 0.0, 0.0), p(1.0, 0.0, 0.0)),
+        0.1,
+        (p(0.0, -1.0, 0.5), p(0.0, 1.0, 0.5)),
+        0.1,
+    );
+    assert!((d - 0.3).abs() < TOLERANCE_M, "{d}");
+    // Collinear, end to end with a 0.2 gap between the end points.
+    let d = capsule_capsule_m(
+        (p(0.0, 0.0, 0.0), p(0.0, 0.0, 1.0)),
+        0.05,
+        (p(0.0, 0.0, 1.2), p(0.0, 0.0, 2.0)),
+        0.05,
+    );
+    assert!((d - 0.1).abs() < TOLERANCE_M, "{d}");
+    // Penetrating: axes 0.05 apart, radii 0.1 → depth 0.15.
+    let d = capsule_capsule_m(
+        (p(0.0, 0.0, 0.0), p(0.0, 0.0, 1.0)),
+        0.1,
+        (p(0.05, 0.0, 0.0), p(0.05, 0.0, 1.0)),
+        0.1,
+    );
+    assert!((d + 0.15).abs() < TOLERANCE_M, "{d}");
+}
+
+#[test]
+fn capsule_box_distances_equal_the_analytic_values() {
+    let mut query = CapsuleBoxQuery::new();
+    let block = cuboid([0.0, 0.0, 0.0], 0.0, [0.1, 0.2, 0.3]);
+    // Above the top face.
+    let d = query.signed_distance_m((p(0.0, 0.0, 0.5), p(0.0, 0.0, 1.0)), 0.05, &block);
+    assert!((d - 0.15).abs() < TOLERANCE_M, "{d}");
+    // Beside a vertical edge: closest feature is the corner line at (0.1, 0.2).
+    let d = query.signed_distance_m((p(0.4, 0.6, -0.1), p(0.4, 0.6, 0.1)), 0.1, &block);
+    assert!((d - 0.4).abs() < TOLERANCE_M, "{d}");
+    // A box turned 90° about z: its y extent becomes 0.1.
+    let turned = cuboid(
+        [0.0, 0.0, 0.0],
+        std::f64::consts::FRAC_PI_2,
+        [0.1, 0.2, 0.3],
+    );
+    let d = query.signed_distance_m((p(-1.0, 0.5, 0.0), p(1.0, 0.5, 0.0)), 0.05, &turned);
+    assert!((d - 0.35).abs() < TOLERANCE_M, "{d}");
+    // Straight through the centre: the shallowest way out is along x, 0.1 + 0.05.
+    let d = query.signed_distance_m((p(0.0, 0.0, -1.0), p(0.0, 0.0, 1.0)), 0.05, &block);
+    assert!((d + 0.15).abs() < 1e-4, "{d}");
+}
+
+fn model() -> (Kinematics, CollisionModel) {
+    let robot = urdf_rs::read_file(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../configs/robots/dual_panda.urdf"
+    ))
+    .unwrap();
+    let fk = Kinematics::from_urdf(&robot).unwrap();
+    let model = CollisionModel::from_urdf(&robot, &fk, 8).unwrap();
+    (fk, model)
+}
+
+fn both(arm: [f64; 7]) -> [f64; 14] {
+    core::array::from_fn(|i| arm[i % 7])
+}
+
+const HOME: [f64; 7] = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785];
+
+#[test]
+fn the_home_pose_is_free_of_every_collision_class() {
+    let (fk, mut model) = model();
+    let mut frames = fk.frame_buffer();
+    fk.compute(&both(HOME), &mut frames);
+    let c = model.clearance(&frames, &[]);
+    assert!(c.self_m > 0.0, "{c:?}");
+    assert!(c.inter_arm_m > 0.3, "{c:?}");
+    assert_eq!(c.object_m, f64::INFINITY);
+    let (self_pairs, inter_pairs) = model.pair_counts();
+    assert!(
+        self_pairs > 20 && inter_pairs == 81,
+        "{self_pairs} self, {inter_pairs} inter-arm pairs"
+    );
+}
+
+#[test]
+fn arms_reaching_for_each_other_collide_across_the_table() {
+    let (fk, mut model) = model();
+    let mut frames = fk.frame_buffer();
+    fk.compute(&both([0.0, 1.5, 0.0, -0.1, 0.0, 1.6, 0.0]), &mut frames);
+    let c = model.clearance(&frames, &[]);
+    assert!(c.inter_arm_m < 0.0, "{c:?}");
+}
+
+#[test]
+fn a_fully_folded_elbow_is_a_self_collision() {
+    let (fk, mut model) = model();
+    let mut frames = fk.frame_buffer();
+    fk.compute(&both([0.0, 0.0, 0.0, -3.05, 0.0, 0.5, 0.0]), &mut frames);
+    let c = model.clearance(&frames, &[]);
+    assert!(c.self_m < 0.0, "{c:?}");
+}
+
+#[test]
+fn an_obstacle_at_the_hand_collides_but_a_target_there_may_be_grasped() {
+    let (fk, mut model) = model();
+    let mut frames = fk.frame_buffer();
+    fk.compute(&both(HOME), &mut frames);
+    let grasp = frames[fk.frame_index("arm0_grasp").unwrap()]
+        .translation
+        .vector;
+    let mut object = cuboid([grasp.x, grasp.y, grasp.z], 0.0, [0.02, 0.02, 0.02]);
+    let c = model.clearance(&frames, &[object]);
+    assert!(c.object_m < 0.0, "obstacle in the hand: {c:?}");
+    object.target = true;
+    let c = model.clearance(&frames, &[object]);
+    assert!(
+        c.object_m > 0.0,
+        "target in the hand is exempt for the hand: {c:?}"
+    );
+    let hand_capsule = (0..model.capsule_count())
+        .find(|&i| fk.frame_names()[model.capsule_frame(i)] == "arm0_hand")
+        .unwrap();
+    assert!(
+        model.link_object_m(hand_capsule, 0) < 0.0,
+        "the distance itself is still reported"
+    );
+}
