@@ -53,7 +53,11 @@ pub unsafe extern "C" fn realloc(ptr: *mut c_void, size: usize) -> *mut c_void {
     unsafe { __libc_realloc(ptr, size) }
 }
 
+/// One counted region at a time: the counter is process-wide.
+static COUNTING: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 fn count_c_allocations(f: impl FnOnce()) -> u64 {
+    let _only_us = COUNTING.lock().unwrap_or_else(|e| e.into_inner());
     C_ALLOCATIONS.store(0, Ordering::Relaxed);
     // SAFETY: see note_c_allocation.
     COUNTED_THREAD.store(unsafe { libc::pthread_self() } as usize, Ordering::Relaxed);
