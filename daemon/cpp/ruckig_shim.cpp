@@ -24,7 +24,7 @@ struct Input {
     double max_jerk[N];
     double minimum_duration;  // NaN: none
     int synchronization;      // ruckig::Synchronization
-    int reserved;
+    int control_interface;    // ruckig::ControlInterface: 0 position, 1 velocity
 };
 
 template <size_t N>
@@ -54,6 +54,7 @@ struct Planner {
             input.minimum_duration = in.minimum_duration;
         }
         input.synchronization = static_cast<ruckig::Synchronization>(in.synchronization);
+        input.control_interface = static_cast<ruckig::ControlInterface>(in.control_interface);
     }
 };
 

@@ -15,3 +15,5 @@ pub mod robot;
 pub mod rt;
 pub mod ruckig_shim;
 pub mod runtime;
+pub mod safety;
+pub mod time_parameterization;

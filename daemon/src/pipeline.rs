@@ -18,8 +18,8 @@
 //!
 //! let config = Config::embedded_default().unwrap();
 //! let limits = dgv_daemon::robot::JointLimits::from_urdf_file(&config.robot.urdf).unwrap();
-//! let inputs = InputTracker::new(InputLimits::new(&config, limits));
-//! let mut pipeline = Pipeline::new(&config);
+//! let inputs = InputTracker::new(InputLimits::new(&config, limits.clone()));
+//! let mut pipeline = Pipeline::new(&config, limits);
 //! let mut out = ActionIncrements::zeroed();
 //! let report = pipeline.plan(&CycleContext { cycle_sequence: 1, t0_ns: 1_000, now_ns: 1_000 }, &inputs, &mut out);
 //! assert_eq!(report.status, PlannerStatus::Hold);
@@ -32,6 +32,8 @@ use dgv_ipc::{ActionIncrements, InputFlags, PlannerStatus, StatusReason};
 use crate::config::Config;
 use crate::hold::write_hold;
 use crate::inputs::{InputStatus, InputTracker};
+use crate::robot::JointLimits;
+use crate::time_parameterization::TimeParameterizer;
 
 /// Timing and identity of one cycle.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -62,11 +64,11 @@ pub struct PlanReport {
 }
 
 /// The stages, sized at start-up.
-#[derive(Debug)]
 pub struct Pipeline {
     samples_per_message: usize,
     sample_period_ns: u64,
     has_model: bool,
+    timing: TimeParameterizer,
 }
 
 /// Why no plan can be made from `status`, in priority order; `None` when planning may run.
@@ -104,12 +106,36 @@ pub fn fallback(
 }
 
 impl Pipeline {
-    /// Sizes every stage from the config.
-    pub fn new(config: &Config) -> Self {
+    /// Sizes every stage from the config and the robot's limits.
+    pub fn new(config: &Config, limits: JointLimits) -> Self {
+        let samples = config.samples_per_message();
         Self {
-            samples_per_message: config.samples_per_message(),
+            samples_per_message: samples,
             sample_period_ns: config.sample_period_ns(),
             has_model: false,
+            timing: TimeParameterizer::new(
+                limits,
+                config.sample_period_ns() as f64 * 1e-9,
+                samples,
+            ),
+        }
+    }
+
+    /// Writes a stop into `out`: from the measured state to standstill as fast as the
+    /// acceleration and jerk limits allow (zero increments when already at rest). Without a
+    /// measured state, or if ruckig refuses the state, no motion is commanded at all.
+    pub fn write_stop(
+        &mut self,
+        out: &mut ActionIncrements,
+        measured: Option<&dgv_ipc::JointState>,
+        status: PlannerStatus,
+        reason: StatusReason,
+    ) {
+        write_hold(out, measured, self.samples_per_message, status, reason);
+        if let Some(state) = measured {
+            if self.timing.brake(state, out).is_err() {
+                write_hold(out, measured, self.samples_per_message, status, reason);
+            }
         }
     }
 
@@ -150,20 +176,18 @@ impl Pipeline {
 
         let (planner_status, reason) = fallback(&status, inputs, self.has_model)
             .unwrap_or((PlannerStatus::Hold, StatusReason::NoModel));
-        write_hold(
-            out,
-            inputs.joint_state(),
-            self.samples_per_message,
-            planner_status,
-            reason,
-        );
+        let t_stop = crate::clock::monotonic_ns();
+        self.write_stop(out, inputs.joint_state(), planner_status, reason);
+        let mut stage_compute_ns = [0; STAGE_COUNT];
+        stage_compute_ns[dgv_ipc::Stage::TimeParameterization as usize] =
+            crate::clock::monotonic_ns() - t_stop;
         PlanReport {
             status: planner_status,
             reason,
             input_flags: flags,
             perturbed_node_count: 0,
             object_count: inputs.priors().map_or(0, |p| p.object_count),
-            stage_compute_ns: [0; STAGE_COUNT],
+            stage_compute_ns,
         }
     }
 }

@@ -104,7 +104,18 @@ pub struct RuckigInput<const N: usize> {
     pub minimum_duration: f64,
     /// A [`Synchronization`] as `i32`.
     pub synchronization: i32,
-    reserved: i32,
+    /// A [`ControlInterface`] as `i32`.
+    pub control_interface: i32,
+}
+
+/// What the target constrains (ruckig's `ControlInterface`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(i32)]
+pub enum ControlInterface {
+    /// Reach the target position, velocity and acceleration (default).
+    Position = 0,
+    /// Reach the target velocity and acceleration; positions are free (braking).
+    Velocity = 1,
 }
 
 impl<const N: usize> RuckigInput<N> {
@@ -127,7 +138,7 @@ impl<const N: usize> RuckigInput<N> {
             max_jerk: *max_jerk,
             minimum_duration: f64::NAN,
             synchronization: Synchronization::Time as i32,
-            reserved: 0,
+            control_interface: ControlInterface::Position as i32,
         }
     }
 }

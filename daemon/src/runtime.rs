@@ -17,7 +17,6 @@ use iceoryx2::prelude::*;
 
 use crate::clock::{monotonic_ns, LoopClock, Overrun, Wakeup};
 use crate::config::Config;
-use crate::hold::write_hold;
 use crate::inputs::{InputLimits, InputTracker};
 use crate::pipeline::{CycleContext, Pipeline, PlanReport};
 use crate::robot::{JointLimits, RobotModelError};
@@ -105,8 +104,8 @@ impl Daemon {
             increments: open_publisher(&node, &names.action_increments)?,
             diagnostics_out: open_publisher(&node, &names.diagnostics)?,
             _node: node,
-            inputs: InputTracker::new(InputLimits::new(config, joints)),
-            pipeline: Pipeline::new(config),
+            inputs: InputTracker::new(InputLimits::new(config, joints.clone())),
+            pipeline: Pipeline::new(config, joints),
             clock: LoopClock::new(config.period_ns(), monotonic_ns()),
             diagnostics: Diagnostics::zeroed(),
             cycle: 0,
@@ -281,10 +280,9 @@ impl Daemon {
         };
         self.publish_increments(|pipeline, inputs, out| {
             let mut report = pipeline.plan(&cycle, inputs, out);
-            write_hold(
+            pipeline.write_stop(
                 out,
                 inputs.joint_state(),
-                pipeline.samples_per_message(),
                 PlannerStatus::Hold,
                 StatusReason::Shutdown,
             );

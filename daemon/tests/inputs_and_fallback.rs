@@ -15,8 +15,8 @@ fn tracker() -> (InputTracker, Pipeline) {
     let config = Config::embedded_default().unwrap();
     let limits = JointLimits::from_urdf_file(&config.robot.urdf).unwrap();
     (
-        InputTracker::new(InputLimits::new(&config, limits)),
-        Pipeline::new(&config),
+        InputTracker::new(InputLimits::new(&config, limits.clone())),
+        Pipeline::new(&config, limits),
     )
 }
 

@@ -80,8 +80,8 @@ fn task(k: u64, t_ns: u64) -> TaskCommand {
 fn the_daemon_cycle_allocates_nothing_over_10000_cycles_with_16_objects_and_perturbations() {
     let config = Config::embedded_default().unwrap();
     let limits = JointLimits::from_urdf_file(&config.robot.urdf).unwrap();
-    let mut inputs = InputTracker::new(InputLimits::new(&config, limits));
-    let mut pipeline = Pipeline::new(&config);
+    let mut inputs = InputTracker::new(InputLimits::new(&config, limits.clone()));
+    let mut pipeline = Pipeline::new(&config, limits);
     let mut out = Box::new(ActionIncrements::zeroed());
     // Messages are built outside the counted region, as they arrive in shared memory.
     let t0 = 10 * PERIOD_NS;
@@ -190,6 +190,40 @@ fn collision_distances_with_16_objects_allocate_nothing() {
         penetrating > 0,
         "the sweep exercised penetrating (EPA) queries"
     );
+}
+
+#[test]
+fn the_safety_filter_allocates_nothing() {
+    use dgv_daemon::collision::{CollisionModel, ObjectBox};
+    use dgv_daemon::safety::SafetyFilter;
+    let config = Config::embedded_default().unwrap();
+    let robot = urdf_rs::read_file(&config.robot.urdf).unwrap();
+    let fk = dgv_daemon::kinematics::Kinematics::from_urdf(&robot).unwrap();
+    let collision = CollisionModel::from_urdf(&robot, &fk, 64).unwrap();
+    let limits = JointLimits::from_urdf(&robot).unwrap();
+    let mut filter = SafetyFilter::new(limits, 0.02, fk, collision, 16);
+    let cases: Vec<_> = (1..=500u64)
+        .map(|k| {
+            let boxes: Vec<_> = priors(k, 0)
+                .objects()
+                .iter()
+                .map(ObjectBox::from_prior)
+                .collect();
+            let chunk: Vec<[f64; 14]> = (0..8)
+                .map(|s| core::array::from_fn(|j| 0.02 * ((k + s + j as u64) as f64).sin()))
+                .collect();
+            (joint_state(k, 0).position_rad, chunk, boxes)
+        })
+        .collect();
+    let (interventions, count) = count_allocations(|| {
+        let mut interventions = 0;
+        for (start, chunk, boxes) in &cases {
+            interventions += filter.filter(start, chunk, 0.05, boxes).intervened() as u32;
+        }
+        interventions
+    });
+    assert_eq!(count.allocations, 0, "{count:?}");
+    assert!(interventions > 0, "some chunks were corrected");
 }
 
 #[test]

@@ -1,0 +1,217 @@
+//! Safety filter: turns a proposed chunk of joint increments into targets that respect the
+//! URDF limits and keep the collision margin — or shortens the chunk, or holds. It never
+//! passes a violation through, and it counts every intervention per [`SafetyReason`].
+//!
+//! In order: non-finite proposals are refused (hold); absolute targets are clamped to the
+//! position limits (minus a margin); the chunk is scaled towards the measured position so its
+//! finite-difference velocity, acceleration and jerk stay within the limits; each step's
+//! configuration is checked for self, inter-arm and arm–object clearance, and the chunk ends
+//! before the first step that comes closer than `collision_margin_m` (unless it moves *away*
+//! from a contact that the measured configuration already has). The transition from the
+//! measured state into the first target is left to ruckig, which is exact for jerk limits.
+
+use dgv_ipc::limits::{JOINT_COUNT, SAFETY_REASON_COUNT};
+use dgv_ipc::SafetyReason;
+use nalgebra::Isometry3;
+
+use crate::collision::{Clearance, CollisionModel, ObjectBox};
+use crate::kinematics::Kinematics;
+use crate::robot::JointLimits;
+
+/// Targets stay this far inside the position limits (rad).
+pub const POSITION_MARGIN_RAD: f64 = 0.01;
+/// A step counts as "moving away" from an existing contact only by at least this much (m).
+pub const IMPROVEMENT_M: f64 = 1e-4;
+
+/// What the filter let through.
+#[derive(Debug, Clone)]
+pub struct FilteredChunk {
+    /// Absolute joint targets per step (rad); the first `steps` are valid.
+    pub targets_rad: Vec<[f64; JOINT_COUNT]>,
+    /// Valid steps (0: hold).
+    pub steps: usize,
+    /// Interventions of this call, per [`SafetyReason`].
+    pub interventions: [u32; SAFETY_REASON_COUNT],
+    /// The factor the chunk was slowed by (1: not slowed).
+    pub slowdown: f64,
+    /// Clearance at the measured configuration.
+    pub clearance_now: Clearance,
+}
+
+impl FilteredChunk {
+    /// Whether anything was changed.
+    pub fn intervened(&self) -> bool {
+        self.interventions.iter().any(|&n| n > 0)
+    }
+}
+
+/// The filter with its preallocated scratch.
+pub struct SafetyFilter {
+    limits: JointLimits,
+    margin_m: f64,
+    fk: Kinematics,
+    collision: CollisionModel,
+    frames: Vec<Isometry3<f64>>,
+    out: FilteredChunk,
+}
+
+fn collision_reason(now: &Clearance, step: &Clearance, margin: f64) -> Option<SafetyReason> {
+    let violates = |d: f64, d_now: f64| d < margin && d < d_now - IMPROVEMENT_M;
+    if violates(step.self_m, now.self_m) {
+        Some(SafetyReason::SelfCollision)
+    } else if violates(step.inter_arm_m, now.inter_arm_m) {
+        Some(SafetyReason::InterArmCollision)
+    } else if violates(step.object_m, now.object_m) {
+        Some(SafetyReason::ObjectCollision)
+    } else {
+        None
+    }
+}
+
+impl SafetyFilter {
+    /// A filter for chunks of up to `max_steps` steps.
+    pub fn new(
+        limits: JointLimits,
+        collision_margin_m: f64,
+        fk: Kinematics,
+        collision: CollisionModel,
+        max_steps: usize,
+    ) -> Self {
+        let frames = fk.frame_buffer();
+        let infinity = Clearance {
+            self_m: f64::INFINITY,
+            self_pair: (0, 0),
+            inter_arm_m: f64::INFINITY,
+            inter_arm_pair: (0, 0),
+            object_m: f64::INFINITY,
+            object_pair: (0, 0),
+        };
+        Self {
+            limits,
+            margin_m: collision_margin_m,
+            fk,
+            collision,
+            frames,
+            out: FilteredChunk {
+                targets_rad: vec![[0.0; JOINT_COUNT]; max_steps],
+                steps: 0,
+                interventions: [0; SAFETY_REASON_COUNT],
+                slowdown: 1.0,
+                clearance_now: infinity,
+            },
+        }
+    }
+
+    /// The collision model (its link–object distances are those of the last check).
+    pub fn collision(&self) -> &CollisionModel {
+        &self.collision
+    }
+
+    fn clearance_at(&mut self, q: &[f64; JOINT_COUNT], objects: &[ObjectBox]) -> Clearance {
+        self.fk.compute(q, &mut self.frames);
+        self.collision.clearance(&self.frames, objects)
+    }
+
+    /// Filters `increments_rad` (per step, from the measured position `measured_rad`; a step
+    /// lasts `step_period_s`) against the limits and `objects`.
+    pub fn filter(
+        &mut self,
+        measured_rad: &[f64; JOINT_COUNT],
+        increments_rad: &[[f64; JOINT_COUNT]],
+        step_period_s: f64,
+        objects: &[ObjectBox],
+    ) -> &FilteredChunk {
+        let steps = increments_rad.len().min(self.out.targets_rad.len());
+        self.out.interventions = [0; SAFETY_REASON_COUNT];
+        self.out.slowdown = 1.0;
+        self.out.steps = 0;
+        let l = &self.limits;
+        let lo = |j: usize| l.position_min_rad[j] + POSITION_MARGIN_RAD;
+        let hi = |j: usize| l.position_max_rad[j] - POSITION_MARGIN_RAD;
+        let start: [f64; JOINT_COUNT] =
+            core::array::from_fn(|j| measured_rad[j].clamp(lo(j), hi(j)));
+
+        if increments_rad[..steps]
+            .iter()
+            .flatten()
+            .any(|d| !d.is_finite())
+        {
+            self.out.interventions[SafetyReason::NonFiniteOutput as usize] += 1;
+            return &self.out;
+        }
+
+        // Absolute targets, clamped to the position limits.
+        let mut q = start;
+        let mut clamped = false;
+        for (k, increment) in increments_rad[..steps].iter().enumerate() {
+            for j in 0..JOINT_COUNT {
+                let wanted = q[j] + increment[j];
+                q[j] = wanted.clamp(lo(j), hi(j));
+                clamped |= q[j] != wanted;
+            }
+            self.out.targets_rad[k] = q;
+        }
+        if clamped {
+            self.out.interventions[SafetyReason::PositionLimit as usize] += 1;
+        }
+
+        // Finite-difference velocity, acceleration and jerk within the chunk.
+        let dt = step_period_s;
+        let (mut rv, mut ra, mut rj) = (0.0f64, 0.0f64, 0.0f64);
+        let mut previous = start;
+        let (mut v_prev, mut a_prev) = ([0.0; JOINT_COUNT], [0.0; JOINT_COUNT]);
+        for k in 0..steps {
+            let target = self.out.targets_rad[k];
+            for j in 0..JOINT_COUNT {
+                let v = (target[j] - previous[j]) / dt;
+                rv = rv.max(v.abs() / l.velocity_max_rad_s[j]);
+                if k >= 1 {
+                    let a = (v - v_prev[j]) / dt;
+                    ra = ra.max(a.abs() / l.acceleration_max_rad_s2[j]);
+                    if k >= 2 {
+                        rj = rj.max(((a - a_prev[j]) / dt).abs() / l.jerk_max_rad_s3[j]);
+                    }
+                    a_prev[j] = a;
+                }
+                v_prev[j] = v;
+            }
+            previous = target;
+        }
+        for (ratio, reason) in [
+            (rv, SafetyReason::VelocityLimit),
+            (ra, SafetyReason::AccelerationLimit),
+            (rj, SafetyReason::JerkLimit),
+        ] {
+            if ratio > 1.0 {
+                self.out.interventions[reason as usize] += 1;
+            }
+        }
+        let slowdown = rv.max(ra).max(rj).max(1.0);
+        if slowdown > 1.0 {
+            // Scaling every offset from the start by 1/s scales v, a and j by 1/s, and keeps
+            // the targets inside the (convex) position box that contains the start.
+            for target in &mut self.out.targets_rad[..steps] {
+                for j in 0..JOINT_COUNT {
+                    target[j] = start[j] + (target[j] - start[j]) / slowdown;
+                }
+            }
+            self.out.slowdown = slowdown;
+        }
+
+        // Collision, step by step: stop before the first step that violates the margin.
+        let now = self.clearance_at(&start, objects);
+        self.out.clearance_now = now;
+        let mut safe_steps = steps;
+        for k in 0..steps {
+            let target = self.out.targets_rad[k];
+            let clearance = self.clearance_at(&target, objects);
+            if let Some(reason) = collision_reason(&now, &clearance, self.margin_m) {
+                self.out.interventions[reason as usize] += 1;
+                safe_steps = k;
+                break;
+            }
+        }
+        self.out.steps = safe_steps;
+        &self.out
+    }
+}

@@ -1,0 +1,93 @@
+//! Time parameterization: the jerk-limited trajectory (ruckig, 14 DoF) from the measured state
+//! to a target, sampled at the driver's rate into [`ActionIncrements`]. Also the brake: from
+//! the measured velocity to standstill as fast as the acceleration and jerk limits allow.
+
+use dgv_ipc::limits::JOINT_COUNT;
+use dgv_ipc::{ActionIncrements, JointState};
+
+use crate::robot::JointLimits;
+use crate::ruckig_shim::{ControlInterface, Ruckig, RuckigInput, RuckigResult, Synchronization};
+
+/// Samples ruckig trajectories into driver-rate increments. Sized at start-up.
+pub struct TimeParameterizer {
+    otg: Ruckig<JOINT_COUNT>,
+    limits: JointLimits,
+    sample_period_s: f64,
+    samples: usize,
+}
+
+impl TimeParameterizer {
+    /// `samples` samples per message, `sample_period_s` apart.
+    pub fn new(limits: JointLimits, sample_period_s: f64, samples: usize) -> Self {
+        Self {
+            otg: Ruckig::<JOINT_COUNT>::new(sample_period_s),
+            limits,
+            sample_period_s,
+            samples,
+        }
+    }
+
+    fn input_from(&self, measured: &JointState) -> RuckigInput<JOINT_COUNT> {
+        let l = &self.limits;
+        let mut input = RuckigInput::at_rest(
+            &measured.position_rad,
+            &l.velocity_max_rad_s,
+            &l.acceleration_max_rad_s2,
+            &l.jerk_max_rad_s3,
+        );
+        input.current_velocity = measured.velocity_rad_s;
+        input
+    }
+
+    /// Plans from `measured` to `target_rad`, reached at rest in at least `min_duration_s`,
+    /// and writes the samples (start position = measured). Returns the trajectory duration.
+    pub fn to_target(
+        &mut self,
+        measured: &JointState,
+        target_rad: &[f64; JOINT_COUNT],
+        min_duration_s: f64,
+        out: &mut ActionIncrements,
+    ) -> Result<f64, RuckigResult> {
+        let mut input = self.input_from(measured);
+        input.target_position = *target_rad;
+        input.minimum_duration = min_duration_s;
+        self.plan_and_sample(&input, measured, out)
+    }
+
+    /// Brakes from the measured velocity to standstill, each joint as fast as it can.
+    pub fn brake(
+        &mut self,
+        measured: &JointState,
+        out: &mut ActionIncrements,
+    ) -> Result<f64, RuckigResult> {
+        let mut input = self.input_from(measured);
+        input.control_interface = ControlInterface::Velocity as i32;
+        input.synchronization = Synchronization::None as i32;
+        self.plan_and_sample(&input, measured, out)
+    }
+
+    fn plan_and_sample(
+        &mut self,
+        input: &RuckigInput<JOINT_COUNT>,
+        measured: &JointState,
+        out: &mut ActionIncrements,
+    ) -> Result<f64, RuckigResult> {
+        let (result, duration) = self.otg.calculate(input);
+        if !result.is_ok() {
+            return Err(result);
+        }
+        out.start_position_rad = measured.position_rad;
+        let mut previous = measured.position_rad;
+        let n = self.samples.min(out.position_increment_rad.len());
+        for k in 0..n {
+            let (p, v, _) = self.otg.at_time((k + 1) as f64 * self.sample_period_s);
+            for j in 0..JOINT_COUNT {
+                out.position_increment_rad[k][j] = p[j] - previous[j];
+            }
+            out.velocity_rad_s[k] = v;
+            previous = p;
+        }
+        out.sample_count = n as u32;
+        Ok(duration)
+    }
+}

@@ -1,0 +1,336 @@
+//! The safety filter never lets a limit or collision violation through: each limit class and
+//! each collision class is provoked and the output checked independently. The time
+//! parameterization's samples respect the limits too.
+
+// Joint-indexed loops over parallel limit arrays read better than zipped iterators here.
+#![allow(clippy::needless_range_loop)]
+
+use dgv_daemon::collision::{CollisionModel, ObjectBox};
+use dgv_daemon::kinematics::Kinematics;
+use dgv_daemon::robot::JointLimits;
+use dgv_daemon::safety::{FilteredChunk, SafetyFilter, POSITION_MARGIN_RAD};
+use dgv_daemon::time_parameterization::TimeParameterizer;
+use dgv_ipc::{ActionIncrements, JointState, SafetyReason};
+use nalgebra::{Isometry3, Vector3};
+
+const URDF: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/../configs/robots/dual_panda.urdf"
+);
+const HOME: [f64; 7] = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785];
+const MARGIN_M: f64 = 0.02;
+const DT: f64 = 0.05;
+
+fn both(arm: [f64; 7]) -> [f64; 14] {
+    core::array::from_fn(|i| arm[i % 7])
+}
+
+fn setup() -> (SafetyFilter, JointLimits, Kinematics) {
+    let robot = urdf_rs::read_file(URDF).unwrap();
+    let fk = Kinematics::from_urdf(&robot).unwrap();
+    let collision = CollisionModel::from_urdf(&robot, &fk, 8).unwrap();
+    let limits = JointLimits::from_urdf(&robot).unwrap();
+    (
+        SafetyFilter::new(limits.clone(), MARGIN_M, fk.clone(), collision, 32),
+        limits,
+        fk,
+    )
+}
+
+fn count(chunk: &FilteredChunk, reason: SafetyReason) -> u32 {
+    chunk.interventions[reason as usize]
+}
+
+/// Largest finite-difference velocity / acceleration / jerk ratio to the limits.
+fn ratios(
+    start: &[f64; 14],
+    targets: &[[f64; 14]],
+    limits: &JointLimits,
+    dt: f64,
+) -> (f64, f64, f64) {
+    let mut previous = *start;
+    let (mut rv, mut ra, mut rj) = (0.0f64, 0.0f64, 0.0f64);
+    let mut velocities: Vec<[f64; 14]> = Vec::new();
+    for t in targets {
+        velocities.push(core::array::from_fn(|j| (t[j] - previous[j]) / dt));
+        previous = *t;
+    }
+    let accelerations: Vec<[f64; 14]> = velocities
+        .windows(2)
+        .map(|w| core::array::from_fn(|j| (w[1][j] - w[0][j]) / dt))
+        .collect();
+    for j in 0..14 {
+        for v in &velocities {
+            rv = rv.max(v[j].abs() / limits.velocity_max_rad_s[j]);
+        }
+        for a in &accelerations {
+            ra = ra.max(a[j].abs() / limits.acceleration_max_rad_s2[j]);
+        }
+        for w in accelerations.windows(2) {
+            rj = rj.max(((w[1][j] - w[0][j]) / dt).abs() / limits.jerk_max_rad_s3[j]);
+        }
+    }
+    (rv, ra, rj)
+}
+
+#[test]
+fn targets_beyond_position_limits_are_clamped_inside_them() {
+    let (mut filter, limits, _) = setup();
+    let start = both(HOME);
+    let mut chunk = vec![[0.0; 14]; 4];
+    chunk[0][3] = 2.4; // joint 4 upper limit is -0.0698: -2.356 + 2.4 is beyond it
+    let out = filter.filter(&start, &chunk, 10.0, &[]);
+    assert_eq!(count(out, SafetyReason::PositionLimit), 1);
+    for t in &out.targets_rad[..out.steps] {
+        for j in 0..14 {
+            assert!(t[j] <= limits.position_max_rad[j] - POSITION_MARGIN_RAD + 1e-12);
+            assert!(t[j] >= limits.position_min_rad[j] + POSITION_MARGIN_RAD - 1e-12);
+        }
+    }
+}
+
+#[test]
+fn fast_jerky_chunks_are_slowed_until_velocity_acceleration_and_jerk_hold() {
+    let (mut filter, limits, _) = setup();
+    let start = both(HOME);
+    for (name, chunk, dt, reason) in [
+        (
+            "velocity",
+            vec![[0.2; 14]; 6],
+            DT,
+            SafetyReason::VelocityLimit,
+        ),
+        (
+            "acceleration",
+            (0..8)
+                .map(|k| [if k % 2 == 0 { 0.05 } else { -0.05 }; 14])
+                .collect::<Vec<_>>(),
+            DT,
+            SafetyReason::AccelerationLimit,
+        ),
+        (
+            "jerk",
+            (0..8)
+                .map(|k| [[0.0, 2e-6, 0.0, -2e-6][k % 4]; 14])
+                .collect::<Vec<_>>(),
+            0.001,
+            SafetyReason::JerkLimit,
+        ),
+    ] {
+        let (rv, ra, rj) = ratios(&start, &chunk, &limits, dt);
+        let over = match reason {
+            SafetyReason::VelocityLimit => rv,
+            SafetyReason::AccelerationLimit => ra,
+            _ => rj,
+        };
+        assert!(
+            over > 1.0,
+            "{name}: the chunk must violate its limit ({over})"
+        );
+        let out = filter.filter(&start, &chunk, dt, &[]);
+        assert_eq!(count(out, reason), 1, "{name}: {:?}", out.interventions);
+        assert_eq!(out.steps, chunk.len(), "{name}: slowed, not shortened");
+        let (rv, ra, rj) = ratios(&start, &out.targets_rad[..out.steps], &limits, dt);
+        assert!(
+            rv <= 1.0 + 1e-9 && ra <= 1.0 + 1e-9 && rj <= 1.0 + 1e-9,
+            "{name}: {rv} {ra} {rj}"
+        );
+    }
+}
+
+fn path(joint: usize, step: f64, steps: usize) -> Vec<[f64; 14]> {
+    (0..steps)
+        .map(|_| core::array::from_fn(|j| if j == joint { step } else { 0.0 }))
+        .collect()
+}
+
+#[test]
+fn a_chunk_that_would_hit_the_other_arm_is_cut_before_the_contact() {
+    let (mut filter, _, _) = setup();
+    // Both arms stretched towards each other: joint 2 of each arm swings forward step by step.
+    let start = both([0.0, 0.3, 0.0, -0.3, 0.0, 1.6, 0.0]);
+    let chunk: Vec<[f64; 14]> = (0..30)
+        .map(|_| core::array::from_fn(|j| if j % 7 == 1 { 0.05 } else { 0.0 }))
+        .collect();
+    let out = filter.filter(&start, &chunk, 10.0, &[]);
+    assert_eq!(
+        count(out, SafetyReason::InterArmCollision),
+        1,
+        "{:?}",
+        out.interventions
+    );
+    assert!(out.steps < chunk.len());
+    let last = if out.steps == 0 {
+        start
+    } else {
+        out.targets_rad[out.steps - 1]
+    };
+    let (mut check, _, _) = setup();
+    let at_last = check.filter(&last, &[], DT, &[]).clearance_now;
+    assert!(at_last.inter_arm_m >= MARGIN_M, "{at_last:?}");
+}
+
+#[test]
+fn a_chunk_that_folds_an_arm_into_itself_is_cut_before_the_contact() {
+    let (mut filter, _, _) = setup();
+    let start = both([0.0, 0.0, 0.0, -2.0, 0.0, 0.5, 0.0]);
+    let chunk = path(3, -0.1, 12); // elbow closes towards -3.05
+    let out = filter.filter(&start, &chunk, 10.0, &[]);
+    assert_eq!(
+        count(out, SafetyReason::SelfCollision),
+        1,
+        "{:?}",
+        out.interventions
+    );
+    assert!(out.steps < chunk.len());
+}
+
+#[test]
+fn an_obstacle_in_the_hands_path_stops_the_chunk_and_a_target_there_does_not() {
+    let (mut filter, _, fk) = setup();
+    let start = both(HOME);
+    let chunk = path(0, 0.05, 20); // arm0 swings about its base
+                                   // Where the grasp point will be after 10 steps.
+    let mut q = start;
+    q[0] += 0.5;
+    let mut frames = fk.frame_buffer();
+    fk.compute(&q, &mut frames);
+    let hand = frames[fk.frame_index("arm0_grasp").unwrap()]
+        .translation
+        .vector;
+    let mut obstacle = ObjectBox {
+        pose: Isometry3::translation(hand.x, hand.y, hand.z),
+        half_extents: Vector3::new(0.03, 0.03, 0.03),
+        target: false,
+    };
+    let out = filter.filter(&start, &chunk, 10.0, &[obstacle]);
+    assert_eq!(
+        count(out, SafetyReason::ObjectCollision),
+        1,
+        "{:?}",
+        out.interventions
+    );
+    assert!(out.steps <= 10, "{}", out.steps);
+    // The same box as a target: the hand may reach it (the chunk ends there, at the grasp).
+    obstacle.target = true;
+    let out = filter.filter(&start, &chunk[..10], 10.0, &[obstacle]);
+    assert_eq!(
+        count(out, SafetyReason::ObjectCollision),
+        0,
+        "the hand may reach a target"
+    );
+    assert_eq!(out.steps, 10);
+}
+
+#[test]
+fn non_finite_proposals_hold() {
+    let (mut filter, _, _) = setup();
+    let mut chunk = vec![[0.01; 14]; 3];
+    chunk[1][5] = f64::NAN;
+    let out = filter.filter(&both(HOME), &chunk, DT, &[]);
+    assert_eq!(out.steps, 0);
+    assert_eq!(count(out, SafetyReason::NonFiniteOutput), 1);
+}
+
+#[test]
+fn moving_away_from_an_existing_contact_is_allowed() {
+    let (mut filter, _, _) = setup();
+    let start = both([0.0, 0.0, 0.0, -3.05, 0.0, 0.5, 0.0]); // folded: in self-contact
+    let chunk = path(3, 0.1, 5); // opening the elbow
+    let out = filter.filter(&start, &chunk, 10.0, &[]);
+    assert!(out.clearance_now.self_m < MARGIN_M);
+    assert_eq!(
+        count(out, SafetyReason::SelfCollision),
+        0,
+        "{:?}",
+        out.interventions
+    );
+    assert_eq!(out.steps, 5);
+}
+
+fn state(position: [f64; 14], velocity: [f64; 14]) -> JointState {
+    let mut s = JointState::zeroed();
+    s.position_rad = position;
+    s.velocity_rad_s = velocity;
+    s.arm_valid = [1, 1];
+    s
+}
+
+/// Velocities (from samples) within limits and accelerations within limits (+ sampling slack).
+fn assert_samples_within_limits(
+    out: &ActionIncrements,
+    limits: &JointLimits,
+    dt: f64,
+    initial_velocity: &[f64; 14],
+) {
+    let n = out.sample_count as usize;
+    let mut previous_v = *initial_velocity;
+    for k in 0..n {
+        for j in 0..14 {
+            let v = out.velocity_rad_s[k][j];
+            assert!(
+                v.abs() <= limits.velocity_max_rad_s[j].max(initial_velocity[j].abs()) + 1e-9,
+                "sample {k} joint {j}: v {v}"
+            );
+            let a = (v - previous_v[j]) / dt;
+            assert!(
+                a.abs() <= limits.acceleration_max_rad_s2[j] * 1.0001 + 1e-6,
+                "sample {k} joint {j}: a {a}"
+            );
+            let dp = out.position_increment_rad[k][j];
+            assert!(
+                dp.abs()
+                    <= limits.velocity_max_rad_s[j].max(initial_velocity[j].abs()) * dt * 1.0001,
+                "sample {k}: increment {dp}"
+            );
+        }
+        previous_v = out.velocity_rad_s[k];
+    }
+}
+
+#[test]
+fn ruckig_samples_reach_the_target_within_the_limits() {
+    let (_, limits, _) = setup();
+    let dt = 0.001;
+    let mut timing = TimeParameterizer::new(limits.clone(), dt, 200);
+    let start = both(HOME);
+    let mut target = start;
+    for t in target.iter_mut().step_by(3) {
+        *t += 0.05;
+    }
+    let mut out = ActionIncrements::zeroed();
+    let duration = timing
+        .to_target(&state(start, [0.0; 14]), &target, 0.1, &mut out)
+        .unwrap();
+    assert!((0.1 - 1e-12..0.2).contains(&duration), "{duration}");
+    assert_samples_within_limits(&out, &limits, dt, &[0.0; 14]);
+    let reached: [f64; 14] = core::array::from_fn(|j| {
+        start[j]
+            + out.position_increment_rad[..200]
+                .iter()
+                .map(|i| i[j])
+                .sum::<f64>()
+    });
+    for j in 0..14 {
+        assert!((reached[j] - target[j]).abs() < 1e-9, "joint {j}");
+    }
+}
+
+#[test]
+fn the_brake_stops_a_moving_arm_within_the_acceleration_and_jerk_limits() {
+    let (_, limits, _) = setup();
+    let dt = 0.001;
+    let mut timing = TimeParameterizer::new(limits.clone(), dt, 200);
+    let velocity: [f64; 14] = core::array::from_fn(|j| if j % 2 == 0 { 1.0 } else { -0.8 });
+    let mut out = ActionIncrements::zeroed();
+    let duration = timing
+        .brake(&state(both(HOME), velocity), &mut out)
+        .unwrap();
+    assert!(duration > 0.05 && duration < 0.2, "{duration}");
+    assert_samples_within_limits(&out, &limits, dt, &velocity);
+    let last = out.velocity_rad_s[199];
+    assert!(
+        last.iter().all(|v| v.abs() < 1e-9),
+        "at rest after {duration} s: {last:?}"
+    );
+}
