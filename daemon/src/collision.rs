@@ -228,8 +228,12 @@ pub struct CollisionModel {
     /// Capsule × object signed distances of the last query (row-major by capsule).
     link_object_m: Vec<f64>,
     max_objects: usize,
+    exact_within_m: f64,
     boxes: CapsuleBoxQuery,
 }
+
+/// Default for [`CollisionModel::set_exact_within_m`] (m).
+pub const DEFAULT_EXACT_WITHIN_M: f64 = 0.5;
 
 fn to_parry(p: &Point3<f64>) -> Vector {
     Vector::new(p.x, p.y, p.z)
@@ -321,8 +325,17 @@ impl CollisionModel {
             inter_arm_pairs,
             world,
             max_objects,
+            exact_within_m: DEFAULT_EXACT_WITHIN_M,
             boxes: CapsuleBoxQuery::new(),
         })
+    }
+
+    /// Arm–object pairs whose bounding spheres are further apart than this get that bound
+    /// instead of an exact GJK distance (a lower bound, so nothing closer is ever missed).
+    /// Set it to at least the largest distance anyone reads exactly: the collision margin and
+    /// the graph's operating distance.
+    pub fn set_exact_within_m(&mut self, distance_m: f64) {
+        self.exact_within_m = distance_m;
     }
 
     /// Number of link capsules.
@@ -341,7 +354,8 @@ impl CollisionModel {
     }
 
     /// Signed distance between capsule `capsule` and object `object` from the last
-    /// [`clearance`](Self::clearance) (m; infinity for objects not in that query).
+    /// [`clearance`](Self::clearance) (m; infinity for objects not in that query; a lower
+    /// bound beyond [`set_exact_within_m`](Self::set_exact_within_m)).
     pub fn link_object_m(&self, capsule: usize, object: usize) -> f64 {
         self.link_object_m[capsule * self.max_objects + object]
     }
@@ -383,9 +397,19 @@ impl CollisionModel {
             let box_pose = pose_to_parry(&object.pose);
             let he = object.half_extents;
             let cuboid = Cuboid::new(Vector::new(he.x, he.y, he.z));
+            let box_centre = box_pose.translation;
+            let box_radius = he.norm();
             for c in 0..self.capsules.len() {
                 let capsule = self.world[c];
-                let d = self.boxes.capsule_cuboid(&capsule, &box_pose, &cuboid);
+                let s = &capsule.segment;
+                let centre = (s.a + s.b) * 0.5;
+                let reach = (s.b - s.a).length() * 0.5 + capsule.radius;
+                let lower_bound = (centre - box_centre).length() - reach - box_radius;
+                let d = if lower_bound > self.exact_within_m {
+                    lower_bound
+                } else {
+                    self.boxes.capsule_cuboid(&capsule, &box_pose, &cuboid)
+                };
                 self.link_object_m[c * self.max_objects + o] = d;
                 let exempt = object.target && self.capsules[c].near_hand;
                 if !exempt && d < out.object_m {

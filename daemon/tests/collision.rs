@@ -157,3 +157,43 @@ fn an_obstacle_at_the_hand_collides_but_a_target_there_may_be_grasped() {
         "the distance itself is still reported"
     );
 }
+
+#[test]
+fn the_broad_phase_only_ever_under_estimates_far_distances() {
+    let (fk, mut fast) = model();
+    let (_, mut exact) = model();
+    exact.set_exact_within_m(f64::INFINITY);
+    let mut frames = fk.frame_buffer();
+    fk.compute(&both(HOME), &mut frames);
+    let objects: Vec<ObjectBox> = (0..8)
+        .map(|i| {
+            cuboid(
+                [
+                    -1.0 + 0.3 * i as f64,
+                    0.4 * (i as f64 * 1.3).sin(),
+                    0.9 + 0.1 * i as f64,
+                ],
+                0.3 * i as f64,
+                [0.05, 0.03, 0.04],
+            )
+        })
+        .collect();
+    let a = fast.clearance(&frames, &objects);
+    let b = exact.clearance(&frames, &objects);
+    assert_eq!(a.object_m, b.object_m, "the closest pair is always exact");
+    let mut bounded = 0;
+    for c in 0..fast.capsule_count() {
+        for o in 0..objects.len() {
+            let (lower, truth) = (fast.link_object_m(c, o), exact.link_object_m(c, o));
+            assert!(
+                lower <= truth + 1e-9,
+                "capsule {c} object {o}: {lower} > {truth}"
+            );
+            if truth < dgv_daemon::collision::DEFAULT_EXACT_WITHIN_M {
+                assert!((lower - truth).abs() < 1e-9, "exact inside the cut-off");
+            }
+            bounded += (lower < truth - 1e-9) as usize;
+        }
+    }
+    assert!(bounded > 0, "some far pairs took the fast path");
+}

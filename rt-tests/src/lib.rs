@@ -94,3 +94,59 @@ pub fn count_allocations<R>(f: impl FnOnce() -> R) -> (R, AllocationCount) {
     };
     (result, count)
 }
+
+/// Percentiles of a set of durations (ns).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct LatencySummary {
+    /// Samples.
+    pub count: usize,
+    /// Median.
+    pub p50_ns: u64,
+    /// 99th percentile.
+    pub p99_ns: u64,
+    /// 99.9th percentile.
+    pub p999_ns: u64,
+    /// Largest sample.
+    pub max_ns: u64,
+}
+
+impl LatencySummary {
+    /// Summarizes `samples` (sorted in place). Empty input gives all zeros.
+    pub fn of(samples: &mut [u64]) -> Self {
+        samples.sort_unstable();
+        let at = |q: f64| {
+            if samples.is_empty() {
+                0
+            } else {
+                samples[((samples.len() - 1) as f64 * q).round() as usize]
+            }
+        };
+        Self {
+            count: samples.len(),
+            p50_ns: at(0.5),
+            p99_ns: at(0.99),
+            p999_ns: at(0.999),
+            max_ns: samples.last().copied().unwrap_or(0),
+        }
+    }
+
+    /// `name  p50  p99  p99.9  max` in µs, one line.
+    pub fn row(&self, name: &str) -> String {
+        let us = |ns: u64| ns as f64 / 1e3;
+        format!(
+            "{name:<44} {:>9.3} {:>9.3} {:>9.3} {:>9.3}",
+            us(self.p50_ns),
+            us(self.p99_ns),
+            us(self.p999_ns),
+            us(self.max_ns)
+        )
+    }
+}
+
+/// Header matching [`LatencySummary::row`].
+pub fn latency_header() -> String {
+    format!(
+        "{:<44} {:>9} {:>9} {:>9} {:>9}",
+        "µs per call", "p50", "p99", "p99.9", "max"
+    )
+}
