@@ -19,7 +19,7 @@ use crate::clock::{monotonic_ns, LoopClock, Overrun, Wakeup};
 use crate::config::Config;
 use crate::inputs::{InputLimits, InputTracker};
 use crate::pipeline::{CycleContext, Pipeline, PlanReport};
-use crate::robot::{JointLimits, RobotModelError};
+use crate::robot::{RobotModel, RobotModelError};
 use crate::rt::{self, RtWarning};
 
 /// Why the daemon could not start.
@@ -90,7 +90,9 @@ fn elapsed(from_ns: u64, to_ns: u64) -> u64 {
 impl Daemon {
     /// Loads the robot model, sizes the pipeline and opens every port.
     pub fn new(config: &Config) -> Result<Self, StartError> {
-        let joints = JointLimits::from_urdf_file(&config.robot.urdf).map_err(StartError::Robot)?;
+        let robot = RobotModel::load(&config.robot.urdf, config.graph.max_objects)
+            .map_err(StartError::Robot)?;
+        let joints = robot.limits.clone();
         let names = ServiceNames::new(&config.daemon.namespace)
             .map_err(|e| StartError::Node(e.to_string()))?;
         let node = NodeBuilder::new()

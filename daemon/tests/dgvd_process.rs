@@ -235,3 +235,36 @@ fn dgvd_refuses_a_bad_config_with_the_key_and_a_nonzero_exit() {
         assert!(stderr.contains(expected), "{name}: {stderr}");
     }
 }
+
+#[test]
+fn dgvd_refuses_a_urdf_the_planner_cannot_use_naming_the_joint() {
+    let text = std::fs::read_to_string(repo().join("configs/robots/dual_panda.urdf")).unwrap();
+    let dir = std::env::temp_dir().join(format!("dgv-test-{}-urdf", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    for (name, urdf, expected) in [
+        (
+            "nojerk",
+            text.replace(" version=\"1.2\"", ""),
+            "arm0_joint1",
+        ),
+        (
+            "nojoint",
+            text.replace("arm1_joint6", "arm1_jointX"),
+            "arm1_joint6",
+        ),
+        ("garbage", "<robot".to_owned(), "cannot be read"),
+    ] {
+        let path = dir.join(format!("{name}.urdf"));
+        std::fs::write(&path, urdf).unwrap();
+        let config = write_config(name, &format!("[robot]\nurdf = \"{}\"\n", path.display()));
+        let out = Command::new(env!("CARGO_BIN_EXE_dgvd"))
+            .arg("--config")
+            .arg(&config)
+            .arg("--check")
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{name}: {stderr}");
+        assert!(stderr.contains(expected), "{name}: {stderr}");
+    }
+}

@@ -19,7 +19,7 @@ use std::time::Duration;
 use clap::{Parser, Subcommand};
 use dgv_daemon::clock::{monotonic_ns, sleep_until_ns};
 use dgv_daemon::config::Config;
-use dgv_daemon::robot::JointLimits;
+use dgv_daemon::robot::RobotModel;
 use dgv_ipc::limits::{JOINTS_PER_ARM, JOINT_COUNT};
 use dgv_ipc::{
     open_publisher, open_subscriber, ActionIncrements, Affordance, Diagnostics, JointState,
@@ -168,13 +168,15 @@ fn check_config(file: Option<PathBuf>) -> Result<(), Error> {
         Some(f) => Config::from_file(f)?,
         None => Config::embedded_default()?,
     };
-    JointLimits::from_urdf_file(&config.robot.urdf)?;
+    let robot = RobotModel::load(&config.robot.urdf, config.graph.max_objects)?;
     println!(
-        "config OK: {} Hz, W={}, max_objects={}, urdf {}, model {}",
+        "config OK: {} Hz, W={}, max_objects={}, urdf {} ({} frames, {} collision capsules), model {}",
         config.daemon.rate_hz,
         config.graph.window,
         config.graph.max_objects,
         config.robot.urdf.display(),
+        robot.kinematics.frame_count(),
+        robot.collision.capsule_count(),
         config
             .model
             .path

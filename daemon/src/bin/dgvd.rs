@@ -43,8 +43,19 @@ fn main() -> ExitCode {
         }
     };
     if args.check {
-        println!("dgvd: config OK");
-        return ExitCode::SUCCESS;
+        return match dgv_daemon::robot::RobotModel::load(
+            &config.robot.urdf,
+            config.graph.max_objects,
+        ) {
+            Ok(_) => {
+                println!("dgvd: config and robot model OK");
+                ExitCode::SUCCESS
+            }
+            Err(e) => {
+                eprintln!("dgvd: {e}");
+                ExitCode::from(2)
+            }
+        };
     }
     let stop = termination_flag();
     for warning in Daemon::apply_realtime(&config) {
