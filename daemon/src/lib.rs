@@ -7,6 +7,7 @@
 pub mod clock;
 pub mod collision;
 pub mod config;
+pub mod dgv;
 pub mod hold;
 pub mod inputs;
 pub mod kinematics;

@@ -227,6 +227,49 @@ fn the_safety_filter_allocates_nothing() {
 }
 
 #[test]
+fn dgv_inference_allocates_nothing_over_10000_ticks_with_16_objects_w8_and_perturbations() {
+    use dgv_daemon::dgv::graph::GraphSettings;
+    use dgv_daemon::dgv::model::{ModelSpec, ModelWeights};
+    use dgv_daemon::dgv::DgvPlanner;
+    let config = Config::embedded_default().unwrap();
+    let robot = dgv_daemon::robot::RobotModel::load(&config.robot.urdf, 32).unwrap();
+    let spec = ModelSpec {
+        hidden: 32,
+        layers: 2,
+        window: 8,
+        modes: 5,
+        horizon: 8,
+        decoder_hidden: 64,
+        temporal: true,
+        local_update: true,
+        joint_object_edges: true,
+    };
+    let settings = GraphSettings {
+        perturbation_threshold: 0.05,
+        operating_distance_m: 0.25,
+        local_update: true,
+        joint_object_edges: true,
+        rebuild_period: 10,
+    };
+    let mut planner = DgvPlanner::new(ModelWeights::random(spec, 5), 8, 32, settings, robot);
+    let inputs: Vec<_> = (1..=CYCLES)
+        .map(|k| (joint_state(k, 0), priors(k, 0)))
+        .collect();
+    planner.tick(&inputs[0].0, Some(&inputs[0].1), true);
+    let (perturbed, count) = count_allocations(|| {
+        let mut perturbed = 0;
+        for (state, p) in &inputs {
+            let chunk = planner.tick(state, Some(p), true);
+            assert!(chunk.actions[0].is_finite());
+            perturbed += planner.window().step(0).perturbed_count();
+        }
+        perturbed
+    });
+    assert_eq!(count.allocations, 0, "{count:?}");
+    assert!(perturbed >= 100, "perturbations happened: {perturbed}");
+}
+
+#[test]
 fn the_whole_cycle_with_iceoryx2_allocates_only_iceoryx2s_48_byte_loan_bookkeeping() {
     let namespace = format!("rt{}_alloc", std::process::id());
     let config = Config::from_toml_str(&format!("[daemon]\nnamespace = \"{namespace}\"\n[realtime]\nlock_memory = false\npriority = 0\n"), None).unwrap();

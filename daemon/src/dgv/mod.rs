@@ -1,0 +1,124 @@
+//! The DGV planning core (paper §4.2–4.4): the spatio-temporal [`graph`] window with the
+//! perturbation metric, the allocation-free [`network`] (GAT local update, typed spatial GCN,
+//! temporal attention, GMM decoder, refinement), its [`model`] file, and the dense kernel
+//! ([`linalg`]). [`DgvPlanner`] is the stage the pipeline calls: one step in, ΔΠ out.
+//!
+//! ```
+//! use dgv_daemon::dgv::{model::{ModelSpec, ModelWeights}, DgvPlanner, graph::GraphSettings};
+//! use dgv_daemon::robot::RobotModel;
+//! let robot = RobotModel::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/robots/dual_panda.urdf").as_ref(), 16).unwrap();
+//! let spec = ModelSpec { hidden: 16, layers: 2, window: 4, modes: 3, horizon: 4, decoder_hidden: 32,
+//!                        temporal: true, local_update: true, joint_object_edges: true };
+//! let settings = GraphSettings { perturbation_threshold: 0.05, operating_distance_m: 0.25,
+//!                                local_update: true, joint_object_edges: true, rebuild_period: 10 };
+//! let mut planner = DgvPlanner::new(ModelWeights::random(spec, 1), 4, 16, settings, robot);
+//! let mut state = dgv_ipc::JointState::zeroed();
+//! state.position_rad = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785, 0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785];
+//! let chunk = planner.tick(&state, None, true);
+//! assert_eq!(chunk.actions.len(), 4 * 16);
+//! ```
+
+pub mod graph;
+pub mod linalg;
+pub mod model;
+pub mod network;
+
+use dgv_ipc::limits::{ARM_COUNT, JOINT_COUNT};
+use dgv_ipc::{JointState, PerceptionPriors};
+use nalgebra::Isometry3;
+
+use crate::robot::RobotModel;
+use graph::{GraphSettings, GraphWindow};
+use model::{ModelWeights, PROPRIO_DIMS};
+use network::{ActionChunk, DgvNetwork};
+
+/// Graph window + network, with the robot model they read.
+pub struct DgvPlanner {
+    window: GraphWindow,
+    network: DgvNetwork,
+    robot: RobotModel,
+    frames: Vec<Isometry3<f64>>,
+    sampling: Option<u64>,
+}
+
+impl DgvPlanner {
+    /// A planner for a window of `window` steps and up to `max_objects` objects.
+    pub fn new(
+        weights: ModelWeights,
+        window: usize,
+        max_objects: usize,
+        settings: GraphSettings,
+        robot: RobotModel,
+    ) -> Self {
+        let graph = GraphWindow::new(
+            window,
+            max_objects,
+            settings,
+            &robot.kinematics,
+            &robot.collision,
+        );
+        Self {
+            window: graph,
+            network: DgvNetwork::new(weights, window, max_objects),
+            frames: robot.kinematics.frame_buffer(),
+            robot,
+            sampling: None,
+        }
+    }
+
+    /// Seeded sampling of the GMM mode instead of the most likely one.
+    pub fn set_sampling_seed(&mut self, seed: Option<u64>) {
+        self.sampling = seed.map(|s| s | 1);
+    }
+
+    /// The graph window.
+    pub fn window(&self) -> &GraphWindow {
+        &self.window
+    }
+
+    /// The network.
+    pub fn network(&self) -> &DgvNetwork {
+        &self.network
+    }
+
+    /// The robot model (its collision model holds the newest step's link–object distances).
+    pub fn robot(&self) -> &RobotModel {
+        &self.robot
+    }
+
+    /// Forgets the window (task reset).
+    pub fn reset(&mut self) {
+        self.window.clear();
+    }
+
+    /// One cycle: appends the step for `state` and `priors` (None: no objects), runs the
+    /// network and returns ΔΠ. `incremental`: encode only the new step and reuse the cached
+    /// ones; otherwise recompute every step of the window (same result, more work).
+    pub fn tick(
+        &mut self,
+        state: &JointState,
+        priors: Option<&PerceptionPriors>,
+        incremental: bool,
+    ) -> &ActionChunk {
+        self.robot
+            .kinematics
+            .compute(&state.position_rad, &mut self.frames);
+        self.window
+            .push(state, &self.frames, priors, &mut self.robot.collision);
+        if incremental {
+            self.network.encode_newest(&self.window);
+        } else {
+            self.network.recompute_window(&self.window);
+        }
+        let mut proprio = [0.0f32; PROPRIO_DIMS];
+        for (p, q) in proprio.iter_mut().zip(&state.position_rad) {
+            *p = *q as f32;
+        }
+        for arm in 0..ARM_COUNT {
+            proprio[JOINT_COUNT + arm] =
+                (state.gripper_width_m[arm] / crate::hold::GRIPPER_OPEN_WIDTH_M) as f32;
+        }
+        self.network
+            .infer(&self.window, &proprio, self.sampling.as_mut())
+    }
+}

@@ -1,0 +1,366 @@
+//! The model file: a safetensors file of f32 tensors plus metadata (`dgv.*` keys) giving the
+//! dimensions, the variant and the feature-spec version. Names and shapes are checked against
+//! what the spec implies; any mismatch is a [`ModelError`] naming the tensor or key.
+//!
+//! Tensor names (weights are `[out, in]`, the candle / PyTorch layout):
+//! `encoder.joint.{weight,bias}`, `encoder.object.{weight,bias}`, `gat.weight`,
+//! `gat.attention` (`[2D]`), `gcn.{l}.{self,joint_joint,object_to_joint,joint_to_object,
+//! object_object}.weight`, `gcn.{l}.bias`, `temporal.{query,key,value,output}.weight`,
+//! `temporal.lag` (`[W, D]`), `readout.object_score.weight` (`[1, D]`),
+//! `decoder.hidden.{weight,bias}`, `decoder.output.{weight,bias}`,
+//! `refine.hidden.{weight,bias}`, `refine.output.{weight,bias}`, and the normalization
+//! statistics `norm.{joint,object,action}.{mean,std}`.
+
+use std::collections::{BTreeMap, HashMap};
+use std::fmt;
+use std::path::Path;
+
+use super::graph::{FEATURE_SPEC_VERSION, JOINT_FEATURES, OBJECT_FEATURES};
+
+/// Per-step action dimensions: 14 joint increments + 2 gripper commands.
+pub const ACTION_DIMS: usize = 16;
+/// Proprioceptive inputs appended to the readout: 14 joint positions + 2 gripper widths.
+pub const PROPRIO_DIMS: usize = 16;
+
+/// Dimensions and variant of a model.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ModelSpec {
+    /// Hidden width D.
+    pub hidden: usize,
+    /// Spatial GCN layers L.
+    pub layers: usize,
+    /// Longest window W the lag table covers.
+    pub window: usize,
+    /// GMM modes M (1: the w/o DA ablation).
+    pub modes: usize,
+    /// Action chunk length H (steps of one planning period).
+    pub horizon: usize,
+    /// Hidden width of the decoder and refinement MLPs.
+    pub decoder_hidden: usize,
+    /// Temporal self-attention (off: the w/o STG ablation).
+    pub temporal: bool,
+    /// GAT local subgraph update (off: w/o DSG).
+    pub local_update: bool,
+    /// Joint–object edges (off: w/o JOC).
+    pub joint_object_edges: bool,
+}
+
+impl ModelSpec {
+    /// Readout width: arm-0 joints, arm-1 joints, pooled objects, proprioception.
+    pub fn readout(&self) -> usize {
+        3 * self.hidden + PROPRIO_DIMS
+    }
+
+    /// Flattened action chunk length H · 16.
+    pub fn action_len(&self) -> usize {
+        self.horizon * ACTION_DIMS
+    }
+
+    /// Decoder output: M logits, M means, M log-std vectors.
+    pub fn decoder_out(&self) -> usize {
+        self.modes * (1 + 2 * self.action_len())
+    }
+
+    /// Every tensor the spec implies, with its shape.
+    pub fn tensor_shapes(&self) -> Vec<(String, Vec<usize>)> {
+        let d = self.hidden;
+        let mut t: Vec<(String, Vec<usize>)> = vec![
+            ("encoder.joint.weight".into(), vec![d, JOINT_FEATURES]),
+            ("encoder.joint.bias".into(), vec![d]),
+            ("encoder.object.weight".into(), vec![d, OBJECT_FEATURES]),
+            ("encoder.object.bias".into(), vec![d]),
+            ("gat.weight".into(), vec![d, d]),
+            ("gat.attention".into(), vec![2 * d]),
+        ];
+        for l in 0..self.layers {
+            for kind in [
+                "self",
+                "joint_joint",
+                "object_to_joint",
+                "joint_to_object",
+                "object_object",
+            ] {
+                t.push((format!("gcn.{l}.{kind}.weight"), vec![d, d]));
+            }
+            t.push((format!("gcn.{l}.bias"), vec![d]));
+        }
+        for p in ["query", "key", "value", "output"] {
+            t.push((format!("temporal.{p}.weight"), vec![d, d]));
+        }
+        t.push(("temporal.lag".into(), vec![self.window, d]));
+        t.push(("readout.object_score.weight".into(), vec![1, d]));
+        let (r, h, a) = (self.readout(), self.decoder_hidden, self.action_len());
+        t.push(("decoder.hidden.weight".into(), vec![h, r]));
+        t.push(("decoder.hidden.bias".into(), vec![h]));
+        t.push(("decoder.output.weight".into(), vec![self.decoder_out(), h]));
+        t.push(("decoder.output.bias".into(), vec![self.decoder_out()]));
+        t.push(("refine.hidden.weight".into(), vec![h, r + a]));
+        t.push(("refine.hidden.bias".into(), vec![h]));
+        t.push(("refine.output.weight".into(), vec![a, h]));
+        t.push(("refine.output.bias".into(), vec![a]));
+        for (group, n) in [
+            ("joint", JOINT_FEATURES),
+            ("object", OBJECT_FEATURES),
+            ("action", ACTION_DIMS),
+        ] {
+            t.push((format!("norm.{group}.mean"), vec![n]));
+            t.push((format!("norm.{group}.std"), vec![n]));
+        }
+        t
+    }
+
+    fn metadata(&self) -> HashMap<String, String> {
+        let mut m = HashMap::new();
+        let mut put = |k: &str, v: String| {
+            m.insert(format!("dgv.{k}"), v);
+        };
+        put("feature_spec", FEATURE_SPEC_VERSION.to_string());
+        put("hidden", self.hidden.to_string());
+        put("layers", self.layers.to_string());
+        put("window", self.window.to_string());
+        put("modes", self.modes.to_string());
+        put("horizon", self.horizon.to_string());
+        put("decoder_hidden", self.decoder_hidden.to_string());
+        put("temporal", self.temporal.to_string());
+        put("local_update", self.local_update.to_string());
+        put("joint_object_edges", self.joint_object_edges.to_string());
+        m
+    }
+
+    fn from_metadata(m: &HashMap<String, String>) -> Result<Self, ModelError> {
+        let get = |k: &str| {
+            m.get(&format!("dgv.{k}"))
+                .ok_or_else(|| ModelError::Metadata {
+                    key: format!("dgv.{k}"),
+                    problem: "is missing".into(),
+                })
+        };
+        let number = |k: &str, lo: usize, hi: usize| -> Result<usize, ModelError> {
+            let v: usize = get(k)?.parse().map_err(|_| ModelError::Metadata {
+                key: format!("dgv.{k}"),
+                problem: "is not an integer".into(),
+            })?;
+            if (lo..=hi).contains(&v) {
+                Ok(v)
+            } else {
+                Err(ModelError::Metadata {
+                    key: format!("dgv.{k}"),
+                    problem: format!("= {v} is out of range {lo}..={hi}"),
+                })
+            }
+        };
+        let flag = |k: &str| -> Result<bool, ModelError> {
+            get(k)?.parse().map_err(|_| ModelError::Metadata {
+                key: format!("dgv.{k}"),
+                problem: "must be true or false".into(),
+            })
+        };
+        let spec = number("feature_spec", 0, u32::MAX as usize)?;
+        if spec != FEATURE_SPEC_VERSION as usize {
+            return Err(ModelError::Metadata {
+                key: "dgv.feature_spec".into(),
+                problem: format!("= {spec}, this build reads feature spec {FEATURE_SPEC_VERSION}"),
+            });
+        }
+        Ok(Self {
+            hidden: number("hidden", 1, 1024)?,
+            layers: number("layers", 1, 8)?,
+            window: number("window", 1, 64)?,
+            modes: number("modes", 1, 64)?,
+            horizon: number("horizon", 1, 64)?,
+            decoder_hidden: number("decoder_hidden", 1, 4096)?,
+            temporal: flag("temporal")?,
+            local_update: flag("local_update")?,
+            joint_object_edges: flag("joint_object_edges")?,
+        })
+    }
+}
+
+/// A model file that cannot be used.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ModelError {
+    /// Unreadable file.
+    Read(String),
+    /// Not a safetensors file.
+    Format(String),
+    /// A metadata key missing or out of range.
+    Metadata {
+        /// The key.
+        key: String,
+        /// What is wrong.
+        problem: String,
+    },
+    /// A tensor missing, of the wrong shape or dtype, or unexpected.
+    Tensor {
+        /// The tensor.
+        name: String,
+        /// What is wrong.
+        problem: String,
+    },
+}
+
+impl fmt::Display for ModelError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            ModelError::Read(e) => write!(f, "model file cannot be read: {e}"),
+            ModelError::Format(e) => write!(f, "model file is not a valid safetensors file: {e}"),
+            ModelError::Metadata { key, problem } => write!(f, "model metadata `{key}` {problem}"),
+            ModelError::Tensor { name, problem } => write!(f, "model tensor `{name}` {problem}"),
+        }
+    }
+}
+
+impl std::error::Error for ModelError {}
+
+/// The weights of one model, by name.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ModelWeights {
+    /// Dimensions and variant.
+    pub spec: ModelSpec,
+    tensors: BTreeMap<String, Vec<f32>>,
+}
+
+impl ModelWeights {
+    /// Random weights (fan-in scaled, deterministic in `seed`), identity normalization.
+    pub fn random(spec: ModelSpec, seed: u64) -> Self {
+        let mut state = seed.wrapping_mul(0x9e37_79b9_7f4a_7c15) | 1;
+        let mut next = move || {
+            state ^= state >> 12;
+            state ^= state << 25;
+            state ^= state >> 27;
+            ((state.wrapping_mul(0x2545_f491_4f6c_dd1d) >> 40) as f32 / (1u64 << 24) as f32) * 2.0
+                - 1.0
+        };
+        let mut tensors = BTreeMap::new();
+        for (name, shape) in spec.tensor_shapes() {
+            let n: usize = shape.iter().product();
+            let values = if name.ends_with(".std") {
+                vec![1.0; n]
+            } else if name.ends_with(".mean") {
+                vec![0.0; n]
+            } else {
+                let fan_in = *shape.last().expect("shape") as f32;
+                let scale = if shape.len() == 2 {
+                    (1.0 / fan_in).sqrt()
+                } else {
+                    0.1
+                };
+                (0..n).map(|_| next() * scale).collect()
+            };
+            tensors.insert(name, values);
+        }
+        Self { spec, tensors }
+    }
+
+    /// Values of tensor `name` (it exists: every name of the spec is present).
+    pub fn get(&self, name: &str) -> &[f32] {
+        self.tensors
+            .get(name)
+            .unwrap_or_else(|| panic!("tensor {name} in spec"))
+    }
+
+    /// Mutable values of tensor `name`.
+    pub fn get_mut(&mut self, name: &str) -> &mut [f32] {
+        self.tensors
+            .get_mut(name)
+            .unwrap_or_else(|| panic!("tensor {name} in spec"))
+    }
+
+    /// Serializes to safetensors bytes.
+    pub fn to_bytes(&self) -> Vec<u8> {
+        let shapes: HashMap<String, Vec<usize>> = self.spec.tensor_shapes().into_iter().collect();
+        let bytes: Vec<(String, Vec<u8>)> = self
+            .tensors
+            .iter()
+            .map(|(n, v)| (n.clone(), v.iter().flat_map(|x| x.to_le_bytes()).collect()))
+            .collect();
+        let views: Vec<(String, safetensors::tensor::TensorView<'_>)> = bytes
+            .iter()
+            .map(|(n, b)| {
+                (
+                    n.clone(),
+                    safetensors::tensor::TensorView::new(
+                        safetensors::Dtype::F32,
+                        shapes[n].clone(),
+                        b,
+                    )
+                    .expect("consistent view"),
+                )
+            })
+            .collect();
+        safetensors::serialize(views, Some(self.spec.metadata())).expect("serializable tensors")
+    }
+
+    /// Writes a safetensors file.
+    pub fn save(&self, path: &Path) -> std::io::Result<()> {
+        std::fs::write(path, self.to_bytes())
+    }
+
+    /// Reads and checks a safetensors file.
+    pub fn load(path: &Path) -> Result<Self, ModelError> {
+        let bytes = std::fs::read(path)
+            .map_err(|e| ModelError::Read(format!("{}: {e}", path.display())))?;
+        Self::from_bytes(&bytes)
+    }
+
+    /// Parses and checks safetensors bytes.
+    pub fn from_bytes(bytes: &[u8]) -> Result<Self, ModelError> {
+        let (_, metadata) = safetensors::SafeTensors::read_metadata(bytes)
+            .map_err(|e| ModelError::Format(e.to_string()))?;
+        let spec = ModelSpec::from_metadata(metadata.metadata().as_ref().ok_or_else(|| {
+            ModelError::Metadata {
+                key: "dgv.*".into(),
+                problem: "is missing (no metadata)".into(),
+            }
+        })?)?;
+        let file = safetensors::SafeTensors::deserialize(bytes)
+            .map_err(|e| ModelError::Format(e.to_string()))?;
+        let expected = spec.tensor_shapes();
+        for name in file.names() {
+            if !expected.iter().any(|(n, _)| n == name) {
+                return Err(ModelError::Tensor {
+                    name: name.to_owned(),
+                    problem: "is not part of this model spec".into(),
+                });
+            }
+        }
+        let mut tensors = BTreeMap::new();
+        for (name, shape) in expected {
+            let view = file.tensor(&name).map_err(|_| ModelError::Tensor {
+                name: name.clone(),
+                problem: "is missing".into(),
+            })?;
+            if view.dtype() != safetensors::Dtype::F32 {
+                return Err(ModelError::Tensor {
+                    name,
+                    problem: format!("has dtype {:?}, expected F32", view.dtype()),
+                });
+            }
+            if view.shape() != shape.as_slice() {
+                return Err(ModelError::Tensor {
+                    name,
+                    problem: format!("has shape {:?}, expected {shape:?}", view.shape()),
+                });
+            }
+            let values: Vec<f32> = view
+                .data()
+                .chunks_exact(4)
+                .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+                .collect();
+            if values.iter().any(|v| !v.is_finite()) {
+                return Err(ModelError::Tensor {
+                    name,
+                    problem: "contains NaN or infinity".into(),
+                });
+            }
+            if name.ends_with(".std") && values.iter().any(|&v| v <= 0.0) {
+                return Err(ModelError::Tensor {
+                    name,
+                    problem: "must be positive (a normalization std)".into(),
+                });
+            }
+            tensors.insert(name, values);
+        }
+        Ok(Self { spec, tensors })
+    }
+}

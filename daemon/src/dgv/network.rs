@@ -1,0 +1,638 @@
+//! Allocation-free DGV inference (paper §4.3–4.4): node encoders → GAT local update of the
+//! perturbed nodes → typed spatial GCN (L layers, per step, cached) → temporal self-attention
+//! per node over the window (causal, lag-encoded) → readout → GMM decoder (M modes, diagonal)
+//! → MLP refinement → ΔΠ.
+//!
+//! Every buffer is sized at [`DgvNetwork::new`] for the window and the object maximum. The
+//! spatial embeddings, keys and values of a step are computed once, when the step enters the
+//! window ([`DgvNetwork::encode_newest`]); [`DgvNetwork::recompute_window`] recomputes them for
+//! every step (the reference the cached path is tested against, and the "full recompute" the
+//! benchmark compares with).
+
+// Row-major buffers indexed in parallel: index loops read better than zipped iterators.
+#![allow(clippy::needless_range_loop)]
+
+use super::graph::{
+    EdgeKind, GraphStep, GraphWindow, EDGE_KINDS, JOINT_FEATURES, JOINT_NODES, JOINT_NODES_PER_ARM,
+    OBJECT_FEATURES,
+};
+use super::linalg::{linear, relu, softmax};
+use super::model::{ModelSpec, ModelWeights, ACTION_DIMS, PROPRIO_DIMS};
+
+/// GAT LeakyReLU slope.
+pub const GAT_NEGATIVE_SLOPE: f32 = 0.2;
+
+/// Per-step cache: spatial embeddings, temporal keys and values (`[nodes × D]` each).
+#[derive(Debug, Clone)]
+struct StepCache {
+    spatial: Vec<f32>,
+    key: Vec<f32>,
+    value: Vec<f32>,
+}
+
+/// What the network proposes for one cycle.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ActionChunk {
+    /// `[H × 16]`: per step 14 joint increments (rad) then 2 gripper commands in [0, 1].
+    pub actions: Vec<f32>,
+    /// Mixture weights π of the M modes.
+    pub mode_weights: Vec<f32>,
+    /// The mode whose mean was used.
+    pub mode: usize,
+}
+
+/// The GAT fusion of one perturbed node (paper §4.3): `x_v` is the encoded new observation,
+/// `neighbours` the encoded neighbours. Returns `x_v + ELU(Σ_j α_vj W h_j)` over
+/// `{v} ∪ N(v)`, with `e_vj = LeakyReLU(aᵀ[W x_v ‖ W h_j])` and α the softmax of e. `w` is
+/// `[D, D]`, `a` is `[2D]`; `wh` (`[(1 + |N|) × D]`), `scores` (`[1 + |N|]`) and `out`
+/// (`[D]`) are scratch / output.
+pub fn gat_fuse(
+    x_v: &[f32],
+    neighbours: &mut dyn Iterator<Item = &[f32]>,
+    w: &[f32],
+    a: &[f32],
+    wh: &mut [f32],
+    scores: &mut [f32],
+    out: &mut [f32],
+) -> usize {
+    let d = x_v.len();
+    linear(x_v, 1, d, w, None, d, &mut wh[..d]);
+    let mut n = 1;
+    for h in neighbours {
+        linear(h, 1, d, w, None, d, &mut wh[n * d..(n + 1) * d]);
+        n += 1;
+    }
+    let query: f32 = a[..d].iter().zip(&wh[..d]).map(|(x, y)| x * y).sum();
+    for j in 0..n {
+        let key: f32 = a[d..]
+            .iter()
+            .zip(&wh[j * d..(j + 1) * d])
+            .map(|(x, y)| x * y)
+            .sum();
+        let e = query + key;
+        scores[j] = if e > 0.0 { e } else { GAT_NEGATIVE_SLOPE * e };
+    }
+    softmax(&mut scores[..n]);
+    for (k, o) in out.iter_mut().enumerate() {
+        let fused: f32 = (0..n).map(|j| scores[j] * wh[j * d + k]).sum();
+        let elu = if fused > 0.0 {
+            fused
+        } else {
+            fused.exp() - 1.0
+        };
+        *o = x_v[k] + elu;
+    }
+    n
+}
+
+/// One GCN layer: message weights (self, then one per [`EdgeKind`]) and bias.
+struct GcnLayer {
+    weights: [Vec<f32>; EDGE_KINDS + 1],
+    bias: Vec<f32>,
+}
+
+/// Weights resolved by name once, at start-up.
+struct Params {
+    joint_encoder: (Vec<f32>, Vec<f32>),
+    object_encoder: (Vec<f32>, Vec<f32>),
+    gat_weight: Vec<f32>,
+    gat_attention: Vec<f32>,
+    gcn: Vec<GcnLayer>,
+    query: Vec<f32>,
+    key: Vec<f32>,
+    value: Vec<f32>,
+    output: Vec<f32>,
+    object_score: Vec<f32>,
+    decoder_hidden: (Vec<f32>, Vec<f32>),
+    decoder_output: (Vec<f32>, Vec<f32>),
+    refine_hidden: (Vec<f32>, Vec<f32>),
+    refine_output: (Vec<f32>, Vec<f32>),
+    joint_norm: (Vec<f32>, Vec<f32>),
+    object_norm: (Vec<f32>, Vec<f32>),
+    action_norm: (Vec<f32>, Vec<f32>),
+}
+
+impl Params {
+    fn resolve(w: &ModelWeights) -> Self {
+        let t = |name: &str| w.get(name).to_vec();
+        let pair = |prefix: &str, a: &str, b: &str| {
+            (t(&format!("{prefix}.{a}")), t(&format!("{prefix}.{b}")))
+        };
+        let kinds = [
+            "self",
+            "joint_joint",
+            "object_to_joint",
+            "joint_to_object",
+            "object_object",
+        ];
+        Self {
+            joint_encoder: pair("encoder.joint", "weight", "bias"),
+            object_encoder: pair("encoder.object", "weight", "bias"),
+            gat_weight: t("gat.weight"),
+            gat_attention: t("gat.attention"),
+            gcn: (0..w.spec.layers)
+                .map(|l| GcnLayer {
+                    weights: kinds.map(|k| t(&format!("gcn.{l}.{k}.weight"))),
+                    bias: t(&format!("gcn.{l}.bias")),
+                })
+                .collect(),
+            query: t("temporal.query.weight"),
+            key: t("temporal.key.weight"),
+            value: t("temporal.value.weight"),
+            output: t("temporal.output.weight"),
+            object_score: t("readout.object_score.weight"),
+            decoder_hidden: pair("decoder.hidden", "weight", "bias"),
+            decoder_output: pair("decoder.output", "weight", "bias"),
+            refine_hidden: pair("refine.hidden", "weight", "bias"),
+            refine_output: pair("refine.output", "weight", "bias"),
+            joint_norm: pair("norm.joint", "mean", "std"),
+            object_norm: pair("norm.object", "mean", "std"),
+            action_norm: pair("norm.action", "mean", "std"),
+        }
+    }
+}
+
+/// The network with its weights laid out for inference and its scratch.
+pub struct DgvNetwork {
+    spec: ModelSpec,
+    p: Params,
+    max_nodes: usize,
+    caches: Vec<StepCache>,
+    /// `W_k · lag[l]` and `W_v · lag[l]` per lag (`[W × D]`).
+    lag_key: Vec<f32>,
+    lag_value: Vec<f32>,
+    // Scratch.
+    normalized: Vec<f32>,
+    h: Vec<f32>,
+    next: Vec<f32>,
+    messages: Vec<f32>,
+    degree: Vec<f32>,
+    gat_wh: Vec<f32>,
+    gat_scores: Vec<f32>,
+    gat_out: Vec<f32>,
+    fused: Vec<f32>,
+    query: Vec<f32>,
+    context: Vec<f32>,
+    attended: Vec<f32>,
+    lag_scores: Vec<f32>,
+    lag_slots: Vec<(usize, usize, usize)>,
+    readout: Vec<f32>,
+    hidden: Vec<f32>,
+    decoded: Vec<f32>,
+    refine_in: Vec<f32>,
+    refine_out: Vec<f32>,
+    chunk: ActionChunk,
+}
+
+fn rows(buffer: &[f32], d: usize, from: usize, count: usize) -> &[f32] {
+    &buffer[from * d..(from + count) * d]
+}
+
+impl DgvNetwork {
+    /// Lays out `weights` for a window of `window` steps (≤ the model's) and `max_objects`.
+    pub fn new(weights: ModelWeights, window: usize, max_objects: usize) -> Self {
+        let spec = weights.spec;
+        assert!(
+            window <= spec.window,
+            "window {window} > the model's lag table {}",
+            spec.window
+        );
+        let d = spec.hidden;
+        let n = JOINT_NODES + max_objects;
+        let cache = StepCache {
+            spatial: vec![0.0; n * d],
+            key: vec![0.0; n * d],
+            value: vec![0.0; n * d],
+        };
+        let mut lag_key = vec![0.0; spec.window * d];
+        let mut lag_value = vec![0.0; spec.window * d];
+        let p = Params::resolve(&weights);
+        linear(
+            weights.get("temporal.lag"),
+            spec.window,
+            d,
+            &p.key,
+            None,
+            d,
+            &mut lag_key,
+        );
+        linear(
+            weights.get("temporal.lag"),
+            spec.window,
+            d,
+            &p.value,
+            None,
+            d,
+            &mut lag_value,
+        );
+        let a = spec.action_len();
+        Self {
+            max_nodes: n,
+            caches: vec![cache; window],
+            lag_key,
+            lag_value,
+            normalized: vec![0.0; n * OBJECT_FEATURES.max(JOINT_FEATURES)],
+            h: vec![0.0; n * d],
+            next: vec![0.0; n * d],
+            messages: vec![0.0; (EDGE_KINDS + 1) * n * d],
+            degree: vec![0.0; EDGE_KINDS * n],
+            gat_wh: vec![0.0; n * d],
+            gat_scores: vec![0.0; n],
+            gat_out: vec![0.0; d],
+            fused: vec![0.0; max_objects * d],
+            query: vec![0.0; n * d],
+            context: vec![0.0; n * d],
+            attended: vec![0.0; n * d],
+            lag_scores: vec![0.0; window],
+            lag_slots: vec![(0, 0, 0); window],
+            readout: vec![0.0; spec.readout()],
+            hidden: vec![0.0; spec.decoder_hidden],
+            decoded: vec![0.0; spec.decoder_out()],
+            refine_in: vec![0.0; spec.readout() + a],
+            refine_out: vec![0.0; a],
+            chunk: ActionChunk {
+                actions: vec![0.0; a],
+                mode_weights: vec![0.0; spec.modes],
+                mode: 0,
+            },
+            spec,
+            p,
+        }
+    }
+
+    /// The model's dimensions.
+    pub fn spec(&self) -> &ModelSpec {
+        &self.spec
+    }
+
+    /// Most nodes per step.
+    pub fn max_nodes(&self) -> usize {
+        self.max_nodes
+    }
+
+    /// Encoder + GAT + GCN for one step into cache `slot`.
+    fn encode_step(&mut self, step: &GraphStep, slot: usize) {
+        let d = self.spec.hidden;
+        let n = step.node_count();
+        // Normalized features → type-specific encoders → ReLU: layer-0 embeddings in `h`.
+        let (jm, js) = (&self.p.joint_norm.0, &self.p.joint_norm.1);
+        for (i, (x, y)) in self
+            .normalized
+            .iter_mut()
+            .zip(&step.joint_features)
+            .enumerate()
+        {
+            let f = i % JOINT_FEATURES;
+            *x = (y - jm[f]) / js[f];
+        }
+        linear(
+            &self.normalized,
+            JOINT_NODES,
+            JOINT_FEATURES,
+            &self.p.joint_encoder.0,
+            Some(&self.p.joint_encoder.1),
+            d,
+            &mut self.h[..JOINT_NODES * d],
+        );
+        let objects = step.object_count;
+        let (om, os) = (&self.p.object_norm.0, &self.p.object_norm.1);
+        for (i, (x, y)) in self
+            .normalized
+            .iter_mut()
+            .zip(&step.object_features[..objects * OBJECT_FEATURES])
+            .enumerate()
+        {
+            let f = i % OBJECT_FEATURES;
+            *x = (y - om[f]) / os[f];
+        }
+        linear(
+            &self.normalized,
+            objects,
+            OBJECT_FEATURES,
+            &self.p.object_encoder.0,
+            Some(&self.p.object_encoder.1),
+            d,
+            &mut self.h[JOINT_NODES * d..n * d],
+        );
+        relu(&mut self.h[..n * d]);
+
+        // GAT local update of the perturbed objects (from the un-fused embeddings).
+        let mut any = false;
+        for o in 0..objects {
+            if !step.perturbed[o] {
+                continue;
+            }
+            any = true;
+            let v = JOINT_NODES + o;
+            let h = &self.h;
+            let mut neighbours = step
+                .edges
+                .iter()
+                .filter(|e| e.dst as usize == v)
+                .map(|e| &h[e.src as usize * d..(e.src as usize + 1) * d]);
+            gat_fuse(
+                &h[v * d..(v + 1) * d],
+                &mut neighbours,
+                &self.p.gat_weight,
+                &self.p.gat_attention,
+                &mut self.gat_wh,
+                &mut self.gat_scores,
+                &mut self.gat_out,
+            );
+            self.fused[o * d..(o + 1) * d].copy_from_slice(&self.gat_out);
+        }
+        if any {
+            for o in 0..objects {
+                if step.perturbed[o] {
+                    let v = JOINT_NODES + o;
+                    self.h[v * d..(v + 1) * d].copy_from_slice(&self.fused[o * d..(o + 1) * d]);
+                }
+            }
+        }
+
+        // Typed spatial GCN: h ← h + ReLU(W_self h_i + b + Σ_k mean_w_{j→i, k} W_k h_j).
+        self.degree[..EDGE_KINDS * n].fill(0.0);
+        for e in &step.edges {
+            self.degree[e.kind as usize * n + e.dst as usize] += e.weight;
+        }
+        let stride = self.max_nodes * d;
+        for layer in &self.p.gcn {
+            for (k, w) in layer.weights.iter().enumerate() {
+                linear(
+                    &self.h[..n * d],
+                    n,
+                    d,
+                    w,
+                    None,
+                    d,
+                    &mut self.messages[k * stride..k * stride + n * d],
+                );
+            }
+            let bias = &layer.bias;
+            for i in 0..n {
+                for c in 0..d {
+                    self.next[i * d + c] = self.messages[i * d + c] + bias[c];
+                }
+            }
+            for e in &step.edges {
+                let k = e.kind as usize;
+                let (src, dst) = (e.src as usize, e.dst as usize);
+                let scale = e.weight / self.degree[k * n + dst];
+                let m =
+                    &self.messages[(k + 1) * stride + src * d..(k + 1) * stride + (src + 1) * d];
+                for c in 0..d {
+                    self.next[dst * d + c] += scale * m[c];
+                }
+            }
+            for i in 0..n * d {
+                self.h[i] += self.next[i].max(0.0);
+            }
+        }
+
+        // Cache: spatial embedding, key and value of every node of this step.
+        let cache = &mut self.caches[slot];
+        cache.spatial[..n * d].copy_from_slice(&self.h[..n * d]);
+        linear(
+            &self.h[..n * d],
+            n,
+            d,
+            &self.p.key,
+            None,
+            d,
+            &mut cache.key[..n * d],
+        );
+        linear(
+            &self.h[..n * d],
+            n,
+            d,
+            &self.p.value,
+            None,
+            d,
+            &mut cache.value[..n * d],
+        );
+    }
+
+    /// Computes the cache of the newest step only (the incremental path).
+    pub fn encode_newest(&mut self, window: &GraphWindow) {
+        self.encode_step(window.step(0), window.slot(0));
+    }
+
+    /// Recomputes the caches of every step in the window (the reference path).
+    pub fn recompute_window(&mut self, window: &GraphWindow) {
+        for lag in (0..window.len()).rev() {
+            self.encode_step(window.step(lag), window.slot(lag));
+        }
+    }
+
+    /// Temporal attention for the newest step's nodes, into `attended` (`[n × D]`).
+    fn temporal(&mut self, window: &GraphWindow) {
+        let d = self.spec.hidden;
+        let newest = window.step(0);
+        let n = newest.node_count();
+        let now = &self.caches[window.slot(0)];
+        if !self.spec.temporal {
+            self.attended[..n * d].copy_from_slice(&now.spatial[..n * d]);
+            return;
+        }
+        linear(
+            &now.spatial[..n * d],
+            n,
+            d,
+            &self.p.query,
+            None,
+            d,
+            &mut self.query[..n * d],
+        );
+        let scale = 1.0 / (d as f32).sqrt();
+        let lags = window.len().min(self.caches.len());
+        for i in 0..n {
+            // Where node i sits in each step of the window (joints: same slot; objects: by id).
+            let mut count = 0;
+            for lag in 0..lags {
+                let step = window.step(lag);
+                let index = if i < JOINT_NODES {
+                    Some(i)
+                } else {
+                    step.find_object(newest.object_ids[i - JOINT_NODES])
+                        .map(|o| JOINT_NODES + o)
+                };
+                if let Some(index) = index {
+                    self.lag_slots[count] = (lag, window.slot(lag), index);
+                    count += 1;
+                }
+            }
+            let q = &self.query[i * d..(i + 1) * d];
+            for (s, &(lag, slot, index)) in self.lag_slots[..count].iter().enumerate() {
+                let k = &self.caches[slot].key[index * d..(index + 1) * d];
+                let lk = &self.lag_key[lag * d..(lag + 1) * d];
+                self.lag_scores[s] = scale * (0..d).map(|c| q[c] * (k[c] + lk[c])).sum::<f32>();
+            }
+            softmax(&mut self.lag_scores[..count]);
+            let ctx = &mut self.context[i * d..(i + 1) * d];
+            ctx.fill(0.0);
+            for (s, &(lag, slot, index)) in self.lag_slots[..count].iter().enumerate() {
+                let v = &self.caches[slot].value[index * d..(index + 1) * d];
+                let lv = &self.lag_value[lag * d..(lag + 1) * d];
+                for c in 0..d {
+                    ctx[c] += self.lag_scores[s] * (v[c] + lv[c]);
+                }
+            }
+        }
+        linear(
+            &self.context[..n * d],
+            n,
+            d,
+            &self.p.output,
+            None,
+            d,
+            &mut self.attended[..n * d],
+        );
+        let spatial = &self.caches[window.slot(0)].spatial;
+        for i in 0..n * d {
+            self.attended[i] += spatial[i];
+        }
+    }
+
+    /// Readout, GMM decoder and refinement for the newest step; `proprio` is the 14 joint
+    /// positions (rad) and the 2 gripper widths / 0.08.
+    fn decode(
+        &mut self,
+        window: &GraphWindow,
+        proprio: &[f32; PROPRIO_DIMS],
+        sample: Option<&mut u64>,
+    ) {
+        let d = self.spec.hidden;
+        let newest = window.step(0);
+        let objects = newest.object_count;
+        // Readout: mean of each arm's joint nodes, attention-pooled objects, proprioception.
+        self.readout.fill(0.0);
+        for arm in 0..2 {
+            for j in 0..JOINT_NODES_PER_ARM {
+                let node = arm * JOINT_NODES_PER_ARM + j;
+                for c in 0..d {
+                    self.readout[arm * d + c] +=
+                        self.attended[node * d + c] / JOINT_NODES_PER_ARM as f32;
+                }
+            }
+        }
+        if objects > 0 {
+            let w = &self.p.object_score;
+            for o in 0..objects {
+                let z = rows(&self.attended, d, JOINT_NODES + o, 1);
+                self.gat_scores[o] = (0..d).map(|c| w[c] * z[c]).sum();
+            }
+            softmax(&mut self.gat_scores[..objects]);
+            for o in 0..objects {
+                for c in 0..d {
+                    self.readout[2 * d + c] +=
+                        self.gat_scores[o] * self.attended[(JOINT_NODES + o) * d + c];
+                }
+            }
+        }
+        self.readout[3 * d..3 * d + PROPRIO_DIMS].copy_from_slice(proprio);
+
+        // GMM decoder.
+        let (r, hd, a, m) = (
+            self.spec.readout(),
+            self.spec.decoder_hidden,
+            self.spec.action_len(),
+            self.spec.modes,
+        );
+        linear(
+            &self.readout,
+            1,
+            r,
+            &self.p.decoder_hidden.0,
+            Some(&self.p.decoder_hidden.1),
+            hd,
+            &mut self.hidden,
+        );
+        relu(&mut self.hidden);
+        linear(
+            &self.hidden,
+            1,
+            hd,
+            &self.p.decoder_output.0,
+            Some(&self.p.decoder_output.1),
+            self.spec.decoder_out(),
+            &mut self.decoded,
+        );
+        self.chunk.mode_weights.copy_from_slice(&self.decoded[..m]);
+        softmax(&mut self.chunk.mode_weights);
+        let mode = match sample {
+            None => (0..m)
+                .max_by(|&x, &y| self.chunk.mode_weights[x].total_cmp(&self.chunk.mode_weights[y]))
+                .unwrap_or(0),
+            Some(state) => {
+                let u = uniform(state);
+                let mut acc = 0.0;
+                (0..m)
+                    .find(|&k| {
+                        acc += self.chunk.mode_weights[k];
+                        u < acc
+                    })
+                    .unwrap_or(m - 1)
+            }
+        };
+        self.chunk.mode = mode;
+        let mean = &self.decoded[m + mode * a..m + (mode + 1) * a];
+
+        // Refinement: ΔΠ = μ + MLP([readout ‖ μ]).
+        self.refine_in[..r].copy_from_slice(&self.readout);
+        self.refine_in[r..].copy_from_slice(mean);
+        linear(
+            &self.refine_in,
+            1,
+            r + a,
+            &self.p.refine_hidden.0,
+            Some(&self.p.refine_hidden.1),
+            hd,
+            &mut self.hidden,
+        );
+        relu(&mut self.hidden);
+        linear(
+            &self.hidden,
+            1,
+            hd,
+            &self.p.refine_output.0,
+            Some(&self.p.refine_output.1),
+            a,
+            &mut self.refine_out,
+        );
+        let (am, asd) = (&self.p.action_norm.0, &self.p.action_norm.1);
+        for i in 0..a {
+            let dim = i % ACTION_DIMS;
+            let normalized = self.decoded[m + mode * a + i] + self.refine_out[i];
+            self.chunk.actions[i] = normalized * asd[dim] + am[dim];
+        }
+    }
+
+    /// Infers ΔΠ for the newest step of `window`, assuming its cache is up to date (call
+    /// [`encode_newest`](Self::encode_newest) first). `sample`: a PRNG state for seeded
+    /// sampling of the mode; `None` takes the most likely mode's mean.
+    pub fn infer(
+        &mut self,
+        window: &GraphWindow,
+        proprio: &[f32; PROPRIO_DIMS],
+        sample: Option<&mut u64>,
+    ) -> &ActionChunk {
+        self.temporal(window);
+        self.decode(window, proprio, sample);
+        &self.chunk
+    }
+
+    /// The newest step's spatio-temporal embeddings (`[nodes × D]`) of the last
+    /// [`infer`](Self::infer).
+    pub fn embeddings(&self, nodes: usize) -> &[f32] {
+        &self.attended[..nodes * self.spec.hidden]
+    }
+}
+
+fn uniform(state: &mut u64) -> f32 {
+    *state ^= *state << 13;
+    *state ^= *state >> 7;
+    *state ^= *state << 17;
+    (*state >> 40) as f32 / (1u64 << 24) as f32
+}
+
+const _: () = assert!(EdgeKind::JointJoint as usize == 0 && EDGE_KINDS == 4);

@@ -1,0 +1,393 @@
+//! The DGV core: δ_v and the GAT fusion on hand-computed cases, the window ring, the
+//! incremental (cached) path against a full recompute, the ablation switches, model files.
+
+use dgv_daemon::dgv::graph::{
+    perturbation_metric, EdgeKind, GraphSettings, JOINT_NODES, OBJECT_FEATURES,
+};
+use dgv_daemon::dgv::model::{ModelError, ModelSpec, ModelWeights};
+use dgv_daemon::dgv::network::gat_fuse;
+use dgv_daemon::dgv::DgvPlanner;
+use dgv_daemon::robot::RobotModel;
+use dgv_ipc::{JointState, PerceptionPriors};
+
+const URDF: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/../configs/robots/dual_panda.urdf"
+);
+const HOME: [f64; 7] = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785];
+
+fn spec() -> ModelSpec {
+    ModelSpec {
+        hidden: 24,
+        layers: 2,
+        window: 8,
+        modes: 4,
+        horizon: 4,
+        decoder_hidden: 48,
+        temporal: true,
+        local_update: true,
+        joint_object_edges: true,
+    }
+}
+
+fn settings() -> GraphSettings {
+    GraphSettings {
+        perturbation_threshold: 0.05,
+        operating_distance_m: 0.25,
+        local_update: true,
+        joint_object_edges: true,
+        rebuild_period: 10,
+    }
+}
+
+fn planner(spec: ModelSpec, settings: GraphSettings, window: usize) -> DgvPlanner {
+    DgvPlanner::new(
+        ModelWeights::random(spec, 7),
+        window,
+        32,
+        settings,
+        RobotModel::load(URDF.as_ref(), 32).unwrap(),
+    )
+}
+
+fn state(k: u64) -> JointState {
+    let mut s = JointState::zeroed();
+    s.sequence = k;
+    for j in 0..14 {
+        s.position_rad[j] = HOME[j % 7] + 0.2 * ((k as f64) * 0.05 + j as f64).sin();
+        s.velocity_rad_s[j] = 0.01 * ((k as f64) * 0.05 + j as f64).cos();
+    }
+    s.gripper_width_m = [0.04, 0.02];
+    s.arm_valid = [1, 1];
+    s
+}
+
+/// 16 objects near the arms' workspace; every 10 steps the target jumps 10 cm; object 5
+/// vanishes at step 20 and returns at step 30; object 99 appears at step 25.
+fn priors(k: u64) -> PerceptionPriors {
+    let mut p = PerceptionPriors::zeroed();
+    p.sequence = k;
+    let mut n = 0;
+    for i in 0..16u32 {
+        if i == 5 && (20..30).contains(&k) {
+            continue;
+        }
+        let o = &mut p.objects[n];
+        o.id = i + 1;
+        let jump = if i == 0 && (k / 10) % 2 == 1 {
+            0.1
+        } else {
+            0.0
+        };
+        let noise = 0.002 * ((k + i as u64) as f64).sin();
+        o.pose = [
+            -0.3 + 0.04 * i as f64 + jump + noise,
+            0.15 * ((i % 5) as f64 - 2.0),
+            0.95,
+            0.0,
+            0.0,
+            0.0,
+            1.0,
+        ];
+        o.box_m = [-0.03, -0.03, -0.03, 0.03, 0.03, 0.03];
+        o.affordance[0] = if i == 0 { 0.9 } else { 0.2 };
+        o.alignment = if i == 0 { 0.9 } else { 0.1 };
+        o.confidence = 0.9;
+        o.target = (i == 0) as u8;
+        n += 1;
+    }
+    if k >= 25 {
+        let o = &mut p.objects[n];
+        o.id = 99;
+        o.pose = [0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0];
+        o.box_m = [-0.05, -0.05, -0.05, 0.05, 0.05, 0.05];
+        o.confidence = 0.8;
+        n += 1;
+    }
+    p.object_count = n as u32;
+    p
+}
+
+#[test]
+fn the_perturbation_metric_matches_a_hand_computed_case() {
+    let mut before = [0.0f32; OBJECT_FEATURES];
+    before[6] = 1.0; // qw
+    before[7..13].copy_from_slice(&[-0.1, -0.1, -0.1, 0.1, 0.1, 0.1]);
+    before[22] = 0.5; // α
+    let mut now = before;
+    now[0] += 0.03;
+    now[1] += 0.04; // ‖Δp‖ = 0.05
+    now[6] = -1.0; // -q is the same rotation: contributes 0
+    now[10] += 0.02; // ‖Δf¹‖ = 0.02
+    now[13] += 0.3;
+    now[14] += 0.4; // ‖Δf²‖ = 0.5
+    now[21] = 1.0; // Δf³ = 1
+    now[22] = 0.7; // Δα = 0.2
+    let delta = perturbation_metric(&now, &before);
+    assert!((delta - 1.77).abs() < 1e-6, "{delta}");
+    assert_eq!(perturbation_metric(&before, &before), 0.0);
+}
+
+#[test]
+fn the_gat_fusion_matches_a_hand_computed_case() {
+    // D = 2, W = I, a = [1, 0 | 0, 1]: e_vj = LeakyReLU(x_v[0] + h_j[1]).
+    let w = [1.0, 0.0, 0.0, 1.0];
+    let a = [1.0, 0.0, 0.0, 1.0];
+    let x_v = [1.0f32, 0.0];
+    let h = [[0.0f32, 1.0], [0.0, -3.0]];
+    let (mut wh, mut scores, mut out) = ([0.0; 6], [0.0; 3], [0.0; 2]);
+    let n = gat_fuse(
+        &x_v,
+        &mut h.iter().map(|r| &r[..]),
+        &w,
+        &a,
+        &mut wh,
+        &mut scores,
+        &mut out,
+    );
+    assert_eq!(n, 3);
+    // e = [1 + 0, 1 + 1, LeakyReLU(1 - 3) = -0.4]
+    let e = [1.0f64, 2.0, -0.4];
+    let z: f64 = e.iter().map(|v| v.exp()).sum();
+    let alpha: Vec<f64> = e.iter().map(|v| v.exp() / z).collect();
+    let fused = [alpha[0] * 1.0, alpha[1] * 1.0 + alpha[2] * -3.0];
+    let elu = |v: f64| if v > 0.0 { v } else { v.exp() - 1.0 };
+    let expected = [1.0 + elu(fused[0]), 0.0 + elu(fused[1])];
+    for i in 0..2 {
+        assert!(
+            (out[i] as f64 - expected[i]).abs() < 1e-6,
+            "{out:?} vs {expected:?}"
+        );
+        assert!((scores[i] as f64 - alpha[i]).abs() < 1e-6);
+    }
+}
+
+#[test]
+fn the_window_drops_its_oldest_step() {
+    let mut p = planner(spec(), settings(), 3);
+    for k in 1..=5 {
+        p.tick(&state(k), Some(&priors(k)), true);
+    }
+    let w = p.window();
+    assert_eq!((w.len(), w.capacity(), w.pushed()), (3, 3, 5));
+    // Joint node 0's sin q encodes the step: newest is step 5, oldest kept is step 3.
+    for (lag, k) in [(0, 5), (1, 4), (2, 3)] {
+        let q = state(k).position_rad[0];
+        assert!(
+            (w.step(lag).joint_features[8] - q.sin() as f32).abs() < 1e-6,
+            "lag {lag}"
+        );
+    }
+}
+
+fn run_pair(spec: ModelSpec, settings: GraphSettings, steps: u64) -> (u64, usize, usize) {
+    let mut cached = planner(spec, settings, 6);
+    let mut full = planner(spec, settings, 6);
+    let (mut worst, mut perturbed, mut counts) =
+        (0.0f32, 0usize, std::collections::BTreeSet::new());
+    for k in 1..=steps {
+        let (s, pr) = (state(k), priors(k));
+        let a = cached.tick(&s, Some(&pr), true).clone();
+        let b = full.tick(&s, Some(&pr), false).clone();
+        for (x, y) in a.actions.iter().zip(&b.actions) {
+            assert!(x.is_finite());
+            worst = worst.max((x - y).abs());
+        }
+        assert_eq!(a.mode, b.mode);
+        perturbed += cached.window().step(0).perturbed_count();
+        counts.insert(cached.window().step(0).object_count);
+    }
+    assert!(worst <= 1e-6, "cached vs full: {worst}");
+    (steps, perturbed, counts.len())
+}
+
+#[test]
+fn the_cached_path_equals_a_full_recompute_with_perturbations_appearing_and_vanishing_objects() {
+    let (_, perturbed, distinct_counts) = run_pair(spec(), settings(), 45);
+    assert!(
+        perturbed >= 4,
+        "target jumps, appearance, return: {perturbed}"
+    );
+    assert!(
+        distinct_counts >= 3,
+        "object counts changed: {distinct_counts}"
+    );
+    // And for every ablation.
+    run_pair(
+        ModelSpec {
+            temporal: false,
+            ..spec()
+        },
+        settings(),
+        30,
+    );
+    run_pair(
+        ModelSpec {
+            local_update: false,
+            ..spec()
+        },
+        GraphSettings {
+            local_update: false,
+            ..settings()
+        },
+        30,
+    );
+    run_pair(
+        ModelSpec {
+            joint_object_edges: false,
+            ..spec()
+        },
+        GraphSettings {
+            joint_object_edges: false,
+            ..settings()
+        },
+        30,
+    );
+    run_pair(ModelSpec { modes: 1, ..spec() }, settings(), 30);
+}
+
+#[test]
+fn without_joint_object_edges_no_joint_object_edge_exists() {
+    let mut with = planner(spec(), settings(), 4);
+    let mut without = planner(
+        spec(),
+        GraphSettings {
+            joint_object_edges: false,
+            ..settings()
+        },
+        4,
+    );
+    // Put an object right at arm 0's grasp point.
+    let mut fk_frames = with.robot().kinematics.frame_buffer();
+    with.robot()
+        .kinematics
+        .compute(&state(1).position_rad, &mut fk_frames);
+    let g = fk_frames[with.robot().kinematics.frame_index("arm0_grasp").unwrap()]
+        .translation
+        .vector;
+    let mut p = priors(1);
+    p.objects[1].pose[..3].copy_from_slice(&[g.x, g.y, g.z]);
+    with.tick(&state(1), Some(&p), true);
+    without.tick(&state(1), Some(&p), true);
+    let joint_object = |pl: &DgvPlanner| {
+        pl.window()
+            .step(0)
+            .edges
+            .iter()
+            .filter(|e| matches!(e.kind, EdgeKind::ObjectToJoint | EdgeKind::JointToObject))
+            .count()
+    };
+    assert!(joint_object(&with) > 0);
+    assert_eq!(joint_object(&without), 0);
+}
+
+/// Outputs at step 50 after two different histories with the same object set (so only the
+/// temporal path can tell them apart).
+fn after_histories(spec: ModelSpec) -> (Vec<f32>, Vec<f32>) {
+    let mut a = planner(spec, settings(), 4);
+    let mut b = planner(spec, settings(), 4);
+    for k in 31..=33 {
+        a.tick(&state(k), Some(&priors(k)), true);
+        b.tick(&state(k + 100), Some(&priors(k + 100)), true);
+    }
+    let x = a.tick(&state(50), Some(&priors(50)), true).actions.clone();
+    let y = b.tick(&state(50), Some(&priors(50)), true).actions.clone();
+    (x, y)
+}
+
+#[test]
+fn without_temporal_modelling_the_history_does_not_matter() {
+    let (x, y) = after_histories(ModelSpec {
+        temporal: false,
+        ..spec()
+    });
+    assert_eq!(x, y);
+    let (x, y) = after_histories(spec());
+    assert_ne!(x, y, "with temporal attention it does");
+}
+
+#[test]
+fn without_the_local_update_a_jumped_target_is_taken_in_only_at_the_rebuild() {
+    let s = GraphSettings {
+        local_update: false,
+        rebuild_period: 4,
+        ..settings()
+    };
+    let mut p = planner(
+        ModelSpec {
+            local_update: false,
+            ..spec()
+        },
+        s,
+        4,
+    );
+    let mut pr = priors(0);
+    let x0 = pr.objects[0].pose[0];
+    p.tick(&state(1), Some(&pr), true); // step 0: a rebuild
+    pr.objects[0].pose[0] = x0 + 0.1;
+    for k in 2..=4 {
+        p.tick(&state(k), Some(&pr), true);
+        let seen = p.window().step(0).object(0)[0] as f64;
+        assert!(
+            (seen - x0).abs() < 1e-6,
+            "step {k}: the old position lingers"
+        );
+    }
+    p.tick(&state(5), Some(&pr), true); // pushed = 4: rebuild
+    let seen = p.window().step(0).object(0)[0] as f64;
+    assert!((seen - (x0 + 0.1)).abs() < 1e-6, "taken in at the rebuild");
+    // With the local update it is taken in (and fused) at once.
+    let mut q = planner(spec(), settings(), 4);
+    let mut pr = priors(0);
+    q.tick(&state(1), Some(&pr), true);
+    pr.objects[0].pose[0] += 0.1;
+    q.tick(&state(2), Some(&pr), true);
+    assert!(q.window().step(0).perturbed[0]);
+    assert!((q.window().step(0).object(0)[0] as f64 - pr.objects[0].pose[0]).abs() < 1e-6);
+    assert_eq!(
+        q.window().step(0).object_count + JOINT_NODES,
+        q.window().step(0).node_count()
+    );
+}
+
+#[test]
+fn model_files_round_trip_and_bad_ones_are_refused_by_name() {
+    let weights = ModelWeights::random(spec(), 3);
+    let bytes = weights.to_bytes();
+    assert_eq!(ModelWeights::from_bytes(&bytes).unwrap(), weights);
+
+    // Metadata that disagrees with the tensors (same header length: "12" → "24").
+    let mut wrong = ModelWeights::random(
+        ModelSpec {
+            hidden: 12,
+            ..spec()
+        },
+        3,
+    )
+    .to_bytes();
+    let at = wrong
+        .windows(17)
+        .position(|w| w == b"\"dgv.hidden\":\"12\"")
+        .expect("metadata entry");
+    wrong[at + 14..at + 16].copy_from_slice(b"24");
+    match ModelWeights::from_bytes(&wrong) {
+        Err(ModelError::Tensor { name, problem }) => assert!(
+            problem.contains("has shape") && problem.contains("expected"),
+            "{name}: {problem}"
+        ),
+        other => panic!("{other:?}"),
+    }
+    let err = ModelWeights::from_bytes(b"not a model").unwrap_err();
+    assert!(matches!(err, ModelError::Format(_)), "{err}");
+    let mut nan = weights.clone();
+    nan.get_mut("gat.weight")[3] = f32::NAN;
+    let err = ModelWeights::from_bytes(&nan.to_bytes()).unwrap_err();
+    assert_eq!(
+        err.to_string(),
+        "model tensor `gat.weight` contains NaN or infinity"
+    );
+    let mut zero_std = weights;
+    zero_std.get_mut("norm.action.std")[0] = 0.0;
+    let err = ModelWeights::from_bytes(&zero_std.to_bytes()).unwrap_err();
+    assert!(err.to_string().contains("norm.action.std"), "{err}");
+}
