@@ -63,8 +63,7 @@ impl ObjectBox {
     /// object frame.
     pub fn from_prior(prior: &dgv_ipc::ObjectPrior) -> Self {
         let p = &prior.pose;
-        let rotation =
-            UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(p[6], p[3], p[4], p[5]));
+        let rotation = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(p[6], p[3], p[4], p[5]));
         let b = &prior.box_m;
         let centre_local = Vector3::new(b[0] + b[3], b[1] + b[4], b[2] + b[5]) * 0.5;
         let half_extents = Vector3::new(b[3] - b[0], b[4] - b[1], b[5] - b[2]) * 0.5;
@@ -144,8 +143,7 @@ impl CapsuleBoxQuery {
         // iteration limit, which bounds the buffer sizes any capsule–box query can need.
         for k in 0..64 {
             let t = k as f64;
-            let pos12 =
-                Pose::from_translation(Vector::new(0.01 * t.sin(), 0.01 * t.cos(), 0.001 * t));
+            let pos12 = Pose::from_translation(Vector::new(0.01 * t.sin(), 0.01 * t.cos(), 0.001 * t));
             let (a, b) = (Ball::new(0.1 + 0.01 * t), Ball::new(0.2));
             query
                 .simplex
@@ -188,10 +186,7 @@ impl CapsuleBoxQuery {
         match gjk::closest_points(box_pose, capsule, cuboid, f64::MAX, true, &mut self.simplex) {
             GJKResult::ClosestPoints(p1, p2, _) => (p1 - p2).length(),
             GJKResult::Intersection => {
-                match self
-                    .epa
-                    .closest_points(box_pose, capsule, cuboid, &self.simplex)
-                {
+                match self.epa.closest_points(box_pose, capsule, cuboid, &self.simplex) {
                     Some((p1, p2, _)) => -(p1 - p2).length(),
                     None => 0.0,
                 }
@@ -242,10 +237,7 @@ fn to_parry(p: &Point3<f64>) -> Vector {
 fn pose_to_parry(pose: &Isometry3<f64>) -> Pose {
     let t = pose.translation.vector;
     let q = pose.rotation.quaternion();
-    Pose::from_parts(
-        Vector::new(t.x, t.y, t.z),
-        Rot3::from_xyzw(q.i, q.j, q.k, q.w),
-    )
+    Pose::from_parts(Vector::new(t.x, t.y, t.z), Rot3::from_xyzw(q.i, q.j, q.k, q.w))
 }
 
 impl CollisionModel {
@@ -257,13 +249,11 @@ impl CollisionModel {
     ) -> Result<Self, RobotModelError> {
         let mut capsules = Vec::new();
         for (frame, name) in fk.frame_names().iter().enumerate() {
-            let link = robot
-                .links
-                .iter()
-                .find(|l| &l.name == name)
-                .ok_or_else(|| RobotModelError::MissingJoint {
+            let link = robot.links.iter().find(|l| &l.name == name).ok_or_else(|| {
+                RobotModelError::MissingJoint {
                     joint: format!("(link `{name}`)"),
-                })?;
+                }
+            })?;
             let arm = fk.arm_of_frame(frame);
             let chain_position = (0..frame).filter(|&f| fk.arm_of_frame(f) == arm).count();
             for collision in &link.collision {
@@ -271,17 +261,14 @@ impl CollisionModel {
                     return Err(RobotModelError::BadLimit {
                         joint: name.clone(),
                         limit: "collision",
-                        problem: "must be a <capsule radius length> (the planner checks capsules)"
-                            .into(),
+                        problem: "must be a <capsule radius length> (the planner checks capsules)".into(),
                     });
                 };
                 if !(radius > 0.0 && length >= 0.0) {
                     return Err(RobotModelError::BadLimit {
                         joint: name.clone(),
                         limit: "collision",
-                        problem: format!(
-                            "capsule radius {radius} / length {length} must be positive"
-                        ),
+                        problem: format!("capsule radius {radius} / length {length} must be positive"),
                     });
                 }
                 let [x, y, z] = collision.origin.xyz.0;

@@ -87,11 +87,7 @@ impl fmt::Display for ConfigError {
             ConfigError::WrongType { key, expected } => {
                 write!(f, "config key `{key}` must be {expected}")
             }
-            ConfigError::OutOfRange {
-                key,
-                value,
-                allowed,
-            } => write!(
+            ConfigError::OutOfRange { key, value, allowed } => write!(
                 f,
                 "config key `{key}` = {value} is out of range: allowed {allowed}"
             ),
@@ -142,6 +138,8 @@ pub struct GraphSection {
     pub perturbation_threshold: f64,
     /// Joint–object edge distance (m).
     pub operating_distance_m: f64,
+    /// Steps between full rebuilds without the local update.
+    pub rebuild_period: u64,
 }
 
 /// `[model]`
@@ -151,6 +149,14 @@ pub struct ModelSection {
     /// Model weights; `None` when the config says `""`.
     #[serde(deserialize_with = "empty_is_none")]
     pub path: Option<PathBuf>,
+    /// Temporal attention (false: w/o STG).
+    pub temporal: bool,
+    /// GAT local subgraph update (false: w/o DSG).
+    pub local_update: bool,
+    /// Joint–object edges (false: w/o JOC).
+    pub joint_object_edges: bool,
+    /// 0: most likely mode; otherwise the seed of mode sampling.
+    pub sampling_seed: u64,
 }
 
 /// `[robot]`
@@ -248,13 +254,9 @@ fn merge(base: &mut toml::Table, user: toml::Table, prefix: &str) -> Result<(), 
         };
         match (slot, value) {
             (toml::Value::Table(b), toml::Value::Table(u)) => merge(b, u, &dotted)?,
-            (slot @ toml::Value::Float(_), toml::Value::Integer(i)) => {
-                *slot = toml::Value::Float(i as f64)
-            }
+            (slot @ toml::Value::Float(_), toml::Value::Integer(i)) => *slot = toml::Value::Float(i as f64),
             (toml::Value::Array(b), toml::Value::Array(u)) => *b = u,
-            (slot, value) if std::mem::discriminant(slot) == std::mem::discriminant(&value) => {
-                *slot = value
-            }
+            (slot, value) if std::mem::discriminant(slot) == std::mem::discriminant(&value) => *slot = value,
             (slot, _) => {
                 return Err(ConfigError::WrongType {
                     key: dotted,
@@ -267,10 +269,9 @@ fn merge(base: &mut toml::Table, user: toml::Table, prefix: &str) -> Result<(), 
 }
 
 fn parse_table(text: &str) -> Result<toml::Table, ConfigError> {
-    text.parse::<toml::Table>()
-        .map_err(|e| ConfigError::Syntax {
-            message: e.to_string().trim_end().to_owned(),
-        })
+    text.parse::<toml::Table>().map_err(|e| ConfigError::Syntax {
+        message: e.to_string().trim_end().to_owned(),
+    })
 }
 
 fn check_range<T: PartialOrd + fmt::Display>(
@@ -322,14 +323,13 @@ impl Config {
         let user_model = user_sets("model", "path");
         let user_urdf = user_sets("robot", "urdf");
         merge(&mut table, user, "")?;
-        let mut config: Config =
-            toml::Value::Table(table)
-                .try_into()
-                .map_err(|e: toml::de::Error| ConfigError::OutOfRange {
-                    key: "(config)".to_owned(),
-                    value: String::new(),
-                    allowed: e.message().to_owned(),
-                })?;
+        let mut config: Config = toml::Value::Table(table)
+            .try_into()
+            .map_err(|e: toml::de::Error| ConfigError::OutOfRange {
+                key: "(config)".to_owned(),
+                value: String::new(),
+                allowed: e.message().to_owned(),
+            })?;
         let default_dir = std::env::var_os("DGV_CONFIG_DIR")
             .map(PathBuf::from)
             .unwrap_or_else(|| PathBuf::from(BUILD_CONFIG_DIR));
@@ -361,17 +361,14 @@ impl Config {
 
     /// Samples per [`dgv_ipc::ActionIncrements`] message.
     pub fn samples_per_message(&self) -> usize {
-        (self.output.coverage_periods * self.output.sample_rate_hz / self.daemon.rate_hz).ceil()
-            as usize
+        (self.output.coverage_periods * self.output.sample_rate_hz / self.daemon.rate_hz).ceil() as usize
     }
 
     fn validate(&self) -> Result<(), ConfigError> {
-        dgv_ipc::ServiceNames::new(&self.daemon.namespace).map_err(|_| {
-            ConfigError::OutOfRange {
-                key: "daemon.namespace".into(),
-                value: format!("\"{}\"", self.daemon.namespace),
-                allowed: "1..=64 characters of [A-Za-z0-9_-], segments separated by '/'".into(),
-            }
+        dgv_ipc::ServiceNames::new(&self.daemon.namespace).map_err(|_| ConfigError::OutOfRange {
+            key: "daemon.namespace".into(),
+            value: format!("\"{}\"", self.daemon.namespace),
+            allowed: "1..=64 characters of [A-Za-z0-9_-], segments separated by '/'".into(),
         })?;
         check_range(
             "daemon.rate_hz",
@@ -400,10 +397,7 @@ impl Config {
             i.priors_hold_after_ms,
             i.priors_max_age_ms,
             600_000.0,
-            &format!(
-                "inputs.priors_max_age_ms ({})..=600000 (ms)",
-                i.priors_max_age_ms
-            ),
+            &format!("inputs.priors_max_age_ms ({})..=600000 (ms)", i.priors_max_age_ms),
         )?;
         check_range(
             "inputs.future_tolerance_ms",
@@ -435,6 +429,13 @@ impl Config {
             5.0,
             "0.001..=5 (m)",
         )?;
+        check_range(
+            "graph.rebuild_period",
+            g.rebuild_period,
+            1,
+            10_000,
+            "1..=10000 (steps)",
+        )?;
         if let Some(path) = &self.model.path {
             check_file("model.path", path)?;
         }
@@ -447,17 +448,10 @@ impl Config {
             10_000.0,
             &format!("daemon.rate_hz ({})..=10000 (Hz)", self.daemon.rate_hz),
         )?;
-        check_range(
-            "output.coverage_periods",
-            o.coverage_periods,
-            1.0,
-            10.0,
-            "1..=10",
-        )?;
+        check_range("output.coverage_periods", o.coverage_periods, 1.0, 10.0, "1..=10")?;
         let samples = self.samples_per_message();
         if samples > MAX_INCREMENT_SAMPLES {
-            let max_coverage =
-                MAX_INCREMENT_SAMPLES as f64 * self.daemon.rate_hz / o.sample_rate_hz;
+            let max_coverage = MAX_INCREMENT_SAMPLES as f64 * self.daemon.rate_hz / o.sample_rate_hz;
             return Err(ConfigError::OutOfRange {
                 key: "output.coverage_periods".into(),
                 value: o.coverage_periods.to_string(),
@@ -482,9 +476,7 @@ impl Config {
             99,
             "0..=99 (0: no SCHED_FIFO)",
         )?;
-        let cpus = std::thread::available_parallelism()
-            .map_or(1, |n| n.get())
-            .max(1);
+        let cpus = std::thread::available_parallelism().map_or(1, |n| n.get()).max(1);
         for (index, &cpu) in r.cpu_affinity.iter().enumerate() {
             check_range(
                 &format!("realtime.cpu_affinity[{index}]"),

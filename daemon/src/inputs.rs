@@ -195,11 +195,7 @@ impl InputTracker {
     }
 
     /// Offers a received joint state; the newest accepted one is kept.
-    pub fn offer_joint_state(
-        &mut self,
-        state: &JointState,
-        now_ns: u64,
-    ) -> Result<(), RejectReason> {
+    pub fn offer_joint_state(&mut self, state: &JointState, now_ns: u64) -> Result<(), RejectReason> {
         let verdict = state
             .validate()
             .and_then(|()| self.check_future(state.timestamp_ns, now_ns))
@@ -225,23 +221,15 @@ impl InputTracker {
     }
 
     /// Offers received priors; the newest accepted ones are kept.
-    pub fn offer_priors(
-        &mut self,
-        priors: &PerceptionPriors,
-        now_ns: u64,
-    ) -> Result<(), RejectReason> {
+    pub fn offer_priors(&mut self, priors: &PerceptionPriors, now_ns: u64) -> Result<(), RejectReason> {
         let verdict = priors
             .validate(self.limits.max_objects)
             .and_then(|()| self.check_future(priors.timestamp_ns, now_ns))
-            .and_then(|()| {
-                self.priors_stream
-                    .check(priors.sequence, priors.timestamp_ns)
-            });
+            .and_then(|()| self.priors_stream.check(priors.sequence, priors.timestamp_ns));
         match verdict {
             Ok(gap) => {
                 self.sequence_gaps_total += gap;
-                self.priors_stream
-                    .commit(priors.sequence, priors.timestamp_ns);
+                self.priors_stream.commit(priors.sequence, priors.timestamp_ns);
                 self.priors = *priors;
                 self.priors_received_total += 1;
                 Ok(())
@@ -258,10 +246,7 @@ impl InputTracker {
     ) -> Result<TaskCommandKind, RejectReason> {
         let verdict = command
             .validate()
-            .and_then(|kind| {
-                self.check_future(command.timestamp_ns, now_ns)
-                    .map(|()| kind)
-            })
+            .and_then(|kind| self.check_future(command.timestamp_ns, now_ns).map(|()| kind))
             .and_then(|kind| {
                 self.task_stream
                     .check(command.sequence, command.timestamp_ns)
@@ -270,8 +255,7 @@ impl InputTracker {
         match verdict {
             Ok((kind, gap)) => {
                 self.sequence_gaps_total += gap;
-                self.task_stream
-                    .commit(command.sequence, command.timestamp_ns);
+                self.task_stream.commit(command.sequence, command.timestamp_ns);
                 self.task_commands_received_total += 1;
                 self.task = match kind {
                     TaskCommandKind::Start => TaskState {
@@ -314,8 +298,7 @@ impl InputTracker {
         let priors_age_ns = age(&self.priors_stream);
         InputStatus {
             joint_state_age_ns,
-            joint_state_stale: joint_state_age_ns
-                .is_some_and(|a| a > self.limits.joint_state_max_age_ns),
+            joint_state_stale: joint_state_age_ns.is_some_and(|a| a > self.limits.joint_state_max_age_ns),
             priors_age_ns,
             priors_inherited: priors_age_ns.is_some_and(|a| a > self.limits.priors_max_age_ns),
             priors_too_old: priors_age_ns.is_some_and(|a| a > self.limits.priors_hold_after_ns),

@@ -94,12 +94,11 @@ impl Kinematics {
                                 problem: format!("is a revolute joint on arm{arm}'s chain but not one of arm{arm}_joint1..7"),
                             })?;
                         let axis = Vector3::from(joint.axis.xyz.0);
-                        let axis =
-                            Unit::try_new(axis, 1e-9).ok_or_else(|| RobotModelError::BadLimit {
-                                joint: joint.name.clone(),
-                                limit: "axis",
-                                problem: "is zero".into(),
-                            })?;
+                        let axis = Unit::try_new(axis, 1e-9).ok_or_else(|| RobotModelError::BadLimit {
+                            joint: joint.name.clone(),
+                            limit: "axis",
+                            problem: "is zero".into(),
+                        })?;
                         Some((axis, index))
                     }
                     _ => {

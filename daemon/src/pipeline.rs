@@ -18,21 +18,27 @@
 //!
 //! let config = Config::embedded_default().unwrap();
 //! let limits = dgv_daemon::robot::JointLimits::from_urdf_file(&config.robot.urdf).unwrap();
-//! let inputs = InputTracker::new(InputLimits::new(&config, limits.clone()));
-//! let mut pipeline = Pipeline::new(&config, limits);
+//! let inputs = InputTracker::new(InputLimits::new(&config, limits));
+//! let robot = dgv_daemon::robot::RobotModel::load(&config.robot.urdf, config.graph.max_objects).unwrap();
+//! let mut pipeline = Pipeline::new(&config, robot, None);
 //! let mut out = ActionIncrements::zeroed();
 //! let report = pipeline.plan(&CycleContext { cycle_sequence: 1, t0_ns: 1_000, now_ns: 1_000 }, &inputs, &mut out);
 //! assert_eq!(report.status, PlannerStatus::Hold);
 //! assert_eq!(report.reason, StatusReason::JointStateMissing);
 //! ```
 
-use dgv_ipc::limits::STAGE_COUNT;
-use dgv_ipc::{ActionIncrements, InputFlags, PlannerStatus, StatusReason};
+use dgv_ipc::limits::{ARM_COUNT, JOINTS_PER_ARM, JOINT_COUNT, SAFETY_REASON_COUNT, STAGE_COUNT};
+use dgv_ipc::{ActionIncrements, Arms, InputFlags, JointState, PlannerStatus, Stage, StatusReason};
 
+use crate::clock::monotonic_ns;
+use crate::collision::ObjectBox;
 use crate::config::Config;
+use crate::dgv::model::ACTION_DIMS;
+use crate::dgv::DgvPlanner;
 use crate::hold::write_hold;
 use crate::inputs::{InputStatus, InputTracker};
-use crate::robot::JointLimits;
+use crate::robot::RobotModel;
+use crate::safety::SafetyFilter;
 use crate::time_parameterization::TimeParameterizer;
 
 /// Timing and identity of one cycle.
@@ -61,14 +67,22 @@ pub struct PlanReport {
     pub object_count: u32,
     /// Time per stage (ns), indexed by [`dgv_ipc::Stage`].
     pub stage_compute_ns: [u64; STAGE_COUNT],
+    /// Safety-filter interventions of this cycle per [`dgv_ipc::SafetyReason`].
+    pub safety_interventions: [u32; SAFETY_REASON_COUNT],
 }
 
 /// The stages, sized at start-up.
 pub struct Pipeline {
     samples_per_message: usize,
     sample_period_ns: u64,
-    has_model: bool,
+    period_s: f64,
+    coverage_steps: usize,
     timing: TimeParameterizer,
+    safety: SafetyFilter,
+    planner: Option<DgvPlanner>,
+    increments: Vec<[f64; JOINT_COUNT]>,
+    boxes: Vec<ObjectBox>,
+    task: Option<u64>,
 }
 
 /// Why no plan can be made from `status`, in priority order; `None` when planning may run.
@@ -106,18 +120,37 @@ pub fn fallback(
 }
 
 impl Pipeline {
-    /// Sizes every stage from the config and the robot's limits.
-    pub fn new(config: &Config, limits: JointLimits) -> Self {
+    /// Sizes every stage from the config. `robot` feeds the safety filter (the planner has its
+    /// own copy); `planner` is `None` without a model: every cycle then holds.
+    pub fn new(config: &Config, robot: RobotModel, planner: Option<DgvPlanner>) -> Self {
         let samples = config.samples_per_message();
+        let horizon = planner.as_ref().map_or(1, |p| p.network().spec().horizon);
+        let limits = robot.limits.clone();
+        let mut collision = robot.collision;
+        collision.set_exact_within_m(
+            config
+                .graph
+                .operating_distance_m
+                .max(config.safety.collision_margin_m)
+                + 0.05,
+        );
         Self {
             samples_per_message: samples,
             sample_period_ns: config.sample_period_ns(),
-            has_model: false,
-            timing: TimeParameterizer::new(
+            period_s: config.period_ns() as f64 * 1e-9,
+            coverage_steps: (config.output.coverage_periods.ceil() as usize).max(1),
+            timing: TimeParameterizer::new(limits.clone(), config.sample_period_ns() as f64 * 1e-9, samples),
+            safety: SafetyFilter::new(
                 limits,
-                config.sample_period_ns() as f64 * 1e-9,
-                samples,
+                config.safety.collision_margin_m,
+                robot.kinematics,
+                collision,
+                horizon,
             ),
+            planner,
+            increments: vec![[0.0; JOINT_COUNT]; horizon],
+            boxes: Vec::with_capacity(config.graph.max_objects),
+            task: None,
         }
     }
 
@@ -127,7 +160,7 @@ impl Pipeline {
     pub fn write_stop(
         &mut self,
         out: &mut ActionIncrements,
-        measured: Option<&dgv_ipc::JointState>,
+        measured: Option<&JointState>,
         status: PlannerStatus,
         reason: StatusReason,
     ) {
@@ -174,20 +207,107 @@ impl Pipeline {
         out.sample_period_ns = self.sample_period_ns;
         out.input_flags = flags;
 
-        let (planner_status, reason) = fallback(&status, inputs, self.has_model)
-            .unwrap_or((PlannerStatus::Hold, StatusReason::NoModel));
-        let t_stop = crate::clock::monotonic_ns();
-        self.write_stop(out, inputs.joint_state(), planner_status, reason);
-        let mut stage_compute_ns = [0; STAGE_COUNT];
-        stage_compute_ns[dgv_ipc::Stage::TimeParameterization as usize] =
-            crate::clock::monotonic_ns() - t_stop;
-        PlanReport {
-            status: planner_status,
-            reason,
+        // A new (or no) task starts a new window.
+        let current_task = task.active.then_some(task.task_id);
+        if current_task != self.task {
+            if let Some(planner) = &mut self.planner {
+                planner.reset();
+            }
+            self.task = current_task;
+        }
+
+        let mut report = PlanReport {
+            status: PlannerStatus::Hold,
+            reason: StatusReason::NoModel,
             input_flags: flags,
             perturbed_node_count: 0,
             object_count: inputs.priors().map_or(0, |p| p.object_count),
-            stage_compute_ns,
+            stage_compute_ns: [0; STAGE_COUNT],
+            safety_interventions: [0; SAFETY_REASON_COUNT],
+        };
+        let (planner_status, reason) = match fallback(&status, inputs, self.planner.is_some()) {
+            Some(stop) => stop,
+            None => self.plan_motion(inputs, task.arms, out, &mut report),
+        };
+        if planner_status != PlannerStatus::Planning {
+            let t_stop = monotonic_ns();
+            self.write_stop(out, inputs.joint_state(), planner_status, reason);
+            report.stage_compute_ns[Stage::TimeParameterization as usize] += monotonic_ns() - t_stop;
         }
+        report.status = planner_status;
+        report.reason = reason;
+        report
+    }
+
+    /// graph window → perturbation + local update → GNN → safety filter → ruckig.
+    fn plan_motion(
+        &mut self,
+        inputs: &InputTracker,
+        arms: u32,
+        out: &mut ActionIncrements,
+        report: &mut PlanReport,
+    ) -> (PlannerStatus, StatusReason) {
+        let (Some(planner), Some(state)) = (self.planner.as_mut(), inputs.joint_state()) else {
+            return (PlannerStatus::Hold, StatusReason::NoModel);
+        };
+        let priors = inputs.priors();
+        let t0 = monotonic_ns();
+        planner.push(state, priors);
+        let t1 = monotonic_ns();
+        let step = planner.window().step(0);
+        report.perturbed_node_count = (step.perturbed_count() + step.vanished) as u32;
+        report.object_count = step.object_count as u32;
+        let chunk = planner.infer(state, true);
+        let t2 = monotonic_ns();
+        // ΔΠ → joint increments per step (the arms the task does not use stay put).
+        for (k, increment) in self.increments.iter_mut().enumerate() {
+            let step = &chunk.actions[k * ACTION_DIMS..k * ACTION_DIMS + JOINT_COUNT];
+            for (j, (inc, a)) in increment.iter_mut().zip(step).enumerate() {
+                let arm_bit = if j < JOINTS_PER_ARM {
+                    Arms::LEFT
+                } else {
+                    Arms::RIGHT
+                };
+                *inc = if arms & arm_bit != 0 { *a as f64 } else { 0.0 };
+            }
+        }
+        for arm in 0..ARM_COUNT {
+            let arm_bit = if arm == 0 { Arms::LEFT } else { Arms::RIGHT };
+            out.gripper_command[arm] = if arms & arm_bit != 0 {
+                (chunk.actions[JOINT_COUNT + arm] as f64).clamp(0.0, 1.0)
+            } else {
+                crate::hold::gripper_command_for_width(state.gripper_width_m[arm])
+            };
+        }
+        let subgraph_ns = planner.network().last_gat_ns();
+        report.stage_compute_ns[Stage::GraphWindow as usize] = t1 - t0;
+        report.stage_compute_ns[Stage::SubgraphUpdate as usize] = subgraph_ns;
+        report.stage_compute_ns[Stage::Gnn as usize] = (t2 - t1).saturating_sub(subgraph_ns);
+        self.boxes.clear();
+        if let Some(p) = priors {
+            self.boxes.extend(p.objects().iter().map(ObjectBox::from_prior));
+        }
+        let filtered = self
+            .safety
+            .filter(&state.position_rad, &self.increments, self.period_s, &self.boxes);
+        report.safety_interventions = filtered.interventions;
+        let steps = filtered.steps;
+        let t3 = monotonic_ns();
+        report.stage_compute_ns[Stage::SafetyFilter as usize] = t3 - t2;
+        if steps == 0 {
+            return (PlannerStatus::Hold, StatusReason::SafetyHold);
+        }
+        let m = steps.min(self.coverage_steps);
+        let target = filtered.targets_rad[m - 1];
+        let result = self
+            .timing
+            .to_target(state, &target, m as f64 * self.period_s, out);
+        report.stage_compute_ns[Stage::TimeParameterization as usize] = monotonic_ns() - t3;
+        if result.is_err() {
+            return (PlannerStatus::Fault, StatusReason::SafetyHold);
+        }
+        out.status = PlannerStatus::Planning.as_u32();
+        out.reason = StatusReason::None.as_u32();
+        (PlannerStatus::Planning, StatusReason::None)
     }
 }

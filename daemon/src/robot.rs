@@ -110,9 +110,7 @@ impl JointLimits {
                 .joints
                 .iter()
                 .find(|j| j.name == name)
-                .ok_or_else(|| RobotModelError::MissingJoint {
-                    joint: name.clone(),
-                })?;
+                .ok_or_else(|| RobotModelError::MissingJoint { joint: name.clone() })?;
             let l = &joint.limit;
             let bad = |limit: &'static str, problem: &str| RobotModelError::BadLimit {
                 joint: name.clone(),
@@ -162,8 +160,7 @@ impl RobotModel {
         })?;
         let limits = JointLimits::from_urdf(&robot)?;
         let kinematics = crate::kinematics::Kinematics::from_urdf(&robot)?;
-        let collision =
-            crate::collision::CollisionModel::from_urdf(&robot, &kinematics, max_objects)?;
+        let collision = crate::collision::CollisionModel::from_urdf(&robot, &kinematics, max_objects)?;
         Ok(Self {
             limits,
             kinematics,

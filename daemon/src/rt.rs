@@ -41,10 +41,7 @@ impl fmt::Display for RtWarning {
                  normal scheduling (grant LimitRTPRIO / CAP_SYS_NICE)"
             ),
             RtWarning::Affinity { cpus, error } => {
-                write!(
-                    f,
-                    "realtime.cpu_affinity: cannot pin to CPUs {cpus:?} ({error})"
-                )
+                write!(f, "realtime.cpu_affinity: cannot pin to CPUs {cpus:?} ({error})")
             }
         }
     }
@@ -68,8 +65,7 @@ pub fn apply(settings: &RealtimeSection) -> Vec<RtWarning> {
             sched_priority: settings.priority,
         };
         // SAFETY: `param` is valid; pthread_self() is the calling thread.
-        let rc =
-            unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_FIFO, &param) };
+        let rc = unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_FIFO, &param) };
         if rc != 0 {
             warnings.push(RtWarning::Priority {
                 priority: settings.priority,

@@ -147,8 +147,7 @@ type SizeFn = unsafe extern "C" fn() -> usize;
 type InitFn = unsafe extern "C" fn(*mut c_void, f64) -> i32;
 type DropFn = unsafe extern "C" fn(*mut c_void);
 type CalculateFn = unsafe extern "C" fn(*mut c_void, *const c_void, *mut f64) -> i32;
-type UpdateFn =
-    unsafe extern "C" fn(*mut c_void, *const c_void, *mut f64, *mut f64, *mut f64) -> i32;
+type UpdateFn = unsafe extern "C" fn(*mut c_void, *const c_void, *mut f64, *mut f64, *mut f64) -> i32;
 type AtTimeFn = unsafe extern "C" fn(*const c_void, f64, *mut f64, *mut f64, *mut f64);
 
 struct Api {
@@ -236,29 +235,16 @@ shim_api!(
 impl<const N: usize> Ruckig<N> {
     fn with_api(api: &'static Api, delta_time_s: f64) -> Self {
         // SAFETY: the size functions have no preconditions.
-        let (size, align, input_size) = unsafe {
-            (
-                (api.storage_size)(),
-                (api.storage_align)(),
-                (api.input_size)(),
-            )
-        };
-        assert_eq!(
-            input_size,
-            size_of::<RuckigInput<N>>(),
-            "C shim input layout"
-        );
+        let (size, align, input_size) =
+            unsafe { ((api.storage_size)(), (api.storage_align)(), (api.input_size)()) };
+        assert_eq!(input_size, size_of::<RuckigInput<N>>(), "C shim input layout");
         let layout = Layout::from_size_align(size, align).expect("ruckig storage layout");
         // SAFETY: layout has a non-zero size (the C++ object is not empty).
         let storage = NonNull::new(unsafe { alloc(layout) }).expect("allocate ruckig storage");
         // SAFETY: storage is fresh, sized and aligned for the C++ object.
         let rc = unsafe { (api.init)(storage.as_ptr().cast(), delta_time_s) };
         assert_eq!(rc, 0, "ruckig construction failed");
-        Self {
-            storage,
-            layout,
-            api,
-        }
+        Self { storage, layout, api }
     }
 
     /// Plans the time-optimal jerk-limited trajectory for `input`; returns the result and its
@@ -294,10 +280,7 @@ impl<const N: usize> Ruckig<N> {
     }
 
     /// ruckig's online step: the state one control cycle ahead.
-    pub fn update(
-        &mut self,
-        input: &RuckigInput<N>,
-    ) -> (RuckigResult, [f64; N], [f64; N], [f64; N]) {
+    pub fn update(&mut self, input: &RuckigInput<N>) -> (RuckigResult, [f64; N], [f64; N], [f64; N]) {
         let (mut p, mut v, mut a) = ([0.0; N], [0.0; N], [0.0; N]);
         // SAFETY: as in `calculate`; the out arrays have N entries.
         let code = unsafe {

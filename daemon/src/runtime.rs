@@ -8,8 +8,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use dgv_ipc::limits::STAGE_COUNT;
 use dgv_ipc::{
-    open_publisher, open_subscriber, ActionIncrements, Diagnostics, InputFlags, JointState,
-    OpenPortError, PerceptionPriors, PlannerStatus, ServiceNames, Stage, StatusReason, TaskCommand,
+    open_publisher, open_subscriber, ActionIncrements, Diagnostics, InputFlags, JointState, OpenPortError,
+    PerceptionPriors, PlannerStatus, ServiceNames, Stage, StatusReason, TaskCommand,
 };
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
@@ -17,9 +17,12 @@ use iceoryx2::prelude::*;
 
 use crate::clock::{monotonic_ns, LoopClock, Overrun, Wakeup};
 use crate::config::Config;
+use crate::config::ConfigError;
+use crate::dgv::model::{ModelError, ModelWeights};
+use crate::dgv::DgvPlanner;
 use crate::inputs::{InputLimits, InputTracker};
 use crate::pipeline::{CycleContext, Pipeline, PlanReport};
-use crate::robot::{RobotModel, RobotModelError};
+use crate::robot::{JointLimits, RobotModel, RobotModelError};
 use crate::rt::{self, RtWarning};
 
 /// Why the daemon could not start.
@@ -27,6 +30,10 @@ use crate::rt::{self, RtWarning};
 pub enum StartError {
     /// The robot description is unusable.
     Robot(RobotModelError),
+    /// The model file is unusable.
+    Model(ModelError),
+    /// The config does not fit the model file.
+    Config(ConfigError),
     /// The iceoryx2 node could not be created.
     Node(String),
     /// A service could not be opened.
@@ -37,6 +44,8 @@ impl fmt::Display for StartError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
             StartError::Robot(e) => write!(f, "{e}"),
+            StartError::Model(e) => write!(f, "{e}"),
+            StartError::Config(e) => write!(f, "{e}"),
             StartError::Node(e) => write!(f, "cannot create the iceoryx2 node: {e}"),
             StartError::Port(e) => write!(f, "{e}"),
         }
@@ -44,6 +53,32 @@ impl fmt::Display for StartError {
 }
 
 impl std::error::Error for StartError {}
+
+impl StartError {
+    /// Exit code: 2 for bad files and config (fix the input), 1 for the runtime environment.
+    pub fn exit_code(&self) -> u8 {
+        match self {
+            StartError::Robot(_) | StartError::Model(_) | StartError::Config(_) => 2,
+            StartError::Node(_) | StartError::Port(_) => 1,
+        }
+    }
+}
+
+/// Loads the robot model (twice: the planner and the safety filter each own one) and the model
+/// file, checks them against the config and sizes the pipeline. Also what `--check` runs.
+pub fn build_pipeline(config: &Config) -> Result<(Pipeline, JointLimits), StartError> {
+    let load = || RobotModel::load(&config.robot.urdf, config.graph.max_objects).map_err(StartError::Robot);
+    let robot = load()?;
+    let limits = robot.limits.clone();
+    let planner = match &config.model.path {
+        None => None,
+        Some(path) => {
+            let weights = ModelWeights::load(path).map_err(StartError::Model)?;
+            Some(DgvPlanner::from_config(config, weights, load()?).map_err(StartError::Config)?)
+        }
+    };
+    Ok((Pipeline::new(config, robot, planner), limits))
+}
 
 impl From<OpenPortError> for StartError {
     fn from(e: OpenPortError) -> Self {
@@ -90,11 +125,9 @@ fn elapsed(from_ns: u64, to_ns: u64) -> u64 {
 impl Daemon {
     /// Loads the robot model, sizes the pipeline and opens every port.
     pub fn new(config: &Config) -> Result<Self, StartError> {
-        let robot = RobotModel::load(&config.robot.urdf, config.graph.max_objects)
-            .map_err(StartError::Robot)?;
-        let joints = robot.limits.clone();
-        let names = ServiceNames::new(&config.daemon.namespace)
-            .map_err(|e| StartError::Node(e.to_string()))?;
+        let (pipeline, joints) = build_pipeline(config)?;
+        let names =
+            ServiceNames::new(&config.daemon.namespace).map_err(|e| StartError::Node(e.to_string()))?;
         let node = NodeBuilder::new()
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<ipc::Service>()
@@ -107,7 +140,7 @@ impl Daemon {
             diagnostics_out: open_publisher(&node, &names.diagnostics)?,
             _node: node,
             inputs: InputTracker::new(InputLimits::new(config, joints.clone())),
-            pipeline: Pipeline::new(config, joints),
+            pipeline,
             clock: LoopClock::new(config.period_ns(), monotonic_ns()),
             diagnostics: Diagnostics::zeroed(),
             cycle: 0,
@@ -207,8 +240,7 @@ impl Daemon {
             t0_ns: wake.scheduled_ns,
             now_ns: t_plan,
         };
-        let report =
-            self.publish_increments(|pipeline, inputs, out| pipeline.plan(&cycle, inputs, out));
+        let report = self.publish_increments(|pipeline, inputs, out| pipeline.plan(&cycle, inputs, out));
         let t_end = monotonic_ns();
         if let Some(report) = &report {
             for (total, stage) in stage_ns.iter_mut().zip(report.stage_compute_ns) {
@@ -267,6 +299,15 @@ impl Daemon {
             } else {
                 0
             };
+        if let Some(r) = report {
+            for (total, n) in d
+                .safety_interventions_total
+                .iter_mut()
+                .zip(r.safety_interventions)
+            {
+                *total += n as u64;
+            }
+        }
         d.perturbed_node_count = perturbed;
         d.object_count = objects;
     }

@@ -128,14 +128,9 @@ impl SafetyFilter {
         let l = &self.limits;
         let lo = |j: usize| l.position_min_rad[j] + POSITION_MARGIN_RAD;
         let hi = |j: usize| l.position_max_rad[j] - POSITION_MARGIN_RAD;
-        let start: [f64; JOINT_COUNT] =
-            core::array::from_fn(|j| measured_rad[j].clamp(lo(j), hi(j)));
+        let start: [f64; JOINT_COUNT] = core::array::from_fn(|j| measured_rad[j].clamp(lo(j), hi(j)));
 
-        if increments_rad[..steps]
-            .iter()
-            .flatten()
-            .any(|d| !d.is_finite())
-        {
+        if increments_rad[..steps].iter().flatten().any(|d| !d.is_finite()) {
             self.out.interventions[SafetyReason::NonFiniteOutput as usize] += 1;
             return &self.out;
         }

@@ -55,11 +55,7 @@ impl TimeParameterizer {
     }
 
     /// Brakes from the measured velocity to standstill, each joint as fast as it can.
-    pub fn brake(
-        &mut self,
-        measured: &JointState,
-        out: &mut ActionIncrements,
-    ) -> Result<f64, RuckigResult> {
+    pub fn brake(&mut self, measured: &JointState, out: &mut ActionIncrements) -> Result<f64, RuckigResult> {
         let mut input = self.input_from(measured);
         input.control_interface = ControlInterface::Velocity as i32;
         input.synchronization = Synchronization::None as i32;

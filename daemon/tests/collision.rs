@@ -69,11 +69,7 @@ fn capsule_box_distances_equal_the_analytic_values() {
     let d = query.signed_distance_m((p(0.4, 0.6, -0.1), p(0.4, 0.6, 0.1)), 0.1, &block);
     assert!((d - 0.4).abs() < TOLERANCE_M, "{d}");
     // A box turned 90° about z: its y extent becomes 0.1.
-    let turned = cuboid(
-        [0.0, 0.0, 0.0],
-        std::f64::consts::FRAC_PI_2,
-        [0.1, 0.2, 0.3],
-    );
+    let turned = cuboid([0.0, 0.0, 0.0], std::f64::consts::FRAC_PI_2, [0.1, 0.2, 0.3]);
     let d = query.signed_distance_m((p(-1.0, 0.5, 0.0), p(1.0, 0.5, 0.0)), 0.05, &turned);
     assert!((d - 0.35).abs() < TOLERANCE_M, "{d}");
     // Straight through the centre: the shallowest way out is along x, 0.1 + 0.05.
@@ -137,9 +133,7 @@ fn an_obstacle_at_the_hand_collides_but_a_target_there_may_be_grasped() {
     let (fk, mut model) = model();
     let mut frames = fk.frame_buffer();
     fk.compute(&both(HOME), &mut frames);
-    let grasp = frames[fk.frame_index("arm0_grasp").unwrap()]
-        .translation
-        .vector;
+    let grasp = frames[fk.frame_index("arm0_grasp").unwrap()].translation.vector;
     let mut object = cuboid([grasp.x, grasp.y, grasp.z], 0.0, [0.02, 0.02, 0.02]);
     let c = model.clearance(&frames, &[object]);
     assert!(c.object_m < 0.0, "obstacle in the hand: {c:?}");
@@ -185,10 +179,7 @@ fn the_broad_phase_only_ever_under_estimates_far_distances() {
     for c in 0..fast.capsule_count() {
         for o in 0..objects.len() {
             let (lower, truth) = (fast.link_object_m(c, o), exact.link_object_m(c, o));
-            assert!(
-                lower <= truth + 1e-9,
-                "capsule {c} object {o}: {lower} > {truth}"
-            );
+            assert!(lower <= truth + 1e-9, "capsule {c} object {o}: {lower} > {truth}");
             if truth < dgv_daemon::collision::DEFAULT_EXACT_WITHIN_M {
                 assert!((lower - truth).abs() < 1e-9, "exact inside the cut-off");
             }

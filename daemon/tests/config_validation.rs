@@ -3,9 +3,7 @@
 use dgv_daemon::config::{Config, ConfigError};
 
 fn error_of(text: &str) -> String {
-    Config::from_toml_str(text, None)
-        .expect_err(text)
-        .to_string()
+    Config::from_toml_str(text, None).expect_err(text).to_string()
 }
 
 #[test]
@@ -62,10 +60,7 @@ fn values_of_the_wrong_type_are_refused_naming_the_expected_type() {
         error_of("[realtime]\nlock_memory = 1"),
         "config key `realtime.lock_memory` must be a boolean"
     );
-    assert_eq!(
-        error_of("daemon = 3"),
-        "config key `daemon` must be a table"
-    );
+    assert_eq!(error_of("daemon = 3"), "config key `daemon` must be a table");
     // An integer where a float is expected is fine.
     assert_eq!(
         Config::from_toml_str("[daemon]\nrate_hz = 10", None)

@@ -1,19 +1,14 @@
 //! The DGV core: δ_v and the GAT fusion on hand-computed cases, the window ring, the
 //! incremental (cached) path against a full recompute, the ablation switches, model files.
 
-use dgv_daemon::dgv::graph::{
-    perturbation_metric, EdgeKind, GraphSettings, JOINT_NODES, OBJECT_FEATURES,
-};
+use dgv_daemon::dgv::graph::{perturbation_metric, EdgeKind, GraphSettings, JOINT_NODES, OBJECT_FEATURES};
 use dgv_daemon::dgv::model::{ModelError, ModelSpec, ModelWeights};
 use dgv_daemon::dgv::network::gat_fuse;
 use dgv_daemon::dgv::DgvPlanner;
 use dgv_daemon::robot::RobotModel;
 use dgv_ipc::{JointState, PerceptionPriors};
 
-const URDF: &str = concat!(
-    env!("CARGO_MANIFEST_DIR"),
-    "/../configs/robots/dual_panda.urdf"
-);
+const URDF: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/robots/dual_panda.urdf");
 const HOME: [f64; 7] = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785];
 
 fn spec() -> ModelSpec {
@@ -74,11 +69,7 @@ fn priors(k: u64) -> PerceptionPriors {
         }
         let o = &mut p.objects[n];
         o.id = i + 1;
-        let jump = if i == 0 && (k / 10) % 2 == 1 {
-            0.1
-        } else {
-            0.0
-        };
+        let jump = if i == 0 && (k / 10) % 2 == 1 { 0.1 } else { 0.0 };
         let noise = 0.002 * ((k + i as u64) as f64).sin();
         o.pose = [
             -0.3 + 0.04 * i as f64 + jump + noise,
@@ -183,8 +174,7 @@ fn the_window_drops_its_oldest_step() {
 fn run_pair(spec: ModelSpec, settings: GraphSettings, steps: u64) -> (u64, usize, usize) {
     let mut cached = planner(spec, settings, 6);
     let mut full = planner(spec, settings, 6);
-    let (mut worst, mut perturbed, mut counts) =
-        (0.0f32, 0usize, std::collections::BTreeSet::new());
+    let (mut worst, mut perturbed, mut counts) = (0.0f32, 0usize, std::collections::BTreeSet::new());
     for k in 1..=steps {
         let (s, pr) = (state(k), priors(k));
         let a = cached.tick(&s, Some(&pr), true).clone();
@@ -204,14 +194,8 @@ fn run_pair(spec: ModelSpec, settings: GraphSettings, steps: u64) -> (u64, usize
 #[test]
 fn the_cached_path_equals_a_full_recompute_with_perturbations_appearing_and_vanishing_objects() {
     let (_, perturbed, distinct_counts) = run_pair(spec(), settings(), 45);
-    assert!(
-        perturbed >= 4,
-        "target jumps, appearance, return: {perturbed}"
-    );
-    assert!(
-        distinct_counts >= 3,
-        "object counts changed: {distinct_counts}"
-    );
+    assert!(perturbed >= 4, "target jumps, appearance, return: {perturbed}");
+    assert!(distinct_counts >= 3, "object counts changed: {distinct_counts}");
     // And for every ablation.
     run_pair(
         ModelSpec {
@@ -328,10 +312,7 @@ fn without_the_local_update_a_jumped_target_is_taken_in_only_at_the_rebuild() {
     for k in 2..=4 {
         p.tick(&state(k), Some(&pr), true);
         let seen = p.window().step(0).object(0)[0] as f64;
-        assert!(
-            (seen - x0).abs() < 1e-6,
-            "step {k}: the old position lingers"
-        );
+        assert!((seen - x0).abs() < 1e-6, "step {k}: the old position lingers");
     }
     p.tick(&state(5), Some(&pr), true); // pushed = 4: rebuild
     let seen = p.window().step(0).object(0)[0] as f64;
@@ -357,14 +338,7 @@ fn model_files_round_trip_and_bad_ones_are_refused_by_name() {
     assert_eq!(ModelWeights::from_bytes(&bytes).unwrap(), weights);
 
     // Metadata that disagrees with the tensors (same header length: "12" → "24").
-    let mut wrong = ModelWeights::random(
-        ModelSpec {
-            hidden: 12,
-            ..spec()
-        },
-        3,
-    )
-    .to_bytes();
+    let mut wrong = ModelWeights::random(ModelSpec { hidden: 12, ..spec() }, 3).to_bytes();
     let at = wrong
         .windows(17)
         .position(|w| w == b"\"dgv.hidden\":\"12\"")

@@ -8,8 +8,8 @@ use std::time::{Duration, Instant};
 
 use dgv_daemon::clock::monotonic_ns;
 use dgv_ipc::{
-    open_publisher, open_subscriber, ActionIncrements, Arms, Diagnostics, JointState,
-    PlannerStatus, ServiceNames, StatusReason, TaskCommand, TaskCommandKind,
+    open_publisher, open_subscriber, ActionIncrements, Arms, Diagnostics, JointState, PlannerStatus,
+    ServiceNames, StatusReason, TaskCommand, TaskCommandKind,
 };
 use iceoryx2::prelude::*;
 
@@ -68,8 +68,7 @@ fn dgvd_publishes_increments_and_diagnostics_at_its_rate_and_holds_on_sigterm() 
     let node = NodeBuilder::new().create::<ipc::Service>().unwrap();
     let joint_pub = open_publisher::<_, JointState>(&node, &names.joint_state).unwrap();
     let task_pub = open_publisher::<_, TaskCommand>(&node, &names.task_command).unwrap();
-    let increments =
-        open_subscriber::<_, ActionIncrements>(&node, &names.action_increments).unwrap();
+    let increments = open_subscriber::<_, ActionIncrements>(&node, &names.action_increments).unwrap();
     let diagnostics = open_subscriber::<_, Diagnostics>(&node, &names.diagnostics).unwrap();
 
     let mut received: Vec<ActionIncrements> = Vec::new();
@@ -105,11 +104,7 @@ fn dgvd_publishes_increments_and_diagnostics_at_its_rate_and_holds_on_sigterm() 
     unsafe { libc::kill(dgvd.id() as i32, libc::SIGTERM) };
     let status = dgvd.wait().unwrap();
     let mut stderr = String::new();
-    dgvd.stderr
-        .take()
-        .unwrap()
-        .read_to_string(&mut stderr)
-        .unwrap();
+    dgvd.stderr.take().unwrap().read_to_string(&mut stderr).unwrap();
     assert!(status.success(), "dgvd exit {status:?}: {stderr}");
     while let Some(s) = increments.receive().unwrap() {
         received.push(*s.payload());
@@ -122,14 +117,8 @@ fn dgvd_publishes_increments_and_diagnostics_at_its_rate_and_holds_on_sigterm() 
         received.len()
     );
     let last = received.last().unwrap();
-    assert_eq!(
-        PlannerStatus::from_u32(last.status),
-        Some(PlannerStatus::Hold)
-    );
-    assert_eq!(
-        StatusReason::from_u32(last.reason),
-        Some(StatusReason::Shutdown)
-    );
+    assert_eq!(PlannerStatus::from_u32(last.status), Some(PlannerStatus::Hold));
+    assert_eq!(StatusReason::from_u32(last.reason), Some(StatusReason::Shutdown));
 
     let cycles = &received[..received.len() - 1];
     for pair in cycles.windows(2) {
@@ -165,14 +154,8 @@ fn dgvd_publishes_increments_and_diagnostics_at_its_rate_and_holds_on_sigterm() 
         .iter()
         .map(|i| StatusReason::from_u32(i.reason).unwrap())
         .collect();
-    assert!(
-        reasons.contains(&StatusReason::NoTask),
-        "before the task started"
-    );
-    let after_start = cycles
-        .iter()
-        .find(|i| i.task_id == 42)
-        .expect("task start seen");
+    assert!(reasons.contains(&StatusReason::NoTask), "before the task started");
+    let after_start = cycles.iter().find(|i| i.task_id == 42).expect("task start seen");
     assert_eq!(
         StatusReason::from_u32(after_start.reason),
         Some(StatusReason::NoModel)
@@ -212,11 +195,7 @@ fn dgvd_refuses_a_bad_config_with_the_key_and_a_nonzero_exit() {
             "[realtime]\npriorty = 3\n",
             "unknown config key `realtime.priorty`",
         ),
-        (
-            "missing",
-            "[robot]\nurdf = \"nope.urdf\"\n",
-            "`robot.urdf`: file",
-        ),
+        ("missing", "[robot]\nurdf = \"nope.urdf\"\n", "`robot.urdf`: file"),
         (
             "type",
             "[graph]\nwindow = \"8\"\n",
@@ -242,11 +221,7 @@ fn dgvd_refuses_a_urdf_the_planner_cannot_use_naming_the_joint() {
     let dir = std::env::temp_dir().join(format!("dgv-test-{}-urdf", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     for (name, urdf, expected) in [
-        (
-            "nojerk",
-            text.replace(" version=\"1.2\"", ""),
-            "arm0_joint1",
-        ),
+        ("nojerk", text.replace(" version=\"1.2\"", ""), "arm0_joint1"),
         (
             "nojoint",
             text.replace("arm1_joint6", "arm1_jointX"),

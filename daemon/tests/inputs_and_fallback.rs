@@ -16,7 +16,11 @@ fn tracker() -> (InputTracker, Pipeline) {
     let limits = JointLimits::from_urdf_file(&config.robot.urdf).unwrap();
     (
         InputTracker::new(InputLimits::new(&config, limits.clone())),
-        Pipeline::new(&config, limits),
+        Pipeline::new(
+            &config,
+            dgv_daemon::robot::RobotModel::load(&config.robot.urdf, 32).unwrap(),
+            None,
+        ),
     )
 }
 
@@ -41,11 +45,7 @@ fn command(kind: TaskCommandKind, sequence: u64, timestamp_ns: u64) -> TaskComma
     c
 }
 
-fn plan(
-    pipeline: &mut Pipeline,
-    inputs: &InputTracker,
-    now_ns: u64,
-) -> (PlannerStatus, StatusReason, u32) {
+fn plan(pipeline: &mut Pipeline, inputs: &InputTracker, now_ns: u64) -> (PlannerStatus, StatusReason, u32) {
     let mut out = ActionIncrements::zeroed();
     let r = pipeline.plan(
         &CycleContext {
@@ -77,18 +77,9 @@ fn duplicates_backward_timestamps_and_future_stamps_are_rejected_and_counted() {
         t.offer_joint_state(&state(7, now + 100 * MS), now),
         Err(RejectReason::TimestampInFuture)
     );
-    assert_eq!(
-        t.rejected_total[RejectReason::SequenceDuplicate as usize],
-        1
-    );
-    assert_eq!(
-        t.rejected_total[RejectReason::TimestampBackwards as usize],
-        1
-    );
-    assert_eq!(
-        t.rejected_total[RejectReason::TimestampInFuture as usize],
-        1
-    );
+    assert_eq!(t.rejected_total[RejectReason::SequenceDuplicate as usize], 1);
+    assert_eq!(t.rejected_total[RejectReason::TimestampBackwards as usize], 1);
+    assert_eq!(t.rejected_total[RejectReason::TimestampInFuture as usize], 1);
     assert_eq!(
         t.joint_state().unwrap().sequence,
         5,
@@ -113,10 +104,7 @@ fn joint_positions_and_velocities_beyond_the_urdf_limits_are_rejected() {
     let now = 1_000 * MS;
     let mut s = state(1, now);
     s.position_rad[3] = -0.01; // joint 4 upper limit is -0.0698
-    assert_eq!(
-        t.offer_joint_state(&s, now),
-        Err(RejectReason::JointOutOfLimits)
-    );
+    assert_eq!(t.offer_joint_state(&s, now), Err(RejectReason::JointOutOfLimits));
     let mut s = state(1, now);
     s.velocity_rad_s[12] = 3.5; // 2.61 rad/s limit
     assert_eq!(
@@ -147,8 +135,7 @@ fn the_planner_falls_back_in_order_missing_stale_rejected_task_hold_model() {
     let mut bad = state(2, now);
     bad.position_rad[0] = f64::NAN;
     assert!(t.offer_joint_state(&bad, now).is_err());
-    t.offer_joint_state(&state(3, now - 500 * MS + 1), now)
-        .unwrap();
+    t.offer_joint_state(&state(3, now - 500 * MS + 1), now).unwrap();
     let mut bad = state(4, now);
     bad.position_rad[0] = 10.0;
     assert!(t.offer_joint_state(&bad, now).is_err());
@@ -230,11 +217,7 @@ fn a_hold_commands_the_measured_position_with_zero_increments() {
     );
     assert_eq!(out.start_position_rad, s.position_rad);
     assert_eq!(out.sample_count, 100);
-    assert!(out
-        .position_increment_rad
-        .iter()
-        .flatten()
-        .all(|d| *d == 0.0));
+    assert!(out.position_increment_rad.iter().flatten().all(|d| *d == 0.0));
     assert_eq!(out.gripper_command, [0.5, 0.0]);
     assert_eq!(out.joint_state_sequence, 1);
     assert_eq!(out.cycle_sequence, 3);

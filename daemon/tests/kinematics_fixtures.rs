@@ -34,9 +34,7 @@ fn check(urdf: &str, fixture: &str, select: fn(&str) -> bool) -> (f64, f64, usiz
         let q: [f64; 14] = case.q_rad.clone().try_into().unwrap();
         fk.compute(&q, &mut frames);
         for (name, expected) in case.frames_xyz_wxyz.iter().filter(|(n, _)| select(n)) {
-            let ours = frames[fk
-                .frame_index(name)
-                .unwrap_or_else(|| panic!("no frame {name}"))];
+            let ours = frames[fk.frame_index(name).unwrap_or_else(|| panic!("no frame {name}"))];
             let dp = (ours.translation.vector
                 - nalgebra::Vector3::new(expected[0], expected[1], expected[2]))
             .norm();

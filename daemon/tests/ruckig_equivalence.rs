@@ -106,10 +106,7 @@ fn the_shim_matches_the_ruckig_crate_bit_for_bit_on_random_problems() {
     let (ok7, samples7) = compare(&mut Ruckig::<7>::new(0.001), 800, 7);
     let (ok14, samples14) = compare(&mut Ruckig::<14>::new(0.001), 600, 14);
     println!("7 DoF: {ok7} trajectories, {samples7} samples; 14 DoF: {ok14} trajectories, {samples14} samples identical");
-    assert!(
-        ok7 + ok14 >= 1000,
-        "{ok7} + {ok14} solved problems compared"
-    );
+    assert!(ok7 + ok14 >= 1000, "{ok7} + {ok14} solved problems compared");
 }
 
 #[test]

@@ -13,10 +13,7 @@ use dgv_daemon::time_parameterization::TimeParameterizer;
 use dgv_ipc::{ActionIncrements, JointState, SafetyReason};
 use nalgebra::{Isometry3, Vector3};
 
-const URDF: &str = concat!(
-    env!("CARGO_MANIFEST_DIR"),
-    "/../configs/robots/dual_panda.urdf"
-);
+const URDF: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/robots/dual_panda.urdf");
 const HOME: [f64; 7] = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785];
 const MARGIN_M: f64 = 0.02;
 const DT: f64 = 0.05;
@@ -42,12 +39,7 @@ fn count(chunk: &FilteredChunk, reason: SafetyReason) -> u32 {
 }
 
 /// Largest finite-difference velocity / acceleration / jerk ratio to the limits.
-fn ratios(
-    start: &[f64; 14],
-    targets: &[[f64; 14]],
-    limits: &JointLimits,
-    dt: f64,
-) -> (f64, f64, f64) {
+fn ratios(start: &[f64; 14], targets: &[[f64; 14]], limits: &JointLimits, dt: f64) -> (f64, f64, f64) {
     let mut previous = *start;
     let (mut rv, mut ra, mut rj) = (0.0f64, 0.0f64, 0.0f64);
     let mut velocities: Vec<[f64; 14]> = Vec::new();
@@ -94,12 +86,7 @@ fn fast_jerky_chunks_are_slowed_until_velocity_acceleration_and_jerk_hold() {
     let (mut filter, limits, _) = setup();
     let start = both(HOME);
     for (name, chunk, dt, reason) in [
-        (
-            "velocity",
-            vec![[0.2; 14]; 6],
-            DT,
-            SafetyReason::VelocityLimit,
-        ),
+        ("velocity", vec![[0.2; 14]; 6], DT, SafetyReason::VelocityLimit),
         (
             "acceleration",
             (0..8)
@@ -123,10 +110,7 @@ fn fast_jerky_chunks_are_slowed_until_velocity_acceleration_and_jerk_hold() {
             SafetyReason::AccelerationLimit => ra,
             _ => rj,
         };
-        assert!(
-            over > 1.0,
-            "{name}: the chunk must violate its limit ({over})"
-        );
+        assert!(over > 1.0, "{name}: the chunk must violate its limit ({over})");
         let out = filter.filter(&start, &chunk, dt, &[]);
         assert_eq!(count(out, reason), 1, "{name}: {:?}", out.interventions);
         assert_eq!(out.steps, chunk.len(), "{name}: slowed, not shortened");
@@ -195,9 +179,7 @@ fn an_obstacle_in_the_hands_path_stops_the_chunk_and_a_target_there_does_not() {
     q[0] += 0.5;
     let mut frames = fk.frame_buffer();
     fk.compute(&q, &mut frames);
-    let hand = frames[fk.frame_index("arm0_grasp").unwrap()]
-        .translation
-        .vector;
+    let hand = frames[fk.frame_index("arm0_grasp").unwrap()].translation.vector;
     let mut obstacle = ObjectBox {
         pose: Isometry3::translation(hand.x, hand.y, hand.z),
         half_extents: Vector3::new(0.03, 0.03, 0.03),
@@ -279,8 +261,7 @@ fn assert_samples_within_limits(
             );
             let dp = out.position_increment_rad[k][j];
             assert!(
-                dp.abs()
-                    <= limits.velocity_max_rad_s[j].max(initial_velocity[j].abs()) * dt * 1.0001,
+                dp.abs() <= limits.velocity_max_rad_s[j].max(initial_velocity[j].abs()) * dt * 1.0001,
                 "sample {k}: increment {dp}"
             );
         }
@@ -323,9 +304,7 @@ fn the_brake_stops_a_moving_arm_within_the_acceleration_and_jerk_limits() {
     let mut timing = TimeParameterizer::new(limits.clone(), dt, 200);
     let velocity: [f64; 14] = core::array::from_fn(|j| if j % 2 == 0 { 1.0 } else { -0.8 });
     let mut out = ActionIncrements::zeroed();
-    let duration = timing
-        .brake(&state(both(HOME), velocity), &mut out)
-        .unwrap();
+    let duration = timing.brake(&state(both(HOME), velocity), &mut out).unwrap();
     assert!(duration > 0.05 && duration < 0.2, "{duration}");
     assert_samples_within_limits(&out, &limits, dt, &velocity);
     let last = out.velocity_rad_s[199];

@@ -75,11 +75,7 @@ pub struct TypeLayout {
     pub fields: Vec<FieldLayout>,
 }
 
-fn field<S, F: WireField>(
-    _project: fn(&S) -> &F,
-    name: &'static str,
-    offset: usize,
-) -> FieldLayout {
+fn field<S, F: WireField>(_project: fn(&S) -> &F, name: &'static str, offset: usize) -> FieldLayout {
     FieldLayout {
         name,
         offset,
@@ -200,11 +196,7 @@ mod tests {
                 );
                 expected_offset += f.size;
             }
-            assert_eq!(
-                expected_offset, ty.size,
-                "{} has trailing padding",
-                ty.rust_name
-            );
+            assert_eq!(expected_offset, ty.size, "{} has trailing padding", ty.rust_name);
         }
     }
 
@@ -231,10 +223,7 @@ mod tests {
             .unwrap();
         assert_eq!(
             f.shape,
-            vec![
-                crate::limits::MAX_INCREMENT_SAMPLES,
-                crate::limits::JOINT_COUNT
-            ]
+            vec![crate::limits::MAX_INCREMENT_SAMPLES, crate::limits::JOINT_COUNT]
         );
         assert_eq!(f.element, "f64");
     }

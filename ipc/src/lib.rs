@@ -42,12 +42,8 @@ pub use codes::{
     Affordance, Arms, InputFlags, PlannerStatus, RejectReason, SafetyReason, Stage, StatusReason,
     TaskCommandKind,
 };
-pub use messages::{
-    ActionIncrements, Diagnostics, JointState, ObjectPrior, PerceptionPriors, TaskCommand,
-};
-pub use services::{
-    open_publisher, open_subscriber, NamespaceError, OpenPortError, ServiceNames, Topic,
-};
+pub use messages::{ActionIncrements, Diagnostics, JointState, ObjectPrior, PerceptionPriors, TaskCommand};
+pub use services::{open_publisher, open_subscriber, NamespaceError, OpenPortError, ServiceNames, Topic};
 
 /// Version of the wire contract; part of every iceoryx2 type name (`dgv.v1.…`).
 pub const CONTRACT_VERSION: u32 = 1;

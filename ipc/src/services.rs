@@ -126,9 +126,8 @@ impl ServiceNames {
         if !valid {
             return Err(error());
         }
-        let name = |topic: Topic| {
-            ServiceName::new(&format!("{namespace}/{}", topic.suffix())).map_err(|_| error())
-        };
+        let name =
+            |topic: Topic| ServiceName::new(&format!("{namespace}/{}", topic.suffix())).map_err(|_| error());
         Ok(Self {
             joint_state: name(Topic::JointState)?,
             perception_priors: name(Topic::PerceptionPriors)?,
@@ -180,10 +179,9 @@ fn describe_open_error(error: &PublishSubscribeOpenOrCreateError) -> String {
         ) => "the service was created by an incompatible iceoryx2 version or is corrupted \
               (remove stale files under /tmp/iceoryx2 once no peer runs)"
             .to_owned(),
-        PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(
-            E::InsufficientPermissions,
-        ) => "insufficient permissions on the shared memory (run as the dgvd user or group)"
-            .to_owned(),
+        PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(E::InsufficientPermissions) => {
+            "insufficient permissions on the shared memory (run as the dgvd user or group)".to_owned()
+        }
         other => format!("{other:?}"),
     }
 }
@@ -191,8 +189,7 @@ fn describe_open_error(error: &PublishSubscribeOpenOrCreateError) -> String {
 fn open_service<S: iceoryx2::service::Service, T: fmt::Debug + ZeroCopySend>(
     node: &Node<S>,
     name: &ServiceName,
-) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<S, T, ()>, OpenPortError>
-{
+) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<S, T, ()>, OpenPortError> {
     node.service_builder(name)
         .publish_subscribe::<T>()
         .max_publishers(qos::MAX_PUBLISHERS)
@@ -246,10 +243,7 @@ mod tests {
     fn namespaces_prefix_every_service_name() {
         let names = ServiceNames::new("cell-3/dgv").unwrap();
         for topic in Topic::ALL {
-            assert_eq!(
-                names.of(topic).as_str(),
-                format!("cell-3/dgv/{}", topic.suffix())
-            );
+            assert_eq!(names.of(topic).as_str(), format!("cell-3/dgv/{}", topic.suffix()));
             assert_eq!(Topic::from_suffix(topic.suffix()), Some(topic));
         }
     }

@@ -7,8 +7,8 @@ use dgv_daemon::pipeline::{CycleContext, Pipeline};
 use dgv_daemon::robot::JointLimits;
 use dgv_daemon::runtime::Daemon;
 use dgv_ipc::{
-    open_publisher, ActionIncrements, Arms, JointState, PerceptionPriors, ServiceNames,
-    TaskCommand, TaskCommandKind,
+    open_publisher, ActionIncrements, Arms, JointState, PerceptionPriors, ServiceNames, TaskCommand,
+    TaskCommandKind,
 };
 use dgv_rt_tests::{count_allocations, CountingAllocator};
 use iceoryx2::prelude::*;
@@ -25,8 +25,8 @@ fn joint_state(k: u64, t_ns: u64) -> JointState {
     s.sequence = k;
     s.timestamp_ns = t_ns;
     for j in 0..14 {
-        s.position_rad[j] = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785][j % 7]
-            + 0.01 * ((k + j as u64) as f64 * 0.1).sin();
+        s.position_rad[j] =
+            [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785][j % 7] + 0.01 * ((k + j as u64) as f64 * 0.1).sin();
     }
     s.gripper_width_m = [0.04, 0.04];
     s.arm_valid = [1, 1];
@@ -81,7 +81,11 @@ fn the_daemon_cycle_allocates_nothing_over_10000_cycles_with_16_objects_and_pert
     let config = Config::embedded_default().unwrap();
     let limits = JointLimits::from_urdf_file(&config.robot.urdf).unwrap();
     let mut inputs = InputTracker::new(InputLimits::new(&config, limits.clone()));
-    let mut pipeline = Pipeline::new(&config, limits);
+    let mut pipeline = Pipeline::new(
+        &config,
+        dgv_daemon::robot::RobotModel::load(&config.robot.urdf, 32).unwrap(),
+        None,
+    );
     let mut out = Box::new(ActionIncrements::zeroed());
     // Messages are built outside the counted region, as they arrive in shared memory.
     let t0 = 10 * PERIOD_NS;
@@ -138,9 +142,7 @@ fn forward_kinematics_of_both_arms_allocates_nothing() {
     let robot = urdf_rs::read_file(&config.robot.urdf).unwrap();
     let fk = dgv_daemon::kinematics::Kinematics::from_urdf(&robot).unwrap();
     let mut frames = fk.frame_buffer();
-    let states: Vec<_> = (1..=CYCLES)
-        .map(|k| joint_state(k, 0).position_rad)
-        .collect();
+    let states: Vec<_> = (1..=CYCLES).map(|k| joint_state(k, 0).position_rad).collect();
     let (checksum, count) = count_allocations(|| {
         let mut checksum = 0.0;
         for q in &states {
@@ -167,8 +169,7 @@ fn collision_distances_with_16_objects_allocate_nothing() {
             let p = priors(k, 0);
             let mut boxes: Vec<_> = p.objects().iter().map(ObjectBox::from_prior).collect();
             for (i, b) in boxes.iter_mut().enumerate() {
-                b.pose.translation.vector.y =
-                    -0.6 + 1.2 * ((k as f64 * 0.01 + i as f64 * 0.1) % 1.0);
+                b.pose.translation.vector.y = -0.6 + 1.2 * ((k as f64 * 0.01 + i as f64 * 0.1) % 1.0);
                 b.pose.translation.vector.z = 1.0 + 0.3 * ((k + i as u64) as f64 * 0.05).sin();
             }
             (joint_state(k, 0), boxes)
@@ -186,10 +187,7 @@ fn collision_distances_with_16_objects_allocate_nothing() {
         penetrating
     });
     assert_eq!(count.allocations, 0, "{count:?}");
-    assert!(
-        penetrating > 0,
-        "the sweep exercised penetrating (EPA) queries"
-    );
+    assert!(penetrating > 0, "the sweep exercised penetrating (EPA) queries");
 }
 
 #[test]
@@ -204,11 +202,7 @@ fn the_safety_filter_allocates_nothing() {
     let mut filter = SafetyFilter::new(limits, 0.02, fk, collision, 16);
     let cases: Vec<_> = (1..=500u64)
         .map(|k| {
-            let boxes: Vec<_> = priors(k, 0)
-                .objects()
-                .iter()
-                .map(ObjectBox::from_prior)
-                .collect();
+            let boxes: Vec<_> = priors(k, 0).objects().iter().map(ObjectBox::from_prior).collect();
             let chunk: Vec<[f64; 14]> = (0..8)
                 .map(|s| core::array::from_fn(|j| 0.02 * ((k + s + j as u64) as f64).sin()))
                 .collect();
@@ -252,9 +246,7 @@ fn dgv_inference_allocates_nothing_over_10000_ticks_with_16_objects_w8_and_pertu
         rebuild_period: 10,
     };
     let mut planner = DgvPlanner::new(ModelWeights::random(spec, 5), 8, 32, settings, robot);
-    let inputs: Vec<_> = (1..=CYCLES)
-        .map(|k| (joint_state(k, 0), priors(k, 0)))
-        .collect();
+    let inputs: Vec<_> = (1..=CYCLES).map(|k| (joint_state(k, 0), priors(k, 0))).collect();
     planner.tick(&inputs[0].0, Some(&inputs[0].1), true);
     let (perturbed, count) = count_allocations(|| {
         let mut perturbed = 0;
@@ -270,15 +262,68 @@ fn dgv_inference_allocates_nothing_over_10000_ticks_with_16_objects_w8_and_pertu
 }
 
 #[test]
+fn the_planning_pipeline_with_a_model_allocates_nothing_over_10000_cycles() {
+    use dgv_daemon::dgv::model::{ModelSpec, ModelWeights};
+    let spec = ModelSpec {
+        hidden: 32,
+        layers: 2,
+        window: 8,
+        modes: 5,
+        horizon: 8,
+        decoder_hidden: 64,
+        temporal: true,
+        local_update: true,
+        joint_object_edges: true,
+    };
+    let mut weights = ModelWeights::random(spec, 9);
+    weights.get_mut("norm.action.std").fill(0.01);
+    let path = std::env::temp_dir().join(format!("dgv-alloc-{}.safetensors", std::process::id()));
+    weights.save(&path).unwrap();
+    let config = Config::from_toml_str(&format!("[model]\npath = \"{}\"\n", path.display()), None).unwrap();
+    let (mut pipeline, limits) = dgv_daemon::runtime::build_pipeline(&config).unwrap();
+    let mut inputs = InputTracker::new(InputLimits::new(&config, limits));
+    let mut out = Box::new(ActionIncrements::zeroed());
+    let t0 = 10 * PERIOD_NS;
+    let messages: Vec<_> = (1..=CYCLES)
+        .map(|k| (joint_state(k, t0 + k * PERIOD_NS), priors(k, t0 + k * PERIOD_NS)))
+        .collect();
+    inputs.offer_task_command(&task(1, 0), 0).unwrap();
+    let (planned, count) = count_allocations(|| {
+        let mut planned = 0;
+        for (k, (js, pr)) in messages.iter().enumerate() {
+            let now = js.timestamp_ns + 1_000;
+            let _ = inputs.offer_joint_state(js, now);
+            let _ = inputs.offer_priors(pr, now);
+            let r = pipeline.plan(
+                &CycleContext {
+                    cycle_sequence: k as u64 + 1,
+                    t0_ns: now,
+                    now_ns: now,
+                },
+                &inputs,
+                &mut out,
+            );
+            planned += (r.status == dgv_ipc::PlannerStatus::Planning) as u32;
+        }
+        planned
+    });
+    assert_eq!(count.allocations, 0, "{count:?}");
+    assert!(planned as u64 > CYCLES / 2, "the planning path ran: {planned}");
+}
+
+#[test]
 fn the_whole_cycle_with_iceoryx2_allocates_only_iceoryx2s_48_byte_loan_bookkeeping() {
     let namespace = format!("rt{}_alloc", std::process::id());
-    let config = Config::from_toml_str(&format!("[daemon]\nnamespace = \"{namespace}\"\n[realtime]\nlock_memory = false\npriority = 0\n"), None).unwrap();
+    let config = Config::from_toml_str(
+        &format!("[daemon]\nnamespace = \"{namespace}\"\n[realtime]\nlock_memory = false\npriority = 0\n"),
+        None,
+    )
+    .unwrap();
     let mut daemon = Daemon::new(&config).unwrap();
     let names = ServiceNames::new(&namespace).unwrap();
     let node = NodeBuilder::new().create::<ipc::Service>().unwrap();
     let joint_pub = open_publisher::<_, JointState>(&node, &names.joint_state).unwrap();
-    let priors_pub =
-        open_publisher::<_, PerceptionPriors>(&node, &names.perception_priors).unwrap();
+    let priors_pub = open_publisher::<_, PerceptionPriors>(&node, &names.perception_priors).unwrap();
     let task_pub = open_publisher::<_, TaskCommand>(&node, &names.task_command).unwrap();
     task_pub.send_copy(task(1, monotonic_ns())).unwrap();
 

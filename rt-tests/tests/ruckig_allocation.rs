@@ -99,8 +99,7 @@ fn calculate_at_time_and_update_allocate_nothing_in_rust_or_cpp() {
 
     let mut rust = None;
     let c = count_c_allocations(|| {
-        let (sum, count) =
-            count_allocations(|| exercise(&mut seven, 1000) + exercise(&mut fourteen, 1000));
+        let (sum, count) = count_allocations(|| exercise(&mut seven, 1000) + exercise(&mut fourteen, 1000));
         assert!(sum.is_finite());
         rust = Some(count);
     });

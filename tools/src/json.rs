@@ -79,24 +79,15 @@ pub struct TaskLine {
 }
 
 /// Fills sequence/timestamp defaults.
-fn stamp(
-    sequence: Option<u64>,
-    timestamp_ns: Option<u64>,
-    next_sequence: u64,
-    now_ns: u64,
-) -> (u64, u64) {
-    (
-        sequence.unwrap_or(next_sequence),
-        timestamp_ns.unwrap_or(now_ns),
-    )
+fn stamp(sequence: Option<u64>, timestamp_ns: Option<u64>, next_sequence: u64, now_ns: u64) -> (u64, u64) {
+    (sequence.unwrap_or(next_sequence), timestamp_ns.unwrap_or(now_ns))
 }
 
 impl JointStateLine {
     /// The wire message.
     pub fn to_wire(&self, next_sequence: u64, now_ns: u64) -> JointState {
         let mut m = JointState::zeroed();
-        (m.sequence, m.timestamp_ns) =
-            stamp(self.sequence, self.timestamp_ns, next_sequence, now_ns);
+        (m.sequence, m.timestamp_ns) = stamp(self.sequence, self.timestamp_ns, next_sequence, now_ns);
         m.position_rad = self.position_rad;
         m.velocity_rad_s = self.velocity_rad_s;
         m.gripper_width_m = self.gripper_width_m;
@@ -115,8 +106,7 @@ impl PriorsLine {
             ));
         }
         let mut m = PerceptionPriors::zeroed();
-        (m.sequence, m.timestamp_ns) =
-            stamp(self.sequence, self.timestamp_ns, next_sequence, now_ns);
+        (m.sequence, m.timestamp_ns) = stamp(self.sequence, self.timestamp_ns, next_sequence, now_ns);
         m.object_count = self.objects.len() as u32;
         for (slot, o) in m.objects.iter_mut().zip(&self.objects) {
             *slot = ObjectPrior {
@@ -182,8 +172,7 @@ pub fn task_command(
 impl TaskLine {
     /// The wire message.
     pub fn to_wire(&self, next_sequence: u64, now_ns: u64) -> Result<TaskCommand, String> {
-        let (sequence, timestamp_ns) =
-            stamp(self.sequence, self.timestamp_ns, next_sequence, now_ns);
+        let (sequence, timestamp_ns) = stamp(self.sequence, self.timestamp_ns, next_sequence, now_ns);
         let arms = parse_arms(self.arms.as_deref().unwrap_or("both"))?;
         task_command(
             parse_command(&self.command)?,

@@ -22,9 +22,8 @@ use dgv_daemon::config::Config;
 use dgv_daemon::robot::RobotModel;
 use dgv_ipc::limits::{JOINTS_PER_ARM, JOINT_COUNT};
 use dgv_ipc::{
-    open_publisher, open_subscriber, ActionIncrements, Affordance, Diagnostics, JointState,
-    PerceptionPriors, PlannerStatus, RejectReason, ServiceNames, Stage, StatusReason, TaskCommand,
-    TaskCommandKind, Topic,
+    open_publisher, open_subscriber, ActionIncrements, Affordance, Diagnostics, JointState, PerceptionPriors,
+    PlannerStatus, RejectReason, ServiceNames, Stage, StatusReason, TaskCommand, TaskCommandKind, Topic,
 };
 use iceoryx2::prelude::*;
 
@@ -141,8 +140,7 @@ fn schema(as_json: bool) {
                 })
             })
             .collect();
-        let doc =
-            serde_json::json!({"contract_version": dgv_ipc::CONTRACT_VERSION, "types": types});
+        let doc = serde_json::json!({"contract_version": dgv_ipc::CONTRACT_VERSION, "types": types});
         println!(
             "{}",
             serde_json::to_string_pretty(&doc).expect("JSON of plain values")
@@ -155,10 +153,7 @@ fn schema(as_json: bool) {
             t.rust_name, t.type_name, t.size, t.align
         );
         for f in t.fields {
-            println!(
-                "  {:>6}  {:<28} {}{:?}",
-                f.offset, f.name, f.element, f.shape
-            );
+            println!("  {:>6}  {:<28} {}{:?}", f.offset, f.name, f.element, f.shape);
         }
     }
 }
@@ -197,10 +192,7 @@ fn age_ms(timestamp_ns: u64) -> f64 {
 }
 
 fn round3(values: &[f64]) -> Vec<f64> {
-    values
-        .iter()
-        .map(|v| (v * 1000.0).round() / 1000.0)
-        .collect()
+    values.iter().map(|v| (v * 1000.0).round() / 1000.0).collect()
 }
 
 fn describe_joint_state(m: &JointState) -> String {
@@ -242,8 +234,7 @@ fn describe_priors(m: &PerceptionPriors) -> String {
 }
 
 fn describe_task(m: &TaskCommand) -> String {
-    let kind =
-        TaskCommandKind::from_u32(m.command).map_or(format!("?{}", m.command), |k| k.to_string());
+    let kind = TaskCommandKind::from_u32(m.command).map_or(format!("?{}", m.command), |k| k.to_string());
     format!(
         "seq={} task_id={} command={} arms={} instruction={:?}",
         m.sequence,
@@ -337,12 +328,7 @@ fn echo_topic<T: std::fmt::Debug + ZeroCopySend + 'static>(
     }
 }
 
-fn echo(
-    names: &ServiceNames,
-    name: &str,
-    count: Option<u64>,
-    timeout_s: Option<f64>,
-) -> Result<(), Error> {
+fn echo(names: &ServiceNames, name: &str, count: Option<u64>, timeout_s: Option<f64>) -> Result<(), Error> {
     let t = topic(name)?;
     let service = names.of(t);
     match t {
@@ -431,9 +417,7 @@ fn publish_all<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
     let mut pacer = Pacer::new(rate);
     let mut sent = 0u64;
     while let Some(message) = next(sent + 1, monotonic_ns())? {
-        publisher
-            .send_copy(message)
-            .map_err(|e| format!("send: {e:?}"))?;
+        publisher.send_copy(message).map_err(|e| format!("send: {e:?}"))?;
         sent += 1;
         pacer.tick();
     }
@@ -479,58 +463,56 @@ fn publish(names: &ServiceNames, args: &PubArgs) -> Result<(), Error> {
     };
     let within = |seq: u64| count.is_none_or(|c| seq <= c);
     let mut line_no = 0;
-    let sent = match t {
-        Topic::JointState => {
-            publish_all::<JointState>(service, rate, linger_ms, |seq, now| match &mut lines {
-                Some(l) => Ok(next_line::<json::JointStateLine>(l.as_mut(), &mut line_no)?
-                    .map(|j| j.to_wire(seq, now))),
-                None => Ok(within(seq).then(|| JointState {
-                    sequence: seq,
-                    timestamp_ns: now,
-                    ..generated_joint_state(seq, rate)
-                })),
-            })?
-        }
-        Topic::PerceptionPriors => publish_all::<PerceptionPriors>(
-            service,
-            rate,
-            linger_ms,
-            |seq, now| match &mut lines {
-                Some(l) => next_line::<json::PriorsLine>(l.as_mut(), &mut line_no)?
-                    .map(|p| p.to_wire(seq, now).map_err(Into::into))
-                    .transpose(),
-                None => Ok(within(seq).then(|| PerceptionPriors {
-                    sequence: seq,
-                    timestamp_ns: now,
-                    ..generated_priors(seq, rate, args.objects)
-                })),
-            },
-        )?,
-        Topic::TaskCommand => {
-            publish_all::<TaskCommand>(service, rate, linger_ms, |seq, now| match &mut lines {
-                Some(l) => next_line::<json::TaskLine>(l.as_mut(), &mut line_no)?
-                    .map(|c| c.to_wire(seq, now).map_err(Into::into))
-                    .transpose(),
-                None if seq == 1 => {
-                    let kind = json::parse_command(
-                        args.command
-                            .as_deref()
-                            .ok_or("task_command needs --command or --file")?,
-                    )?;
-                    Ok(Some(json::task_command(
-                        kind,
-                        json::parse_arms(&args.arms)?,
-                        args.task_id,
-                        &args.instruction,
-                        seq,
-                        now,
-                    )?))
-                }
-                None => Ok(None),
-            })?
-        }
-        other => return Err(format!("`{other}` is published by dgvd, not by clients").into()),
-    };
+    let sent =
+        match t {
+            Topic::JointState => {
+                publish_all::<JointState>(service, rate, linger_ms, |seq, now| match &mut lines {
+                    Some(l) => Ok(next_line::<json::JointStateLine>(l.as_mut(), &mut line_no)?
+                        .map(|j| j.to_wire(seq, now))),
+                    None => Ok(within(seq).then(|| JointState {
+                        sequence: seq,
+                        timestamp_ns: now,
+                        ..generated_joint_state(seq, rate)
+                    })),
+                })?
+            }
+            Topic::PerceptionPriors => {
+                publish_all::<PerceptionPriors>(service, rate, linger_ms, |seq, now| match &mut lines {
+                    Some(l) => next_line::<json::PriorsLine>(l.as_mut(), &mut line_no)?
+                        .map(|p| p.to_wire(seq, now).map_err(Into::into))
+                        .transpose(),
+                    None => Ok(within(seq).then(|| PerceptionPriors {
+                        sequence: seq,
+                        timestamp_ns: now,
+                        ..generated_priors(seq, rate, args.objects)
+                    })),
+                })?
+            }
+            Topic::TaskCommand => {
+                publish_all::<TaskCommand>(service, rate, linger_ms, |seq, now| match &mut lines {
+                    Some(l) => next_line::<json::TaskLine>(l.as_mut(), &mut line_no)?
+                        .map(|c| c.to_wire(seq, now).map_err(Into::into))
+                        .transpose(),
+                    None if seq == 1 => {
+                        let kind = json::parse_command(
+                            args.command
+                                .as_deref()
+                                .ok_or("task_command needs --command or --file")?,
+                        )?;
+                        Ok(Some(json::task_command(
+                            kind,
+                            json::parse_arms(&args.arms)?,
+                            args.task_id,
+                            &args.instruction,
+                            seq,
+                            now,
+                        )?))
+                    }
+                    None => Ok(None),
+                })?
+            }
+            other => return Err(format!("`{other}` is published by dgvd, not by clients").into()),
+        };
     eprintln!("dgv pub: sent {sent} message(s) on `{}`", service.as_str());
     Ok(())
 }
@@ -627,10 +609,7 @@ fn run(cli: Cli) -> Result<(), Error> {
             timeout_s,
         } => echo(&names()?, &topic, count, timeout_s),
         Command::Pub(args) => publish(&names()?, &args),
-        Command::Top {
-            interval_s,
-            reports,
-        } => top(&names()?, interval_s, reports),
+        Command::Top { interval_s, reports } => top(&names()?, interval_s, reports),
     }
 }
 

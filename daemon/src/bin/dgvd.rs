@@ -43,17 +43,14 @@ fn main() -> ExitCode {
         }
     };
     if args.check {
-        return match dgv_daemon::robot::RobotModel::load(
-            &config.robot.urdf,
-            config.graph.max_objects,
-        ) {
+        return match dgv_daemon::runtime::build_pipeline(&config) {
             Ok(_) => {
-                println!("dgvd: config and robot model OK");
+                println!("dgvd: config, robot model and model file OK");
                 ExitCode::SUCCESS
             }
             Err(e) => {
                 eprintln!("dgvd: {e}");
-                ExitCode::from(2)
+                ExitCode::from(e.exit_code())
             }
         };
     }
@@ -65,22 +62,19 @@ fn main() -> ExitCode {
         Ok(d) => d,
         Err(e) => {
             eprintln!("dgvd: {e}");
-            return ExitCode::from(1);
+            return ExitCode::from(e.exit_code());
         }
     };
-    if let Some(model) = &config.model.path {
-        eprintln!(
-            "dgvd: warning: model.path = {} is not used yet: the DGV planning core is not part \
-             of this build, the planner holds",
-            model.display()
-        );
-    }
     eprintln!(
-        "dgvd: running at {} Hz, namespace `{}`, {} samples per message at {} Hz, planner: hold (safe fallback)",
+        "dgvd: running at {} Hz, namespace `{}`, {} samples per message at {} Hz, planner: {}",
         config.daemon.rate_hz,
         config.daemon.namespace,
         config.samples_per_message(),
         config.output.sample_rate_hz,
+        config.model.path.as_ref().map_or_else(
+            || "hold (no model.path configured)".to_owned(),
+            |p| format!("DGV model {}", p.display())
+        ),
     );
     let summary = daemon.run(stop, args.cycles);
     eprintln!(

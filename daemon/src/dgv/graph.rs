@@ -115,17 +115,12 @@ impl GraphStep {
 
     /// Slot of the object with track id `id`.
     pub fn find_object(&self, id: u32) -> Option<usize> {
-        self.object_ids[..self.object_count]
-            .iter()
-            .position(|&i| i == id)
+        self.object_ids[..self.object_count].iter().position(|&i| i == id)
     }
 
     /// Number of perturbed objects.
     pub fn perturbed_count(&self) -> usize {
-        self.perturbed[..self.object_count]
-            .iter()
-            .filter(|&&p| p)
-            .count()
+        self.perturbed[..self.object_count].iter().filter(|&&p| p).count()
     }
 }
 
@@ -449,9 +444,8 @@ impl GraphWindow {
                     continue;
                 }
                 let (fa, fb) = (next.object(a), next.object(b));
-                let d = (((fa[0] - fb[0]).powi(2)
-                    + (fa[1] - fb[1]).powi(2)
-                    + (fa[2] - fb[2]).powi(2)) as f64)
+                let d = (((fa[0] - fb[0]).powi(2) + (fa[1] - fb[1]).powi(2) + (fa[2] - fb[2]).powi(2))
+                    as f64)
                     .sqrt();
                 let both_targets = fa[21] > 0.5 && fb[21] > 0.5;
                 if d < 2.0 * d_op || both_targets {

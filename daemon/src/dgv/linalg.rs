@@ -43,15 +43,7 @@ pub fn kernel_name() -> &'static str {
 
 /// `y[r][o] = Σ_k x[r][k] · w[o][k] + bias[o]` for `rows` rows of `k` inputs and `out` outputs.
 /// `y` is overwritten.
-pub fn linear(
-    x: &[f32],
-    rows: usize,
-    k: usize,
-    w: &[f32],
-    bias: Option<&[f32]>,
-    out: usize,
-    y: &mut [f32],
-) {
+pub fn linear(x: &[f32], rows: usize, k: usize, w: &[f32], bias: Option<&[f32]>, out: usize, y: &mut [f32]) {
     assert!(
         x.len() >= rows * k && w.len() >= out * k && y.len() >= rows * out,
         "linear: buffer sizes"
@@ -214,9 +206,7 @@ mod tests {
         let mut y = vec![0.0; rows * out];
         for r in 0..rows {
             for o in 0..out {
-                y[r * out + o] = (0..k)
-                    .map(|i| x[r * k + i] as f64 * w[o * k + i] as f64)
-                    .sum();
+                y[r * out + o] = (0..k).map(|i| x[r * k + i] as f64 * w[o * k + i] as f64).sum();
             }
         }
         y

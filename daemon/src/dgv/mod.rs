@@ -27,6 +27,7 @@ use dgv_ipc::limits::{ARM_COUNT, JOINT_COUNT};
 use dgv_ipc::{JointState, PerceptionPriors};
 use nalgebra::Isometry3;
 
+use crate::config::{Config, ConfigError};
 use crate::robot::RobotModel;
 use graph::{GraphSettings, GraphWindow};
 use model::{ModelWeights, PROPRIO_DIMS};
@@ -50,13 +51,7 @@ impl DgvPlanner {
         settings: GraphSettings,
         robot: RobotModel,
     ) -> Self {
-        let graph = GraphWindow::new(
-            window,
-            max_objects,
-            settings,
-            &robot.kinematics,
-            &robot.collision,
-        );
+        let graph = GraphWindow::new(window, max_objects, settings, &robot.kinematics, &robot.collision);
         Self {
             window: graph,
             network: DgvNetwork::new(weights, window, max_objects),
@@ -91,20 +86,73 @@ impl DgvPlanner {
         self.window.clear();
     }
 
-    /// One cycle: appends the step for `state` and `priors` (None: no objects), runs the
-    /// network and returns ΔΠ. `incremental`: encode only the new step and reuse the cached
-    /// ones; otherwise recompute every step of the window (same result, more work).
-    pub fn tick(
-        &mut self,
-        state: &JointState,
-        priors: Option<&PerceptionPriors>,
-        incremental: bool,
-    ) -> &ActionChunk {
+    /// A planner as the config asks for it, after checking that the config's ablation
+    /// switches and window agree with the model file.
+    pub fn from_config(
+        config: &Config,
+        weights: ModelWeights,
+        robot: RobotModel,
+    ) -> Result<Self, ConfigError> {
+        let spec = weights.spec;
+        let m = &config.model;
+        for (key, configured, trained) in [
+            ("model.temporal", m.temporal, spec.temporal),
+            ("model.local_update", m.local_update, spec.local_update),
+            (
+                "model.joint_object_edges",
+                m.joint_object_edges,
+                spec.joint_object_edges,
+            ),
+        ] {
+            if configured != trained {
+                return Err(ConfigError::OutOfRange {
+                    key: key.into(),
+                    value: configured.to_string(),
+                    allowed: format!(
+                        "{trained} only: the model file was trained with {} = {trained}",
+                        key.trim_start_matches("model.")
+                    ),
+                });
+            }
+        }
+        if config.graph.window > spec.window {
+            return Err(ConfigError::OutOfRange {
+                key: "graph.window".into(),
+                value: config.graph.window.to_string(),
+                allowed: format!("1..={} (the model's temporal lag table)", spec.window),
+            });
+        }
+        let settings = GraphSettings {
+            perturbation_threshold: config.graph.perturbation_threshold,
+            operating_distance_m: config.graph.operating_distance_m,
+            local_update: m.local_update,
+            joint_object_edges: m.joint_object_edges,
+            rebuild_period: config.graph.rebuild_period,
+        };
+        let mut planner = Self::new(
+            weights,
+            config.graph.window,
+            config.graph.max_objects,
+            settings,
+            robot,
+        );
+        planner.set_sampling_seed((m.sampling_seed != 0).then_some(m.sampling_seed));
+        Ok(planner)
+    }
+
+    /// Graph-window stage: FK of `state`, perturbation metric and the new step.
+    pub fn push(&mut self, state: &JointState, priors: Option<&PerceptionPriors>) {
         self.robot
             .kinematics
             .compute(&state.position_rad, &mut self.frames);
         self.window
             .push(state, &self.frames, priors, &mut self.robot.collision);
+    }
+
+    /// GNN stage for the newest step (after [`push`](Self::push)): ΔΠ. `incremental`: encode
+    /// only the new step and reuse the cached ones; otherwise recompute every step of the
+    /// window (same result, more work).
+    pub fn infer(&mut self, state: &JointState, incremental: bool) -> &ActionChunk {
         if incremental {
             self.network.encode_newest(&self.window);
         } else {
@@ -118,7 +166,18 @@ impl DgvPlanner {
             proprio[JOINT_COUNT + arm] =
                 (state.gripper_width_m[arm] / crate::hold::GRIPPER_OPEN_WIDTH_M) as f32;
         }
-        self.network
-            .infer(&self.window, &proprio, self.sampling.as_mut())
+        self.network.infer(&self.window, &proprio, self.sampling.as_mut())
+    }
+
+    /// One cycle: [`push`](Self::push) then [`infer`](Self::infer). `priors`: None for no
+    /// objects.
+    pub fn tick(
+        &mut self,
+        state: &JointState,
+        priors: Option<&PerceptionPriors>,
+        incremental: bool,
+    ) -> &ActionChunk {
+        self.push(state, priors);
+        self.infer(state, incremental)
     }
 }

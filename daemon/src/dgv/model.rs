@@ -129,11 +129,10 @@ impl ModelSpec {
 
     fn from_metadata(m: &HashMap<String, String>) -> Result<Self, ModelError> {
         let get = |k: &str| {
-            m.get(&format!("dgv.{k}"))
-                .ok_or_else(|| ModelError::Metadata {
-                    key: format!("dgv.{k}"),
-                    problem: "is missing".into(),
-                })
+            m.get(&format!("dgv.{k}")).ok_or_else(|| ModelError::Metadata {
+                key: format!("dgv.{k}"),
+                problem: "is missing".into(),
+            })
         };
         let number = |k: &str, lo: usize, hi: usize| -> Result<usize, ModelError> {
             let v: usize = get(k)?.parse().map_err(|_| ModelError::Metadata {
@@ -228,8 +227,7 @@ impl ModelWeights {
             state ^= state >> 12;
             state ^= state << 25;
             state ^= state >> 27;
-            ((state.wrapping_mul(0x2545_f491_4f6c_dd1d) >> 40) as f32 / (1u64 << 24) as f32) * 2.0
-                - 1.0
+            ((state.wrapping_mul(0x2545_f491_4f6c_dd1d) >> 40) as f32 / (1u64 << 24) as f32) * 2.0 - 1.0
         };
         let mut tensors = BTreeMap::new();
         for (name, shape) in spec.tensor_shapes() {
@@ -279,12 +277,8 @@ impl ModelWeights {
             .map(|(n, b)| {
                 (
                     n.clone(),
-                    safetensors::tensor::TensorView::new(
-                        safetensors::Dtype::F32,
-                        shapes[n].clone(),
-                        b,
-                    )
-                    .expect("consistent view"),
+                    safetensors::tensor::TensorView::new(safetensors::Dtype::F32, shapes[n].clone(), b)
+                        .expect("consistent view"),
                 )
             })
             .collect();
@@ -298,23 +292,21 @@ impl ModelWeights {
 
     /// Reads and checks a safetensors file.
     pub fn load(path: &Path) -> Result<Self, ModelError> {
-        let bytes = std::fs::read(path)
-            .map_err(|e| ModelError::Read(format!("{}: {e}", path.display())))?;
+        let bytes = std::fs::read(path).map_err(|e| ModelError::Read(format!("{}: {e}", path.display())))?;
         Self::from_bytes(&bytes)
     }
 
     /// Parses and checks safetensors bytes.
     pub fn from_bytes(bytes: &[u8]) -> Result<Self, ModelError> {
-        let (_, metadata) = safetensors::SafeTensors::read_metadata(bytes)
-            .map_err(|e| ModelError::Format(e.to_string()))?;
-        let spec = ModelSpec::from_metadata(metadata.metadata().as_ref().ok_or_else(|| {
-            ModelError::Metadata {
+        let (_, metadata) =
+            safetensors::SafeTensors::read_metadata(bytes).map_err(|e| ModelError::Format(e.to_string()))?;
+        let spec =
+            ModelSpec::from_metadata(metadata.metadata().as_ref().ok_or_else(|| ModelError::Metadata {
                 key: "dgv.*".into(),
                 problem: "is missing (no metadata)".into(),
-            }
-        })?)?;
-        let file = safetensors::SafeTensors::deserialize(bytes)
-            .map_err(|e| ModelError::Format(e.to_string()))?;
+            })?)?;
+        let file =
+            safetensors::SafeTensors::deserialize(bytes).map_err(|e| ModelError::Format(e.to_string()))?;
         let expected = spec.tensor_shapes();
         for name in file.names() {
             if !expected.iter().any(|(n, _)| n == name) {

@@ -75,11 +75,7 @@ pub fn gat_fuse(
     softmax(&mut scores[..n]);
     for (k, o) in out.iter_mut().enumerate() {
         let fused: f32 = (0..n).map(|j| scores[j] * wh[j * d + k]).sum();
-        let elu = if fused > 0.0 {
-            fused
-        } else {
-            fused.exp() - 1.0
-        };
+        let elu = if fused > 0.0 { fused } else { fused.exp() - 1.0 };
         *o = x_v[k] + elu;
     }
     n
@@ -115,9 +111,8 @@ struct Params {
 impl Params {
     fn resolve(w: &ModelWeights) -> Self {
         let t = |name: &str| w.get(name).to_vec();
-        let pair = |prefix: &str, a: &str, b: &str| {
-            (t(&format!("{prefix}.{a}")), t(&format!("{prefix}.{b}")))
-        };
+        let pair =
+            |prefix: &str, a: &str, b: &str| (t(&format!("{prefix}.{a}")), t(&format!("{prefix}.{b}")));
         let kinds = [
             "self",
             "joint_joint",
@@ -182,6 +177,7 @@ pub struct DgvNetwork {
     refine_in: Vec<f32>,
     refine_out: Vec<f32>,
     chunk: ActionChunk,
+    last_gat_ns: u64,
 }
 
 fn rows(buffer: &[f32], d: usize, from: usize, count: usize) -> &[f32] {
@@ -255,9 +251,15 @@ impl DgvNetwork {
                 mode_weights: vec![0.0; spec.modes],
                 mode: 0,
             },
+            last_gat_ns: 0,
             spec,
             p,
         }
+    }
+
+    /// Time the GAT local update took in the last encoded step (ns).
+    pub fn last_gat_ns(&self) -> u64 {
+        self.last_gat_ns
     }
 
     /// The model's dimensions.
@@ -276,12 +278,7 @@ impl DgvNetwork {
         let n = step.node_count();
         // Normalized features → type-specific encoders → ReLU: layer-0 embeddings in `h`.
         let (jm, js) = (&self.p.joint_norm.0, &self.p.joint_norm.1);
-        for (i, (x, y)) in self
-            .normalized
-            .iter_mut()
-            .zip(&step.joint_features)
-            .enumerate()
-        {
+        for (i, (x, y)) in self.normalized.iter_mut().zip(&step.joint_features).enumerate() {
             let f = i % JOINT_FEATURES;
             *x = (y - jm[f]) / js[f];
         }
@@ -317,6 +314,7 @@ impl DgvNetwork {
         relu(&mut self.h[..n * d]);
 
         // GAT local update of the perturbed objects (from the un-fused embeddings).
+        let t_gat = crate::clock::monotonic_ns();
         let mut any = false;
         for o in 0..objects {
             if !step.perturbed[o] {
@@ -341,6 +339,7 @@ impl DgvNetwork {
             );
             self.fused[o * d..(o + 1) * d].copy_from_slice(&self.gat_out);
         }
+        self.last_gat_ns = crate::clock::monotonic_ns() - t_gat;
         if any {
             for o in 0..objects {
                 if step.perturbed[o] {
@@ -378,8 +377,7 @@ impl DgvNetwork {
                 let k = e.kind as usize;
                 let (src, dst) = (e.src as usize, e.dst as usize);
                 let scale = e.weight / self.degree[k * n + dst];
-                let m =
-                    &self.messages[(k + 1) * stride + src * d..(k + 1) * stride + (src + 1) * d];
+                let m = &self.messages[(k + 1) * stride + src * d..(k + 1) * stride + (src + 1) * d];
                 for c in 0..d {
                     self.next[dst * d + c] += scale * m[c];
                 }
@@ -495,12 +493,7 @@ impl DgvNetwork {
 
     /// Readout, GMM decoder and refinement for the newest step; `proprio` is the 14 joint
     /// positions (rad) and the 2 gripper widths / 0.08.
-    fn decode(
-        &mut self,
-        window: &GraphWindow,
-        proprio: &[f32; PROPRIO_DIMS],
-        sample: Option<&mut u64>,
-    ) {
+    fn decode(&mut self, window: &GraphWindow, proprio: &[f32; PROPRIO_DIMS], sample: Option<&mut u64>) {
         let d = self.spec.hidden;
         let newest = window.step(0);
         let objects = newest.object_count;
@@ -510,8 +503,7 @@ impl DgvNetwork {
             for j in 0..JOINT_NODES_PER_ARM {
                 let node = arm * JOINT_NODES_PER_ARM + j;
                 for c in 0..d {
-                    self.readout[arm * d + c] +=
-                        self.attended[node * d + c] / JOINT_NODES_PER_ARM as f32;
+                    self.readout[arm * d + c] += self.attended[node * d + c] / JOINT_NODES_PER_ARM as f32;
                 }
             }
         }
@@ -524,8 +516,7 @@ impl DgvNetwork {
             softmax(&mut self.gat_scores[..objects]);
             for o in 0..objects {
                 for c in 0..d {
-                    self.readout[2 * d + c] +=
-                        self.gat_scores[o] * self.attended[(JOINT_NODES + o) * d + c];
+                    self.readout[2 * d + c] += self.gat_scores[o] * self.attended[(JOINT_NODES + o) * d + c];
                 }
             }
         }

@@ -14,10 +14,7 @@ use dgv_daemon::ruckig_shim::{Ruckig, RuckigInput};
 use dgv_rt_tests::{latency_header, LatencySummary};
 use nalgebra::{Isometry3, Vector3};
 
-const URDF: &str = concat!(
-    env!("CARGO_MANIFEST_DIR"),
-    "/../configs/robots/dual_panda.urdf"
-);
+const URDF: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/robots/dual_panda.urdf");
 const HOME: [f64; 7] = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785];
 
 fn time<R>(iterations: usize, mut f: impl FnMut(usize) -> R) -> (LatencySummary, f64) {
@@ -46,7 +43,12 @@ fn main() {
     let fk = Kinematics::from_urdf(&robot).expect("kinematics");
     let mut collision = CollisionModel::from_urdf(&robot, &fk, 64).expect("collision model");
     let mut frames = fk.frame_buffer();
-    println!("{iterations} iterations per row; {} FK frames, {} capsules, pairs (self, inter-arm) = {:?}", fk.frame_count(), collision.capsule_count(), collision.pair_counts());
+    println!(
+        "{iterations} iterations per row; {} FK frames, {} capsules, pairs (self, inter-arm) = {:?}",
+        fk.frame_count(),
+        collision.capsule_count(),
+        collision.pair_counts()
+    );
     println!("{}", latency_header());
 
     let (fk_summary, _) = time(iterations, |k| {
@@ -57,11 +59,7 @@ fn main() {
 
     let objects: Vec<ObjectBox> = (0..16)
         .map(|i| ObjectBox {
-            pose: Isometry3::translation(
-                -0.3 + 0.04 * i as f64,
-                0.2 * ((i % 5) as f64 - 2.0),
-                0.95,
-            ),
+            pose: Isometry3::translation(-0.3 + 0.04 * i as f64, 0.2 * ((i % 5) as f64 - 2.0), 0.95),
             half_extents: Vector3::new(0.03, 0.03, 0.03),
             target: i == 0,
         })
@@ -115,17 +113,11 @@ fn main() {
         for c in &capsules {
             for o in &objects {
                 let t = o.pose.translation.vector;
-                let pose = parry3d_f64::math::Pose::from_translation(
-                    parry3d_f64::math::Vector::new(t.x, t.y, t.z),
-                );
+                let pose =
+                    parry3d_f64::math::Pose::from_translation(parry3d_f64::math::Vector::new(t.x, t.y, t.z));
                 m = m.min(
-                    parry3d_f64::query::distance(
-                        &parry3d_f64::math::Pose::IDENTITY,
-                        c,
-                        &pose,
-                        &cuboid,
-                    )
-                    .map_or(f64::NAN, |d| d.distance),
+                    parry3d_f64::query::distance(&parry3d_f64::math::Pose::IDENTITY, c, &pose, &cuboid)
+                        .map_or(f64::NAN, |d| d.distance),
                 );
             }
         }
@@ -137,25 +129,20 @@ fn main() {
     );
     println!(
         "{}",
-        generic_pairs.row(&format!(
-            "{pairs} capsule-box pairs, parry::query::distance"
-        ))
+        generic_pairs.row(&format!("{pairs} capsule-box pairs, parry::query::distance"))
     );
 
     // ruckig: 7 and 14 DoF, shim vs crate on the same problems.
     let problem = |k: usize, n: usize| -> (Vec<f64>, Vec<f64>, Vec<f64>) {
         let p: Vec<f64> = (0..n).map(|i| ((k * 7 + i) as f64 * 0.37).sin()).collect();
-        let v: Vec<f64> = (0..n)
-            .map(|i| 0.5 * ((k + i) as f64 * 0.11).cos())
-            .collect();
+        let v: Vec<f64> = (0..n).map(|i| 0.5 * ((k + i) as f64 * 0.11).cos()).collect();
         let t: Vec<f64> = (0..n).map(|i| ((k * 3 + i) as f64 * 0.21).cos()).collect();
         (p, v, t)
     };
     let mut shim7 = Ruckig::<7>::new(0.001);
     let mut shim14 = Ruckig::<14>::new(0.001);
     let mut input7 = RuckigInput::<7>::at_rest(&[0.0; 7], &[2.175; 7], &[10.0; 7], &[5000.0; 7]);
-    let mut input14 =
-        RuckigInput::<14>::at_rest(&[0.0; 14], &[2.175; 14], &[10.0; 14], &[5000.0; 14]);
+    let mut input14 = RuckigInput::<14>::at_rest(&[0.0; 14], &[2.175; 14], &[10.0; 14], &[5000.0; 14]);
     let problems7: Vec<_> = (0..iterations).map(|k| problem(k, 7)).collect();
     let problems14: Vec<_> = (0..iterations).map(|k| problem(k, 14)).collect();
     let (s7, _) = time(iterations, |k| {

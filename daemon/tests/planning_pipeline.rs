@@ -1,0 +1,237 @@
+//! The pipeline with a DGV model: priors + joint states → graph window → local update → GNN →
+//! safety filter → ruckig → ActionIncrements, and the start-up checks of model files.
+
+use dgv_daemon::config::Config;
+use dgv_daemon::dgv::model::{ModelSpec, ModelWeights};
+use dgv_daemon::inputs::{InputLimits, InputTracker};
+use dgv_daemon::pipeline::{CycleContext, Pipeline};
+use dgv_daemon::runtime::build_pipeline;
+use dgv_ipc::{
+    ActionIncrements, Arms, JointState, PerceptionPriors, PlannerStatus, StatusReason, TaskCommand,
+    TaskCommandKind,
+};
+
+const MS: u64 = 1_000_000;
+const HOME: [f64; 7] = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785];
+
+fn spec() -> ModelSpec {
+    ModelSpec {
+        hidden: 16,
+        layers: 2,
+        window: 8,
+        modes: 3,
+        horizon: 4,
+        decoder_hidden: 32,
+        temporal: true,
+        local_update: true,
+        joint_object_edges: true,
+    }
+}
+
+fn model_file(name: &str, spec: ModelSpec, scale_actions: f32) -> std::path::PathBuf {
+    let mut w = ModelWeights::random(spec, 11);
+    for v in w.get_mut("norm.action.std") {
+        *v = scale_actions;
+    }
+    let path = std::env::temp_dir().join(format!("dgv-{}-{name}.safetensors", std::process::id()));
+    w.save(&path).unwrap();
+    path
+}
+
+fn config_with(model: &std::path::Path, extra: &str) -> Result<Config, dgv_daemon::config::ConfigError> {
+    Config::from_toml_str(&format!("[model]\npath = \"{}\"\n{extra}", model.display()), None)
+}
+
+fn state(k: u64, t: u64) -> JointState {
+    let mut s = JointState::zeroed();
+    s.sequence = k;
+    s.timestamp_ns = t;
+    s.position_rad = core::array::from_fn(|j| HOME[j % 7]);
+    s.gripper_width_m = [0.04, 0.04];
+    s.arm_valid = [1, 1];
+    s
+}
+
+fn priors(k: u64, t: u64) -> PerceptionPriors {
+    let mut p = PerceptionPriors::zeroed();
+    p.sequence = k;
+    p.timestamp_ns = t;
+    p.object_count = 3;
+    for (i, o) in p.objects[..3].iter_mut().enumerate() {
+        o.id = i as u32 + 1;
+        o.pose = [
+            0.1 * i as f64 + if k > 20 { 0.1 } else { 0.0 },
+            0.0,
+            0.85,
+            0.0,
+            0.0,
+            0.0,
+            1.0,
+        ];
+        o.box_m = [-0.03, -0.03, -0.03, 0.03, 0.03, 0.03];
+        o.confidence = 0.9;
+        o.alignment = 0.5;
+        o.target = (i == 0) as u8;
+    }
+    p
+}
+
+#[test]
+fn with_a_model_the_pipeline_plans_within_the_limits_and_reports_every_stage() {
+    let path = model_file("plan", spec(), 0.02);
+    let config = config_with(&path, "").unwrap();
+    let (mut pipeline, limits) = build_pipeline(&config).unwrap();
+    let mut inputs = InputTracker::new(InputLimits::new(&config, limits.clone()));
+    let mut start = TaskCommand::zeroed();
+    start.sequence = 1;
+    start.command = TaskCommandKind::Start.as_u32();
+    start.arms = Arms::BOTH;
+    start.task_id = 3;
+    inputs.offer_task_command(&start, 0).unwrap();
+    let mut out = ActionIncrements::zeroed();
+    let mut perturbed_seen = 0;
+    for k in 1..=40u64 {
+        let t = 1_000 * MS + k * 50 * MS;
+        inputs.offer_joint_state(&state(k, t), t).unwrap();
+        inputs.offer_priors(&priors(k, t), t).unwrap();
+        let report = pipeline.plan(
+            &CycleContext {
+                cycle_sequence: k,
+                t0_ns: t,
+                now_ns: t,
+            },
+            &inputs,
+            &mut out,
+        );
+        assert_eq!(
+            report.status,
+            PlannerStatus::Planning,
+            "cycle {k}: {:?}",
+            report.reason
+        );
+        assert_eq!(PlannerStatus::from_u32(out.status), Some(PlannerStatus::Planning));
+        assert_eq!(out.sample_count, 100);
+        perturbed_seen += report.perturbed_node_count;
+        assert!(report.stage_compute_ns[dgv_ipc::Stage::Gnn as usize] > 0);
+        assert!(report.stage_compute_ns[dgv_ipc::Stage::TimeParameterization as usize] > 0);
+        // Published samples: velocities and accelerations within the URDF limits.
+        let mut previous = [0.0; 14];
+        for s in 0..out.sample_count as usize {
+            for j in 0..14 {
+                let v = out.velocity_rad_s[s][j];
+                assert!(v.abs() <= limits.velocity_max_rad_s[j] + 1e-9);
+                assert!(((v - previous[j]) / 1e-3).abs() <= limits.acceleration_max_rad_s2[j] * 1.001 + 1e-6);
+            }
+            previous = out.velocity_rad_s[s];
+        }
+        assert!(out.gripper_command.iter().all(|g| (0.0..=1.0).contains(g)));
+    }
+    assert!(
+        perturbed_seen >= 3,
+        "the objects' jump at cycle 21 was detected: {perturbed_seen}"
+    );
+}
+
+#[test]
+fn a_single_arm_task_leaves_the_other_arm_still() {
+    let path = model_file("onearm", spec(), 0.05);
+    let config = config_with(&path, "").unwrap();
+    let (mut pipeline, limits) = build_pipeline(&config).unwrap();
+    let mut inputs = InputTracker::new(InputLimits::new(&config, limits));
+    let mut start = TaskCommand::zeroed();
+    start.sequence = 1;
+    start.command = TaskCommandKind::Start.as_u32();
+    start.arms = Arms::RIGHT;
+    inputs.offer_task_command(&start, 0).unwrap();
+    let mut out = ActionIncrements::zeroed();
+    let mut moved = 0.0f64;
+    for k in 1..=5u64 {
+        let t = 1_000 * MS + k * 50 * MS;
+        inputs.offer_joint_state(&state(k, t), t).unwrap();
+        pipeline.plan(
+            &CycleContext {
+                cycle_sequence: k,
+                t0_ns: t,
+                now_ns: t,
+            },
+            &inputs,
+            &mut out,
+        );
+        for s in 0..out.sample_count as usize {
+            assert!(
+                out.position_increment_rad[s][..7].iter().all(|d| *d == 0.0),
+                "arm 0 not in the task"
+            );
+            moved += out.position_increment_rad[s][7..]
+                .iter()
+                .map(|d| d.abs())
+                .sum::<f64>();
+        }
+    }
+    assert!(moved > 0.0, "arm 1 moves");
+}
+
+#[test]
+fn a_model_file_that_disagrees_with_the_config_is_refused_naming_the_key() {
+    let no_stg = model_file(
+        "nostg",
+        ModelSpec {
+            temporal: false,
+            ..spec()
+        },
+        0.02,
+    );
+    let err = build_pipeline(&config_with(&no_stg, "").unwrap())
+        .err()
+        .expect("refused");
+    assert_eq!(err.exit_code(), 2);
+    assert!(
+        err.to_string()
+            .contains("`model.temporal` = true is out of range: allowed false only"),
+        "{err}"
+    );
+    assert!(build_pipeline(&config_with(&no_stg, "temporal = false").unwrap()).is_ok());
+
+    let small = model_file("small", ModelSpec { window: 4, ..spec() }, 0.02);
+    let err = build_pipeline(&config_with(&small, "").unwrap())
+        .err()
+        .expect("refused");
+    assert!(
+        err.to_string()
+            .contains("`graph.window` = 8 is out of range: allowed 1..=4"),
+        "{err}"
+    );
+
+    let corrupt = std::env::temp_dir().join(format!("dgv-{}-corrupt.safetensors", std::process::id()));
+    std::fs::write(&corrupt, b"\x10\x00\x00\x00\x00\x00\x00\x00{not json at all}").unwrap();
+    let err = build_pipeline(&config_with(&corrupt, "").unwrap())
+        .err()
+        .expect("refused");
+    assert!(
+        err.to_string()
+            .starts_with("model file is not a valid safetensors file"),
+        "{err}"
+    );
+}
+
+#[test]
+fn without_a_model_the_pipeline_still_holds() {
+    let config = Config::embedded_default().unwrap();
+    let (mut pipeline, limits) = build_pipeline(&config).unwrap();
+    let inputs = InputTracker::new(InputLimits::new(&config, limits));
+    let mut out = ActionIncrements::zeroed();
+    let r = pipeline.plan(
+        &CycleContext {
+            cycle_sequence: 1,
+            t0_ns: 0,
+            now_ns: 0,
+        },
+        &inputs,
+        &mut out,
+    );
+    assert_eq!(
+        (r.status, r.reason),
+        (PlannerStatus::Hold, StatusReason::JointStateMissing)
+    );
+    let _ = Pipeline::samples_per_message(&pipeline);
+}
