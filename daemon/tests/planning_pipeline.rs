@@ -1,6 +1,9 @@
 //! The pipeline with a DGV model: priors + joint states → graph window → local update → GNN →
 //! safety filter → ruckig → ActionIncrements, and the start-up checks of model files.
 
+// Joint-indexed loops over parallel limit arrays read better than zipped iterators here.
+#![allow(clippy::needless_range_loop)]
+
 use dgv_daemon::config::Config;
 use dgv_daemon::dgv::model::{ModelSpec, ModelWeights};
 use dgv_daemon::inputs::{InputLimits, InputTracker};
