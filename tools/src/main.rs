@@ -63,6 +63,11 @@ enum Command {
     },
     /// Publish joint states, priors or task commands (from JSON lines or a generator).
     Pub(PubArgs),
+    /// Model files: `info FILE`, or `init --out FILE` (random, untrained weights for tests).
+    Model {
+        #[command(subcommand)]
+        action: ModelAction,
+    },
     /// Live cycle statistics from the daemon's diagnostics.
     Top {
         /// Seconds between reports.
@@ -71,6 +76,40 @@ enum Command {
         /// Stop after this many reports.
         #[arg(long)]
         reports: Option<u64>,
+    },
+}
+
+/// `dgv model …`
+#[derive(Subcommand, Debug)]
+enum ModelAction {
+    /// Print a model file's dimensions and variant (after the same checks dgvd runs).
+    Info {
+        /// The safetensors file.
+        file: PathBuf,
+    },
+    /// Write random (untrained) weights: for smoke tests of the planning path, never a robot.
+    Init {
+        /// Output file.
+        #[arg(long)]
+        out: PathBuf,
+        /// Hidden width D.
+        #[arg(long, default_value_t = 64)]
+        hidden: usize,
+        /// Chunk length H.
+        #[arg(long, default_value_t = 8)]
+        horizon: usize,
+        /// GMM modes M.
+        #[arg(long, default_value_t = 5)]
+        modes: usize,
+        /// Window W of the lag table.
+        #[arg(long, default_value_t = 16)]
+        window: usize,
+        /// Std of the action normalization: the scale of the random increments (rad).
+        #[arg(long, default_value_t = 0.002)]
+        action_std: f32,
+        /// Seed.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
     },
 }
 
@@ -595,6 +634,43 @@ fn top(names: &ServiceNames, interval_s: f64, reports: Option<u64>) -> Result<()
     }
 }
 
+fn model(action: ModelAction) -> Result<(), Error> {
+    use dgv_daemon::dgv::model::{ModelSpec, ModelWeights};
+    match action {
+        ModelAction::Info { file } => {
+            let w = ModelWeights::load(&file)?;
+            println!("{}: {:?}", file.display(), w.spec);
+            Ok(())
+        }
+        ModelAction::Init {
+            out,
+            hidden,
+            horizon,
+            modes,
+            window,
+            action_std,
+            seed,
+        } => {
+            let spec = ModelSpec {
+                hidden,
+                layers: 2,
+                window,
+                modes,
+                horizon,
+                decoder_hidden: 4 * hidden,
+                temporal: true,
+                local_update: true,
+                joint_object_edges: true,
+            };
+            let mut w = ModelWeights::random(spec, seed);
+            w.get_mut("norm.action.std").fill(action_std);
+            w.save(&out)?;
+            println!("wrote untrained random weights to {} ({spec:?})", out.display());
+            Ok(())
+        }
+    }
+}
+
 fn run(cli: Cli) -> Result<(), Error> {
     let names = || ServiceNames::new(&cli.namespace);
     match cli.command {
@@ -610,6 +686,7 @@ fn run(cli: Cli) -> Result<(), Error> {
         } => echo(&names()?, &topic, count, timeout_s),
         Command::Pub(args) => publish(&names()?, &args),
         Command::Top { interval_s, reports } => top(&names()?, interval_s, reports),
+        Command::Model { action } => model(action),
     }
 }
 

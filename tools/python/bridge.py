@@ -1,0 +1,200 @@
+#!/usr/bin/env python3
+"""The robosuite ↔ dgvd bridge: each 20 Hz control step it publishes JointState and the
+perception emulator's PerceptionPriors over iceoryx2, takes the ActionIncrements dgvd computed
+from that very joint state (matched by sequence number) and applies them through robosuite's
+absolute JOINT_POSITION controller. `--driver expert` lets the scripted expert act instead
+(same topics published), for demonstrations and as the upper reference.
+
+    .venv/bin/python tools/python/bridge.py --driver dgvd --episodes 1 --perturb
+    .venv/bin/python tools/python/bridge.py --driver expert --episodes 5 --json results.jsonl
+
+Success is robosuite's own `_check_success()`. Missed or late increments are counted (the arm
+then holds its last target), never hidden.
+"""
+import argparse
+import json
+import sys
+import time
+
+import numpy as np
+
+import dgv_ipc
+from dgv_sim import env as simenv
+from dgv_sim.expert import LiftExpert
+from dgv_sim.perception import PerceptionEmulator, PerceptionSettings
+from dgv_sim.perturb import displace_target
+
+EXPERTS = {"TwoArmLift": LiftExpert}
+
+
+class Ports:
+    def __init__(self, namespace):
+        import iceoryx2 as iox
+
+        iox.set_log_level_from_env_or(iox.LogLevel.Error)
+        self.node = iox.NodeBuilder.new().create(iox.ServiceType.Ipc)
+        self.joint_state = dgv_ipc.publisher(self.node, namespace, dgv_ipc.JointState)
+        self.priors = dgv_ipc.publisher(self.node, namespace, dgv_ipc.PerceptionPriors)
+        self.task = dgv_ipc.publisher(self.node, namespace, dgv_ipc.TaskCommand)
+        self.increments = dgv_ipc.subscriber(self.node, namespace, dgv_ipc.ActionIncrements)
+        self.diagnostics = dgv_ipc.subscriber(self.node, namespace, dgv_ipc.Diagnostics)
+        self.task_sequence = 0
+        self.last_diagnostics = None
+
+    def send_task(self, command, task_id, instruction):
+        msg = dgv_ipc.TaskCommand()
+        self.task_sequence += 1
+        msg.sequence, msg.timestamp_ns, msg.task_id = self.task_sequence, dgv_ipc.monotonic_ns(), task_id
+        msg.command, msg.arms = command, dgv_ipc.ARM_BOTH
+        msg.set_instruction(instruction)
+        self.task.send_copy(msg)
+
+    def drain_diagnostics(self):
+        while True:
+            s = self.diagnostics.receive()
+            if s is None:
+                return self.last_diagnostics
+            d = s.payload().contents
+            self.last_diagnostics = dict(
+                cycle=d.cycle_sequence,
+                wake_latency_us=(d.actual_wakeup_ns - d.scheduled_wakeup_ns) / 1e3,
+                compute_us=d.cycle_compute_ns / 1e3,
+                misses=d.deadline_misses_total,
+                safety=[int(x) for x in d.safety_interventions_total],
+                rejected=int(sum(d.rejected_total)),
+            )
+            self.wake_latencies.append(self.last_diagnostics["wake_latency_us"])
+            self.computes.append(self.last_diagnostics["compute_us"])
+
+    def wait_increments(self, joint_sequence, timeout_s):
+        """The first ActionIncrements computed from joint state `joint_sequence`, or None."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            s = self.increments.receive()
+            if s is None:
+                time.sleep(0.0005)
+                continue
+            m = s.payload().contents
+            if m.joint_state_sequence == joint_sequence:
+                n = int(m.sample_count)
+                return dict(
+                    status=dgv_ipc.PLANNER_STATUS.get(m.status, m.status),
+                    reason=dgv_ipc.STATUS_REASON.get(m.reason, m.reason),
+                    start=np.array(m.start_position_rad[:]),
+                    increments=np.array([m.position_increment_rad[k][:] for k in range(n)]) if n else np.zeros((0, 14)),
+                    period_ns=int(m.sample_period_ns),
+                    gripper=np.array(m.gripper_command[:]),
+                )
+        return None
+
+
+def joint_state_message(env, sequence):
+    msg = dgv_ipc.JointState()
+    msg.sequence, msg.timestamp_ns = sequence, dgv_ipc.monotonic_ns()
+    for i, v in enumerate(simenv.joint_positions(env)):
+        msg.position_rad[i] = float(v)
+    for i, v in enumerate(simenv.joint_velocities(env)):
+        msg.velocity_rad_s[i] = float(v)
+    for i, v in enumerate(simenv.gripper_widths(env)):
+        msg.gripper_width_m[i] = float(v)
+    msg.arm_valid[0] = msg.arm_valid[1] = 1
+    return msg
+
+
+def run_episode(args, ports, episode, seed):
+    rng = np.random.default_rng(seed)
+    env = simenv.make_env(args.task, args.layout, seed=seed, horizon=args.max_steps + 10)
+    env.reset()
+    perception = PerceptionEmulator(env, args.task, PerceptionSettings(position_noise_m=args.noise_m), seed=seed)
+    expert = EXPERTS[args.task](env) if args.driver == "expert" else None
+    perturb_at = int(rng.integers(15, 35)) if args.perturb else -1
+    task_id = seed + 1
+    if ports:
+        ports.wake_latencies, ports.computes = [], []
+        ports.send_task(dgv_ipc.TASK_START, task_id, perception.instruction())
+        ports.drain_diagnostics()
+        safety_before = (ports.last_diagnostics or {}).get("safety", [0] * 8)
+    stats = dict(episode=episode, seed=seed, task=args.task, layout=args.layout, driver=args.driver, success=False,
+                 steps=0, perturbation_m=None, missed_increments=0, statuses={}, step_ms=[])
+    q_target = simenv.joint_positions(env)
+    q_start = q_target.copy()
+    gripper = np.zeros(2)
+    joint_sequence = 1000 * episode
+    for step in range(args.max_steps):
+        t_step = time.monotonic()
+        if step == perturb_at:
+            stats["perturbation_m"] = float(np.linalg.norm(displace_target(env, args.task, rng)))
+        joint_sequence += 1
+        if ports:
+            ports.joint_state.send_copy(joint_state_message(env, joint_sequence))
+            ports.priors.send_copy(perception.observe())
+        if expert is not None:
+            q_target, gripper = expert.act()
+        else:
+            inc = ports.wait_increments(joint_sequence, args.increment_timeout_s)
+            if inc is None:
+                stats["missed_increments"] += 1
+            else:
+                key = f"{inc['status']}/{inc['reason']}"
+                stats["statuses"][key] = stats["statuses"].get(key, 0) + 1
+                per_step = int(round(1e9 / simenv.CONTROL_FREQ / max(inc["period_ns"], 1)))
+                take = min(per_step, len(inc["increments"]))
+                q_target = inc["start"] + inc["increments"][:take].sum(axis=0)
+                gripper = inc["gripper"]
+        simenv.step_joint_targets(env, q_target, gripper)
+        stats["steps"] = step + 1
+        stats["step_ms"].append((time.monotonic() - t_step) * 1e3)
+        if env._check_success():
+            stats["success"] = True
+            break
+    if ports:
+        ports.send_task(dgv_ipc.TASK_STOP, task_id, "")
+        ports.drain_diagnostics()
+        d = ports.last_diagnostics or {}
+        stats["safety_interventions"] = int(sum(d.get("safety", [0] * 8)) - sum(safety_before))
+        lat = sorted(ports.wake_latencies)
+        comp = sorted(ports.computes)
+        pct = lambda xs, p: float(xs[int(round((len(xs) - 1) * p))]) if xs else float("nan")
+        stats["dgvd_wake_latency_us"] = dict(p50=pct(lat, 0.5), p99=pct(lat, 0.99), max=lat[-1] if lat else float("nan"))
+        stats["dgvd_cycle_compute_us"] = dict(p50=pct(comp, 0.5), p99=pct(comp, 0.99))
+        stats["dgvd_deadline_misses_total"] = d.get("misses")
+    stats["joint_travel_rad"] = float(np.abs(simenv.joint_positions(env) - q_start).sum())
+    steps_ms = sorted(stats.pop("step_ms"))
+    stats["sim_step_ms_p50"] = float(steps_ms[len(steps_ms) // 2]) if steps_ms else None
+    env.close()
+    return stats
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--driver", choices=["dgvd", "expert"], default="dgvd")
+    p.add_argument("--task", choices=list(EXPERTS), default="TwoArmLift")
+    p.add_argument("--layout", choices=simenv.LAYOUTS, default="opposed")
+    p.add_argument("--episodes", type=int, default=1)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--max-steps", type=int, default=250)
+    p.add_argument("--perturb", action="store_true", help="displace the target 5–15 cm mid-episode")
+    p.add_argument("--noise-m", type=float, default=0.005, help="perception position noise (m)")
+    p.add_argument("--namespace", default="dgv")
+    p.add_argument("--no-ipc", action="store_true", help="expert only, publish nothing")
+    p.add_argument("--increment-timeout-s", type=float, default=0.5)
+    p.add_argument("--json", help="append one JSON line per episode to this file")
+    args = p.parse_args()
+    if args.driver == "dgvd" and args.no_ipc:
+        p.error("--driver dgvd needs shared memory")
+    ports = None if args.no_ipc else Ports(args.namespace)
+    results = []
+    for e in range(args.episodes):
+        r = run_episode(args, ports, e, args.seed + e)
+        results.append(r)
+        print(json.dumps(r), flush=True)
+        if args.json:
+            with open(args.json, "a") as f:
+                f.write(json.dumps(r) + "\n")
+    wins = sum(r["success"] for r in results)
+    print(f"{args.driver} on {args.task}/{args.layout}: {wins}/{len(results)} successful", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,82 @@
+"""robosuite environments as dgv drives them: two Pandas, absolute JOINT_POSITION control
+(kp 150) so an action is a joint target, headless, 20 Hz."""
+import numpy as np
+
+TASKS = ("TwoArmLift", "TwoArmHandover", "TwoArmPegInHole", "TwoArmTransport")
+LAYOUTS = ("opposed", "parallel")
+CONTROL_FREQ = 20
+GRIPPER_OPEN_WIDTH_M = 0.08
+
+
+def joint_position_controller():
+    """Composite controller config: both arms absolute joint targets, GRIP grippers."""
+    from robosuite.controllers import load_composite_controller_config
+
+    cfg = load_composite_controller_config(controller="BASIC", robot="Panda")
+    cfg["body_parts"]["right"] = {
+        "type": "JOINT_POSITION",
+        "input_type": "absolute",
+        "kp": 150,
+        "damping_ratio": 1,
+        "impedance_mode": "fixed",
+        "input_max": 10,
+        "input_min": -10,
+        "output_max": 10,
+        "output_min": -10,
+        "interpolation": None,
+        "ramp_ratio": 0.2,
+        "qpos_limits": None,
+        "kp_limits": [0, 300],
+        "damping_ratio_limits": [0, 10],
+        "gripper": {"type": "GRIP"},
+    }
+    return cfg
+
+
+def make_env(task="TwoArmLift", layout="opposed", seed=0, horizon=400):
+    import robosuite as suite
+
+    if task not in TASKS:
+        raise ValueError(f"task {task!r}: allowed {', '.join(TASKS)}")
+    if layout not in LAYOUTS:
+        raise ValueError(f"layout {layout!r}: allowed {', '.join(LAYOUTS)}")
+    kwargs = {}
+    if task in ("TwoArmLift", "TwoArmHandover", "TwoArmPegInHole", "TwoArmTransport"):
+        kwargs["env_configuration"] = layout
+    env = suite.make(
+        task,
+        robots=["Panda", "Panda"],
+        controller_configs=joint_position_controller(),
+        has_renderer=False,
+        has_offscreen_renderer=False,
+        use_camera_obs=False,
+        control_freq=CONTROL_FREQ,
+        horizon=horizon,
+        seed=seed,
+        **kwargs,
+    )
+    return env
+
+
+def joint_positions(env):
+    return np.concatenate([env.sim.data.qpos[r._ref_joint_pos_indexes] for r in env.robots])
+
+
+def joint_velocities(env):
+    return np.concatenate([env.sim.data.qvel[r._ref_joint_vel_indexes] for r in env.robots])
+
+
+def gripper_widths(env):
+    widths = []
+    for r in env.robots:
+        idx = r._ref_gripper_joint_pos_indexes["right"]
+        q = env.sim.data.qpos[idx]
+        widths.append(float(np.clip(abs(q[0] - q[1]), 0.0, GRIPPER_OPEN_WIDTH_M)))
+    return np.array(widths)
+
+
+def step_joint_targets(env, q_target, gripper_command):
+    """Applies 14 joint targets (rad) and 2 gripper commands in [0, 1] (1 = closed)."""
+    g = [2.0 * float(np.clip(c, 0.0, 1.0)) - 1.0 for c in gripper_command]
+    action = np.concatenate([q_target[:7], [g[0]], q_target[7:], [g[1]]])
+    return env.step(action)

@@ -1,0 +1,92 @@
+"""The perception emulator: plays the VLM's role (paper §4.1) from privileged simulator state.
+Ground-truth poses and boxes with configurable noise, dropout, latency and false detections;
+affordances, target flag and alignment α derived from the task instruction."""
+from dataclasses import dataclass
+from collections import deque
+
+import numpy as np
+
+import dgv_ipc
+
+AFF = {name: i for i, name in enumerate(dgv_ipc.AFFORDANCES)}
+INSTRUCTIONS = {
+    "TwoArmLift": "lift the pot with both arms by its handles",
+    "TwoArmHandover": "hand the hammer over from one arm to the other",
+    "TwoArmPegInHole": "insert the peg into the hole",
+    "TwoArmTransport": "carry the payload to the target bin",
+}
+
+
+@dataclass
+class PerceptionSettings:
+    position_noise_m: float = 0.005
+    dropout: float = 0.02
+    latency_steps: int = 1
+    false_detection_rate: float = 0.01
+
+
+def _quat_xyzw(wxyz):
+    w, x, y, z = wxyz
+    return [x, y, z, w]
+
+
+class PerceptionEmulator:
+    def __init__(self, env, task, settings=None, seed=0):
+        self.env = env
+        self.task = task
+        self.settings = settings or PerceptionSettings()
+        self.rng = np.random.default_rng(seed)
+        self.history = deque(maxlen=self.settings.latency_steps + 1)
+        self.sequence = 0
+
+    def instruction(self):
+        return INSTRUCTIONS[self.task]
+
+    def _ground_truth(self):
+        env, sim = self.env, self.env.sim
+        objects = []
+        if self.task == "TwoArmLift":
+            pot_pos = np.array(sim.data.body_xpos[env.pot_body_id])
+            pot_quat = _quat_xyzw(sim.data.body_xquat[env.pot_body_id])
+            h = env.pot.body_half_size
+            objects.append(dict(id=1, class_id=1, pos=pot_pos, quat=pot_quat, half=h, target=1, alpha=0.9,
+                                aff={"liftable": 0.95, "graspable": 0.3, "support": 0.2}))
+            for i, handle in enumerate([env._handle0_xpos, env._handle1_xpos]):
+                objects.append(dict(id=2 + i, class_id=2, pos=np.array(handle), quat=pot_quat, half=np.array([0.045, 0.012, 0.012]),
+                                    target=1, alpha=0.85, aff={"graspable": 0.95, "liftable": 0.6}))
+        table_pos = np.array(sim.data.site_xpos[env.table_top_id]) if hasattr(env, "table_top_id") else np.array([0, 0, 0.8])
+        objects.append(dict(id=10, class_id=10, pos=table_pos - np.array([0, 0, 0.025]), quat=[0, 0, 0, 1],
+                            half=np.array([0.4, 0.4, 0.025]), target=0, alpha=0.05, aff={"support": 1.0, "obstacle": 0.3}))
+        return objects
+
+    def observe(self):
+        """A PerceptionPriors message for this control step (observed `latency_steps` ago)."""
+        s = self.settings
+        now = dgv_ipc.monotonic_ns()
+        detections = []
+        for o in self._ground_truth():
+            if self.rng.random() < s.dropout:
+                continue
+            pos = o["pos"] + self.rng.normal(0, s.position_noise_m, 3)
+            detections.append(dict(o, pos=pos, confidence=float(np.clip(0.9 + self.rng.normal(0, 0.03), 0, 1))))
+        if self.rng.random() < s.false_detection_rate:
+            pos = np.array([self.rng.uniform(-0.4, 0.4), self.rng.uniform(-0.4, 0.4), 0.85])
+            detections.append(dict(id=int(100 + self.rng.integers(0, 100)), class_id=99, pos=pos, quat=[0, 0, 0, 1],
+                                   half=np.array([0.02, 0.02, 0.02]), target=0, alpha=0.05, aff={"obstacle": 0.5},
+                                   confidence=float(self.rng.uniform(0.2, 0.5))))
+        self.history.append((now, detections))
+        captured_ns, seen = self.history[0]
+        msg = dgv_ipc.PerceptionPriors()
+        self.sequence += 1
+        msg.sequence, msg.timestamp_ns = self.sequence, captured_ns
+        msg.object_count = min(len(seen), dgv_ipc.MAX_OBJECTS)
+        for slot, o in zip(msg.objects, seen):
+            slot.id, slot.class_id = o["id"], o["class_id"]
+            for k, v in enumerate(list(o["pos"]) + list(o["quat"])):
+                slot.pose[k] = float(v)
+            for k, v in enumerate(list(-o["half"]) + list(o["half"])):
+                slot.box_m[k] = float(v)
+            for name, score in o["aff"].items():
+                slot.affordance[AFF[name]] = score
+            slot.alignment, slot.confidence, slot.target = o["alpha"], o["confidence"], o["target"]
+        return msg

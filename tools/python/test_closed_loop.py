@@ -1,0 +1,59 @@
+"""Closed loop smoke test: dgvd and the robosuite bridge as separate processes over iceoryx2.
+The increments dgvd publishes are matched to the bridge's joint states and applied (the arms
+move under an untrained random model); the scripted expert lifts the pot despite a
+perturbation."""
+import json
+import os
+import pathlib
+import signal
+import subprocess
+import sys
+import tempfile
+import unittest
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+BIN = ROOT / "target" / "release"
+
+
+def bridge(*args):
+    out = subprocess.run([sys.executable, str(ROOT / "tools/python/bridge.py"), *args], capture_output=True, text=True, timeout=600)
+    lines = [json.loads(l) for l in out.stdout.splitlines() if l.startswith("{")]
+    return out, lines
+
+
+class ClosedLoopTest(unittest.TestCase):
+    def test_dgvd_increments_flow_to_the_simulator_and_are_applied(self):
+        namespace = f"loop{os.getpid()}"
+        with tempfile.TemporaryDirectory() as tmp:
+            model = pathlib.Path(tmp) / "random.safetensors"
+            subprocess.run([str(BIN / "dgv"), "model", "init", "--out", str(model), "--hidden", "16", "--action-std", "0.01"], check=True, capture_output=True)
+            config = pathlib.Path(tmp) / "dgvd.toml"
+            config.write_text(
+                f'[daemon]\nnamespace = "{namespace}"\n[model]\npath = "{model}"\n'
+                f'[robot]\nurdf = "{ROOT / "configs/robots/dual_panda.urdf"}"\n'
+                "[realtime]\nlock_memory = false\npriority = 0\n"
+            )
+            dgvd = subprocess.Popen([str(BIN / "dgvd"), "--config", str(config)], stderr=subprocess.PIPE, text=True)
+            try:
+                out, episodes = bridge("--driver", "dgvd", "--namespace", namespace, "--max-steps", "20", "--perturb")
+            finally:
+                dgvd.send_signal(signal.SIGTERM)
+                _, stderr = dgvd.communicate(timeout=10)
+        self.assertEqual(out.returncode, 0, out.stderr[-2000:])
+        self.assertEqual(dgvd.returncode, 0, stderr)
+        (episode,) = episodes
+        self.assertEqual(episode["steps"], 20)
+        self.assertEqual(episode["missed_increments"], 0, episode)
+        self.assertEqual(episode["statuses"].get("planning/none", 0), 20, episode["statuses"])
+        self.assertGreater(episode["joint_travel_rad"], 0.01, "the increments were applied")
+
+    def test_the_scripted_expert_lifts_the_pot_after_a_perturbation(self):
+        out, episodes = bridge("--driver", "expert", "--no-ipc", "--perturb", "--seed", "3")
+        self.assertEqual(out.returncode, 0, out.stderr[-2000:])
+        (episode,) = episodes
+        self.assertIsNotNone(episode["perturbation_m"])
+        self.assertTrue(episode["success"], episode)
+
+
+if __name__ == "__main__":
+    unittest.main()
