@@ -1,28 +1,36 @@
 #!/usr/bin/env bash
 # The main job, from a fresh clone: builds dgvd and the tools, creates the Python environment
-# if missing, starts dgvd on the embedded default config, drives it over shared memory from a
-# Python client playing the arm driver, and prints what came back and the loop's timing.
+# if missing, starts dgvd on the embedded default config, and runs one TwoArmLift episode in
+# robosuite (MuJoCo physics) with a mid-episode target displacement, dgvd in the loop over
+# shared memory. Prints success, dgvd's cycle timing and safety interventions.
 #
-#   bash tools/demo.sh [seconds]
+#   bash tools/demo.sh [seed]
+#
+# With a trained model shipped in configs/models/dgv_lift.safetensors, dgvd drives the arms.
+# Until then the scripted expert drives and dgvd runs alongside on the same inputs (holding).
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 cd "$root"
-seconds=${1:-5}
+seed=${1:-0}
 bash tools/setup-python.sh
 cargo build --release --quiet -p dgv-daemon -p dgv-tools
-bin=target/release
 namespace="demo$$"
 config=$(mktemp --suffix=.toml)
+model="$root/configs/models/dgv_lift.safetensors"
 trap 'rm -f "$config"; kill $dgvd_pid 2>/dev/null || true' EXIT
 printf '[daemon]\nnamespace = "%s"\n' "$namespace" > "$config"
-# The embedded default plus a private namespace, so the demo never meets a running daemon.
-DGV_CONFIG_DIR="$root/configs" "$bin/dgvd" --config "$config" &
+if [ -f "$model" ]; then
+  printf '[model]\npath = "%s"\n' "$model" >> "$config"
+  driver=dgvd
+else
+  echo "demo: no trained model in configs/models/ yet: the scripted expert drives, dgvd runs in the loop and holds"
+  driver=expert
+fi
+DGV_CONFIG_DIR="$root/configs" target/release/dgvd --config "$config" &
 dgvd_pid=$!
 sleep 0.5
-"$bin/dgv" --namespace "$namespace" top --interval-s 1 --reports "$seconds" &
-top_pid=$!
-.venv/bin/python tools/python/example_client.py --namespace "$namespace" --seconds "$seconds"
-wait $top_pid
+(cd tools/python && "$root/.venv/bin/python" bridge.py --driver "$driver" --namespace "$namespace" \
+  --task TwoArmLift --layout opposed --perturb --seed "$seed" --summary 2>/dev/null)
 kill -TERM $dgvd_pid
 wait $dgvd_pid
 echo "demo done: dgvd exited 0 after its final hold"

@@ -142,6 +142,8 @@ def run_episode(args, ports, episode, seed):
                 q_target = inc["start"] + inc["increments"][:take].sum(axis=0)
                 gripper = inc["gripper"]
         simenv.step_joint_targets(env, q_target, gripper)
+        if ports:
+            ports.drain_diagnostics()
         stats["steps"] = step + 1
         stats["step_ms"].append((time.monotonic() - t_step) * 1e3)
         if env._check_success():
@@ -165,6 +167,20 @@ def run_episode(args, ports, episode, seed):
     return stats
 
 
+def summary(r):
+    lines = [f"{r['task']} ({r['layout']}), driver {r['driver']}, seed {r['seed']}: "
+             f"{'SUCCESS' if r['success'] else 'failure'} after {r['steps']} steps (robosuite _check_success)"]
+    if r["perturbation_m"] is not None:
+        lines.append(f"  perturbation: target displaced {r['perturbation_m'] * 100:.1f} cm mid-episode")
+    if "dgvd_wake_latency_us" in r:
+        w, c = r["dgvd_wake_latency_us"], r["dgvd_cycle_compute_us"]
+        lines.append(f"  dgvd cycle: wake-up latency p50 {w['p50']:.0f} us, p99 {w['p99']:.0f} us, max {w['max']:.0f} us; "
+                     f"compute p50 {c['p50']:.0f} us, p99 {c['p99']:.0f} us; deadline misses {r['dgvd_deadline_misses_total']}")
+        lines.append(f"  safety interventions: {r['safety_interventions']}; missed increments: {r['missed_increments']}; "
+                     f"statuses {r['statuses'] or '(expert drove)'}")
+    return "\n".join(lines)
+
+
 def main():
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--driver", choices=["dgvd", "expert"], default="dgvd")
@@ -179,6 +195,7 @@ def main():
     p.add_argument("--no-ipc", action="store_true", help="expert only, publish nothing")
     p.add_argument("--increment-timeout-s", type=float, default=0.5)
     p.add_argument("--json", help="append one JSON line per episode to this file")
+    p.add_argument("--summary", action="store_true", help="print a readable summary per episode instead of JSON")
     args = p.parse_args()
     if args.driver == "dgvd" and args.no_ipc:
         p.error("--driver dgvd needs shared memory")
@@ -187,7 +204,7 @@ def main():
     for e in range(args.episodes):
         r = run_episode(args, ports, e, args.seed + e)
         results.append(r)
-        print(json.dumps(r), flush=True)
+        print(summary(r) if args.summary else json.dumps(r), flush=True)
         if args.json:
             with open(args.json, "a") as f:
                 f.write(json.dumps(r) + "\n")
