@@ -10,6 +10,7 @@
 //! | `task_command` | [`TaskCommand`] | operator → dgvd |
 //! | `action_increments` | [`ActionIncrements`] | dgvd → drivers |
 //! | `diagnostics` | [`Diagnostics`] | dgvd → monitors |
+//! | `applied_actions` | [`ActionIncrements`] | executing driver → recorders |
 //!
 //! All types are `#[repr(C)]`, contain only fixed-size arrays of plain numbers (sized by the
 //! constants in [`limits`]), have no implicit padding, and carry an explicit versioned

@@ -39,16 +39,20 @@ pub enum Topic {
     ActionIncrements,
     /// [`Diagnostics`](crate::Diagnostics).
     Diagnostics,
+    /// [`ActionIncrements`](crate::ActionIncrements) that a driver actually executed (a
+    /// demonstrator, a teleoperator, the simulator bridge): what recordings train on.
+    AppliedActions,
 }
 
 impl Topic {
     /// Every topic.
-    pub const ALL: [Topic; 5] = [
+    pub const ALL: [Topic; 6] = [
         Topic::JointState,
         Topic::PerceptionPriors,
         Topic::TaskCommand,
         Topic::ActionIncrements,
         Topic::Diagnostics,
+        Topic::AppliedActions,
     ];
 
     /// The last element of the service name.
@@ -59,6 +63,7 @@ impl Topic {
             Topic::TaskCommand => "task_command",
             Topic::ActionIncrements => "action_increments",
             Topic::Diagnostics => "diagnostics",
+            Topic::AppliedActions => "applied_actions",
         }
     }
 
@@ -107,6 +112,8 @@ pub struct ServiceNames {
     pub action_increments: ServiceName,
     /// `<namespace>/diagnostics`
     pub diagnostics: ServiceName,
+    /// `<namespace>/applied_actions`
+    pub applied_actions: ServiceName,
 }
 
 impl ServiceNames {
@@ -134,6 +141,7 @@ impl ServiceNames {
             task_command: name(Topic::TaskCommand)?,
             action_increments: name(Topic::ActionIncrements)?,
             diagnostics: name(Topic::Diagnostics)?,
+            applied_actions: name(Topic::AppliedActions)?,
         })
     }
 
@@ -145,6 +153,7 @@ impl ServiceNames {
             Topic::TaskCommand => &self.task_command,
             Topic::ActionIncrements => &self.action_increments,
             Topic::Diagnostics => &self.diagnostics,
+            Topic::AppliedActions => &self.applied_actions,
         }
     }
 }

@@ -38,6 +38,8 @@ class Ports:
         self.task = dgv_ipc.publisher(self.node, namespace, dgv_ipc.TaskCommand)
         self.increments = dgv_ipc.subscriber(self.node, namespace, dgv_ipc.ActionIncrements)
         self.diagnostics = dgv_ipc.subscriber(self.node, namespace, dgv_ipc.Diagnostics)
+        self.applied = dgv_ipc.publisher(self.node, namespace, dgv_ipc.ActionIncrements, "applied_actions")
+        self.applied_sequence = 0
         self.task_sequence = 0
         self.last_diagnostics = None
 
@@ -48,6 +50,21 @@ class Ports:
         msg.command, msg.arms = command, dgv_ipc.ARM_BOTH
         msg.set_instruction(instruction)
         self.task.send_copy(msg)
+
+    def publish_applied(self, joint_sequence, q_measured, q_target, gripper, task_id):
+        """What was executed this control step: one sample, target − measured position."""
+        m = dgv_ipc.ActionIncrements()
+        self.applied_sequence += 1
+        m.cycle_sequence, m.joint_state_sequence, m.task_id = self.applied_sequence, joint_sequence, task_id
+        m.t0_ns = dgv_ipc.monotonic_ns()
+        m.sample_period_ns = int(1e9 / simenv.CONTROL_FREQ)
+        m.sample_count, m.status = 1, 1  # planning
+        for j in range(14):
+            m.start_position_rad[j] = float(q_measured[j])
+            m.position_increment_rad[0][j] = float(q_target[j] - q_measured[j])
+        for a in range(2):
+            m.gripper_command[a] = float(np.clip(gripper[a], 0.0, 1.0))
+        self.applied.send_copy(m)
 
     def drain_diagnostics(self):
         while True:
@@ -141,6 +158,8 @@ def run_episode(args, ports, episode, seed):
                 take = min(per_step, len(inc["increments"]))
                 q_target = inc["start"] + inc["increments"][:take].sum(axis=0)
                 gripper = inc["gripper"]
+        if ports:
+            ports.publish_applied(joint_sequence, simenv.joint_positions(env), q_target, gripper, task_id)
         simenv.step_joint_targets(env, q_target, gripper)
         if ports:
             ports.drain_diagnostics()

@@ -172,6 +172,7 @@ TOPICS = {
     "task_command": TaskCommand,
     "action_increments": ActionIncrements,
     "diagnostics": Diagnostics,
+    "applied_actions": ActionIncrements,
 }
 
 
@@ -180,10 +181,12 @@ def monotonic_ns() -> int:
     return time.monotonic_ns()
 
 
-def _service(node, namespace: str, message_type):
+def _service(node, namespace: str, message_type, topic=None):
     import iceoryx2 as iox
 
-    topic = next(name for name, t in TOPICS.items() if t is message_type)
+    topic = topic or next(name for name, t in TOPICS.items() if t is message_type)
+    if TOPICS[topic] is not message_type:
+        raise TypeError(f"topic {topic} carries {TOPICS[topic].__name__}, not {message_type.__name__}")
     name = iox.ServiceName.new(f"{namespace}/{topic}")
     return (
         node.service_builder(name)
@@ -198,11 +201,12 @@ def _service(node, namespace: str, message_type):
     )
 
 
-def publisher(node, namespace: str, message_type):
-    """A publisher of ``message_type`` on ``<namespace>/<topic>``, with the contract's QoS."""
-    return _service(node, namespace, message_type).publisher_builder().create()
+def publisher(node, namespace: str, message_type, topic=None):
+    """A publisher of ``message_type`` on ``<namespace>/<topic>`` (the type's topic unless
+    given), with the contract's QoS."""
+    return _service(node, namespace, message_type, topic).publisher_builder().create()
 
 
-def subscriber(node, namespace: str, message_type):
+def subscriber(node, namespace: str, message_type, topic=None):
     """A subscriber of ``message_type`` on ``<namespace>/<topic>``, with the contract's QoS."""
-    return _service(node, namespace, message_type).subscriber_builder().create()
+    return _service(node, namespace, message_type, topic).subscriber_builder().create()

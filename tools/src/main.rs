@@ -11,6 +11,8 @@
 
 mod json;
 
+use dgv_tools::recording;
+
 use std::io::BufRead;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -63,6 +65,37 @@ enum Command {
     },
     /// Publish joint states, priors or task commands (from JSON lines or a generator).
     Pub(PubArgs),
+    /// Record every topic into one MCAP file (until SIGINT/SIGTERM or --duration-s).
+    Record {
+        /// Output file (.mcap).
+        #[arg(long)]
+        out: PathBuf,
+        /// Stop after this many seconds.
+        #[arg(long)]
+        duration_s: Option<f64>,
+        /// Episode metadata `key=value` (repeatable).
+        #[arg(long)]
+        meta: Vec<String>,
+        /// A JSON object of episode metadata, read when recording stops (the bridge writes
+        /// the outcome there).
+        #[arg(long)]
+        meta_file: Option<PathBuf>,
+    },
+    /// Publish a recording back onto the topics, with its original timing.
+    Replay {
+        /// The .mcap file.
+        file: PathBuf,
+        /// Topics to publish.
+        #[arg(
+            long,
+            value_delimiter = ',',
+            default_value = "joint_state,perception_priors,task_command"
+        )]
+        topics: Vec<String>,
+        /// Playback speed factor.
+        #[arg(long, default_value_t = 1.0)]
+        speed: f64,
+    },
     /// Model files: `info FILE`, or `init --out FILE` (random, untrained weights for tests).
     Model {
         #[command(subcommand)]
@@ -376,6 +409,7 @@ fn echo(names: &ServiceNames, name: &str, count: Option<u64>, timeout_s: Option<
         Topic::TaskCommand => echo_topic(service, describe_task, count, timeout_s),
         Topic::ActionIncrements => echo_topic(service, describe_increments, count, timeout_s),
         Topic::Diagnostics => echo_topic(service, describe_diagnostics, count, timeout_s),
+        Topic::AppliedActions => echo_topic(service, describe_increments, count, timeout_s),
     }
 }
 
@@ -634,6 +668,123 @@ fn top(names: &ServiceNames, interval_s: f64, reports: Option<u64>) -> Result<()
     }
 }
 
+fn record(
+    names: &ServiceNames,
+    out: &std::path::Path,
+    duration_s: Option<f64>,
+    meta: &[String],
+    meta_file: Option<&std::path::Path>,
+) -> Result<(), Error> {
+    use iceoryx2::port::subscriber::Subscriber;
+    let stop = dgv_daemon::runtime::termination_flag();
+    let node = NodeBuilder::new()
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<ipc::Service>()
+        .map_err(|e| format!("iceoryx2 node: {e:?}"))?;
+    let js: Subscriber<ipc::Service, JointState, ()> = open_subscriber(&node, &names.joint_state)?;
+    let pr: Subscriber<ipc::Service, PerceptionPriors, ()> =
+        open_subscriber(&node, &names.perception_priors)?;
+    let tc: Subscriber<ipc::Service, TaskCommand, ()> = open_subscriber(&node, &names.task_command)?;
+    let ai: Subscriber<ipc::Service, ActionIncrements, ()> =
+        open_subscriber(&node, &names.action_increments)?;
+    let dg: Subscriber<ipc::Service, Diagnostics, ()> = open_subscriber(&node, &names.diagnostics)?;
+    let ap: Subscriber<ipc::Service, ActionIncrements, ()> = open_subscriber(&node, &names.applied_actions)?;
+    let mut recorder = recording::Recorder::create(out)?;
+    let start = monotonic_ns();
+    let mut counts = [0u64; 6];
+    macro_rules! drain {
+        ($sub:expr, $topic:expr, $i:expr) => {
+            while let Some(sample) = $sub.receive().map_err(|e| format!("receive: {e:?}"))? {
+                recorder.write($topic, sample.payload(), monotonic_ns())?;
+                counts[$i] += 1;
+            }
+        };
+    }
+    while !stop.load(std::sync::atomic::Ordering::Relaxed)
+        && duration_s.is_none_or(|d| (monotonic_ns() - start) as f64 / 1e9 < d)
+    {
+        drain!(js, Topic::JointState, 0);
+        drain!(pr, Topic::PerceptionPriors, 1);
+        drain!(tc, Topic::TaskCommand, 2);
+        drain!(ai, Topic::ActionIncrements, 3);
+        drain!(dg, Topic::Diagnostics, 4);
+        drain!(ap, Topic::AppliedActions, 5);
+        std::thread::sleep(Duration::from_micros(200));
+    }
+    let mut metadata = std::collections::BTreeMap::new();
+    for kv in meta {
+        let (k, v) = kv
+            .split_once('=')
+            .ok_or_else(|| format!("--meta `{kv}`: expected key=value"))?;
+        metadata.insert(k.to_owned(), v.to_owned());
+    }
+    if let Some(path) = meta_file {
+        if let Ok(text) = std::fs::read_to_string(path) {
+            let map: std::collections::BTreeMap<String, serde_json::Value> =
+                serde_json::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))?;
+            for (k, v) in map {
+                metadata.insert(k, v.as_str().map_or_else(|| v.to_string(), str::to_owned));
+            }
+        }
+    }
+    recorder.finish(metadata)?;
+    let total: u64 = counts.iter().sum();
+    eprintln!("dgv record: {total} messages (joint_state {}, priors {}, task {}, increments {}, diagnostics {}, applied {}) → {}", counts[0], counts[1], counts[2], counts[3], counts[4], counts[5], out.display());
+    Ok(())
+}
+
+fn replay(names: &ServiceNames, file: &std::path::Path, topics: &[String], speed: f64) -> Result<(), Error> {
+    let rec = recording::Recording::open(file)?;
+    let wanted: Vec<Topic> = topics.iter().map(|t| topic(t)).collect::<Result<_, _>>()?;
+    let node = node()?;
+    let js = open_publisher::<_, JointState>(&node, &names.joint_state)?;
+    let pr = open_publisher::<_, PerceptionPriors>(&node, &names.perception_priors)?;
+    let tc = open_publisher::<_, TaskCommand>(&node, &names.task_command)?;
+    std::thread::sleep(Duration::from_millis(50));
+    let Some(first) = rec.messages.first().map(|m| m.log_time_ns) else {
+        return Err("the recording holds no messages".into());
+    };
+    let start = monotonic_ns();
+    let mut sent = 0;
+    for m in rec.messages.iter().filter(|m| wanted.contains(&m.topic)) {
+        let due = start + ((m.log_time_ns - first) as f64 / speed.max(1e-6)) as u64;
+        sleep_until_ns(due);
+        // Timestamps are re-based to now, keeping each message's age at recording time.
+        let age = m.log_time_ns.saturating_sub(m.publish_time_ns);
+        let now = monotonic_ns().saturating_sub(age);
+        match m.topic {
+            Topic::JointState => js
+                .send_copy(JointState {
+                    timestamp_ns: now,
+                    ..m.decode().ok_or("bad joint_state")?
+                })
+                .map(|_| ()),
+            Topic::PerceptionPriors => pr
+                .send_copy(PerceptionPriors {
+                    timestamp_ns: now,
+                    ..m.decode().ok_or("bad priors")?
+                })
+                .map(|_| ()),
+            Topic::TaskCommand => tc
+                .send_copy(TaskCommand {
+                    timestamp_ns: now,
+                    ..m.decode().ok_or("bad task_command")?
+                })
+                .map(|_| ()),
+            other => return Err(format!("`{other}` is published by dgvd or a driver, not replayed").into()),
+        }
+        .map_err(|e| format!("send: {e:?}"))?;
+        sent += 1;
+    }
+    std::thread::sleep(Duration::from_millis(200));
+    eprintln!(
+        "dgv replay: {sent} messages from {} (metadata {:?})",
+        file.display(),
+        rec.metadata
+    );
+    Ok(())
+}
+
 fn model(action: ModelAction) -> Result<(), Error> {
     use dgv_daemon::dgv::model::{ModelSpec, ModelWeights};
     match action {
@@ -687,6 +838,13 @@ fn run(cli: Cli) -> Result<(), Error> {
         Command::Pub(args) => publish(&names()?, &args),
         Command::Top { interval_s, reports } => top(&names()?, interval_s, reports),
         Command::Model { action } => model(action),
+        Command::Record {
+            out,
+            duration_s,
+            meta,
+            meta_file,
+        } => record(&names()?, &out, duration_s, &meta, meta_file.as_deref()),
+        Command::Replay { file, topics, speed } => replay(&names()?, &file, &topics, speed),
     }
 }
 

@@ -1,0 +1,305 @@
+//! Recordings: one MCAP file per episode holding the same messages as the live shared-memory
+//! traffic, byte for byte (the `repr(C)` layout of the contract), plus an `episode` metadata
+//! record (task, seed, success, perturbations, …).
+//!
+//! Each topic is one channel (`joint_state`, `perception_priors`, …) with message encoding
+//! [`MESSAGE_ENCODING`]; its schema is named by the iceoryx2 type name (`dgv.v1.JointState`)
+//! and holds the type's layout as JSON (`dgv schema --json`), so a reader can check it.
+//! `log_time` is when the recorder received the message (`CLOCK_MONOTONIC`, ns),
+//! `publish_time` the message's own timestamp.
+//!
+//! ```
+//! use dgv_tools::recording::{Recorder, Recording};
+//! let path = std::env::temp_dir().join("dgv-doc-recording.mcap");
+//! let mut r = Recorder::create(&path).unwrap();
+//! let mut js = dgv_ipc::JointState::zeroed();
+//! js.sequence = 7;
+//! r.write(dgv_ipc::Topic::JointState, &js, 1_000).unwrap();
+//! r.finish([("task".to_string(), "TwoArmLift".to_string())].into()).unwrap();
+//! let rec = Recording::open(&path).unwrap();
+//! assert_eq!(rec.metadata["task"], "TwoArmLift");
+//! let back: dgv_ipc::JointState = rec.messages[0].decode().unwrap();
+//! assert_eq!(back.sequence, 7);
+//! ```
+
+use std::collections::BTreeMap;
+use std::fmt;
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::Path;
+
+use dgv_ipc::{ActionIncrements, Diagnostics, JointState, PerceptionPriors, TaskCommand, Topic};
+
+/// Message encoding of every channel: the contract's `repr(C)` bytes.
+pub const MESSAGE_ENCODING: &str = "dgv-repr-c";
+/// Name of the episode metadata record.
+pub const EPISODE_METADATA: &str = "episode";
+
+/// A contract type that can be stored as its raw bytes.
+pub trait WireMessage: Copy + 'static {
+    /// The iceoryx2 type name.
+    fn type_name() -> &'static str;
+    /// The topic(s) this type travels on must match this check.
+    fn carried_by(topic: Topic) -> bool;
+    /// The message's own timestamp (ns), 0 when it has none.
+    fn timestamp_ns(&self) -> u64;
+}
+
+macro_rules! wire_message {
+    ($ty:ty, $name:literal, [$($topic:ident),+], $stamp:expr) => {
+        impl WireMessage for $ty {
+            fn type_name() -> &'static str {
+                $name
+            }
+            fn carried_by(topic: Topic) -> bool {
+                matches!(topic, $(Topic::$topic)|+)
+            }
+            fn timestamp_ns(&self) -> u64 {
+                let stamp: fn(&$ty) -> u64 = $stamp;
+                stamp(self)
+            }
+        }
+    };
+}
+wire_message!(JointState, "dgv.v1.JointState", [JointState], |m| m.timestamp_ns);
+wire_message!(
+    PerceptionPriors,
+    "dgv.v1.PerceptionPriors",
+    [PerceptionPriors],
+    |m| m.timestamp_ns
+);
+wire_message!(TaskCommand, "dgv.v1.TaskCommand", [TaskCommand], |m| m
+    .timestamp_ns);
+wire_message!(
+    ActionIncrements,
+    "dgv.v1.ActionIncrements",
+    [ActionIncrements, AppliedActions],
+    |m| m.t0_ns
+);
+wire_message!(Diagnostics, "dgv.v1.Diagnostics", [Diagnostics], |m| m
+    .actual_wakeup_ns);
+
+/// Type carried by a topic.
+pub fn type_name_of(topic: Topic) -> &'static str {
+    match topic {
+        Topic::JointState => JointState::type_name(),
+        Topic::PerceptionPriors => PerceptionPriors::type_name(),
+        Topic::TaskCommand => TaskCommand::type_name(),
+        Topic::ActionIncrements | Topic::AppliedActions => ActionIncrements::type_name(),
+        Topic::Diagnostics => Diagnostics::type_name(),
+    }
+}
+
+fn bytes_of<T: WireMessage>(message: &T) -> &[u8] {
+    // SAFETY: the contract types are repr(C), contain only integers and floats and have no
+    // padding (ipc's layout test), so every byte is initialized.
+    unsafe { std::slice::from_raw_parts((message as *const T).cast::<u8>(), size_of::<T>()) }
+}
+
+/// A recording that cannot be written or read.
+#[derive(Debug)]
+pub enum RecordingError {
+    /// File system.
+    Io(std::io::Error),
+    /// MCAP encoding.
+    Mcap(String),
+    /// A channel or message that does not belong to the contract.
+    Contract(String),
+}
+
+impl fmt::Display for RecordingError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            RecordingError::Io(e) => write!(f, "recording: {e}"),
+            RecordingError::Mcap(e) => write!(f, "recording is not valid MCAP: {e}"),
+            RecordingError::Contract(e) => write!(f, "recording does not match the dgv.v1 contract: {e}"),
+        }
+    }
+}
+
+impl std::error::Error for RecordingError {}
+
+impl From<std::io::Error> for RecordingError {
+    fn from(e: std::io::Error) -> Self {
+        RecordingError::Io(e)
+    }
+}
+
+impl From<mcap::McapError> for RecordingError {
+    fn from(e: mcap::McapError) -> Self {
+        RecordingError::Mcap(e.to_string())
+    }
+}
+
+/// Writes one episode.
+pub struct Recorder {
+    writer: mcap::Writer<BufWriter<File>>,
+    channels: BTreeMap<&'static str, u16>,
+    sequence: u32,
+}
+
+fn layout_json(type_name: &str) -> Vec<u8> {
+    let layout = dgv_ipc::layout::all()
+        .into_iter()
+        .find(|t| t.type_name == type_name)
+        .expect("contract type");
+    let fields: Vec<String> = layout
+        .fields
+        .iter()
+        .map(|f| {
+            format!(
+                "{{\"name\":\"{}\",\"offset\":{},\"size\":{},\"element\":\"{}\",\"shape\":{:?}}}",
+                f.name, f.offset, f.size, f.element, f.shape
+            )
+        })
+        .collect();
+    format!(
+        "{{\"type_name\":\"{}\",\"size\":{},\"fields\":[{}]}}",
+        layout.type_name,
+        layout.size,
+        fields.join(",")
+    )
+    .into_bytes()
+}
+
+impl Recorder {
+    /// Creates `path` with one channel per topic.
+    pub fn create(path: &Path) -> Result<Self, RecordingError> {
+        let mut writer = mcap::Writer::new(BufWriter::new(File::create(path)?))?;
+        let mut channels = BTreeMap::new();
+        for topic in Topic::ALL {
+            let type_name = type_name_of(topic);
+            let schema = writer.add_schema(type_name, "dgv-layout-json", &layout_json(type_name))?;
+            let metadata = BTreeMap::from([("type_name".to_string(), type_name.to_string())]);
+            channels.insert(
+                topic.suffix(),
+                writer.add_channel(schema, topic.suffix(), MESSAGE_ENCODING, &metadata)?,
+            );
+        }
+        Ok(Self {
+            writer,
+            channels,
+            sequence: 0,
+        })
+    }
+
+    /// Appends `message` on `topic`, received at `log_time_ns`.
+    pub fn write<T: WireMessage>(
+        &mut self,
+        topic: Topic,
+        message: &T,
+        log_time_ns: u64,
+    ) -> Result<(), RecordingError> {
+        if !T::carried_by(topic) {
+            return Err(RecordingError::Contract(format!(
+                "{} is not carried by `{topic}`",
+                T::type_name()
+            )));
+        }
+        self.sequence += 1;
+        let header = mcap::records::MessageHeader {
+            channel_id: self.channels[topic.suffix()],
+            sequence: self.sequence,
+            log_time: log_time_ns,
+            publish_time: message.timestamp_ns(),
+        };
+        self.writer.write_to_known_channel(&header, bytes_of(message))?;
+        Ok(())
+    }
+
+    /// Writes the episode metadata and closes the file.
+    pub fn finish(mut self, metadata: BTreeMap<String, String>) -> Result<(), RecordingError> {
+        self.writer.write_metadata(&mcap::records::Metadata {
+            name: EPISODE_METADATA.into(),
+            metadata,
+        })?;
+        self.writer.finish()?;
+        Ok(())
+    }
+}
+
+/// One recorded message.
+#[derive(Debug, Clone)]
+pub struct RecordedMessage {
+    /// Its topic.
+    pub topic: Topic,
+    /// When it was recorded (ns).
+    pub log_time_ns: u64,
+    /// Its own timestamp (ns).
+    pub publish_time_ns: u64,
+    /// The raw `repr(C)` bytes.
+    pub data: Vec<u8>,
+}
+
+impl RecordedMessage {
+    /// The message as `T`, when the topic and size match.
+    pub fn decode<T: WireMessage>(&self) -> Option<T> {
+        if !T::carried_by(self.topic) || self.data.len() != size_of::<T>() {
+            return None;
+        }
+        // SAFETY: the size matches and every bit pattern is a valid value of the contract's
+        // plain-number types; read_unaligned copes with the Vec's alignment.
+        Some(unsafe { std::ptr::read_unaligned(self.data.as_ptr().cast::<T>()) })
+    }
+}
+
+/// A whole recording in memory.
+#[derive(Debug, Clone)]
+pub struct Recording {
+    /// Messages in log order.
+    pub messages: Vec<RecordedMessage>,
+    /// The `episode` metadata.
+    pub metadata: BTreeMap<String, String>,
+}
+
+impl Recording {
+    /// Reads and checks `path`.
+    pub fn open(path: &Path) -> Result<Self, RecordingError> {
+        let bytes = std::fs::read(path)?;
+        let mut messages = Vec::new();
+        for message in mcap::MessageStream::new(&bytes)? {
+            let message = message?;
+            let channel = &message.channel;
+            let topic = Topic::from_suffix(&channel.topic)
+                .ok_or_else(|| RecordingError::Contract(format!("unknown topic `{}`", channel.topic)))?;
+            if channel.message_encoding != MESSAGE_ENCODING {
+                return Err(RecordingError::Contract(format!(
+                    "topic `{topic}` has encoding `{}`",
+                    channel.message_encoding
+                )));
+            }
+            let schema = channel.schema.as_ref().map(|s| s.name.as_str()).unwrap_or("");
+            if schema != type_name_of(topic) {
+                return Err(RecordingError::Contract(format!(
+                    "topic `{topic}` has schema `{schema}`, this build reads `{}`",
+                    type_name_of(topic)
+                )));
+            }
+            messages.push(RecordedMessage {
+                topic,
+                log_time_ns: message.log_time,
+                publish_time_ns: message.publish_time,
+                data: message.data.into_owned(),
+            });
+        }
+        messages.sort_by_key(|m| m.log_time_ns);
+        let mut metadata = BTreeMap::new();
+        for record in mcap::read::LinearReader::new(&bytes)? {
+            if let mcap::records::Record::Metadata(m) = record? {
+                if m.name == EPISODE_METADATA {
+                    metadata = m.metadata;
+                }
+            }
+        }
+        Ok(Self { messages, metadata })
+    }
+
+    /// Messages of one topic decoded as `T`.
+    pub fn decoded<T: WireMessage>(&self, topic: Topic) -> Vec<(u64, T)> {
+        self.messages
+            .iter()
+            .filter(|m| m.topic == topic)
+            .filter_map(|m| m.decode::<T>().map(|t| (m.log_time_ns, t)))
+            .collect()
+    }
+}
