@@ -96,6 +96,16 @@ enum Command {
         #[arg(long, default_value_t = 1.0)]
         speed: f64,
     },
+    /// Safety invariants over recordings: every published sample within the URDF's position,
+    /// velocity, acceleration and jerk limits, and no published configuration in collision.
+    /// Exits 1 when any is violated.
+    CheckRecording {
+        /// .mcap files.
+        files: Vec<PathBuf>,
+        /// Config whose robot model (URDF) is checked against; the embedded default if absent.
+        #[arg(long)]
+        config: Option<PathBuf>,
+    },
     /// Model files: `info FILE`, or `init --out FILE` (random, untrained weights for tests).
     Model {
         #[command(subcommand)]
@@ -785,6 +795,110 @@ fn replay(names: &ServiceNames, file: &std::path::Path, topics: &[String], speed
     Ok(())
 }
 
+#[derive(Default, Debug)]
+struct Violations {
+    samples: u64,
+    configurations: u64,
+    position: u64,
+    velocity: u64,
+    acceleration: u64,
+    jerk: u64,
+    collision: u64,
+    within_margin: u64,
+}
+
+fn check_recordings(files: &[PathBuf], config: Option<&std::path::Path>) -> Result<(), Error> {
+    use dgv_daemon::collision::ObjectBox;
+    let config = match config {
+        Some(c) => Config::from_file(c)?,
+        None => Config::embedded_default()?,
+    };
+    let mut robot = RobotModel::load(&config.robot.urdf, dgv_ipc::limits::MAX_OBJECTS)?;
+    let l = robot.limits.clone();
+    let mut frames = robot.kinematics.frame_buffer();
+    let tol = 1e-6;
+    let mut v = Violations::default();
+    for file in files {
+        let rec = recording::Recording::open(file)?;
+        let mut boxes: Vec<ObjectBox> = Vec::new();
+        for m in &rec.messages {
+            match m.topic {
+                Topic::PerceptionPriors => {
+                    let p: PerceptionPriors = m.decode().ok_or("bad priors")?;
+                    boxes = p
+                        .objects()
+                        .iter()
+                        .filter(|o| o.target == 0)
+                        .map(ObjectBox::from_prior)
+                        .collect();
+                }
+                Topic::ActionIncrements => {
+                    let a: ActionIncrements = m.decode().ok_or("bad increments")?;
+                    let n = (a.sample_count as usize).min(a.position_increment_rad.len());
+                    let dt = a.sample_period_ns as f64 * 1e-9;
+                    let mut q = a.start_position_rad;
+                    let (mut prev_v, mut prev_a): (Option<[f64; 14]>, Option<[f64; 14]>) = (None, None);
+                    for k in 0..n {
+                        v.samples += 1;
+                        let vel = a.velocity_rad_s[k];
+                        let mut acc = [0.0; 14];
+                        for j in 0..14 {
+                            q[j] += a.position_increment_rad[k][j];
+                            if q[j] < l.position_min_rad[j] - tol || q[j] > l.position_max_rad[j] + tol {
+                                v.position += 1;
+                            }
+                            if vel[j].abs() > l.velocity_max_rad_s[j] + tol
+                                || (a.position_increment_rad[k][j] / dt).abs()
+                                    > l.velocity_max_rad_s[j] * (1.0 + 1e-3)
+                            {
+                                v.velocity += 1;
+                            }
+                            if let Some(pv) = prev_v {
+                                acc[j] = (vel[j] - pv[j]) / dt;
+                                if acc[j].abs() > l.acceleration_max_rad_s2[j] * (1.0 + 1e-3) + tol {
+                                    v.acceleration += 1;
+                                }
+                                if let Some(pa) = prev_a {
+                                    if ((acc[j] - pa[j]) / dt).abs()
+                                        > l.jerk_max_rad_s3[j] * (1.0 + 1e-3) + tol
+                                    {
+                                        v.jerk += 1;
+                                    }
+                                }
+                            }
+                        }
+                        if prev_v.is_some() {
+                            prev_a = Some(acc);
+                        }
+                        prev_v = Some(vel);
+                    }
+                    // The configuration at the end of the message's motion.
+                    if n > 0 {
+                        v.configurations += 1;
+                        robot.kinematics.compute(&q, &mut frames);
+                        let c = robot.collision.clearance(&frames, &boxes);
+                        let worst = c.self_m.min(c.inter_arm_m).min(c.object_m);
+                        if worst < 0.0 {
+                            v.collision += 1;
+                        } else if worst < config.safety.collision_margin_m {
+                            v.within_margin += 1;
+                        }
+                    }
+                }
+                _ => {}
+            }
+        }
+    }
+    println!(
+        "{} files, {} samples, {} configurations: position {}, velocity {}, acceleration {}, jerk {}, in collision {} (within the {} m margin: {})",
+        files.len(), v.samples, v.configurations, v.position, v.velocity, v.acceleration, v.jerk, v.collision, config.safety.collision_margin_m, v.within_margin
+    );
+    if v.position + v.velocity + v.acceleration + v.jerk + v.collision > 0 {
+        return Err("safety invariants violated".into());
+    }
+    Ok(())
+}
+
 fn model(action: ModelAction) -> Result<(), Error> {
     use dgv_daemon::dgv::model::{ModelSpec, ModelWeights};
     match action {
@@ -838,6 +952,7 @@ fn run(cli: Cli) -> Result<(), Error> {
         Command::Pub(args) => publish(&names()?, &args),
         Command::Top { interval_s, reports } => top(&names()?, interval_s, reports),
         Command::Model { action } => model(action),
+        Command::CheckRecording { files, config } => check_recordings(&files, config.as_deref()),
         Command::Record {
             out,
             duration_s,
