@@ -263,7 +263,7 @@ fn dgv_inference_allocates_nothing_over_10000_ticks_with_16_objects_w8_and_pertu
 
 #[test]
 fn the_planning_pipeline_with_a_model_allocates_nothing_over_10000_cycles() {
-    use dgv_daemon::dgv::model::{ModelSpec, ModelWeights};
+    use dgv_daemon::dgv::model::ModelSpec;
     let spec = ModelSpec {
         hidden: 32,
         layers: 2,
@@ -275,10 +275,7 @@ fn the_planning_pipeline_with_a_model_allocates_nothing_over_10000_cycles() {
         local_update: true,
         joint_object_edges: true,
     };
-    let mut weights = ModelWeights::random(spec, 9);
-    weights.get_mut("norm.action.std").fill(0.01);
-    let path = std::env::temp_dir().join(format!("dgv-alloc-{}.safetensors", std::process::id()));
-    weights.save(&path).unwrap();
+    let path = dgv_rt_tests::random_model_file(spec, 9, 0.01, "alloc");
     let config = Config::from_toml_str(&format!("[model]\npath = \"{}\"\n", path.display()), None).unwrap();
     let (mut pipeline, limits) = dgv_daemon::runtime::build_pipeline(&config).unwrap();
     let mut inputs = InputTracker::new(InputLimits::new(&config, limits));

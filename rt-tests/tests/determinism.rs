@@ -4,7 +4,7 @@
 use std::path::Path;
 
 use dgv_daemon::config::Config;
-use dgv_daemon::dgv::model::{ModelSpec, ModelWeights};
+use dgv_daemon::dgv::model::ModelSpec;
 use dgv_daemon::inputs::{InputLimits, InputTracker};
 use dgv_daemon::pipeline::CycleContext;
 use dgv_daemon::runtime::build_pipeline;
@@ -81,10 +81,7 @@ fn replaying_a_recorded_episode_twice_gives_byte_identical_increments() {
         local_update: true,
         joint_object_edges: true,
     };
-    let mut weights = ModelWeights::random(spec, 21);
-    weights.get_mut("norm.action.std").fill(0.01);
-    let model = std::env::temp_dir().join(format!("dgv-determinism-{}.safetensors", std::process::id()));
-    weights.save(&model).unwrap();
+    let model = dgv_rt_tests::random_model_file(spec, 21, 0.01, "determinism");
     let (first, planned) = replay(&recording, &model);
     let (second, _) = replay(&recording, &model);
     assert!(first.len() >= 80, "{} cycles", first.len());

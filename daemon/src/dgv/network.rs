@@ -523,29 +523,12 @@ impl DgvNetwork {
         self.readout[3 * d..3 * d + PROPRIO_DIMS].copy_from_slice(proprio);
 
         // GMM decoder.
-        let (r, hd, a, m) = (
-            self.spec.readout(),
-            self.spec.decoder_hidden,
-            self.spec.action_len(),
-            self.spec.modes,
-        );
-        linear(
+        let (r, a, m) = (self.spec.readout(), self.spec.action_len(), self.spec.modes);
+        two_layer_mlp(
             &self.readout,
-            1,
-            r,
-            &self.p.decoder_hidden.0,
-            Some(&self.p.decoder_hidden.1),
-            hd,
+            &self.p.decoder_hidden,
+            &self.p.decoder_output,
             &mut self.hidden,
-        );
-        relu(&mut self.hidden);
-        linear(
-            &self.hidden,
-            1,
-            hd,
-            &self.p.decoder_output.0,
-            Some(&self.p.decoder_output.1),
-            self.spec.decoder_out(),
             &mut self.decoded,
         );
         self.chunk.mode_weights.copy_from_slice(&self.decoded[..m]);
@@ -571,23 +554,11 @@ impl DgvNetwork {
         // Refinement: ΔΠ = μ + MLP([readout ‖ μ]).
         self.refine_in[..r].copy_from_slice(&self.readout);
         self.refine_in[r..].copy_from_slice(mean);
-        linear(
+        two_layer_mlp(
             &self.refine_in,
-            1,
-            r + a,
-            &self.p.refine_hidden.0,
-            Some(&self.p.refine_hidden.1),
-            hd,
+            &self.p.refine_hidden,
+            &self.p.refine_output,
             &mut self.hidden,
-        );
-        relu(&mut self.hidden);
-        linear(
-            &self.hidden,
-            1,
-            hd,
-            &self.p.refine_output.0,
-            Some(&self.p.refine_output.1),
-            a,
             &mut self.refine_out,
         );
         let (am, asd) = (&self.p.action_norm.0, &self.p.action_norm.1);
@@ -617,6 +588,20 @@ impl DgvNetwork {
     pub fn embeddings(&self, nodes: usize) -> &[f32] {
         &self.attended[..nodes * self.spec.hidden]
     }
+}
+
+/// `y = W₂ · ReLU(W₁ · x + b₁) + b₂` for one input vector; layers are (weight, bias) and the
+/// sizes come from the buffers.
+fn two_layer_mlp(
+    x: &[f32],
+    first: &(Vec<f32>, Vec<f32>),
+    second: &(Vec<f32>, Vec<f32>),
+    hidden: &mut [f32],
+    y: &mut [f32],
+) {
+    linear(x, 1, x.len(), &first.0, Some(&first.1), hidden.len(), hidden);
+    relu(hidden);
+    linear(hidden, 1, hidden.len(), &second.0, Some(&second.1), y.len(), y);
 }
 
 fn uniform(state: &mut u64) -> f32 {
