@@ -38,25 +38,24 @@ fn sibling(binary: &str) -> PathBuf {
         .join(binary)
 }
 
-/// Runs cyclictest and returns its per-wake-up latencies (µs) from the histogram.
-fn cyclictest(priority: i32, interval_us: u64, seconds: u64) -> Result<Vec<u64>, String> {
-    let out = Command::new("cyclictest")
-        .args([
-            "-m",
-            "-q",
-            "-p",
-            &priority.to_string(),
-            "-i",
-            &interval_us.to_string(),
-            "-D",
-            &format!("{seconds}s"),
-            "-h",
-            "20000",
-            "-t",
-            "1",
-        ])
-        .output()
-        .map_err(|e| format!("cyclictest: {e} (install Debian's rt-tests)"))?;
+/// Starts cyclictest; [`cyclictest_samples`] reads its histogram when it exits.
+fn start_cyclictest(priority: i32, interval_us: u64, seconds: u64) -> Result<std::process::Child, String> {
+    let (p, i, d) = (
+        priority.to_string(),
+        interval_us.to_string(),
+        format!("{seconds}s"),
+    );
+    Command::new("cyclictest")
+        .args(["-m", "-q", "-p", &p, "-i", &i, "-D", &d, "-h", "20000", "-t", "1"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .map_err(|e| format!("cyclictest: {e} (install Debian's rt-tests)"))
+}
+
+/// cyclictest's per-wake-up latencies (µs) from its histogram.
+fn cyclictest_samples(child: std::process::Child) -> Result<Vec<u64>, String> {
+    let out = child.wait_with_output().map_err(|e| format!("cyclictest: {e}"))?;
     let text = String::from_utf8_lossy(&out.stdout);
     let mut samples = Vec::new();
     for line in text.lines().filter(|l| !l.starts_with('#')) {
@@ -66,10 +65,6 @@ fn cyclictest(priority: i32, interval_us: u64, seconds: u64) -> Result<Vec<u64>,
                 samples.extend(std::iter::repeat_n(b, c as usize));
             }
         }
-    }
-    if let Some(max) = text.lines().find(|l| l.starts_with("# Max Latencies")) {
-        // Overflows beyond the histogram are only in the max line.
-        let _ = max;
     }
     if samples.is_empty() {
         return Err(format!(
@@ -120,36 +115,51 @@ fn main() {
     let home = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785];
     let (mut wake, mut compute, mut stages) = (Vec::new(), Vec::new(), vec![Vec::new(); 8]);
     let (mut first, mut last): (Option<Diagnostics>, Option<Diagnostics>) = (None, None);
-    let end = monotonic_ns() + seconds * 1_000_000_000;
+    let mut cyclic: Result<Vec<u64>, String> = Err("not run".into());
     let mut seq = 0;
-    let mut next_state = monotonic_ns();
-    while monotonic_ns() < end {
-        if monotonic_ns() >= next_state {
-            seq += 1;
-            let mut s = JointState::zeroed();
-            s.sequence = seq;
-            s.timestamp_ns = monotonic_ns();
-            s.position_rad = core::array::from_fn(|j| home[j % 7]);
-            s.arm_valid = [1, 1];
-            s.gripper_width_m = [0.04, 0.04];
-            joint.send_copy(s).unwrap();
-            next_state += 1_000_000; // a 1 kHz driver
-        }
-        while let Some(sample) = diagnostics.receive().unwrap() {
-            let d = *sample.payload();
-            wake.push(d.actual_wakeup_ns.saturating_sub(d.scheduled_wakeup_ns));
-            compute.push(d.cycle_compute_ns);
-            for (s, v) in stages.iter_mut().zip(d.stage_compute_ns) {
-                s.push(v);
+    // The client's load (a 1 kHz joint-state driver, a diagnostics monitor) runs during the
+    // dgvd phase and again, unchanged, during the cyclictest phase.
+    for phase in 0..2 {
+        let interval_us = (1e6 / rate_hz).round() as u64;
+        let cyclic_child = if phase == 1 {
+            Some(start_cyclictest(priority, interval_us, seconds))
+        } else {
+            None
+        };
+        let end = monotonic_ns() + seconds * 1_000_000_000;
+        let mut next_state = monotonic_ns();
+        while monotonic_ns() < end {
+            if monotonic_ns() >= next_state {
+                seq += 1;
+                let mut s = JointState::zeroed();
+                s.sequence = seq;
+                s.timestamp_ns = monotonic_ns();
+                s.position_rad = core::array::from_fn(|j| home[j % 7]);
+                s.arm_valid = [1, 1];
+                s.gripper_width_m = [0.04, 0.04];
+                joint.send_copy(s).unwrap();
+                next_state += 1_000_000; // a 1 kHz driver
             }
-            first.get_or_insert(d);
-            last = Some(d);
+            while let Some(sample) = diagnostics.receive().unwrap() {
+                let d = *sample.payload();
+                wake.push(d.actual_wakeup_ns.saturating_sub(d.scheduled_wakeup_ns));
+                compute.push(d.cycle_compute_ns);
+                for (s, v) in stages.iter_mut().zip(d.stage_compute_ns) {
+                    s.push(v);
+                }
+                first.get_or_insert(d);
+                last = Some(d);
+            }
+            std::thread::sleep(Duration::from_micros(50));
         }
-        std::thread::sleep(Duration::from_micros(50));
+        if phase == 0 {
+            // SAFETY: signal to our child.
+            unsafe { libc::kill(dgvd.id() as i32, libc::SIGTERM) };
+            let _ = dgvd.wait();
+        } else {
+            cyclic = cyclic_child.expect("started").and_then(cyclictest_samples);
+        }
     }
-    // SAFETY: signal to our child.
-    unsafe { libc::kill(dgvd.id() as i32, libc::SIGTERM) };
-    let _ = dgvd.wait();
     let (first, last) = (
         first.expect("diagnostics arrived"),
         last.expect("diagnostics arrived"),
@@ -159,7 +169,6 @@ fn main() {
     let skipped = last.skipped_periods_total - first.skipped_periods_total;
 
     let interval_us = (1e6 / rate_hz).round() as u64;
-    let cyclic = cyclictest(priority, interval_us, seconds);
     let ours = LatencySummary::of(&mut wake);
     let comp = LatencySummary::of(&mut compute);
     println!("dgvd at {rate_hz} Hz for {seconds} s, SCHED_FIFO {priority}: {cycles} cycles, {} diagnostics sampled, {misses} deadline misses, {skipped} periods skipped", wake.len());
