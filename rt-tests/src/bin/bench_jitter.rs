@@ -92,12 +92,14 @@ fn main() {
         text += &format!("[model]\npath = \"{model}\"\n");
     }
     std::fs::write(&config, text).expect("config");
-    let mut dgvd = Command::new(sibling("dgvd"))
-        .arg("--config")
-        .arg(&config)
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("dgvd (build it: cargo build --release -p dgv-daemon)");
+    let mut dgvd = Some(
+        Command::new(sibling("dgvd"))
+            .arg("--config")
+            .arg(&config)
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("dgvd (build it: cargo build --release -p dgv-daemon)"),
+    );
 
     let names = ServiceNames::new(&namespace).unwrap();
     let node = NodeBuilder::new().create::<ipc::Service>().unwrap();
@@ -152,10 +154,10 @@ fn main() {
             }
             std::thread::sleep(Duration::from_micros(50));
         }
-        if phase == 0 {
+        if let Some(mut child) = dgvd.take() {
             // SAFETY: signal to our child.
-            unsafe { libc::kill(dgvd.id() as i32, libc::SIGTERM) };
-            let _ = dgvd.wait();
+            unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
+            let _ = child.wait();
         } else {
             cyclic = cyclic_child.expect("started").and_then(cyclictest_samples);
         }
