@@ -1,0 +1,172 @@
+//! Faults with real processes: a joint-state publisher that dies, a dgvd that is SIGKILLed
+//! and restarted.
+
+use std::path::PathBuf;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use dgv_daemon::clock::monotonic_ns;
+use dgv_ipc::{
+    open_publisher, open_subscriber, ActionIncrements, JointState, PlannerStatus, ServiceNames, StatusReason,
+};
+use iceoryx2::prelude::*;
+
+fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+fn config(name: &str, namespace: &str, extra: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("dgv-fault-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("dgvd.toml");
+    let urdf = repo().join("configs/robots/dual_panda.urdf");
+    std::fs::write(
+        &path,
+        format!("[daemon]\nnamespace = \"{namespace}\"\nrate_hz = 50.0\n[robot]\nurdf = \"{}\"\n[realtime]\nlock_memory = false\npriority = 0\n{extra}", urdf.display()),
+    )
+    .unwrap();
+    path
+}
+
+fn dgvd(config: &PathBuf) -> Child {
+    Command::new(env!("CARGO_BIN_EXE_dgvd"))
+        .arg("--config")
+        .arg(config)
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap()
+}
+
+/// A joint-state publisher in its own process (the `dgv` tool's generator).
+fn driver(namespace: &str) -> Child {
+    let dgv = PathBuf::from(env!("CARGO_BIN_EXE_dgvd")).with_file_name("dgv");
+    Command::new(dgv)
+        .args([
+            "-n",
+            namespace,
+            "pub",
+            "joint_state",
+            "--generate",
+            "--rate",
+            "200",
+        ])
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("dgv built next to dgvd (cargo build --release -p dgv-tools)")
+}
+
+fn kill9(child: &mut Child) {
+    let _ = child.kill();
+    let _ = child.wait();
+}
+
+fn statuses_for(
+    sub: &iceoryx2::port::subscriber::Subscriber<ipc::Service, ActionIncrements, ()>,
+    d: Duration,
+) -> Vec<(u64, PlannerStatus, StatusReason)> {
+    let end = Instant::now() + d;
+    let mut seen = Vec::new();
+    while Instant::now() < end {
+        while let Some(s) = sub.receive().unwrap() {
+            let m = s.payload();
+            seen.push((
+                monotonic_ns(),
+                PlannerStatus::from_u32(m.status).unwrap(),
+                StatusReason::from_u32(m.reason).unwrap(),
+            ));
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    seen
+}
+
+#[test]
+fn a_dead_joint_state_publisher_makes_dgvd_brake_and_planning_resumes_when_it_returns() {
+    let ns = format!("fault{}_js", std::process::id());
+    let mut daemon = dgvd(&config("js", &ns, "[inputs]\njoint_state_max_age_ms = 30.0\n"));
+    let names = ServiceNames::new(&ns).unwrap();
+    let node = NodeBuilder::new().create::<ipc::Service>().unwrap();
+    let increments = open_subscriber::<_, ActionIncrements>(&node, &names.action_increments).unwrap();
+    let mut js = driver(&ns);
+    let before = statuses_for(&increments, Duration::from_millis(800));
+    assert!(
+        before.iter().rev().take(10).all(|s| s.2 == StatusReason::NoTask),
+        "alive: {:?}",
+        before.last()
+    );
+
+    kill9(&mut js);
+    let killed_at = monotonic_ns();
+    let after = statuses_for(&increments, Duration::from_millis(500));
+    let first_brake = after
+        .iter()
+        .find(|s| s.1 == PlannerStatus::Brake)
+        .expect("dgvd brakes");
+    assert_eq!(first_brake.2, StatusReason::JointStateStale);
+    // Stale after 30 ms; at 50 Hz the next cycle sees it: within 30 + 20 ms (+ scheduling slack).
+    let delay_ms = (first_brake.0 - killed_at) as f64 / 1e6;
+    println!("braked {delay_ms:.1} ms after the joint-state publisher was killed (stale limit 30 ms, period 20 ms)");
+    assert!(
+        delay_ms < 30.0 + 20.0 + 40.0,
+        "braked {delay_ms:.1} ms after the publisher died"
+    );
+    assert!(after.iter().rev().take(5).all(|s| s.1 == PlannerStatus::Brake));
+
+    // A new driver process (sequence numbers start over) is accepted.
+    let mut js = driver(&ns);
+    let resumed = statuses_for(&increments, Duration::from_millis(800));
+    assert!(
+        resumed.iter().rev().take(5).all(|s| s.2 == StatusReason::NoTask),
+        "resumed: {:?}",
+        resumed.last()
+    );
+    kill9(&mut js);
+    kill9(&mut daemon);
+}
+
+#[test]
+fn clients_keep_their_ports_across_a_dgvd_sigkill_and_restart() {
+    let ns = format!("fault{}_restart", std::process::id());
+    let cfg = config("restart", &ns, "");
+    let mut daemon = dgvd(&cfg);
+    let names = ServiceNames::new(&ns).unwrap();
+    let node = NodeBuilder::new().create::<ipc::Service>().unwrap();
+    let joint = open_publisher::<_, JointState>(&node, &names.joint_state).unwrap();
+    let increments = open_subscriber::<_, ActionIncrements>(&node, &names.action_increments).unwrap();
+    let mut sequence = 0;
+    let mut run_for = |d: Duration| {
+        let end = Instant::now() + d;
+        let mut received = Vec::new();
+        while Instant::now() < end {
+            sequence += 1;
+            let mut s = JointState::zeroed();
+            s.sequence = sequence;
+            s.timestamp_ns = monotonic_ns();
+            s.position_rad = core::array::from_fn(|j| [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785][j % 7]);
+            s.arm_valid = [1, 1];
+            joint.send_copy(s).unwrap();
+            while let Some(m) = increments.receive().unwrap() {
+                received.push(m.payload().joint_state_sequence);
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        received
+    };
+    assert!(
+        run_for(Duration::from_millis(600)).iter().any(|&s| s > 0),
+        "first dgvd answers"
+    );
+    kill9(&mut daemon); // SIGKILL: no cleanup, no final hold
+    assert!(
+        run_for(Duration::from_millis(300)).len() <= 4,
+        "nothing new while dgvd is dead"
+    );
+    let mut daemon = dgvd(&cfg);
+    let after = run_for(Duration::from_millis(1200));
+    assert!(
+        after.iter().filter(|&&s| s > 0).count() >= 10,
+        "the restarted dgvd reaches the same ports: {} increments",
+        after.len()
+    );
+    kill9(&mut daemon);
+}
