@@ -170,3 +170,70 @@ fn clients_keep_their_ports_across_a_dgvd_sigkill_and_restart() {
     );
     kill9(&mut daemon);
 }
+
+#[test]
+fn when_priors_stop_the_last_objects_are_kept_and_flagged_then_dgvd_holds() {
+    use dgv_ipc::{Arms, InputFlags, PerceptionPriors, TaskCommand, TaskCommandKind};
+    let ns = format!("fault{}_priors", std::process::id());
+    let mut daemon = dgvd(&config(
+        "priors",
+        &ns,
+        "[inputs]\npriors_max_age_ms = 100.0\npriors_hold_after_ms = 300.0\n",
+    ));
+    let names = ServiceNames::new(&ns).unwrap();
+    let node = NodeBuilder::new().create::<ipc::Service>().unwrap();
+    let priors = open_publisher::<_, PerceptionPriors>(&node, &names.perception_priors).unwrap();
+    let task = open_publisher::<_, TaskCommand>(&node, &names.task_command).unwrap();
+    let increments = open_subscriber::<_, ActionIncrements>(&node, &names.action_increments).unwrap();
+    let mut js = driver(&ns);
+    std::thread::sleep(Duration::from_millis(300));
+    let mut start = TaskCommand::zeroed();
+    start.sequence = 1;
+    start.timestamp_ns = monotonic_ns();
+    start.command = TaskCommandKind::Start.as_u32();
+    start.arms = Arms::BOTH;
+    task.send_copy(start).unwrap();
+    for k in 1..=20 {
+        let mut p = PerceptionPriors::zeroed();
+        p.sequence = k;
+        p.timestamp_ns = monotonic_ns();
+        priors.send_copy(p).unwrap();
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let stopped = monotonic_ns();
+    let mut log = Vec::new();
+    let end = Instant::now() + Duration::from_millis(600);
+    while Instant::now() < end {
+        while let Some(s) = increments.receive().unwrap() {
+            let m = s.payload();
+            log.push((
+                (monotonic_ns() - stopped) as f64 / 1e6,
+                m.input_flags,
+                StatusReason::from_u32(m.reason).unwrap(),
+            ));
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    kill9(&mut js);
+    kill9(&mut daemon);
+    let fresh = log.iter().filter(|l| l.0 < 40.0);
+    assert!(
+        fresh
+            .clone()
+            .all(|l| l.1 & InputFlags::PRIORS_INHERITED == 0 && l.2 == StatusReason::NoModel),
+        "fresh: {log:?}"
+    );
+    let inherited = log.iter().filter(|l| (150.0..280.0).contains(&l.0));
+    assert!(
+        inherited.clone().count() > 3
+            && inherited
+                .clone()
+                .all(|l| l.1 & InputFlags::PRIORS_INHERITED != 0 && l.2 == StatusReason::NoModel),
+        "inherited: {log:?}"
+    );
+    let old = log.iter().filter(|l| l.0 > 380.0);
+    assert!(
+        old.clone().count() > 3 && old.clone().all(|l| l.2 == StatusReason::PriorsStale),
+        "too old: {log:?}"
+    );
+}
