@@ -11,6 +11,13 @@ use dgv_ipc::{
 };
 use iceoryx2::prelude::*;
 
+/// These tests measure the loop; one at a time, so that one's load is not another's fault.
+static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
+}
+
 fn repo() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
 }
@@ -82,6 +89,7 @@ fn statuses_for(
 
 #[test]
 fn a_dead_joint_state_publisher_makes_dgvd_brake_and_planning_resumes_when_it_returns() {
+    let _serial = serial();
     let ns = format!("fault{}_js", std::process::id());
     let mut daemon = dgvd(&config("js", &ns, "[inputs]\njoint_state_max_age_ms = 30.0\n"));
     let names = ServiceNames::new(&ns).unwrap();
@@ -126,6 +134,7 @@ fn a_dead_joint_state_publisher_makes_dgvd_brake_and_planning_resumes_when_it_re
 
 #[test]
 fn clients_keep_their_ports_across_a_dgvd_sigkill_and_restart() {
+    let _serial = serial();
     let ns = format!("fault{}_restart", std::process::id());
     let cfg = config("restart", &ns, "");
     let mut daemon = dgvd(&cfg);
@@ -173,6 +182,7 @@ fn clients_keep_their_ports_across_a_dgvd_sigkill_and_restart() {
 
 #[test]
 fn when_priors_stop_the_last_objects_are_kept_and_flagged_then_dgvd_holds() {
+    let _serial = serial();
     use dgv_ipc::{Arms, InputFlags, PerceptionPriors, TaskCommand, TaskCommandKind};
     let ns = format!("fault{}_priors", std::process::id());
     let mut daemon = dgvd(&config(
@@ -236,4 +246,113 @@ fn when_priors_stop_the_last_objects_are_kept_and_flagged_then_dgvd_holds() {
         old.clone().count() > 3 && old.clone().all(|l| l.2 == StatusReason::PriorsStale),
         "too old: {log:?}"
     );
+}
+
+#[test]
+fn a_subscriber_that_never_reads_does_not_disturb_the_loop() {
+    let _serial = serial();
+    use dgv_ipc::Diagnostics;
+    let ns = format!("fault{}_slow", std::process::id());
+    let mut daemon = dgvd(&config("slow", &ns, ""));
+    let names = ServiceNames::new(&ns).unwrap();
+    let node = NodeBuilder::new().create::<ipc::Service>().unwrap();
+    // Subscribed to everything dgvd publishes, never receiving: its buffers fill and overflow.
+    let _stuck_increments = open_subscriber::<_, ActionIncrements>(&node, &names.action_increments).unwrap();
+    let _stuck_diagnostics = open_subscriber::<_, Diagnostics>(&node, &names.diagnostics).unwrap();
+    let monitor_node = NodeBuilder::new().create::<ipc::Service>().unwrap();
+    let diagnostics = open_subscriber::<_, Diagnostics>(&monitor_node, &names.diagnostics).unwrap();
+    let end = Instant::now() + Duration::from_millis(1500);
+    let (mut first, mut last) = (None, None);
+    while Instant::now() < end {
+        while let Some(s) = diagnostics.receive().unwrap() {
+            let d = *s.payload();
+            first.get_or_insert(d);
+            last = Some(d);
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    kill9(&mut daemon);
+    let (first, last) = (first.expect("diagnostics"), last.expect("diagnostics"));
+    let cycles = last.cycle_sequence - first.cycle_sequence;
+    // 1.5 s at 50 Hz: ~75 cycles; the stuck subscriber's full buffers cost the loop nothing.
+    assert!(cycles >= 50, "{cycles} cycles");
+    assert!(
+        last.deadline_misses_total - first.deadline_misses_total <= 2,
+        "misses: {}",
+        last.deadline_misses_total - first.deadline_misses_total
+    );
+}
+
+#[test]
+fn under_cpu_overload_misses_are_counted_and_periods_skipped_never_run_late_in_a_burst() {
+    let _serial = serial();
+    use dgv_ipc::Diagnostics;
+    let ns = format!("fault{}_load", std::process::id());
+    // 1 kHz without real-time priority, so the load below really competes with the loop.
+    let cfg = config("load", &ns, "");
+    std::fs::write(
+        &cfg,
+        std::fs::read_to_string(&cfg)
+            .unwrap()
+            .replace("rate_hz = 50.0", "rate_hz = 1000.0"),
+    )
+    .unwrap();
+    let mut daemon = dgvd(&cfg);
+    let names = ServiceNames::new(&ns).unwrap();
+    let node = NodeBuilder::new().create::<ipc::Service>().unwrap();
+    let increments = open_subscriber::<_, ActionIncrements>(&node, &names.action_increments).unwrap();
+    let diagnostics = open_subscriber::<_, Diagnostics>(&node, &names.diagnostics).unwrap();
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let burners: Vec<_> = (0..4)
+        .map(|_| {
+            let stop = stop.clone();
+            std::thread::spawn(move || {
+                let mut x = 0u64;
+                while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+                    x = x.wrapping_mul(6364136223846793005).wrapping_add(1);
+                }
+                x
+            })
+        })
+        .collect();
+    let mut t0s = Vec::new();
+    let (mut first, mut last) = (None, None);
+    let end = Instant::now() + Duration::from_millis(2000);
+    while Instant::now() < end {
+        while let Some(s) = increments.receive().unwrap() {
+            t0s.push((s.payload().cycle_sequence, s.payload().t0_ns));
+        }
+        while let Some(s) = diagnostics.receive().unwrap() {
+            let d = *s.payload();
+            first.get_or_insert(d);
+            last = Some(d);
+        }
+        std::thread::yield_now();
+    }
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    for b in burners {
+        b.join().unwrap();
+    }
+    kill9(&mut daemon);
+    // Consecutive cycles start whole periods apart, never closer: no catch-up burst.
+    let period = 1_000_000;
+    for w in t0s.windows(2) {
+        if w[1].0 == w[0].0 + 1 {
+            let gap = w[1].1 - w[0].1;
+            assert!(
+                gap >= period && gap % period == 0,
+                "cycles {} → {}: t0 gap {gap} ns",
+                w[0].0,
+                w[1].0
+            );
+        }
+    }
+    let (first, last) = (first.unwrap(), last.unwrap());
+    let misses = last.deadline_misses_total - first.deadline_misses_total;
+    let skipped = last.skipped_periods_total - first.skipped_periods_total;
+    println!(
+        "under load: {} cycles, {misses} deadline misses, {skipped} periods skipped",
+        last.cycle_sequence - first.cycle_sequence
+    );
+    assert!(skipped >= misses, "every miss skips at least one period");
 }
