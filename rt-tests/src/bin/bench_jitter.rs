@@ -79,6 +79,7 @@ fn main() {
     let rate_hz: f64 = arg("--rate-hz", 20.0);
     let seconds: u64 = arg("--seconds", 10);
     let priority: i32 = arg("--priority", 80);
+    let warmup_cycles = (rate_hz * arg("--warmup-s", 1.0f64)).ceil() as u64;
     let namespace = format!("jitter{}", std::process::id());
     let dir = std::env::temp_dir().join(&namespace);
     std::fs::create_dir_all(&dir).expect("temp dir");
@@ -144,6 +145,11 @@ fn main() {
             }
             while let Some(sample) = diagnostics.receive().unwrap() {
                 let d = *sample.payload();
+                // The first second is start-up (first touches of every buffer, iceoryx2
+                // connections): counted in the totals, left out of the percentiles.
+                if d.cycle_sequence < warmup_cycles {
+                    continue;
+                }
                 wake.push(d.actual_wakeup_ns.saturating_sub(d.scheduled_wakeup_ns));
                 compute.push(d.cycle_compute_ns);
                 for (s, v) in stages.iter_mut().zip(d.stage_compute_ns) {
