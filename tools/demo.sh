@@ -29,8 +29,14 @@ fi
 DGV_CONFIG_DIR="$root/configs" target/release/dgvd --config "$config" &
 dgvd_pid=$!
 sleep 0.5
-(cd tools/python && "$root/.venv/bin/python" bridge.py --driver "$driver" --namespace "$namespace" \
-  --task TwoArmLift --layout opposed --perturb --seed "$seed" --summary 2>/dev/null)
+log=$(mktemp)
+if ! (cd tools/python && "$root/.venv/bin/python" bridge.py --driver "$driver" --namespace "$namespace" \
+  --task TwoArmLift --layout opposed --perturb --seed "$seed" --summary 2>"$log"); then
+  echo "demo: the bridge failed:" >&2
+  tail -20 "$log" >&2
+  exit 1
+fi
+rm -f "$log"
 kill -TERM $dgvd_pid
 wait $dgvd_pid
 echo "demo done: dgvd exited 0 after its final hold"
