@@ -80,12 +80,7 @@ fn dgvd_publishes_increments_and_diagnostics_at_its_rate_and_holds_on_sigterm() 
         sequence += 1;
         joint_pub.send_copy(home_state(sequence)).unwrap();
         if !task_sent && start.elapsed() > Duration::from_millis(500) {
-            let mut c = TaskCommand::zeroed();
-            c.sequence = 1;
-            c.timestamp_ns = monotonic_ns();
-            c.command = TaskCommandKind::Start.as_u32();
-            c.arms = Arms::BOTH;
-            c.task_id = 42;
+            let mut c = TaskCommand::new(TaskCommandKind::Start, Arms::BOTH, 42, 1, monotonic_ns());
             c.set_instruction("lift the pot");
             task_pub.send_copy(c).unwrap();
             task_sent = true;

@@ -197,12 +197,14 @@ fn when_priors_stop_the_last_objects_are_kept_and_flagged_then_dgvd_holds() {
     let increments = open_subscriber::<_, ActionIncrements>(&node, &names.action_increments).unwrap();
     let mut js = driver(&ns);
     std::thread::sleep(Duration::from_millis(300));
-    let mut start = TaskCommand::zeroed();
-    start.sequence = 1;
-    start.timestamp_ns = monotonic_ns();
-    start.command = TaskCommandKind::Start.as_u32();
-    start.arms = Arms::BOTH;
-    task.send_copy(start).unwrap();
+    task.send_copy(TaskCommand::new(
+        TaskCommandKind::Start,
+        Arms::BOTH,
+        0,
+        1,
+        monotonic_ns(),
+    ))
+    .unwrap();
     for k in 1..=20 {
         let mut p = PerceptionPriors::zeroed();
         p.sequence = k;

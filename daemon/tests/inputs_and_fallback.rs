@@ -36,13 +36,7 @@ fn state(sequence: u64, timestamp_ns: u64) -> JointState {
 }
 
 fn command(kind: TaskCommandKind, sequence: u64, timestamp_ns: u64) -> TaskCommand {
-    let mut c = TaskCommand::zeroed();
-    c.command = kind.as_u32();
-    c.arms = Arms::BOTH;
-    c.sequence = sequence;
-    c.timestamp_ns = timestamp_ns;
-    c.task_id = 9;
-    c
+    TaskCommand::new(kind, Arms::BOTH, 9, sequence, timestamp_ns)
 }
 
 fn plan(pipeline: &mut Pipeline, inputs: &InputTracker, now_ns: u64) -> (PlannerStatus, StatusReason, u32) {

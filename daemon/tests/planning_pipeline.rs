@@ -85,12 +85,9 @@ fn with_a_model_the_pipeline_plans_within_the_limits_and_reports_every_stage() {
     let config = config_with(&path, "").unwrap();
     let (mut pipeline, limits) = build_pipeline(&config).unwrap();
     let mut inputs = InputTracker::new(InputLimits::new(&config, limits.clone()));
-    let mut start = TaskCommand::zeroed();
-    start.sequence = 1;
-    start.command = TaskCommandKind::Start.as_u32();
-    start.arms = Arms::BOTH;
-    start.task_id = 3;
-    inputs.offer_task_command(&start, 0).unwrap();
+    inputs
+        .offer_task_command(&TaskCommand::new(TaskCommandKind::Start, Arms::BOTH, 3, 1, 0), 0)
+        .unwrap();
     let mut out = ActionIncrements::zeroed();
     let mut perturbed_seen = 0;
     for k in 1..=40u64 {
@@ -141,11 +138,9 @@ fn a_single_arm_task_leaves_the_other_arm_still() {
     let config = config_with(&path, "").unwrap();
     let (mut pipeline, limits) = build_pipeline(&config).unwrap();
     let mut inputs = InputTracker::new(InputLimits::new(&config, limits));
-    let mut start = TaskCommand::zeroed();
-    start.sequence = 1;
-    start.command = TaskCommandKind::Start.as_u32();
-    start.arms = Arms::RIGHT;
-    inputs.offer_task_command(&start, 0).unwrap();
+    inputs
+        .offer_task_command(&TaskCommand::new(TaskCommandKind::Start, Arms::RIGHT, 0, 1, 0), 0)
+        .unwrap();
     let mut out = ActionIncrements::zeroed();
     let mut moved = 0.0f64;
     for k in 1..=5u64 {

@@ -207,6 +207,24 @@ zeroed_constructor!(
 );
 
 impl TaskCommand {
+    /// A command with an empty instruction (add one with
+    /// [`set_instruction`](Self::set_instruction)).
+    pub fn new(
+        kind: crate::TaskCommandKind,
+        arms: u32,
+        task_id: u64,
+        sequence: u64,
+        timestamp_ns: u64,
+    ) -> Self {
+        let mut m = Self::zeroed();
+        m.command = kind.as_u32();
+        m.arms = arms;
+        m.task_id = task_id;
+        m.sequence = sequence;
+        m.timestamp_ns = timestamp_ns;
+        m
+    }
+
     /// The instruction bytes in use (clamped to the buffer).
     pub fn instruction_bytes(&self) -> &[u8] {
         let len = (self.instruction_len as usize).min(INSTRUCTION_CAPACITY);

@@ -197,9 +197,7 @@ mod tests {
 
     #[test]
     fn task_commands_with_bad_codes_arms_or_text_are_rejected() {
-        let mut c = TaskCommand::zeroed();
-        c.command = TaskCommandKind::Start.as_u32();
-        c.arms = Arms::BOTH;
+        let mut c = TaskCommand::new(TaskCommandKind::Start, Arms::BOTH, 0, 0, 0);
         assert!(c.set_instruction("lift the pot with both arms"));
         assert_eq!(c.validate(), Ok(TaskCommandKind::Start));
 

@@ -61,17 +61,12 @@ fn priors(k: u64, t_ns: u64) -> PerceptionPriors {
 }
 
 fn task(k: u64, t_ns: u64) -> TaskCommand {
-    let mut c = TaskCommand::zeroed();
-    c.sequence = k;
-    c.timestamp_ns = t_ns;
-    c.command = if !k.is_multiple_of(2) {
+    let kind = if !k.is_multiple_of(2) {
         TaskCommandKind::Start
     } else {
         TaskCommandKind::Hold
-    }
-    .as_u32();
-    c.arms = Arms::BOTH;
-    c.task_id = k;
+    };
+    let mut c = TaskCommand::new(kind, Arms::BOTH, k, k, t_ns);
     c.set_instruction("lift the pot with both arms");
     c
 }

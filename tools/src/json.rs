@@ -153,12 +153,7 @@ pub fn task_command(
     sequence: u64,
     now_ns: u64,
 ) -> Result<TaskCommand, String> {
-    let mut m = TaskCommand::zeroed();
-    m.sequence = sequence;
-    m.timestamp_ns = now_ns;
-    m.command = kind.as_u32();
-    m.arms = arms;
-    m.task_id = task_id;
+    let mut m = TaskCommand::new(kind, arms, task_id, sequence, now_ns);
     if !m.set_instruction(instruction) {
         return Err(format!(
             "instruction is {} bytes: at most {} fit",

@@ -108,12 +108,14 @@ fn main() {
     let task = open_publisher::<_, TaskCommand>(&node, &names.task_command).unwrap();
     let diagnostics = open_subscriber::<_, Diagnostics>(&node, &names.diagnostics).unwrap();
     std::thread::sleep(Duration::from_millis(300));
-    let mut start = TaskCommand::zeroed();
-    start.sequence = 1;
-    start.timestamp_ns = monotonic_ns();
-    start.command = TaskCommandKind::Start.as_u32();
-    start.arms = Arms::BOTH;
-    task.send_copy(start).unwrap();
+    task.send_copy(TaskCommand::new(
+        TaskCommandKind::Start,
+        Arms::BOTH,
+        1,
+        1,
+        monotonic_ns(),
+    ))
+    .unwrap();
 
     let home = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785];
     let (mut wake, mut compute, mut stages) = (Vec::new(), Vec::new(), vec![Vec::new(); 8]);
