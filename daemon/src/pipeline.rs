@@ -177,13 +177,14 @@ impl Pipeline {
         self.samples_per_message
     }
 
-    /// Plans one cycle into `out`, which the caller provides (the loaned shared-memory sample).
-    pub fn plan(
-        &mut self,
+    /// Fills the header of `out` (sequences, t0, sample period, input flags) and returns the
+    /// input status it was derived from with the flags.
+    fn write_header(
+        &self,
         cycle: &CycleContext,
         inputs: &InputTracker,
         out: &mut ActionIncrements,
-    ) -> PlanReport {
+    ) -> (InputStatus, u32) {
         let status = inputs.status(cycle.now_ns);
         let task = inputs.task();
         let mut flags = 0;
@@ -206,6 +207,41 @@ impl Pipeline {
         out.t0_ns = cycle.t0_ns;
         out.sample_period_ns = self.sample_period_ns;
         out.input_flags = flags;
+        (status, flags)
+    }
+
+    /// Writes a stop with `status` and `reason` for this cycle, without planning (the final
+    /// message of a run).
+    pub fn stop(
+        &mut self,
+        cycle: &CycleContext,
+        inputs: &InputTracker,
+        out: &mut ActionIncrements,
+        status: PlannerStatus,
+        reason: StatusReason,
+    ) -> PlanReport {
+        let (_, flags) = self.write_header(cycle, inputs, out);
+        self.write_stop(out, inputs.joint_state(), status, reason);
+        PlanReport {
+            status,
+            reason,
+            input_flags: flags,
+            perturbed_node_count: 0,
+            object_count: inputs.priors().map_or(0, |p| p.object_count),
+            stage_compute_ns: [0; STAGE_COUNT],
+            safety_interventions: [0; SAFETY_REASON_COUNT],
+        }
+    }
+
+    /// Plans one cycle into `out`, which the caller provides (the loaned shared-memory sample).
+    pub fn plan(
+        &mut self,
+        cycle: &CycleContext,
+        inputs: &InputTracker,
+        out: &mut ActionIncrements,
+    ) -> PlanReport {
+        let (status, flags) = self.write_header(cycle, inputs, out);
+        let task = inputs.task();
 
         // A new (or no) task starts a new window.
         let current_task = task.active.then_some(task.task_id);

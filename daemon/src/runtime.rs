@@ -321,17 +321,9 @@ impl Daemon {
             t0_ns: now,
             now_ns: now,
         };
+        // No plan is computed for the last message: the model's work would be thrown away.
         self.publish_increments(|pipeline, inputs, out| {
-            let mut report = pipeline.plan(&cycle, inputs, out);
-            pipeline.write_stop(
-                out,
-                inputs.joint_state(),
-                PlannerStatus::Hold,
-                StatusReason::Shutdown,
-            );
-            report.status = PlannerStatus::Hold;
-            report.reason = StatusReason::Shutdown;
-            report
+            pipeline.stop(&cycle, inputs, out, PlannerStatus::Hold, StatusReason::Shutdown)
         });
     }
 }
