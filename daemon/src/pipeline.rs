@@ -166,9 +166,8 @@ impl Pipeline {
     ) {
         write_hold(out, measured, self.samples_per_message, status, reason);
         if let Some(state) = measured {
-            if self.timing.brake(state, out).is_err() {
-                write_hold(out, measured, self.samples_per_message, status, reason);
-            }
+            // A refused brake writes nothing, so the hold above stands.
+            let _ = self.timing.brake(state, out);
         }
     }
 
