@@ -1,7 +1,9 @@
 //! # dgv-tools — clients of the dgvd contract
 //!
-//! The `dgv` binary (echo, pub, top, record, replay, check-config, schema, model) and the
-//! [`recording`] format the recorder, the replayer, the trainer and the determinism and
+//! The `dgv` binary (echo, pub, top, record, replay, check-config, schema, model, train), the
+//! [`recording`] format the recorder, the replayer, the [`train`]er and the determinism and
 //! safety-invariant checks share.
 
+pub mod plot;
 pub mod recording;
+pub mod train;

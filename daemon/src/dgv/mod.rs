@@ -33,12 +33,79 @@ use graph::{GraphSettings, GraphWindow};
 use model::{ModelWeights, PROPRIO_DIMS};
 use network::{ActionChunk, DgvNetwork};
 
-/// Graph window + network, with the robot model they read.
-pub struct DgvPlanner {
+/// The graph-window stage on its own: FK of the measured state, then the next
+/// [`GraphStep`](graph::GraphStep) of the window. The planner runs it every cycle; the trainer
+/// (`dgv train`) replays recorded episodes through the same stage, so the features a model is
+/// trained on are built by the code that builds them at run time.
+pub struct GraphStage {
     window: GraphWindow,
-    network: DgvNetwork,
     robot: RobotModel,
     frames: Vec<Isometry3<f64>>,
+}
+
+impl GraphStage {
+    /// A stage for a window of `window` steps and up to `max_objects` objects.
+    pub fn new(window: usize, max_objects: usize, settings: GraphSettings, robot: RobotModel) -> Self {
+        Self {
+            window: GraphWindow::new(window, max_objects, settings, &robot.kinematics, &robot.collision),
+            frames: robot.kinematics.frame_buffer(),
+            robot,
+        }
+    }
+
+    /// FK of `state`, perturbation metric and the new step.
+    pub fn push(&mut self, state: &JointState, priors: Option<&PerceptionPriors>) -> &graph::GraphStep {
+        self.robot
+            .kinematics
+            .compute(&state.position_rad, &mut self.frames);
+        self.window
+            .push(state, &self.frames, priors, &mut self.robot.collision)
+    }
+
+    /// The graph window.
+    pub fn window(&self) -> &GraphWindow {
+        &self.window
+    }
+
+    /// The robot model (its collision model holds the newest step's link–object distances).
+    pub fn robot(&self) -> &RobotModel {
+        &self.robot
+    }
+
+    /// Forgets the window (task reset).
+    pub fn reset(&mut self) {
+        self.window.clear();
+    }
+}
+
+/// The graph settings the config asks for.
+pub fn graph_settings(config: &Config) -> GraphSettings {
+    GraphSettings {
+        perturbation_threshold: config.graph.perturbation_threshold,
+        operating_distance_m: config.graph.operating_distance_m,
+        local_update: config.model.local_update,
+        joint_object_edges: config.model.joint_object_edges,
+        rebuild_period: config.graph.rebuild_period,
+    }
+}
+
+/// The proprioceptive input appended to the readout: the 14 joint positions (rad) and the two
+/// gripper widths over the open width.
+pub fn proprioception(state: &JointState) -> [f32; PROPRIO_DIMS] {
+    let mut proprio = [0.0f32; PROPRIO_DIMS];
+    for (p, q) in proprio.iter_mut().zip(&state.position_rad) {
+        *p = *q as f32;
+    }
+    for arm in 0..ARM_COUNT {
+        proprio[JOINT_COUNT + arm] = (state.gripper_width_m[arm] / crate::hold::GRIPPER_OPEN_WIDTH_M) as f32;
+    }
+    proprio
+}
+
+/// Graph stage + network.
+pub struct DgvPlanner {
+    graph: GraphStage,
+    network: DgvNetwork,
     sampling: Option<u64>,
 }
 
@@ -51,12 +118,9 @@ impl DgvPlanner {
         settings: GraphSettings,
         robot: RobotModel,
     ) -> Self {
-        let graph = GraphWindow::new(window, max_objects, settings, &robot.kinematics, &robot.collision);
         Self {
-            window: graph,
+            graph: GraphStage::new(window, max_objects, settings, robot),
             network: DgvNetwork::new(weights, window, max_objects),
-            frames: robot.kinematics.frame_buffer(),
-            robot,
             sampling: None,
         }
     }
@@ -68,7 +132,7 @@ impl DgvPlanner {
 
     /// The graph window.
     pub fn window(&self) -> &GraphWindow {
-        &self.window
+        self.graph.window()
     }
 
     /// The network.
@@ -78,12 +142,12 @@ impl DgvPlanner {
 
     /// The robot model (its collision model holds the newest step's link–object distances).
     pub fn robot(&self) -> &RobotModel {
-        &self.robot
+        self.graph.robot()
     }
 
     /// Forgets the window (task reset).
     pub fn reset(&mut self) {
-        self.window.clear();
+        self.graph.reset();
     }
 
     /// A planner as the config asks for it, after checking that the config's ablation
@@ -122,13 +186,7 @@ impl DgvPlanner {
                 allowed: format!("1..={} (the model's temporal lag table)", spec.window),
             });
         }
-        let settings = GraphSettings {
-            perturbation_threshold: config.graph.perturbation_threshold,
-            operating_distance_m: config.graph.operating_distance_m,
-            local_update: m.local_update,
-            joint_object_edges: m.joint_object_edges,
-            rebuild_period: config.graph.rebuild_period,
-        };
+        let settings = graph_settings(config);
         let mut planner = Self::new(
             weights,
             config.graph.window,
@@ -142,11 +200,7 @@ impl DgvPlanner {
 
     /// Graph-window stage: FK of `state`, perturbation metric and the new step.
     pub fn push(&mut self, state: &JointState, priors: Option<&PerceptionPriors>) {
-        self.robot
-            .kinematics
-            .compute(&state.position_rad, &mut self.frames);
-        self.window
-            .push(state, &self.frames, priors, &mut self.robot.collision);
+        self.graph.push(state, priors);
     }
 
     /// GNN stage for the newest step (after [`push`](Self::push)): ΔΠ. `incremental`: encode
@@ -154,19 +208,13 @@ impl DgvPlanner {
     /// window (same result, more work).
     pub fn infer(&mut self, state: &JointState, incremental: bool) -> &ActionChunk {
         if incremental {
-            self.network.encode_newest(&self.window);
+            self.network.encode_newest(self.graph.window());
         } else {
-            self.network.recompute_window(&self.window);
+            self.network.recompute_window(self.graph.window());
         }
-        let mut proprio = [0.0f32; PROPRIO_DIMS];
-        for (p, q) in proprio.iter_mut().zip(&state.position_rad) {
-            *p = *q as f32;
-        }
-        for arm in 0..ARM_COUNT {
-            proprio[JOINT_COUNT + arm] =
-                (state.gripper_width_m[arm] / crate::hold::GRIPPER_OPEN_WIDTH_M) as f32;
-        }
-        self.network.infer(&self.window, &proprio, self.sampling.as_mut())
+        let proprio = proprioception(state);
+        self.network
+            .infer(self.graph.window(), &proprio, self.sampling.as_mut())
     }
 
     /// One cycle: [`push`](Self::push) then [`infer`](Self::infer). `priors`: None for no

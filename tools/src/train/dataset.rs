@@ -1,0 +1,203 @@
+//! Episodes for training: a recorded MCAP episode replayed through the daemon's own graph stage
+//! ([`GraphStage`]), so every [`GraphStep`] the trainer sees is the one `dgvd` would have built
+//! from the same messages.
+//!
+//! One training sample per applied action (one per control step): the joint state it was
+//! computed from (matched by sequence), the newest priors received before it, and the action
+//! chunk label. The label of step `t`, position `k` of the chunk, is the increment of the
+//! applied joint targets, `target(t+k) − target(t+k−1)` with `target(t−1) = q(t)` (the measured
+//! position), then the gripper command of step `t+k`; past the end of the episode the arm holds
+//! its last target (zero increment, last gripper command). This is exactly what the pipeline
+//! does with a chunk: it accumulates the increments from the measured position.
+
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+use dgv_daemon::dgv::graph::{GraphSettings, GraphStep};
+use dgv_daemon::dgv::model::{ACTION_DIMS, PROPRIO_DIMS};
+use dgv_daemon::dgv::{proprioception, GraphStage};
+use dgv_daemon::robot::RobotModel;
+use dgv_ipc::limits::{ARM_COUNT, JOINT_COUNT};
+use dgv_ipc::{ActionIncrements, JointState, PerceptionPriors, Topic};
+
+use crate::recording::{Recording, RecordingError};
+
+/// One recorded episode, as training samples.
+#[derive(Debug, Clone)]
+pub struct Episode {
+    /// Where it came from.
+    pub path: PathBuf,
+    /// The graph step of every sample.
+    pub steps: Vec<GraphStep>,
+    /// Proprioception of every sample (as the planner computes it).
+    pub proprio: Vec<[f32; PROPRIO_DIMS]>,
+    /// Measured joint positions (rad) of every sample.
+    pub measured_rad: Vec<[f64; JOINT_COUNT]>,
+    /// Applied joint targets (rad) of every sample.
+    pub target_rad: Vec<[f64; JOINT_COUNT]>,
+    /// Applied gripper commands in [0, 1] of every sample.
+    pub gripper: Vec<[f64; ARM_COUNT]>,
+    /// The joint states themselves (for replay through the runtime).
+    pub joint_states: Vec<JointState>,
+    /// The priors each sample saw (index into `priors_messages`), if any.
+    pub priors_index: Vec<Option<usize>>,
+    /// Every priors message of the episode.
+    pub priors_messages: Vec<PerceptionPriors>,
+    /// Robosuite's success check at the end of the episode.
+    pub success: bool,
+}
+
+/// An episode that cannot be used.
+#[derive(Debug)]
+pub enum DatasetError {
+    /// The recording cannot be read.
+    Recording(PathBuf, RecordingError),
+    /// No directory entries or no usable episode.
+    Empty(String),
+    /// The recording lacks what training needs.
+    Incomplete(PathBuf, String),
+}
+
+impl fmt::Display for DatasetError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Recording(p, e) => write!(f, "{}: {e}", p.display()),
+            Self::Empty(what) => write!(f, "no episodes: {what}"),
+            Self::Incomplete(p, what) => write!(f, "{}: {what}", p.display()),
+        }
+    }
+}
+
+impl std::error::Error for DatasetError {}
+
+impl Episode {
+    /// Samples in the episode.
+    pub fn len(&self) -> usize {
+        self.steps.len()
+    }
+
+    /// No samples.
+    pub fn is_empty(&self) -> bool {
+        self.steps.is_empty()
+    }
+
+    /// Reads `path` and replays it through a fresh graph stage of `window` steps.
+    pub fn load(
+        path: &Path,
+        robot: RobotModel,
+        window: usize,
+        max_objects: usize,
+        settings: GraphSettings,
+    ) -> Result<Self, DatasetError> {
+        let recording = Recording::open(path).map_err(|e| DatasetError::Recording(path.into(), e))?;
+        let success = recording.metadata.get("success").is_some_and(|s| s == "true");
+        let mut joint_states: Vec<JointState> = Vec::new();
+        let mut priors_messages: Vec<PerceptionPriors> = Vec::new();
+        let mut stage = GraphStage::new(window, max_objects, settings, robot);
+        let mut episode = Self {
+            path: path.into(),
+            steps: Vec::new(),
+            proprio: Vec::new(),
+            measured_rad: Vec::new(),
+            target_rad: Vec::new(),
+            gripper: Vec::new(),
+            joint_states: Vec::new(),
+            priors_index: Vec::new(),
+            priors_messages: Vec::new(),
+            success,
+        };
+        for message in &recording.messages {
+            match message.topic {
+                Topic::JointState => {
+                    if let Some(js) = message.decode::<JointState>() {
+                        joint_states.push(js);
+                    }
+                }
+                Topic::PerceptionPriors => {
+                    if let Some(p) = message.decode::<PerceptionPriors>() {
+                        priors_messages.push(p);
+                    }
+                }
+                Topic::AppliedActions => {
+                    let Some(applied) = message.decode::<ActionIncrements>() else {
+                        continue;
+                    };
+                    let Some(state) = joint_states
+                        .iter()
+                        .rev()
+                        .find(|s| s.sequence == applied.joint_state_sequence)
+                    else {
+                        continue;
+                    };
+                    let priors = priors_messages.len().checked_sub(1);
+                    stage.push(state, priors.map(|i| &priors_messages[i]));
+                    episode.steps.push(stage.window().step(0).clone());
+                    episode.proprio.push(proprioception(state));
+                    episode.measured_rad.push(state.position_rad);
+                    let mut target = state.position_rad;
+                    for (t, inc) in target.iter_mut().zip(&applied.position_increment_rad[0]) {
+                        *t += inc;
+                    }
+                    episode.target_rad.push(target);
+                    episode.gripper.push(applied.gripper_command);
+                    episode.joint_states.push(*state);
+                    episode.priors_index.push(priors);
+                }
+                _ => {}
+            }
+        }
+        if episode.steps.is_empty() {
+            return Err(DatasetError::Incomplete(
+                path.into(),
+                "no applied_actions matching a recorded joint_state".into(),
+            ));
+        }
+        episode.priors_messages = priors_messages;
+        Ok(episode)
+    }
+
+    /// The chunk label of sample `t` (`[horizon × 16]`, see the module docs).
+    pub fn label(&self, t: usize, horizon: usize, out: &mut [f32]) {
+        let last = self.len() - 1;
+        for k in 0..horizon {
+            let row = &mut out[k * ACTION_DIMS..(k + 1) * ACTION_DIMS];
+            let s = (t + k).min(last);
+            for (j, value) in row[..JOINT_COUNT].iter_mut().enumerate() {
+                *value = if t + k > last {
+                    0.0
+                } else if k == 0 {
+                    (self.target_rad[t][j] - self.measured_rad[t][j]) as f32
+                } else {
+                    (self.target_rad[s][j] - self.target_rad[s - 1][j]) as f32
+                };
+            }
+            for a in 0..ARM_COUNT {
+                row[JOINT_COUNT + a] = self.gripper[s][a] as f32;
+            }
+        }
+    }
+}
+
+/// The episode files (`*.mcap`) of `dirs`, sorted by name.
+pub fn episode_files(dirs: &[PathBuf]) -> Result<Vec<PathBuf>, DatasetError> {
+    let mut files = Vec::new();
+    for dir in dirs {
+        if dir.is_file() {
+            files.push(dir.clone());
+            continue;
+        }
+        let entries =
+            std::fs::read_dir(dir).map_err(|e| DatasetError::Empty(format!("{}: {e}", dir.display())))?;
+        for entry in entries.flatten() {
+            let p = entry.path();
+            if p.extension().is_some_and(|e| e == "mcap") {
+                files.push(p);
+            }
+        }
+    }
+    files.sort();
+    if files.is_empty() {
+        return Err(DatasetError::Empty(format!("no .mcap files in {dirs:?}")));
+    }
+    Ok(files)
+}

@@ -1,0 +1,462 @@
+//! `dgv train`: behavioural cloning of the DGV model (paper §4.4) with candle on the CPU.
+//!
+//! Recorded episodes ([`dataset`]) are replayed through the daemon's own graph stage; the
+//! network ([`net`]) is trained on the GMM negative log-likelihood of the normalized action
+//! chunk, an L2 term that trains the MLP refinement toward the label, and the paper's L2
+//! penalty on successive increments of the refined chunk. The split is by episode, the action
+//! and feature normalization are fitted on the training episodes and stored in the model file,
+//! `--seed` fixes initialization, split and batch order (so a run is deterministic), the best
+//! epoch by validation NLL is kept and training stops after `patience` epochs without
+//! improvement. Loss curves go to `<out>.csv` and `<out>.png`, a summary to `<out>.json`.
+//!
+//! Variants: the full model and the paper's ablations (w/o STG: no temporal attention; w/o
+//! DSG: no GAT local update, perturbed objects enter only at the periodic rebuild; w/o JOC: no
+//! joint–object edges; w/o DA: one GMM mode).
+
+pub mod dataset;
+pub mod net;
+
+use std::fmt;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use candle_core::{DType, Device, Tensor};
+use candle_nn::{AdamW, Optimizer, ParamsAdamW};
+use dgv_daemon::config::Config;
+use dgv_daemon::dgv::graph_settings;
+use dgv_daemon::dgv::model::{ModelSpec, ModelWeights};
+use dgv_daemon::robot::RobotModel;
+
+use crate::plot::{Chart, Series};
+use dataset::{episode_files, DatasetError, Episode};
+use net::{loss, Batch, LossWeights, Normalization, TrainNet};
+
+/// Which model the run trains.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Variant {
+    /// Every component.
+    Full,
+    /// w/o STG: no temporal attention.
+    NoTemporal,
+    /// w/o DSG: no GAT local subgraph update.
+    NoLocalUpdate,
+    /// w/o JOC: no joint–object edges.
+    NoJointObject,
+    /// w/o DA: a single GMM mode.
+    SingleMode,
+}
+
+impl Variant {
+    /// Parses `full`, `no-stg`, `no-dsg`, `no-joc`, `no-da`.
+    pub fn parse(s: &str) -> Option<Self> {
+        Some(match s {
+            "full" => Self::Full,
+            "no-stg" => Self::NoTemporal,
+            "no-dsg" => Self::NoLocalUpdate,
+            "no-joc" => Self::NoJointObject,
+            "no-da" => Self::SingleMode,
+            _ => return None,
+        })
+    }
+
+    /// The spec of this variant from the full model's dimensions.
+    pub fn apply(self, mut spec: ModelSpec) -> ModelSpec {
+        match self {
+            Self::Full => {}
+            Self::NoTemporal => spec.temporal = false,
+            Self::NoLocalUpdate => spec.local_update = false,
+            Self::NoJointObject => spec.joint_object_edges = false,
+            Self::SingleMode => spec.modes = 1,
+        }
+        spec
+    }
+}
+
+/// Everything a training run needs.
+#[derive(Debug, Clone)]
+pub struct TrainOptions {
+    /// Episode files or directories of them.
+    pub data: Vec<PathBuf>,
+    /// Output model file.
+    pub out: PathBuf,
+    /// Config (graph settings, window, max objects, URDF) — the one dgvd will run with.
+    pub config: Config,
+    /// Model dimensions and variant.
+    pub spec: ModelSpec,
+    /// Most epochs.
+    pub epochs: usize,
+    /// Stop after this many epochs without a better validation NLL.
+    pub patience: usize,
+    /// AdamW learning rate.
+    pub learning_rate: f64,
+    /// Episodes per optimizer step.
+    pub batch_episodes: usize,
+    /// Fraction of episodes held out for validation.
+    pub validation_fraction: f64,
+    /// Seed of initialization, split and batch order.
+    pub seed: u64,
+    /// Also train on failed episodes.
+    pub include_failures: bool,
+    /// Objective weights.
+    pub loss_weights: LossWeights,
+    /// Global gradient-norm clip.
+    pub clip_norm: f64,
+    /// Print a progress line on stderr.
+    pub progress: bool,
+}
+
+/// Why a run failed.
+#[derive(Debug)]
+pub enum TrainError {
+    /// The dataset.
+    Data(DatasetError),
+    /// A bad option.
+    Option(String),
+    /// candle.
+    Tensor(candle_core::Error),
+    /// Writing outputs.
+    Io(PathBuf, std::io::Error),
+}
+
+impl fmt::Display for TrainError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Self::Data(e) => write!(f, "dataset: {e}"),
+            Self::Option(e) => write!(f, "{e}"),
+            Self::Tensor(e) => write!(f, "tensor: {e}"),
+            Self::Io(p, e) => write!(f, "{}: {e}", p.display()),
+        }
+    }
+}
+
+impl std::error::Error for TrainError {}
+
+impl From<candle_core::Error> for TrainError {
+    fn from(e: candle_core::Error) -> Self {
+        Self::Tensor(e)
+    }
+}
+
+impl From<DatasetError> for TrainError {
+    fn from(e: DatasetError) -> Self {
+        Self::Data(e)
+    }
+}
+
+/// One epoch's figures.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EpochRecord {
+    /// 1-based.
+    pub epoch: usize,
+    /// Mean training objective.
+    pub train_loss: f64,
+    /// Mean training NLL (per action dimension).
+    pub train_nll: f64,
+    /// Validation NLL (per action dimension).
+    pub validation_nll: f64,
+    /// Validation refinement L2 (normalized units).
+    pub validation_refine: f64,
+    /// Wall time of the epoch (s).
+    pub seconds: f64,
+}
+
+/// What a run produced.
+#[derive(Debug, Clone)]
+pub struct TrainReport {
+    /// Per-epoch figures.
+    pub epochs: Vec<EpochRecord>,
+    /// The kept epoch.
+    pub best_epoch: usize,
+    /// Its validation NLL.
+    pub best_validation_nll: f64,
+    /// Episodes used for training / validation, and samples.
+    pub train_episodes: usize,
+    /// Validation episodes.
+    pub validation_episodes: usize,
+    /// Training samples.
+    pub train_samples: usize,
+    /// Whole run (s).
+    pub wall_seconds: f64,
+    /// The trained weights (also written to `out`).
+    pub weights: ModelWeights,
+}
+
+/// Loads the episodes of `options.data` replayed through the graph stage the config implies
+/// for `spec` (the ablation switches change the graph).
+pub fn load_episodes(options: &TrainOptions) -> Result<Vec<Episode>, TrainError> {
+    let mut config = options.config.clone();
+    config.model.local_update = options.spec.local_update;
+    config.model.joint_object_edges = options.spec.joint_object_edges;
+    let settings = graph_settings(&config);
+    let mut episodes = Vec::new();
+    for path in episode_files(&options.data)? {
+        let robot = RobotModel::load(&config.robot.urdf, config.graph.max_objects)
+            .map_err(|e| TrainError::Option(format!("robot.urdf: {e}")))?;
+        let e = Episode::load(
+            &path,
+            robot,
+            options.spec.window,
+            config.graph.max_objects,
+            settings,
+        )?;
+        if e.success || options.include_failures {
+            episodes.push(e);
+        }
+    }
+    if episodes.len() < 2 {
+        return Err(TrainError::Data(DatasetError::Empty(format!(
+            "{} usable episodes (need ≥ 2: one to train, one to validate)",
+            episodes.len()
+        ))));
+    }
+    Ok(episodes)
+}
+
+/// SplitMix64: seeded shuffles.
+struct Rng(u64);
+
+impl Rng {
+    fn next(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        z ^ (z >> 31)
+    }
+
+    fn shuffle<T>(&mut self, v: &mut [T]) {
+        for i in (1..v.len()).rev() {
+            let j = (self.next() % (i as u64 + 1)) as usize;
+            v.swap(i, j);
+        }
+    }
+}
+
+fn scalar(t: &Tensor) -> Result<f64, TrainError> {
+    Ok(t.to_dtype(DType::F64)?.to_scalar::<f64>()?)
+}
+
+/// Scales every gradient so the global norm is at most `max_norm`; returns the norm before.
+pub fn clip_gradients(
+    grads: &mut candle_core::backprop::GradStore,
+    vars: &[candle_core::Var],
+    max_norm: f64,
+) -> Result<f64, TrainError> {
+    let mut total = 0.0;
+    for v in vars {
+        if let Some(g) = grads.get(v.as_tensor()) {
+            total += scalar(&g.sqr()?.sum_all()?)?;
+        }
+    }
+    let norm = total.sqrt();
+    if norm > max_norm && norm.is_finite() {
+        let scale = max_norm / norm;
+        for v in vars {
+            if let Some(g) = grads.get(v.as_tensor()) {
+                let scaled = (g * scale)?;
+                grads.insert(v.as_tensor(), scaled);
+            }
+        }
+    }
+    Ok(norm)
+}
+
+/// Trains on already loaded `episodes` (see [`load_episodes`]) and writes the model file and
+/// the curves.
+pub fn train(options: &TrainOptions, episodes: &[Episode]) -> Result<TrainReport, TrainError> {
+    let started = Instant::now();
+    let spec = options.spec;
+    if options.batch_episodes == 0 {
+        return Err(TrainError::Option("--batch-episodes must be ≥ 1".into()));
+    }
+    if !(0.0..1.0).contains(&options.validation_fraction) {
+        return Err(TrainError::Option(format!(
+            "--validation-fraction = {} is out of range: allowed [0, 1)",
+            options.validation_fraction
+        )));
+    }
+    let mut rng = Rng(options.seed);
+    let mut order: Vec<usize> = (0..episodes.len()).collect();
+    rng.shuffle(&mut order);
+    let validation_count =
+        ((episodes.len() as f64 * options.validation_fraction).round() as usize).clamp(1, episodes.len() - 1);
+    let (validation_ids, train_ids) = order.split_at(validation_count);
+    let train_set: Vec<&Episode> = train_ids.iter().map(|&i| &episodes[i]).collect();
+    let validation_set: Vec<&Episode> = validation_ids.iter().map(|&i| &episodes[i]).collect();
+    let train_samples: usize = train_set.iter().map(|e| e.len()).sum();
+
+    let norm = Normalization::fit(&train_set, spec.horizon);
+    let mut weights = ModelWeights::random(spec, options.seed);
+    norm.store(&mut weights);
+    let device = Device::Cpu;
+    let net = TrainNet::new(&weights, DType::F32, &device)?;
+    let vars = net.all_vars();
+    let mut optimizer = AdamW::new(
+        vars.clone(),
+        ParamsAdamW {
+            lr: options.learning_rate,
+            weight_decay: 1e-4,
+            ..Default::default()
+        },
+    )?;
+    let validation_batches: Vec<Batch> = validation_set
+        .chunks(options.batch_episodes.max(8))
+        .map(|chunk| Batch::new(chunk, &spec, &norm, DType::F32, &device))
+        .collect::<Result<_, _>>()?;
+
+    let mut records = Vec::new();
+    let mut best = (f64::INFINITY, 0usize);
+    let mut best_weights = weights.clone();
+    for epoch in 1..=options.epochs {
+        let t_epoch = Instant::now();
+        let mut shuffled = train_set.clone();
+        rng.shuffle(&mut shuffled);
+        let (mut sum_loss, mut sum_nll, mut seen) = (0.0, 0.0, 0usize);
+        let batches = shuffled.len().div_ceil(options.batch_episodes);
+        for (k, chunk) in shuffled.chunks(options.batch_episodes).enumerate() {
+            let batch = Batch::new(chunk, &spec, &norm, DType::F32, &device)?;
+            let forward = net.forward(&batch)?;
+            let l = loss(&forward, &batch.targets, spec.horizon, options.loss_weights)?;
+            let mut grads = l.total.backward()?;
+            clip_gradients(&mut grads, &vars, options.clip_norm)?;
+            optimizer.step(&grads)?;
+            let n = batch.samples;
+            sum_loss += scalar(&l.total)? * n as f64;
+            sum_nll += scalar(&l.nll)? * n as f64;
+            seen += n;
+            if options.progress {
+                let done = (k + 1) * 30 / batches;
+                eprint!(
+                    "\repoch {epoch:>3}/{} [{}{}] {:>3}/{batches} loss {:+.4}   ",
+                    options.epochs,
+                    "#".repeat(done),
+                    ".".repeat(30 - done),
+                    k + 1,
+                    sum_loss / seen as f64
+                );
+            }
+        }
+        let (mut v_nll, mut v_refine, mut v_n) = (0.0, 0.0, 0usize);
+        for batch in &validation_batches {
+            let forward = net.forward(batch)?;
+            let l = loss(&forward, &batch.targets, spec.horizon, options.loss_weights)?;
+            v_nll += scalar(&l.nll)? * batch.samples as f64;
+            v_refine += scalar(&l.refine)? * batch.samples as f64;
+            v_n += batch.samples;
+        }
+        let record = EpochRecord {
+            epoch,
+            train_loss: sum_loss / seen.max(1) as f64,
+            train_nll: sum_nll / seen.max(1) as f64,
+            validation_nll: v_nll / v_n.max(1) as f64,
+            validation_refine: v_refine / v_n.max(1) as f64,
+            seconds: t_epoch.elapsed().as_secs_f64(),
+        };
+        if options.progress {
+            eprintln!(
+                "\repoch {epoch:>3}/{}: train loss {:+.4} nll {:+.4} | val nll {:+.4} refine {:.4} | {:.1} s{}",
+                options.epochs,
+                record.train_loss,
+                record.train_nll,
+                record.validation_nll,
+                record.validation_refine,
+                record.seconds,
+                if record.validation_nll < best.0 { " *" } else { "" }
+            );
+        }
+        records.push(record);
+        if !record.validation_nll.is_finite() {
+            return Err(TrainError::Option(format!(
+                "validation NLL became {} at epoch {epoch}: lower --learning-rate",
+                record.validation_nll
+            )));
+        }
+        if record.validation_nll < best.0 {
+            best = (record.validation_nll, epoch);
+            net.store(&mut best_weights)?;
+        } else if epoch - best.1 >= options.patience {
+            break;
+        }
+    }
+    let report = TrainReport {
+        epochs: records,
+        best_epoch: best.1,
+        best_validation_nll: best.0,
+        train_episodes: train_set.len(),
+        validation_episodes: validation_set.len(),
+        train_samples,
+        wall_seconds: started.elapsed().as_secs_f64(),
+        weights: best_weights,
+    };
+    write_outputs(options, &report)?;
+    Ok(report)
+}
+
+fn with_extension(path: &Path, ext: &str) -> PathBuf {
+    let mut p = path.as_os_str().to_owned();
+    p.push(ext);
+    PathBuf::from(p)
+}
+
+fn write_outputs(options: &TrainOptions, report: &TrainReport) -> Result<(), TrainError> {
+    let io = |p: &Path| {
+        let p = p.to_path_buf();
+        move |e| TrainError::Io(p, e)
+    };
+    if let Some(dir) = options.out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(io(dir))?;
+    }
+    report.weights.save(&options.out).map_err(io(&options.out))?;
+    let csv = with_extension(&options.out, ".csv");
+    let mut f = std::fs::File::create(&csv).map_err(io(&csv))?;
+    writeln!(
+        f,
+        "epoch,train_loss,train_nll,validation_nll,validation_refine,seconds"
+    )
+    .map_err(io(&csv))?;
+    for r in &report.epochs {
+        writeln!(
+            f,
+            "{},{:.6},{:.6},{:.6},{:.6},{:.3}",
+            r.epoch, r.train_loss, r.train_nll, r.validation_nll, r.validation_refine, r.seconds
+        )
+        .map_err(io(&csv))?;
+    }
+    let png = with_extension(&options.out, ".png");
+    let chart = Chart::new("dgv train: nll per action dim", "epoch", "nll")
+        .series(Series::line(
+            "train",
+            report
+                .epochs
+                .iter()
+                .map(|r| (r.epoch as f64, r.train_nll))
+                .collect(),
+        ))
+        .series(Series::line(
+            "validation",
+            report
+                .epochs
+                .iter()
+                .map(|r| (r.epoch as f64, r.validation_nll))
+                .collect(),
+        ));
+    std::fs::write(&png, chart.to_png(640, 400)).map_err(io(&png))?;
+    let json = with_extension(&options.out, ".json");
+    let summary = serde_json::json!({
+        "model": options.out.display().to_string(),
+        "spec": format!("{:?}", options.spec),
+        "seed": options.seed,
+        "data": options.data.iter().map(|p| p.display().to_string()).collect::<Vec<_>>(),
+        "train_episodes": report.train_episodes,
+        "validation_episodes": report.validation_episodes,
+        "train_samples": report.train_samples,
+        "epochs_run": report.epochs.len(),
+        "best_epoch": report.best_epoch,
+        "best_validation_nll": report.best_validation_nll,
+        "mean_epoch_seconds": report.epochs.iter().map(|r| r.seconds).sum::<f64>() / report.epochs.len().max(1) as f64,
+        "wall_seconds": report.wall_seconds,
+    });
+    std::fs::write(&json, serde_json::to_string_pretty(&summary).expect("json")).map_err(io(&json))?;
+    Ok(())
+}
