@@ -132,6 +132,17 @@ enum ModelAction {
         /// The safetensors file.
         file: PathBuf,
     },
+    /// Open-loop agreement with recorded episodes, through the runtime planner.
+    Eval {
+        /// The safetensors file.
+        file: PathBuf,
+        /// Episode files (.mcap) or directories of them.
+        #[arg(required = true)]
+        data: Vec<PathBuf>,
+        /// Config (graph settings, URDF); the embedded default when absent.
+        #[arg(long)]
+        config: Option<PathBuf>,
+    },
     /// Write random (untrained) weights: for smoke tests of the planning path, never a robot.
     Init {
         /// Output file.
@@ -972,6 +983,42 @@ fn model(action: ModelAction) -> Result<(), Error> {
         ModelAction::Info { file } => {
             let w = ModelWeights::load(&file)?;
             println!("{}: {:?}", file.display(), w.spec);
+            Ok(())
+        }
+        ModelAction::Eval { file, data, config } => {
+            use dgv_tools::train::{evaluate_open_loop, load_episodes, net::LossWeights, TrainOptions};
+            let weights = ModelWeights::load(&file)?;
+            let config = match &config {
+                Some(path) => Config::from_file(path)?,
+                None => Config::embedded_default()?,
+            };
+            let options = TrainOptions {
+                data,
+                out: file.clone(),
+                config: config.clone(),
+                spec: weights.spec,
+                epochs: 0,
+                patience: 0,
+                learning_rate: 0.0,
+                batch_episodes: 1,
+                validation_fraction: 0.0,
+                seed: 0,
+                include_failures: true,
+                loss_weights: LossWeights { refine: 0.0, smoothness: 0.0 },
+                clip_norm: 0.0,
+                progress: false,
+            };
+            let episodes = load_episodes(&options)?;
+            let r = evaluate_open_loop(&weights, &episodes, &config)?;
+            println!(
+                "{}: {} episodes, {} samples: joint increment R² {:.3}, cosine {:.3}, gripper agreement {:.3}",
+                file.display(),
+                episodes.len(),
+                r.samples,
+                r.joint_r2,
+                r.joint_cosine,
+                r.gripper_agreement
+            );
             Ok(())
         }
         ModelAction::Init {

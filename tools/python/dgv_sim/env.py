@@ -5,6 +5,11 @@ import numpy as np
 TASKS = ("TwoArmLift", "TwoArmHandover", "TwoArmPegInHole", "TwoArmTransport")
 LAYOUTS = ("opposed", "parallel")
 CONTROL_FREQ = 20
+KP = 150.0
+DAMPING_RATIO = 1.0
+# robosuite's JOINT_POSITION controller commands q̈ = kp (q_des − q) − kd q̇ with
+# kd = 2 √kp ζ: it damps toward rest, so a moving arm lags its setpoint by (kd/kp) q̇.
+KD_OVER_KP = 2.0 * np.sqrt(KP) * DAMPING_RATIO / KP
 GRIPPER_OPEN_WIDTH_M = 0.08
 
 
@@ -16,8 +21,8 @@ def joint_position_controller():
     cfg["body_parts"]["right"] = {
         "type": "JOINT_POSITION",
         "input_type": "absolute",
-        "kp": 150,
-        "damping_ratio": 1,
+        "kp": KP,
+        "damping_ratio": DAMPING_RATIO,
         "impedance_mode": "fixed",
         "input_max": 10,
         "input_min": -10,
@@ -73,6 +78,20 @@ def gripper_widths(env):
         q = env.sim.data.qpos[idx]
         widths.append(float(np.clip(abs(q[0] - q[1]), 0.0, GRIPPER_OPEN_WIDTH_M)))
     return np.array(widths)
+
+
+def tracking_setpoint(start, increments, velocities, samples_per_step):
+    """The driver's job in simulation: the joint setpoint that makes the PD controller follow
+    dgvd's time-parameterized trajectory over the next control step. The trajectory's position
+    p and velocity v at the middle of the step give q_des = p + (kd/kp) v (velocity feed-forward
+    through the position gain), so the arm tracks the planned motion instead of lagging it.
+    `increments`/`velocities` are the message's samples (rad, rad/s) from `start`."""
+    n = len(increments)
+    if n == 0:
+        return np.array(start)
+    k = min(max(samples_per_step // 2, 1), n) - 1
+    position = start + increments[: k + 1].sum(axis=0)
+    return position + KD_OVER_KP * velocities[k]
 
 
 def step_joint_targets(env, q_target, gripper_command):

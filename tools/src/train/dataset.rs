@@ -4,11 +4,17 @@
 //!
 //! One training sample per applied action (one per control step): the joint state it was
 //! computed from (matched by sequence), the newest priors received before it, and the action
-//! chunk label. The label of step `t`, position `k` of the chunk, is the increment of the
-//! applied joint targets, `target(t+k) − target(t+k−1)` with `target(t−1) = q(t)` (the measured
-//! position), then the gripper command of step `t+k`; past the end of the episode the arm holds
-//! its last target (zero increment, last gripper command). This is exactly what the pipeline
-//! does with a chunk: it accumulates the increments from the measured position.
+//! chunk label. The label of step `t`, position `k` of the chunk, is the motion the
+//! demonstrator *intended* at step `t+k`, `target(t+k) − q(t+k)` (its joint target minus the
+//! measured position), then its gripper command; past the end of the episode the arm stays
+//! (zero increment, last gripper command). The pipeline accumulates a chunk's increments from
+//! the measured position and ruckig makes the path feasible.
+//!
+//! Why intent and not the measured motion `q(t+k+1) − q(t+k)`: the measured motion of a
+//! position-controlled arm is dominated by its current velocity (which is in the joint
+//! features), so a model fitted to it scores well open loop by continuing the motion, and
+//! closed loop it does not steer toward the goal (measured here: R² 0.93 open loop, 0/3
+//! closed loop). The demonstrator's intended step is goal-directed.
 
 use std::fmt;
 use std::path::{Path, PathBuf};
@@ -163,12 +169,10 @@ impl Episode {
             let row = &mut out[k * ACTION_DIMS..(k + 1) * ACTION_DIMS];
             let s = (t + k).min(last);
             for (j, value) in row[..JOINT_COUNT].iter_mut().enumerate() {
-                *value = if t + k > last {
-                    0.0
-                } else if k == 0 {
-                    (self.target_rad[t][j] - self.measured_rad[t][j]) as f32
+                *value = if t + k <= last {
+                    (self.target_rad[s][j] - self.measured_rad[s][j]) as f32
                 } else {
-                    (self.target_rad[s][j] - self.target_rad[s - 1][j]) as f32
+                    0.0
                 };
             }
             for a in 0..ARM_COUNT {

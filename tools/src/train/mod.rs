@@ -7,7 +7,7 @@
 //! and feature normalization are fitted on the training episodes and stored in the model file,
 //! `--seed` fixes initialization, split and batch order (so a run is deterministic), the best
 //! epoch by validation NLL is kept and training stops after `patience` epochs without
-//! improvement. Loss curves go to `<out>.csv` and `<out>.png`, a summary to `<out>.json`.
+//! improvement. Loss curves go to `<out>.csv` (one line per finished epoch) and `<out>.png`, a summary to `<out>.json`.
 //!
 //! Variants: the full model and the paper's ablations (w/o STG: no temporal attention; w/o
 //! DSG: no GAT local update, perturbed objects enter only at the periodic rebuild; w/o JOC: no
@@ -305,6 +305,13 @@ pub fn train(options: &TrainOptions, episodes: &[Episode]) -> Result<TrainReport
         .map(|chunk| Batch::new(chunk, &spec, &norm, DType::F32, &device))
         .collect::<Result<_, _>>()?;
 
+    let csv_path = with_extension(&options.out, ".csv");
+    if let Some(dir) = options.out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|e| TrainError::Io(dir.into(), e))?;
+    }
+    let io_csv = |e| TrainError::Io(csv_path.clone(), e);
+    let mut csv = std::fs::File::create(&csv_path).map_err(io_csv)?;
+    writeln!(csv, "epoch,train_loss,train_nll,validation_nll,validation_refine,seconds").map_err(io_csv)?;
     let mut records = Vec::new();
     let mut best = (f64::INFINITY, 0usize);
     let mut best_weights = weights.clone();
@@ -365,6 +372,17 @@ pub fn train(options: &TrainOptions, episodes: &[Episode]) -> Result<TrainReport
                 if record.validation_nll < best.0 { " *" } else { "" }
             );
         }
+        writeln!(
+            csv,
+            "{},{:.6},{:.6},{:.6},{:.6},{:.3}",
+            record.epoch,
+            record.train_loss,
+            record.train_nll,
+            record.validation_nll,
+            record.validation_refine,
+            record.seconds
+        )
+        .map_err(io_csv)?;
         records.push(record);
         if !record.validation_nll.is_finite() {
             return Err(TrainError::Option(format!(
@@ -404,25 +422,7 @@ fn write_outputs(options: &TrainOptions, report: &TrainReport) -> Result<(), Tra
         let p = p.to_path_buf();
         move |e| TrainError::Io(p, e)
     };
-    if let Some(dir) = options.out.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(io(dir))?;
-    }
     report.weights.save(&options.out).map_err(io(&options.out))?;
-    let csv = with_extension(&options.out, ".csv");
-    let mut f = std::fs::File::create(&csv).map_err(io(&csv))?;
-    writeln!(
-        f,
-        "epoch,train_loss,train_nll,validation_nll,validation_refine,seconds"
-    )
-    .map_err(io(&csv))?;
-    for r in &report.epochs {
-        writeln!(
-            f,
-            "{},{:.6},{:.6},{:.6},{:.6},{:.3}",
-            r.epoch, r.train_loss, r.train_nll, r.validation_nll, r.validation_refine, r.seconds
-        )
-        .map_err(io(&csv))?;
-    }
     let png = with_extension(&options.out, ".png");
     let chart = Chart::new("dgv train: nll per action dim", "epoch", "nll")
         .series(Series::line(
@@ -459,4 +459,84 @@ fn write_outputs(options: &TrainOptions, report: &TrainReport) -> Result<(), Tra
     });
     std::fs::write(&json, serde_json::to_string_pretty(&summary).expect("json")).map_err(io(&json))?;
     Ok(())
+}
+
+/// Open-loop agreement of a model with recorded episodes, computed through the daemon's own
+/// planner (the runtime path, incremental): for the first step of every chunk, the coefficient
+/// of determination R² of the joint increments, the mean cosine between predicted and
+/// recorded increments per arm, and how often the gripper command is on the recorded side of
+/// 0.5.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OpenLoopReport {
+    /// Samples compared.
+    pub samples: usize,
+    /// R² of the 14 joint increments of the chunk's first step.
+    pub joint_r2: f64,
+    /// Mean cosine similarity of each arm's first increment with the label.
+    pub joint_cosine: f64,
+    /// Gripper commands on the right side of 0.5.
+    pub gripper_agreement: f64,
+}
+
+/// Runs `episodes` (loaded for `weights.spec`) through a [`DgvPlanner`] built as dgvd builds it.
+pub fn evaluate_open_loop(
+    weights: &ModelWeights,
+    episodes: &[Episode],
+    config: &Config,
+) -> Result<OpenLoopReport, TrainError> {
+    use dgv_daemon::dgv::model::ACTION_DIMS;
+    use dgv_daemon::dgv::DgvPlanner;
+    use dgv_ipc::limits::{JOINTS_PER_ARM, JOINT_COUNT};
+    let mut config = config.clone();
+    config.model.temporal = weights.spec.temporal;
+    config.model.local_update = weights.spec.local_update;
+    config.model.joint_object_edges = weights.spec.joint_object_edges;
+    config.graph.window = weights.spec.window.min(config.graph.window);
+    let robot = || {
+        RobotModel::load(&config.robot.urdf, config.graph.max_objects)
+            .map_err(|e| TrainError::Option(format!("robot.urdf: {e}")))
+    };
+    let mut planner = DgvPlanner::from_config(&config, weights.clone(), robot()?)
+        .map_err(|e| TrainError::Option(e.to_string()))?;
+    let mut label = vec![0.0f32; weights.spec.action_len()];
+    let (mut n, mut sum, mut sum_sq, mut sse) = (0usize, [0.0f64; JOINT_COUNT], [0.0f64; JOINT_COUNT], 0.0);
+    let (mut cosine, mut arms, mut gripper_ok) = (0.0, 0usize, 0usize);
+    for e in episodes {
+        planner.reset();
+        for t in 0..e.len() {
+            let priors = e.priors_index[t].map(|i| &e.priors_messages[i]);
+            let chunk = planner.tick(&e.joint_states[t], priors, true);
+            e.label(t, weights.spec.horizon, &mut label);
+            for j in 0..JOINT_COUNT {
+                let (y, p) = (label[j] as f64, chunk.actions[j] as f64);
+                sum[j] += y;
+                sum_sq[j] += y * y;
+                sse += (y - p).powi(2);
+            }
+            for arm in 0..2 {
+                let r = arm * JOINTS_PER_ARM..(arm + 1) * JOINTS_PER_ARM;
+                let (y, p) = (&label[r.clone()], &chunk.actions[r]);
+                let dot: f64 = y.iter().zip(p).map(|(a, b)| (a * b) as f64).sum();
+                let ny: f64 = y.iter().map(|a| (a * a) as f64).sum::<f64>().sqrt();
+                let np: f64 = p.iter().map(|a| (a * a) as f64).sum::<f64>().sqrt();
+                if ny > 1e-9 && np > 1e-9 {
+                    cosine += dot / (ny * np);
+                    arms += 1;
+                }
+                let g = JOINT_COUNT + arm;
+                gripper_ok += usize::from((label[g] > 0.5) == (chunk.actions[g] > 0.5));
+            }
+            n += 1;
+        }
+    }
+    let _ = ACTION_DIMS;
+    let sst: f64 = (0..JOINT_COUNT)
+        .map(|j| sum_sq[j] - sum[j] * sum[j] / n.max(1) as f64)
+        .sum();
+    Ok(OpenLoopReport {
+        samples: n,
+        joint_r2: 1.0 - sse / sst.max(1e-12),
+        joint_cosine: cosine / arms.max(1) as f64,
+        gripper_agreement: gripper_ok as f64 / (2 * n).max(1) as f64,
+    })
 }

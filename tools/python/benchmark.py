@@ -1,0 +1,224 @@
+#!/usr/bin/env python3
+"""Task-success benchmark in robosuite with dgvd in the loop (real process, real shared memory).
+
+Each configuration (driver + model) runs `--seeds` seed groups × `--episodes` episodes on a
+task; success is robosuite's `_check_success()`. Episodes run in `--workers` parallel worker
+processes, each with its own dgvd (own namespace) per model. Every finished episode is appended
+to `<out>/episodes.jsonl`, so an interrupted run resumes where it stopped. At the end (or with
+`--report-only`) the table is written as `<out>/results.md`, `<out>/results.json` and a bar
+chart `<out>/results.png` (mean ± std over seed groups, like the paper's tables).
+
+Episode seeds are 100000 + 1000·group + index: never the demonstration seeds (0…).
+
+    .venv/bin/python tools/python/benchmark.py --out results/lift \\
+        --config "DGV=configs/models/dgv_lift.safetensors" --config "expert" \\
+        --task TwoArmLift --perturb --seeds 5 --episodes 50 --workers 2
+"""
+import argparse
+import json
+import multiprocessing as mp
+import os
+import pathlib
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+import types
+
+ROOT = pathlib.Path(__file__).resolve().parents[2]
+DGVD = ROOT / "target" / "release" / "dgvd"
+sys.path.insert(0, str(ROOT / "tools" / "python"))
+
+
+def parse_config(text):
+    """`NAME=MODEL_PATH` (dgvd drives with that model) or `expert` (the scripted expert)."""
+    if text == "expert":
+        return dict(name="expert", driver="expert", model=None)
+    name, _, model = text.partition("=")
+    if not model:
+        raise SystemExit(f"--config {text!r}: expected NAME=MODEL_PATH or expert")
+    path = pathlib.Path(model)
+    if not path.is_absolute():
+        path = ROOT / path
+    if not path.exists():
+        raise SystemExit(f"--config {text!r}: model file {path} does not exist")
+    return dict(name=name, driver="dgvd", model=str(path))
+
+
+def key(r):
+    return (r["config"], r["task"], r["layout"], bool(r["perturb"]), int(r["seed"]))
+
+
+def start_dgvd(model, namespace):
+    cfg = tempfile.NamedTemporaryFile("w", suffix=".toml", delete=False)
+    cfg.write(f'[daemon]\nnamespace = "{namespace}"\n[model]\npath = "{model}"\n')
+    cfg.close()
+    env = dict(os.environ, DGV_CONFIG_DIR=str(ROOT / "configs"))
+    proc = subprocess.Popen([str(DGVD), "--config", cfg.name], env=env, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True)
+    time.sleep(0.5)
+    if proc.poll() is not None:
+        raise RuntimeError(f"dgvd exited at start-up: {proc.stderr.read()}")
+    return proc, cfg.name
+
+
+def worker(jobs, results, worker_id, common):
+    import bridge  # robosuite is imported here, once per worker
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    daemons = {}
+    ports = {}
+    try:
+        for job in iter(jobs.get, None):
+            c = job["config"]
+            if c["driver"] == "dgvd" and c["model"] not in daemons:
+                namespace = f"bench{os.getpid()}_{len(daemons)}"
+                daemons[c["model"]] = start_dgvd(c["model"], namespace)
+                ports[c["model"]] = bridge.Ports(namespace)
+            args = types.SimpleNamespace(task=job["task"], layout=job["layout"], max_steps=common["max_steps"],
+                                         noise_m=common["noise_m"], perturb=job["perturb"], driver=c["driver"],
+                                         increment_timeout_s=0.5)
+            p = ports.get(c["model"]) if c["driver"] == "dgvd" else None
+            t0 = time.monotonic()
+            r = bridge.run_episode(args, p, job["index"], job["seed"])
+            r.update(config=c["name"], model=c["model"], perturb=job["perturb"], group=job["group"],
+                     wall_s=time.monotonic() - t0, worker=worker_id)
+            results.put(r)
+    finally:
+        for proc, cfg in daemons.values():
+            proc.send_signal(signal.SIGTERM)
+            proc.wait(timeout=10)
+            os.unlink(cfg)
+        results.put(("done", worker_id))
+
+
+def mean_std(xs):
+    if not xs:
+        return float("nan"), float("nan")
+    m = sum(xs) / len(xs)
+    var = sum((x - m) ** 2 for x in xs) / (len(xs) - 1) if len(xs) > 1 else 0.0
+    return m, var ** 0.5
+
+
+def report(out, records):
+    groups = {}
+    for r in records:
+        groups.setdefault((r["config"], r["task"], r["layout"], bool(r["perturb"])), []).append(r)
+    rows = []
+    for (config, task, layout, perturb), rs in sorted(groups.items()):
+        per_group = {}
+        for r in rs:
+            per_group.setdefault(r["group"], []).append(bool(r["success"]))
+        rates = [100.0 * sum(v) / len(v) for _, v in sorted(per_group.items())]
+        m, s = mean_std(rates)
+        steps = [r["steps"] for r in rs if r["success"]]
+        interventions = sum(r.get("safety_interventions", 0) or 0 for r in rs)
+        missed = sum(r.get("missed_increments", 0) for r in rs)
+        rows.append(dict(config=config, task=task, layout=layout, perturbation=perturb, seed_groups=len(rates),
+                         episodes=len(rs), success_mean_pct=m, success_std_pct=s, per_group_pct=rates,
+                         mean_steps_when_successful=(sum(steps) / len(steps)) if steps else None,
+                         safety_interventions=interventions, missed_increments=missed))
+    (out / "results.json").write_text(json.dumps(rows, indent=2))
+    lines = ["| config | task | layout | perturbation | seeds × episodes | success % (mean ± std) | steps to success | "
+             "safety interventions | missed increments |", "|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        per = r["episodes"] // max(r["seed_groups"], 1)
+        steps = f"{r['mean_steps_when_successful']:.0f}" if r["mean_steps_when_successful"] else "–"
+        lines.append(f"| {r['config']} | {r['task']} | {r['layout']} | {'yes' if r['perturbation'] else 'no'} | "
+                     f"{r['seed_groups']} × {per} | {r['success_mean_pct']:.1f} ± {r['success_std_pct']:.1f} | {steps} | "
+                     f"{r['safety_interventions']} | {r['missed_increments']} |")
+    (out / "results.md").write_text("\n".join(lines) + "\n")
+    bar_chart(out / "results.png", rows)
+    print("\n".join(lines))
+
+
+def bar_chart(path, rows):
+    from PIL import Image, ImageDraw
+    w, h, left, bottom = max(480, 110 * len(rows) + 100), 420, 60, 340
+    img = Image.new("RGB", (w, h), "white")
+    d = ImageDraw.Draw(img)
+    d.text((left, 10), "task success % (mean ± std over seed groups)", fill="black")
+    for pct in range(0, 101, 20):
+        y = bottom - int(pct * 3)
+        d.line([(left, y), (w - 20, y)], fill=(220, 220, 220))
+        d.text((10, y - 6), f"{pct}", fill="black")
+    colours = [(31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189), (140, 86, 75)]
+    for i, r in enumerate(rows):
+        x = left + 20 + i * 110
+        m, s = r["success_mean_pct"], r["success_std_pct"]
+        d.rectangle([x, bottom - int(m * 3), x + 60, bottom], fill=colours[i % len(colours)])
+        d.line([(x + 30, bottom - int((m + s) * 3)), (x + 30, bottom - int(max(m - s, 0) * 3))], fill="black", width=2)
+        d.text((x, bottom + 6), r["config"][:14], fill="black")
+        d.text((x, bottom + 20), f"{r['task'].replace('TwoArm', '')[:10]}", fill="black")
+        d.text((x, bottom + 34), f"{'pert.' if r['perturbation'] else 'clean'} {m:.0f}%", fill="black")
+    img.save(path)
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--out", required=True, type=pathlib.Path)
+    p.add_argument("--config", action="append", default=[], help="NAME=MODEL_PATH or expert (repeatable)")
+    p.add_argument("--task", default="TwoArmLift")
+    p.add_argument("--layout", default="opposed")
+    p.add_argument("--perturb", action="store_true")
+    p.add_argument("--seeds", type=int, default=5, help="seed groups")
+    p.add_argument("--episodes", type=int, default=50, help="episodes per seed group")
+    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--max-steps", type=int, default=250)
+    p.add_argument("--noise-m", type=float, default=0.005)
+    p.add_argument("--report-only", action="store_true")
+    args = p.parse_args()
+    args.out.mkdir(parents=True, exist_ok=True)
+    log = args.out / "episodes.jsonl"
+    records = [json.loads(l) for l in log.read_text().splitlines() if l.strip()] if log.exists() else []
+    if not args.report_only:
+        configs = [parse_config(c) for c in args.config] or [parse_config("expert")]
+        done = {key(r) for r in records}
+        jobs = []
+        for c in configs:
+            for g in range(args.seeds):
+                for i in range(args.episodes):
+                    seed = 100000 + 1000 * g + i
+                    job = dict(config=c, task=args.task, layout=args.layout, perturb=args.perturb, group=g, index=i, seed=seed)
+                    if (c["name"], args.task, args.layout, args.perturb, seed) not in done:
+                        jobs.append(job)
+        total = len(jobs)
+        print(f"{total} episodes to run ({len(records)} already in {log})", file=sys.stderr, flush=True)
+        if total:
+            ctx = mp.get_context("spawn")
+            q_jobs, q_results = ctx.Queue(), ctx.Queue()
+            for j in jobs:
+                q_jobs.put(j)
+            n = max(1, min(args.workers, total))
+            for _ in range(n):
+                q_jobs.put(None)
+            common = dict(max_steps=args.max_steps, noise_m=args.noise_m)
+            procs = [ctx.Process(target=worker, args=(q_jobs, q_results, k, common)) for k in range(n)]
+            for pr in procs:
+                pr.start()
+            finished, t0, wins = 0, time.monotonic(), {}
+            alive = n
+            with log.open("a") as f:
+                while alive:
+                    r = q_results.get()
+                    if isinstance(r, tuple):
+                        alive -= 1
+                        continue
+                    f.write(json.dumps(r) + "\n")
+                    f.flush()
+                    records.append(r)
+                    finished += 1
+                    w = wins.setdefault(r["config"], [0, 0])
+                    w[0] += bool(r["success"])
+                    w[1] += 1
+                    eta = (time.monotonic() - t0) / finished * (total - finished)
+                    rates = ", ".join(f"{k} {v[0]}/{v[1]}" for k, v in wins.items())
+                    print(f"[{finished}/{total}] {r['config']} seed {r['seed']}: {'success' if r['success'] else 'failure'} "
+                          f"({rates}; eta {eta / 60:.0f} min)", file=sys.stderr, flush=True)
+            for pr in procs:
+                pr.join()
+    report(args.out, records)
+
+
+if __name__ == "__main__":
+    main()
