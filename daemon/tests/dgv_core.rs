@@ -2,7 +2,7 @@
 //! incremental (cached) path against a full recompute, the ablation switches, model files.
 
 use dgv_daemon::dgv::graph::{perturbation_metric, EdgeKind, GraphSettings, JOINT_NODES, OBJECT_FEATURES};
-use dgv_daemon::dgv::model::{ModelError, ModelSpec, ModelWeights};
+use dgv_daemon::dgv::model::{Architecture, ModelError, ModelSpec, ModelWeights};
 use dgv_daemon::dgv::network::gat_fuse;
 use dgv_daemon::dgv::DgvPlanner;
 use dgv_daemon::robot::RobotModel;
@@ -13,6 +13,7 @@ const HOME: [f64; 7] = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785];
 
 fn spec() -> ModelSpec {
     ModelSpec {
+        architecture: Architecture::Dgv,
         hidden: 24,
         layers: 2,
         window: 8,

@@ -5,7 +5,7 @@
 #![allow(clippy::needless_range_loop)]
 
 use dgv_daemon::config::Config;
-use dgv_daemon::dgv::model::{ModelSpec, ModelWeights};
+use dgv_daemon::dgv::model::{Architecture, ModelSpec, ModelWeights};
 use dgv_daemon::inputs::{InputLimits, InputTracker};
 use dgv_daemon::pipeline::{CycleContext, Pipeline};
 use dgv_daemon::runtime::build_pipeline;
@@ -19,6 +19,7 @@ const HOME: [f64; 7] = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785];
 
 fn spec() -> ModelSpec {
     ModelSpec {
+        architecture: Architecture::Dgv,
         hidden: 16,
         layers: 2,
         window: 8,

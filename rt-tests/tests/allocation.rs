@@ -215,14 +215,14 @@ fn the_safety_filter_allocates_nothing() {
     assert!(interventions > 0, "some chunks were corrected");
 }
 
-#[test]
-fn dgv_inference_allocates_nothing_over_10000_ticks_with_16_objects_w8_and_perturbations() {
+fn assert_inference_allocates_nothing(architecture: dgv_daemon::dgv::model::Architecture) {
     use dgv_daemon::dgv::graph::GraphSettings;
     use dgv_daemon::dgv::model::{ModelSpec, ModelWeights};
     use dgv_daemon::dgv::DgvPlanner;
     let config = Config::embedded_default().unwrap();
     let robot = dgv_daemon::robot::RobotModel::load(&config.robot.urdf, 32).unwrap();
     let spec = ModelSpec {
+        architecture,
         hidden: 32,
         layers: 2,
         window: 8,
@@ -252,14 +252,25 @@ fn dgv_inference_allocates_nothing_over_10000_ticks_with_16_objects_w8_and_pertu
         }
         perturbed
     });
-    assert_eq!(count.allocations, 0, "{count:?}");
+    assert_eq!(count.allocations, 0, "{architecture:?}: {count:?}");
     assert!(perturbed >= 100, "perturbations happened: {perturbed}");
 }
 
 #[test]
+fn dgv_inference_allocates_nothing_over_10000_ticks_with_16_objects_w8_and_perturbations() {
+    assert_inference_allocates_nothing(dgv_daemon::dgv::model::Architecture::Dgv);
+}
+
+#[test]
+fn mlp_bc_inference_allocates_nothing_over_10000_ticks() {
+    assert_inference_allocates_nothing(dgv_daemon::dgv::model::Architecture::MlpBc);
+}
+
+#[test]
 fn the_planning_pipeline_with_a_model_allocates_nothing_over_10000_cycles() {
-    use dgv_daemon::dgv::model::ModelSpec;
+    use dgv_daemon::dgv::model::{Architecture, ModelSpec};
     let spec = ModelSpec {
+        architecture: Architecture::Dgv,
         hidden: 32,
         layers: 2,
         window: 8,

@@ -4,7 +4,7 @@
 use std::path::Path;
 
 use dgv_daemon::config::Config;
-use dgv_daemon::dgv::model::ModelSpec;
+use dgv_daemon::dgv::model::{Architecture, ModelSpec};
 use dgv_daemon::inputs::{InputLimits, InputTracker};
 use dgv_daemon::pipeline::CycleContext;
 use dgv_daemon::runtime::build_pipeline;
@@ -71,6 +71,7 @@ fn replaying_a_recorded_episode_twice_gives_byte_identical_increments() {
         Some("TwoArmLift")
     );
     let spec = ModelSpec {
+        architecture: Architecture::Dgv,
         hidden: 32,
         layers: 2,
         window: 8,

@@ -99,7 +99,6 @@ class Ports:
                     reason=dgv_ipc.STATUS_REASON.get(m.reason, m.reason),
                     start=np.array(m.start_position_rad[:]),
                     increments=np.array([m.position_increment_rad[k][:] for k in range(n)]) if n else np.zeros((0, 14)),
-                    velocity=np.array([m.velocity_rad_s[k][:] for k in range(n)]) if n else np.zeros((0, 14)),
                     period_ns=int(m.sample_period_ns),
                     gripper=np.array(m.gripper_command[:]),
                 )
@@ -155,8 +154,7 @@ def run_episode(args, ports, episode, seed):
             else:
                 key = f"{inc['status']}/{inc['reason']}"
                 stats["statuses"][key] = stats["statuses"].get(key, 0) + 1
-                per_step = int(round(1e9 / simenv.CONTROL_FREQ / max(inc["period_ns"], 1)))
-                q_target = simenv.tracking_setpoint(inc["start"], inc["increments"], inc["velocity"], per_step)
+                q_target = simenv.tracking_setpoint(inc["start"], inc["increments"])
                 gripper = inc["gripper"]
         if ports:
             ports.publish_applied(joint_sequence, simenv.joint_positions(env), q_target, gripper, task_id)

@@ -181,7 +181,7 @@ struct TrainArgs {
     /// Config the model will run under (window, graph settings, URDF); the embedded default when absent.
     #[arg(long)]
     config: Option<PathBuf>,
-    /// full, no-stg, no-dsg, no-joc or no-da (the paper's ablations).
+    /// full, no-stg, no-dsg, no-joc, no-da (the paper's ablations) or mlp-bc (the baseline).
     #[arg(long, default_value = "full")]
     variant: String,
     /// Hidden width D.
@@ -978,7 +978,7 @@ fn check_recordings(files: &[PathBuf], config: Option<&std::path::Path>) -> Resu
 }
 
 fn model(action: ModelAction) -> Result<(), Error> {
-    use dgv_daemon::dgv::model::{ModelSpec, ModelWeights};
+    use dgv_daemon::dgv::model::{Architecture, ModelSpec, ModelWeights};
     match action {
         ModelAction::Info { file } => {
             let w = ModelWeights::load(&file)?;
@@ -1031,6 +1031,7 @@ fn model(action: ModelAction) -> Result<(), Error> {
             seed,
         } => {
             let spec = ModelSpec {
+                architecture: Architecture::Dgv,
                 hidden,
                 layers: 2,
                 window,
@@ -1079,7 +1080,7 @@ fn run(cli: Cli) -> Result<(), Error> {
 }
 
 fn train(args: &TrainArgs) -> Result<(), Error> {
-    use dgv_daemon::dgv::model::ModelSpec;
+    use dgv_daemon::dgv::model::{Architecture, ModelSpec};
     use dgv_tools::train::{self as t, net::LossWeights, TrainOptions, Variant};
     let config = match &args.config {
         Some(path) => Config::from_file(path)?,
@@ -1087,7 +1088,7 @@ fn train(args: &TrainArgs) -> Result<(), Error> {
     };
     let variant = Variant::parse(&args.variant).ok_or_else(|| {
         format!(
-            "--variant `{}` is unknown: allowed full, no-stg, no-dsg, no-joc, no-da",
+            "--variant `{}` is unknown: allowed full, no-stg, no-dsg, no-joc, no-da, mlp-bc",
             args.variant
         )
     })?;
@@ -1106,6 +1107,7 @@ fn train(args: &TrainArgs) -> Result<(), Error> {
         }
     }
     let spec = variant.apply(ModelSpec {
+        architecture: Architecture::Dgv,
         hidden: args.hidden,
         layers: args.layers,
         window: config.graph.window,

@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use candle_core::{DType, Device, Tensor};
 use dgv_daemon::config::Config;
 use dgv_daemon::dgv::graph_settings;
-use dgv_daemon::dgv::model::{ModelSpec, ModelWeights};
+use dgv_daemon::dgv::model::{Architecture, ModelSpec, ModelWeights};
 use dgv_daemon::dgv::DgvPlanner;
 use dgv_daemon::robot::RobotModel;
 use dgv_tools::train::dataset::Episode;
@@ -22,6 +22,7 @@ const FIXTURE: &str = concat!(
 
 fn spec(hidden: usize, modes: usize, horizon: usize) -> ModelSpec {
     ModelSpec {
+        architecture: Architecture::Dgv,
         hidden,
         layers: 2,
         window: 8,
@@ -82,7 +83,7 @@ fn runtime_vs_trainer(spec: ModelSpec, seed: u64) -> (f32, usize, usize) {
     );
     let net = TrainNet::new(&weights, DType::F32, &Device::Cpu).unwrap();
     let batch = Batch::new(&[&e], &spec, &norm, DType::F32, &Device::Cpu).unwrap();
-    if spec.local_update {
+    if spec.local_update && spec.architecture == Architecture::Dgv {
         assert!(
             batch.perturbed_objects() > 0,
             "the fixture exercises the GAT local update"
@@ -131,6 +132,13 @@ fn trainer_forward_equals_the_runtime_planner_within_1e_5() {
             },
         ),
         ("no-da", spec(16, 1, 4)),
+        (
+            "mlp-bc",
+            ModelSpec {
+                architecture: Architecture::MlpBc,
+                ..spec(32, 3, 4)
+            },
+        ),
     ] {
         let (worst, same_mode, steps) = runtime_vs_trainer(s, 7);
         println!("{name}: {steps} steps, most likely mode equal on {same_mode}, max |ΔΠ_runtime − ΔΠ_trainer| = {worst:.3e} rad");
@@ -143,9 +151,7 @@ fn trainer_forward_equals_the_runtime_planner_within_1e_5() {
     }
 }
 
-#[test]
-fn every_parameter_receives_a_nonzero_gradient() {
-    let s = spec(16, 3, 4);
+fn assert_every_parameter_has_gradient(s: ModelSpec) {
     let e = episode(&s);
     let norm = Normalization::fit(&[&e], s.horizon);
     let mut w = ModelWeights::random(s, 3);
@@ -158,19 +164,22 @@ fn every_parameter_receives_a_nonzero_gradient() {
     let mut dead = Vec::new();
     for (name, var) in &net.vars {
         let g = grads.get(var.as_tensor());
-        let norm = g.map_or(0.0, |g| {
-            g.sqr().unwrap().sum_all().unwrap().to_scalar::<f32>().unwrap()
-        });
+        let norm = g.map_or(0.0, |g| g.sqr().unwrap().sum_all().unwrap().to_scalar::<f32>().unwrap());
         if !(norm > 0.0 && norm.is_finite()) {
             dead.push(format!("{name} (|g|² = {norm})"));
         }
     }
-    assert!(dead.is_empty(), "parameters without gradient: {dead:?}");
-    assert_eq!(
-        net.vars.len(),
-        s.tensor_shapes().len() - 6,
-        "every tensor but the 6 norm.* is trained"
-    );
+    assert!(dead.is_empty(), "{:?}: parameters without gradient: {dead:?}", s.architecture);
+    assert_eq!(net.vars.len(), s.tensor_shapes().len() - 6, "every tensor but the 6 norm.* is trained");
+}
+
+#[test]
+fn every_parameter_receives_a_nonzero_gradient() {
+    assert_every_parameter_has_gradient(spec(16, 3, 4));
+    assert_every_parameter_has_gradient(ModelSpec {
+        architecture: Architecture::MlpBc,
+        ..spec(32, 3, 4)
+    });
 }
 
 #[test]

@@ -4,10 +4,10 @@
 //! ([`linalg`]). [`DgvPlanner`] is the stage the pipeline calls: one step in, ΔΠ out.
 //!
 //! ```
-//! use dgv_daemon::dgv::{model::{ModelSpec, ModelWeights}, DgvPlanner, graph::GraphSettings};
+//! use dgv_daemon::dgv::{model::{Architecture, ModelSpec, ModelWeights}, DgvPlanner, graph::GraphSettings};
 //! use dgv_daemon::robot::RobotModel;
 //! let robot = RobotModel::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/robots/dual_panda.urdf").as_ref(), 16).unwrap();
-//! let spec = ModelSpec { hidden: 16, layers: 2, window: 4, modes: 3, horizon: 4, decoder_hidden: 32,
+//! let spec = ModelSpec { architecture: Architecture::Dgv, hidden: 16, layers: 2, window: 4, modes: 3, horizon: 4, decoder_hidden: 32,
 //!                        temporal: true, local_update: true, joint_object_edges: true };
 //! let settings = GraphSettings { perturbation_threshold: 0.05, operating_distance_m: 0.25,
 //!                                local_update: true, joint_object_edges: true, rebuild_period: 10 };
@@ -159,6 +159,8 @@ impl DgvPlanner {
     ) -> Result<Self, ConfigError> {
         let spec = weights.spec;
         let m = &config.model;
+        // The ablation switches are properties of the graph network; MLP-BC has none.
+        let graph_network = spec.architecture == model::Architecture::Dgv;
         for (key, configured, trained) in [
             ("model.temporal", m.temporal, spec.temporal),
             ("model.local_update", m.local_update, spec.local_update),
@@ -168,7 +170,7 @@ impl DgvPlanner {
                 spec.joint_object_edges,
             ),
         ] {
-            if configured != trained {
+            if graph_network && configured != trained {
                 return Err(ConfigError::OutOfRange {
                     key: key.into(),
                     value: configured.to_string(),

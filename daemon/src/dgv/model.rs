@@ -9,22 +9,50 @@
 //! `temporal.lag` (`[W, D]`), `readout.object_score.weight` (`[1, D]`),
 //! `decoder.hidden.{weight,bias}`, `decoder.output.{weight,bias}`,
 //! `refine.hidden.{weight,bias}`, `refine.output.{weight,bias}`, and the normalization
-//! statistics `norm.{joint,object,action}.{mean,std}`.
+//! statistics `norm.{joint,object,action}.{mean,std}`. The MLP-BC baseline
+//! (`dgv.architecture = mlp_bc`) has `mlp.input.{weight,bias}` and `mlp.hidden.{weight,bias}`
+//! instead of the graph network's tensors.
 
 use std::collections::{BTreeMap, HashMap};
 use std::fmt;
 use std::path::Path;
 
-use super::graph::{FEATURE_SPEC_VERSION, JOINT_FEATURES, OBJECT_FEATURES};
+use super::graph::{FEATURE_SPEC_VERSION, JOINT_FEATURES, JOINT_NODES, OBJECT_FEATURES};
 
 /// Per-step action dimensions: 14 joint increments + 2 gripper commands.
 pub const ACTION_DIMS: usize = 16;
 /// Proprioceptive inputs appended to the readout: 14 joint positions + 2 gripper widths.
 pub const PROPRIO_DIMS: usize = 16;
 
+/// Object slots of the MLP-BC baseline's flattened input (objects beyond are left out).
+pub const MLP_OBJECT_SLOTS: usize = 4;
+
+/// What computes the readout the GMM head decodes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Architecture {
+    /// The DGV graph network (encoders, GAT, typed GCN, temporal attention, pooling).
+    Dgv,
+    /// The MLP-BC baseline: the newest step's normalized joint features, the first
+    /// [`MLP_OBJECT_SLOTS`] objects' features (zero-padded) and the proprioception, flattened,
+    /// through two ReLU layers of width `hidden`; same GMM head and refinement.
+    MlpBc,
+}
+
+impl Architecture {
+    /// The metadata value.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Dgv => "dgv",
+            Self::MlpBc => "mlp_bc",
+        }
+    }
+}
+
 /// Dimensions and variant of a model.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct ModelSpec {
+    /// What computes the readout (the DGV network or the MLP-BC baseline).
+    pub architecture: Architecture,
     /// Hidden width D.
     pub hidden: usize,
     /// Spatial GCN layers L.
@@ -46,9 +74,18 @@ pub struct ModelSpec {
 }
 
 impl ModelSpec {
-    /// Readout width: arm-0 joints, arm-1 joints, pooled objects, proprioception.
+    /// Readout width: arm-0 joints, arm-1 joints, pooled objects, proprioception (DGV); the
+    /// last hidden layer (MLP-BC).
     pub fn readout(&self) -> usize {
-        3 * self.hidden + PROPRIO_DIMS
+        match self.architecture {
+            Architecture::Dgv => 3 * self.hidden + PROPRIO_DIMS,
+            Architecture::MlpBc => self.hidden,
+        }
+    }
+
+    /// Width of the MLP-BC baseline's flattened input.
+    pub fn mlp_input(&self) -> usize {
+        JOINT_NODES * JOINT_FEATURES + MLP_OBJECT_SLOTS * OBJECT_FEATURES + PROPRIO_DIMS
     }
 
     /// Flattened action chunk length H · 16.
@@ -64,31 +101,39 @@ impl ModelSpec {
     /// Every tensor the spec implies, with its shape.
     pub fn tensor_shapes(&self) -> Vec<(String, Vec<usize>)> {
         let d = self.hidden;
-        let mut t: Vec<(String, Vec<usize>)> = vec![
-            ("encoder.joint.weight".into(), vec![d, JOINT_FEATURES]),
-            ("encoder.joint.bias".into(), vec![d]),
-            ("encoder.object.weight".into(), vec![d, OBJECT_FEATURES]),
-            ("encoder.object.bias".into(), vec![d]),
-            ("gat.weight".into(), vec![d, d]),
-            ("gat.attention".into(), vec![2 * d]),
-        ];
-        for l in 0..self.layers {
-            for kind in [
-                "self",
-                "joint_joint",
-                "object_to_joint",
-                "joint_to_object",
-                "object_object",
-            ] {
-                t.push((format!("gcn.{l}.{kind}.weight"), vec![d, d]));
+        let mut t: Vec<(String, Vec<usize>)> = Vec::new();
+        if self.architecture == Architecture::MlpBc {
+            t.push(("mlp.input.weight".into(), vec![d, self.mlp_input()]));
+            t.push(("mlp.input.bias".into(), vec![d]));
+            t.push(("mlp.hidden.weight".into(), vec![d, d]));
+            t.push(("mlp.hidden.bias".into(), vec![d]));
+        } else {
+            t.extend([
+                ("encoder.joint.weight".into(), vec![d, JOINT_FEATURES]),
+                ("encoder.joint.bias".into(), vec![d]),
+                ("encoder.object.weight".into(), vec![d, OBJECT_FEATURES]),
+                ("encoder.object.bias".into(), vec![d]),
+                ("gat.weight".into(), vec![d, d]),
+                ("gat.attention".into(), vec![2 * d]),
+            ]);
+            for l in 0..self.layers {
+                for kind in [
+                    "self",
+                    "joint_joint",
+                    "object_to_joint",
+                    "joint_to_object",
+                    "object_object",
+                ] {
+                    t.push((format!("gcn.{l}.{kind}.weight"), vec![d, d]));
+                }
+                t.push((format!("gcn.{l}.bias"), vec![d]));
             }
-            t.push((format!("gcn.{l}.bias"), vec![d]));
+            for p in ["query", "key", "value", "output"] {
+                t.push((format!("temporal.{p}.weight"), vec![d, d]));
+            }
+            t.push(("temporal.lag".into(), vec![self.window, d]));
+            t.push(("readout.object_score.weight".into(), vec![1, d]));
         }
-        for p in ["query", "key", "value", "output"] {
-            t.push((format!("temporal.{p}.weight"), vec![d, d]));
-        }
-        t.push(("temporal.lag".into(), vec![self.window, d]));
-        t.push(("readout.object_score.weight".into(), vec![1, d]));
         let (r, h, a) = (self.readout(), self.decoder_hidden, self.action_len());
         t.push(("decoder.hidden.weight".into(), vec![h, r]));
         t.push(("decoder.hidden.bias".into(), vec![h]));
@@ -115,6 +160,7 @@ impl ModelSpec {
             m.insert(format!("dgv.{k}"), v);
         };
         put("feature_spec", FEATURE_SPEC_VERSION.to_string());
+        put("architecture", self.architecture.as_str().to_string());
         put("hidden", self.hidden.to_string());
         put("layers", self.layers.to_string());
         put("window", self.window.to_string());
@@ -161,7 +207,18 @@ impl ModelSpec {
                 problem: format!("= {spec}, this build reads feature spec {FEATURE_SPEC_VERSION}"),
             });
         }
+        let architecture = match get("architecture")?.as_str() {
+            "dgv" => Architecture::Dgv,
+            "mlp_bc" => Architecture::MlpBc,
+            other => {
+                return Err(ModelError::Metadata {
+                    key: "dgv.architecture".into(),
+                    problem: format!("= `{other}` is unknown: allowed dgv, mlp_bc"),
+                })
+            }
+        };
         Ok(Self {
+            architecture,
             hidden: number("hidden", 1, 1024)?,
             layers: number("layers", 1, 8)?,
             window: number("window", 1, 64)?,

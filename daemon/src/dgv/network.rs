@@ -17,7 +17,7 @@ use super::graph::{
     OBJECT_FEATURES,
 };
 use super::linalg::{linear, relu, softmax};
-use super::model::{ModelSpec, ModelWeights, ACTION_DIMS, PROPRIO_DIMS};
+use super::model::{Architecture, ModelSpec, ModelWeights, ACTION_DIMS, MLP_OBJECT_SLOTS, PROPRIO_DIMS};
 
 /// GAT LeakyReLU slope.
 pub const GAT_NEGATIVE_SLOPE: f32 = 0.2;
@@ -87,8 +87,8 @@ struct GcnLayer {
     bias: Vec<f32>,
 }
 
-/// Weights resolved by name once, at start-up.
-struct Params {
+/// The graph network's weights (DGV architecture).
+struct GraphParams {
     joint_encoder: (Vec<f32>, Vec<f32>),
     object_encoder: (Vec<f32>, Vec<f32>),
     gat_weight: Vec<f32>,
@@ -99,6 +99,18 @@ struct Params {
     value: Vec<f32>,
     output: Vec<f32>,
     object_score: Vec<f32>,
+}
+
+/// What computes the readout.
+enum Body {
+    Graph(GraphParams),
+    /// MLP-BC: input layer, hidden layer.
+    Mlp((Vec<f32>, Vec<f32>), (Vec<f32>, Vec<f32>)),
+}
+
+/// Weights resolved by name once, at start-up.
+struct Params {
+    body: Body,
     decoder_hidden: (Vec<f32>, Vec<f32>),
     decoder_output: (Vec<f32>, Vec<f32>),
     refine_hidden: (Vec<f32>, Vec<f32>),
@@ -120,22 +132,31 @@ impl Params {
             "joint_to_object",
             "object_object",
         ];
+        let body = match w.spec.architecture {
+            Architecture::MlpBc => Body::Mlp(
+                pair("mlp.input", "weight", "bias"),
+                pair("mlp.hidden", "weight", "bias"),
+            ),
+            Architecture::Dgv => Body::Graph(GraphParams {
+                joint_encoder: pair("encoder.joint", "weight", "bias"),
+                object_encoder: pair("encoder.object", "weight", "bias"),
+                gat_weight: t("gat.weight"),
+                gat_attention: t("gat.attention"),
+                gcn: (0..w.spec.layers)
+                    .map(|l| GcnLayer {
+                        weights: kinds.map(|k| t(&format!("gcn.{l}.{k}.weight"))),
+                        bias: t(&format!("gcn.{l}.bias")),
+                    })
+                    .collect(),
+                query: t("temporal.query.weight"),
+                key: t("temporal.key.weight"),
+                value: t("temporal.value.weight"),
+                output: t("temporal.output.weight"),
+                object_score: t("readout.object_score.weight"),
+            }),
+        };
         Self {
-            joint_encoder: pair("encoder.joint", "weight", "bias"),
-            object_encoder: pair("encoder.object", "weight", "bias"),
-            gat_weight: t("gat.weight"),
-            gat_attention: t("gat.attention"),
-            gcn: (0..w.spec.layers)
-                .map(|l| GcnLayer {
-                    weights: kinds.map(|k| t(&format!("gcn.{l}.{k}.weight"))),
-                    bias: t(&format!("gcn.{l}.bias")),
-                })
-                .collect(),
-            query: t("temporal.query.weight"),
-            key: t("temporal.key.weight"),
-            value: t("temporal.value.weight"),
-            output: t("temporal.output.weight"),
-            object_score: t("readout.object_score.weight"),
+            body,
             decoder_hidden: pair("decoder.hidden", "weight", "bias"),
             decoder_output: pair("decoder.output", "weight", "bias"),
             refine_hidden: pair("refine.hidden", "weight", "bias"),
@@ -203,31 +224,18 @@ impl DgvNetwork {
         let mut lag_key = vec![0.0; spec.window * d];
         let mut lag_value = vec![0.0; spec.window * d];
         let p = Params::resolve(&weights);
-        linear(
-            weights.get("temporal.lag"),
-            spec.window,
-            d,
-            &p.key,
-            None,
-            d,
-            &mut lag_key,
-        );
-        linear(
-            weights.get("temporal.lag"),
-            spec.window,
-            d,
-            &p.value,
-            None,
-            d,
-            &mut lag_value,
-        );
+        if let Body::Graph(g) = &p.body {
+            let lag = weights.get("temporal.lag");
+            linear(lag, spec.window, d, &g.key, None, d, &mut lag_key);
+            linear(lag, spec.window, d, &g.value, None, d, &mut lag_value);
+        }
         let a = spec.action_len();
         Self {
             max_nodes: n,
             caches: vec![cache; window],
             lag_key,
             lag_value,
-            normalized: vec![0.0; n * OBJECT_FEATURES.max(JOINT_FEATURES)],
+            normalized: vec![0.0; (n * OBJECT_FEATURES.max(JOINT_FEATURES)).max(spec.mlp_input())],
             h: vec![0.0; n * d],
             next: vec![0.0; n * d],
             messages: vec![0.0; (EDGE_KINDS + 1) * n * d],
@@ -272,8 +280,13 @@ impl DgvNetwork {
         self.max_nodes
     }
 
-    /// Encoder + GAT + GCN for one step into cache `slot`.
+    /// Encoder + GAT + GCN for one step into cache `slot` (nothing for MLP-BC, which reads
+    /// the newest step's features directly).
     fn encode_step(&mut self, step: &GraphStep, slot: usize) {
+        let Body::Graph(g) = &self.p.body else {
+            self.last_gat_ns = 0;
+            return;
+        };
         let d = self.spec.hidden;
         let n = step.node_count();
         // Normalized features → type-specific encoders → ReLU: layer-0 embeddings in `h`.
@@ -286,8 +299,8 @@ impl DgvNetwork {
             &self.normalized,
             JOINT_NODES,
             JOINT_FEATURES,
-            &self.p.joint_encoder.0,
-            Some(&self.p.joint_encoder.1),
+            &g.joint_encoder.0,
+            Some(&g.joint_encoder.1),
             d,
             &mut self.h[..JOINT_NODES * d],
         );
@@ -306,8 +319,8 @@ impl DgvNetwork {
             &self.normalized,
             objects,
             OBJECT_FEATURES,
-            &self.p.object_encoder.0,
-            Some(&self.p.object_encoder.1),
+            &g.object_encoder.0,
+            Some(&g.object_encoder.1),
             d,
             &mut self.h[JOINT_NODES * d..n * d],
         );
@@ -331,8 +344,8 @@ impl DgvNetwork {
             gat_fuse(
                 &h[v * d..(v + 1) * d],
                 &mut neighbours,
-                &self.p.gat_weight,
-                &self.p.gat_attention,
+                &g.gat_weight,
+                &g.gat_attention,
                 &mut self.gat_wh,
                 &mut self.gat_scores,
                 &mut self.gat_out,
@@ -355,7 +368,7 @@ impl DgvNetwork {
             self.degree[e.kind as usize * n + e.dst as usize] += e.weight;
         }
         let stride = self.max_nodes * d;
-        for layer in &self.p.gcn {
+        for layer in &g.gcn {
             for (k, w) in layer.weights.iter().enumerate() {
                 linear(
                     &self.h[..n * d],
@@ -394,7 +407,7 @@ impl DgvNetwork {
             &self.h[..n * d],
             n,
             d,
-            &self.p.key,
+            &g.key,
             None,
             d,
             &mut cache.key[..n * d],
@@ -403,7 +416,7 @@ impl DgvNetwork {
             &self.h[..n * d],
             n,
             d,
-            &self.p.value,
+            &g.value,
             None,
             d,
             &mut cache.value[..n * d],
@@ -428,6 +441,9 @@ impl DgvNetwork {
         let newest = window.step(0);
         let n = newest.node_count();
         let now = &self.caches[window.slot(0)];
+        let Body::Graph(g) = &self.p.body else {
+            return;
+        };
         if !self.spec.temporal {
             self.attended[..n * d].copy_from_slice(&now.spatial[..n * d]);
             return;
@@ -436,7 +452,7 @@ impl DgvNetwork {
             &now.spatial[..n * d],
             n,
             d,
-            &self.p.query,
+            &g.query,
             None,
             d,
             &mut self.query[..n * d],
@@ -480,7 +496,7 @@ impl DgvNetwork {
             &self.context[..n * d],
             n,
             d,
-            &self.p.output,
+            &g.output,
             None,
             d,
             &mut self.attended[..n * d],
@@ -497,30 +513,43 @@ impl DgvNetwork {
         let d = self.spec.hidden;
         let newest = window.step(0);
         let objects = newest.object_count;
-        // Readout: mean of each arm's joint nodes, attention-pooled objects, proprioception.
-        self.readout.fill(0.0);
-        for arm in 0..2 {
-            for j in 0..JOINT_NODES_PER_ARM {
-                let node = arm * JOINT_NODES_PER_ARM + j;
-                for c in 0..d {
-                    self.readout[arm * d + c] += self.attended[node * d + c] / JOINT_NODES_PER_ARM as f32;
+        match &self.p.body {
+            Body::Graph(g) => {
+                // Readout: mean of each arm's joint nodes, attention-pooled objects,
+                // proprioception.
+                self.readout.fill(0.0);
+                for arm in 0..2 {
+                    for j in 0..JOINT_NODES_PER_ARM {
+                        let node = arm * JOINT_NODES_PER_ARM + j;
+                        for c in 0..d {
+                            self.readout[arm * d + c] +=
+                                self.attended[node * d + c] / JOINT_NODES_PER_ARM as f32;
+                        }
+                    }
                 }
+                if objects > 0 {
+                    let w = &g.object_score;
+                    for o in 0..objects {
+                        let z = rows(&self.attended, d, JOINT_NODES + o, 1);
+                        self.gat_scores[o] = (0..d).map(|c| w[c] * z[c]).sum();
+                    }
+                    softmax(&mut self.gat_scores[..objects]);
+                    for o in 0..objects {
+                        for c in 0..d {
+                            self.readout[2 * d + c] +=
+                                self.gat_scores[o] * self.attended[(JOINT_NODES + o) * d + c];
+                        }
+                    }
+                }
+                self.readout[3 * d..3 * d + PROPRIO_DIMS].copy_from_slice(proprio);
+            }
+            Body::Mlp(input, hidden) => {
+                let x = &mut self.normalized[..self.spec.mlp_input()];
+                mlp_input(newest, &self.p.joint_norm, &self.p.object_norm, proprio, x);
+                two_layer_mlp(x, input, hidden, &mut self.h[..d], &mut self.readout);
+                relu(&mut self.readout);
             }
         }
-        if objects > 0 {
-            let w = &self.p.object_score;
-            for o in 0..objects {
-                let z = rows(&self.attended, d, JOINT_NODES + o, 1);
-                self.gat_scores[o] = (0..d).map(|c| w[c] * z[c]).sum();
-            }
-            softmax(&mut self.gat_scores[..objects]);
-            for o in 0..objects {
-                for c in 0..d {
-                    self.readout[2 * d + c] += self.gat_scores[o] * self.attended[(JOINT_NODES + o) * d + c];
-                }
-            }
-        }
-        self.readout[3 * d..3 * d + PROPRIO_DIMS].copy_from_slice(proprio);
 
         // GMM decoder.
         let (r, a, m) = (self.spec.readout(), self.spec.action_len(), self.spec.modes);
@@ -588,6 +617,31 @@ impl DgvNetwork {
     pub fn embeddings(&self, nodes: usize) -> &[f32] {
         &self.attended[..nodes * self.spec.hidden]
     }
+}
+
+/// The MLP-BC baseline's flattened input of `step` into `x`: normalized joint features, the
+/// first [`MLP_OBJECT_SLOTS`] objects' normalized features (0 — the training mean — for empty
+/// slots), then the proprioception.
+pub fn mlp_input(
+    step: &GraphStep,
+    joint_norm: &(Vec<f32>, Vec<f32>),
+    object_norm: &(Vec<f32>, Vec<f32>),
+    proprio: &[f32; PROPRIO_DIMS],
+    x: &mut [f32],
+) {
+    let (joints, rest) = x.split_at_mut(JOINT_NODES * JOINT_FEATURES);
+    let (objects, tail) = rest.split_at_mut(MLP_OBJECT_SLOTS * OBJECT_FEATURES);
+    for (i, (x, y)) in joints.iter_mut().zip(&step.joint_features).enumerate() {
+        let f = i % JOINT_FEATURES;
+        *x = (y - joint_norm.0[f]) / joint_norm.1[f];
+    }
+    objects.fill(0.0);
+    let n = step.object_count.min(MLP_OBJECT_SLOTS) * OBJECT_FEATURES;
+    for (i, (x, y)) in objects[..n].iter_mut().zip(&step.object_features).enumerate() {
+        let f = i % OBJECT_FEATURES;
+        *x = (y - object_norm.0[f]) / object_norm.1[f];
+    }
+    tail.copy_from_slice(proprio);
 }
 
 /// `y = W₂ · ReLU(W₁ · x + b₁) + b₂` for one input vector; layers are (weight, bias) and the

@@ -10,7 +10,7 @@
 
 use dgv_daemon::clock::monotonic_ns;
 use dgv_daemon::dgv::graph::GraphSettings;
-use dgv_daemon::dgv::model::{ModelSpec, ModelWeights};
+use dgv_daemon::dgv::model::{Architecture, ModelSpec, ModelWeights};
 use dgv_daemon::dgv::DgvPlanner;
 use dgv_daemon::robot::RobotModel;
 use dgv_ipc::{JointState, PerceptionPriors};
@@ -54,6 +54,7 @@ fn priors(k: u64, objects: usize) -> PerceptionPriors {
 
 fn measure(window: usize, objects: usize, ticks: usize, hidden: usize, incremental: bool) -> LatencySummary {
     let spec = ModelSpec {
+        architecture: Architecture::Dgv,
         hidden,
         layers: 2,
         window: 16,

@@ -7,9 +7,6 @@ LAYOUTS = ("opposed", "parallel")
 CONTROL_FREQ = 20
 KP = 150.0
 DAMPING_RATIO = 1.0
-# robosuite's JOINT_POSITION controller commands q̈ = kp (q_des − q) − kd q̇ with
-# kd = 2 √kp ζ: it damps toward rest, so a moving arm lags its setpoint by (kd/kp) q̇.
-KD_OVER_KP = 2.0 * np.sqrt(KP) * DAMPING_RATIO / KP
 GRIPPER_OPEN_WIDTH_M = 0.08
 
 
@@ -80,18 +77,17 @@ def gripper_widths(env):
     return np.array(widths)
 
 
-def tracking_setpoint(start, increments, velocities, samples_per_step):
-    """The driver's job in simulation: the joint setpoint that makes the PD controller follow
-    dgvd's time-parameterized trajectory over the next control step. The trajectory's position
-    p and velocity v at the middle of the step give q_des = p + (kd/kp) v (velocity feed-forward
-    through the position gain), so the arm tracks the planned motion instead of lagging it.
-    `increments`/`velocities` are the message's samples (rad, rad/s) from `start`."""
-    n = len(increments)
-    if n == 0:
+def tracking_setpoint(start, increments):
+    """The driver's job in simulation: the PD setpoint for the next control step from dgvd's
+    time-parameterized trajectory (`increments`: the message's samples from `start`, rad).
+    robosuite's JOINT_POSITION controller commands q̈ = kp (q_des − q) − kd q̇, so a moving arm
+    lags its setpoint by (kd/kp) q̇ ≈ 0.16 s · q̇; the setpoint is therefore the trajectory's
+    position at the end of the message (its coverage, 2 planning periods = 0.1 s ahead),
+    which is also exactly how the demonstrations were driven: the scripted expert commands a
+    target one IK step ahead of the measured position and the PD controller closes the gap."""
+    if len(increments) == 0:
         return np.array(start)
-    k = min(max(samples_per_step // 2, 1), n) - 1
-    position = start + increments[: k + 1].sum(axis=0)
-    return position + KD_OVER_KP * velocities[k]
+    return start + increments.sum(axis=0)
 
 
 def step_joint_targets(env, q_target, gripper_command):

@@ -13,8 +13,11 @@
 //! Why intent and not the measured motion `q(t+k+1) − q(t+k)`: the measured motion of a
 //! position-controlled arm is dominated by its current velocity (which is in the joint
 //! features), so a model fitted to it scores well open loop by continuing the motion, and
-//! closed loop it does not steer toward the goal (measured here: R² 0.93 open loop, 0/3
-//! closed loop). The demonstrator's intended step is goal-directed.
+//! closed loop it does not steer toward the goal (measured here on held-out episodes: R² 0.93
+//! open loop, while closed loop the arms wandered away from the handles). The
+//! demonstrator's intended step is goal-directed. The simulation bridge executes a plan the
+//! way the demonstrations were executed: the trajectory's position at the end of the
+//! message becomes the PD controller's setpoint (`dgv_sim.env.tracking_setpoint`).
 
 use std::fmt;
 use std::path::{Path, PathBuf};

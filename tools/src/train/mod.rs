@@ -11,7 +11,8 @@
 //!
 //! Variants: the full model and the paper's ablations (w/o STG: no temporal attention; w/o
 //! DSG: no GAT local update, perturbed objects enter only at the periodic rebuild; w/o JOC: no
-//! joint–object edges; w/o DA: one GMM mode).
+//! joint–object edges; w/o DA: one GMM mode), and the MLP-BC baseline (the newest step's
+//! features flattened through two ReLU layers, same GMM head and refinement).
 
 pub mod dataset;
 pub mod net;
@@ -45,10 +46,12 @@ pub enum Variant {
     NoJointObject,
     /// w/o DA: a single GMM mode.
     SingleMode,
+    /// The MLP-BC baseline (same inputs flattened, same GMM head).
+    MlpBc,
 }
 
 impl Variant {
-    /// Parses `full`, `no-stg`, `no-dsg`, `no-joc`, `no-da`.
+    /// Parses `full`, `no-stg`, `no-dsg`, `no-joc`, `no-da`, `mlp-bc`.
     pub fn parse(s: &str) -> Option<Self> {
         Some(match s {
             "full" => Self::Full,
@@ -56,6 +59,7 @@ impl Variant {
             "no-dsg" => Self::NoLocalUpdate,
             "no-joc" => Self::NoJointObject,
             "no-da" => Self::SingleMode,
+            "mlp-bc" => Self::MlpBc,
             _ => return None,
         })
     }
@@ -68,6 +72,7 @@ impl Variant {
             Self::NoLocalUpdate => spec.local_update = false,
             Self::NoJointObject => spec.joint_object_edges = false,
             Self::SingleMode => spec.modes = 1,
+            Self::MlpBc => spec.architecture = dgv_daemon::dgv::model::Architecture::MlpBc,
         }
         spec
     }

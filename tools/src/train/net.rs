@@ -19,8 +19,8 @@ use candle_core::{DType, Device, Result, Tensor, Var, D};
 use dgv_daemon::dgv::graph::{
     GraphStep, EDGE_KINDS, JOINT_FEATURES, JOINT_NODES, JOINT_NODES_PER_ARM, OBJECT_FEATURES,
 };
-use dgv_daemon::dgv::model::{ModelSpec, ModelWeights, ACTION_DIMS, PROPRIO_DIMS};
-use dgv_daemon::dgv::network::GAT_NEGATIVE_SLOPE;
+use dgv_daemon::dgv::model::{Architecture, ModelSpec, ModelWeights, ACTION_DIMS, PROPRIO_DIMS};
+use dgv_daemon::dgv::network::{mlp_input, GAT_NEGATIVE_SLOPE};
 
 use super::dataset::Episode;
 
@@ -132,6 +132,8 @@ pub struct Batch {
     object_step: Tensor,
     object_step_ids: Vec<u32>,
     proprio: Tensor,
+    /// MLP-BC's flattened input `[S, in]` (built by the runtime's own function).
+    flat_x: Option<Tensor>,
     /// Normalized chunk labels `[S, H·16]`.
     pub targets: Tensor,
 }
@@ -273,6 +275,20 @@ impl Batch {
         }
 
         let f = |v: Vec<f32>, shape: &[usize]| Tensor::from_vec(v, shape, device)?.to_dtype(dtype);
+        let flat_x = if spec.architecture == Architecture::MlpBc {
+            let width = spec.mlp_input();
+            let mut x = vec![0.0f32; s * width];
+            let mut t = 0;
+            for e in episodes {
+                for (step, proprio) in e.steps.iter().zip(&e.proprio) {
+                    mlp_input(step, &norm.joint, &norm.object, proprio, &mut x[t * width..(t + 1) * width]);
+                    t += 1;
+                }
+            }
+            Some(f(x, &[s, width])?)
+        } else {
+            None
+        };
         let u = |v: Vec<u32>| {
             let len = v.len();
             Tensor::from_vec(v, len, device)
@@ -300,6 +316,7 @@ impl Batch {
             object_step: u(object_step)?,
             proprio: f(proprio, &[s, PROPRIO_DIMS])?,
             targets: f(targets, &[s, h * ACTION_DIMS])?,
+            flat_x,
         })
     }
 }
@@ -405,6 +422,19 @@ impl TrainNet {
 
     /// The forward pass over a batch.
     pub fn forward(&self, b: &Batch) -> Result<Forward> {
+        let readout = match self.spec.architecture {
+            Architecture::Dgv => self.graph_readout(b)?,
+            Architecture::MlpBc => {
+                let x = b.flat_x.as_ref().expect("an MLP-BC batch has the flattened input");
+                let h = linear(x, self.p("mlp.input.weight"), Some(self.p("mlp.input.bias")))?.relu()?;
+                linear(&h, self.p("mlp.hidden.weight"), Some(self.p("mlp.hidden.bias")))?.relu()?
+            }
+        };
+        self.head(&readout, b.samples)
+    }
+
+    /// Encoders → GAT → GCN → temporal attention → readout (`[S, 3D + 16]`).
+    fn graph_readout(&self, b: &Batch) -> Result<Tensor> {
         let spec = &self.spec;
         let (d, n, s) = (spec.hidden, b.nodes, b.samples);
         let zeros = |rows: usize| Tensor::zeros((rows, d), self.dtype, &self.device);
@@ -511,8 +541,12 @@ impl TrainNet {
         } else {
             zeros(s)?
         };
-        let readout = Tensor::cat(&[&arms, &pooled, &b.proprio], 1)?;
+        Tensor::cat(&[&arms, &pooled, &b.proprio], 1)
+    }
 
+    /// GMM decoder and refinement of the most likely mode.
+    fn head(&self, readout: &Tensor, s: usize) -> Result<Forward> {
+        let spec = &self.spec;
         // GMM decoder.
         let (m, a) = (spec.modes, spec.action_len());
         let hidden = linear(
@@ -546,7 +580,7 @@ impl TrainNet {
             .collect();
         let pick = Tensor::from_vec(pick, s, &self.device)?;
         let mean = means.reshape((s * m, a))?.index_select(&pick, 0)?;
-        let refine_in = Tensor::cat(&[&readout, &mean], 1)?;
+        let refine_in = Tensor::cat(&[readout, &mean], 1)?;
         let refine_hidden = linear(
             &refine_in,
             self.p("refine.hidden.weight"),
