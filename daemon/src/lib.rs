@@ -14,6 +14,7 @@ pub mod kinematics;
 pub mod pipeline;
 pub mod robot;
 pub mod rt;
+pub mod rt_pool;
 pub mod ruckig_shim;
 pub mod runtime;
 pub mod safety;

@@ -173,6 +173,9 @@ impl Daemon {
     /// a final hold.
     pub fn run(&mut self, stop: &AtomicBool, max_cycles: Option<u64>) -> RunSummary {
         self.restart_clock();
+        // Where the binary installs `rt_pool::RtPoolAllocator`, this thread's allocations now
+        // come from the real-time pool (elsewhere this only sets a flag).
+        crate::rt_pool::use_pool_on_this_thread(true);
         let first = self.cycle;
         while !stop.load(Ordering::Relaxed) && max_cycles.is_none_or(|m| self.cycle - first < m) {
             let wake = self.clock.wait();
@@ -182,6 +185,7 @@ impl Daemon {
             self.run_cycle(wake);
         }
         self.publish_final_hold();
+        crate::rt_pool::use_pool_on_this_thread(false);
         RunSummary {
             cycles: self.cycle - first,
             deadline_misses: self.diagnostics.deadline_misses_total,

@@ -5,6 +5,7 @@ use dgv_daemon::config::Config;
 use dgv_daemon::inputs::{InputLimits, InputTracker};
 use dgv_daemon::pipeline::{CycleContext, Pipeline};
 use dgv_daemon::robot::JointLimits;
+use dgv_daemon::rt_pool::{self, RtPoolAllocator};
 use dgv_daemon::runtime::Daemon;
 use dgv_ipc::{
     open_publisher, ActionIncrements, Arms, JointState, PerceptionPriors, ServiceNames, TaskCommand,
@@ -13,8 +14,10 @@ use dgv_ipc::{
 use dgv_rt_tests::{count_allocations, CountingAllocator};
 use iceoryx2::prelude::*;
 
+// The pool allocator dgvd installs, over the counting allocator: what reaches the counter is
+// what reaches the system allocator. Threads that do not opt in go straight through.
 #[global_allocator]
-static ALLOCATOR: CountingAllocator = CountingAllocator;
+static ALLOCATOR: RtPoolAllocator<CountingAllocator> = RtPoolAllocator::new(CountingAllocator);
 
 const CYCLES: u64 = 10_000;
 const OBJECTS: usize = 16;
@@ -317,6 +320,7 @@ fn the_planning_pipeline_with_a_model_allocates_nothing_over_10000_cycles() {
 #[test]
 fn the_whole_cycle_with_iceoryx2_allocates_only_iceoryx2s_48_byte_loan_bookkeeping() {
     let namespace = format!("rt{}_alloc", std::process::id());
+    assert_eq!(rt_pool::stats().served, 0, "the pool is off on this thread");
     let config = Config::from_toml_str(
         &format!("[daemon]\nnamespace = \"{namespace}\"\n[realtime]\nlock_memory = false\npriority = 0\n"),
         None,
@@ -367,4 +371,81 @@ fn the_whole_cycle_with_iceoryx2_allocates_only_iceoryx2s_48_byte_loan_bookkeepi
     // loans twice (increments, diagnostics). Anything beyond that would be ours.
     assert!(total.allocations <= 2 * CYCLES, "{total:?}");
     assert_eq!(total.bytes, 48 * total.allocations, "{total:?}");
+}
+
+#[test]
+fn with_the_rt_pool_the_whole_cycle_makes_no_system_allocation_and_the_pool_never_grows() {
+    let namespace = format!("rt{}_pool", std::process::id());
+    let config = Config::from_toml_str(
+        &format!("[daemon]\nnamespace = \"{namespace}\"\n[realtime]\nlock_memory = false\npriority = 0\n"),
+        None,
+    )
+    .unwrap();
+    let mut daemon = Daemon::new(&config).unwrap();
+    let names = ServiceNames::new(&namespace).unwrap();
+    let node = NodeBuilder::new().create::<ipc::Service>().unwrap();
+    let joint_pub = open_publisher::<_, JointState>(&node, &names.joint_state).unwrap();
+    let priors_pub = open_publisher::<_, PerceptionPriors>(&node, &names.perception_priors).unwrap();
+    let task_pub = open_publisher::<_, TaskCommand>(&node, &names.task_command).unwrap();
+    task_pub.send_copy(task(1, monotonic_ns())).unwrap();
+
+    // As dgvd's loop thread does: every allocation of this thread goes to the pool.
+    rt_pool::use_pool_on_this_thread(true);
+    let mut system = dgv_rt_tests::AllocationCount::default();
+    let mut after_warm_up = rt_pool::PoolStats::default();
+    let before = rt_pool::stats();
+    for k in 0..=CYCLES {
+        let now = monotonic_ns();
+        joint_pub.send_copy(joint_state(k + 1, now)).unwrap();
+        if k % 2 == 0 {
+            priors_pub.send_copy(priors(k, now)).unwrap();
+        }
+        let wake = Wakeup {
+            scheduled_ns: now,
+            actual_ns: now,
+            slept_fully: true,
+        };
+        let ((), count) = count_allocations(|| daemon.run_cycle(wake));
+        if k == 0 {
+            // Start-up (iceoryx2's connection set-up) also lands in the pool.
+            after_warm_up = rt_pool::stats();
+            continue;
+        }
+        system.allocations += count.allocations;
+        system.bytes += count.bytes;
+    }
+    rt_pool::use_pool_on_this_thread(false);
+    let end = rt_pool::stats();
+    println!(
+        "rt pool over {CYCLES} cycles: {} allocations served from the pool (the loop's 2 loans per cycle, \
+         and the test's own publishers' 1.5), system allocator calls in the loop {}, \
+         pool in use {} B after start-up and {} B at the end, high-water {} B, fallbacks {}",
+        end.served - after_warm_up.served,
+        system.allocations,
+        after_warm_up.in_use_bytes,
+        end.in_use_bytes,
+        end.high_water_bytes,
+        end.fallbacks
+    );
+    assert_eq!(
+        system.allocations, 0,
+        "system allocator calls in the loop: {system:?}"
+    );
+    assert!(
+        end.served - after_warm_up.served >= 2 * CYCLES,
+        "the loans went through the pool: {end:?}"
+    );
+    assert_eq!(
+        end.in_use_bytes, after_warm_up.in_use_bytes,
+        "the pool does not grow: {end:?}"
+    );
+    assert_eq!(
+        end.fallbacks, before.fallbacks,
+        "no allocation fell back: {end:?}"
+    );
+    assert!(
+        end.high_water_bytes <= after_warm_up.high_water_bytes + 2 * 48,
+        "{end:?} vs {after_warm_up:?}"
+    );
+    assert_eq!(daemon.publish_failures(), 0);
 }

@@ -1004,7 +1004,10 @@ fn model(action: ModelAction) -> Result<(), Error> {
                 validation_fraction: 0.0,
                 seed: 0,
                 include_failures: true,
-                loss_weights: LossWeights { refine: 0.0, smoothness: 0.0 },
+                loss_weights: LossWeights {
+                    refine: 0.0,
+                    smoothness: 0.0,
+                },
                 clip_norm: 0.0,
                 progress: false,
             };

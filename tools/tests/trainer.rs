@@ -164,13 +164,23 @@ fn assert_every_parameter_has_gradient(s: ModelSpec) {
     let mut dead = Vec::new();
     for (name, var) in &net.vars {
         let g = grads.get(var.as_tensor());
-        let norm = g.map_or(0.0, |g| g.sqr().unwrap().sum_all().unwrap().to_scalar::<f32>().unwrap());
+        let norm = g.map_or(0.0, |g| {
+            g.sqr().unwrap().sum_all().unwrap().to_scalar::<f32>().unwrap()
+        });
         if !(norm > 0.0 && norm.is_finite()) {
             dead.push(format!("{name} (|g|² = {norm})"));
         }
     }
-    assert!(dead.is_empty(), "{:?}: parameters without gradient: {dead:?}", s.architecture);
-    assert_eq!(net.vars.len(), s.tensor_shapes().len() - 6, "every tensor but the 6 norm.* is trained");
+    assert!(
+        dead.is_empty(),
+        "{:?}: parameters without gradient: {dead:?}",
+        s.architecture
+    );
+    assert_eq!(
+        net.vars.len(),
+        s.tensor_shapes().len() - 6,
+        "every tensor but the 6 norm.* is trained"
+    );
 }
 
 #[test]

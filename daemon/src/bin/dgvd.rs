@@ -5,7 +5,13 @@ use std::process::ExitCode;
 
 use clap::Parser;
 use dgv_daemon::config::Config;
+use dgv_daemon::rt_pool::RtPoolAllocator;
 use dgv_daemon::runtime::{termination_flag, Daemon};
+
+// The loop thread's allocations (iceoryx2's per-loan bookkeeping) come from a preallocated
+// TLSF pool instead of malloc; every other thread uses the system allocator.
+#[global_allocator]
+static ALLOCATOR: RtPoolAllocator<std::alloc::System> = RtPoolAllocator::new(std::alloc::System);
 
 /// Real-time dual-arm task planner: reads joint states, perception priors and task commands
 /// from shared memory (iceoryx2) and publishes time-parameterized action increments at a fixed
@@ -77,9 +83,18 @@ fn main() -> ExitCode {
         ),
     );
     let summary = daemon.run(stop, args.cycles);
+    let pool = dgv_daemon::rt_pool::stats();
     eprintln!(
-        "dgvd: stopped after {} cycles ({} deadline misses, {} periods skipped); final hold published",
-        summary.cycles, summary.deadline_misses, summary.skipped_periods
+        "dgvd: stopped after {} cycles ({} deadline misses, {} periods skipped); final hold published; \
+         rt pool: {} loop allocations served, {} B in use, high-water {} B of {} B, {} fell back to malloc",
+        summary.cycles,
+        summary.deadline_misses,
+        summary.skipped_periods,
+        pool.served,
+        pool.in_use_bytes,
+        pool.high_water_bytes,
+        dgv_daemon::rt_pool::POOL_BYTES,
+        pool.fallbacks
     );
     ExitCode::SUCCESS
 }

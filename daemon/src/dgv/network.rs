@@ -403,15 +403,7 @@ impl DgvNetwork {
         // Cache: spatial embedding, key and value of every node of this step.
         let cache = &mut self.caches[slot];
         cache.spatial[..n * d].copy_from_slice(&self.h[..n * d]);
-        linear(
-            &self.h[..n * d],
-            n,
-            d,
-            &g.key,
-            None,
-            d,
-            &mut cache.key[..n * d],
-        );
+        linear(&self.h[..n * d], n, d, &g.key, None, d, &mut cache.key[..n * d]);
         linear(
             &self.h[..n * d],
             n,

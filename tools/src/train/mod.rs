@@ -316,7 +316,11 @@ pub fn train(options: &TrainOptions, episodes: &[Episode]) -> Result<TrainReport
     }
     let io_csv = |e| TrainError::Io(csv_path.clone(), e);
     let mut csv = std::fs::File::create(&csv_path).map_err(io_csv)?;
-    writeln!(csv, "epoch,train_loss,train_nll,validation_nll,validation_refine,seconds").map_err(io_csv)?;
+    writeln!(
+        csv,
+        "epoch,train_loss,train_nll,validation_nll,validation_refine,seconds"
+    )
+    .map_err(io_csv)?;
     let mut records = Vec::new();
     let mut best = (f64::INFINITY, 0usize);
     let mut best_weights = weights.clone();

@@ -281,7 +281,13 @@ impl Batch {
             let mut t = 0;
             for e in episodes {
                 for (step, proprio) in e.steps.iter().zip(&e.proprio) {
-                    mlp_input(step, &norm.joint, &norm.object, proprio, &mut x[t * width..(t + 1) * width]);
+                    mlp_input(
+                        step,
+                        &norm.joint,
+                        &norm.object,
+                        proprio,
+                        &mut x[t * width..(t + 1) * width],
+                    );
                     t += 1;
                 }
             }
@@ -425,7 +431,10 @@ impl TrainNet {
         let readout = match self.spec.architecture {
             Architecture::Dgv => self.graph_readout(b)?,
             Architecture::MlpBc => {
-                let x = b.flat_x.as_ref().expect("an MLP-BC batch has the flattened input");
+                let x = b
+                    .flat_x
+                    .as_ref()
+                    .expect("an MLP-BC batch has the flattened input");
                 let h = linear(x, self.p("mlp.input.weight"), Some(self.p("mlp.input.bias")))?.relu()?;
                 linear(&h, self.p("mlp.hidden.weight"), Some(self.p("mlp.hidden.bias")))?.relu()?
             }
@@ -550,7 +559,7 @@ impl TrainNet {
         // GMM decoder.
         let (m, a) = (spec.modes, spec.action_len());
         let hidden = linear(
-            &readout,
+            readout,
             self.p("decoder.hidden.weight"),
             Some(self.p("decoder.hidden.bias")),
         )?
