@@ -165,3 +165,39 @@ pub fn random_model_file(
     weights.save(&path).expect("write a model file to the temp dir");
     path
 }
+
+/// Writes a PNG histogram of latency samples (ns) of several series to `path`: 60 bins from 0
+/// to the largest p99.9 of the series (later samples in the last bin), counts on a log axis.
+pub fn histogram_png(path: &std::path::Path, title: &str, series: &[(&str, &[u64])]) -> std::io::Result<()> {
+    use dgv_tools::plot::{Chart, Series};
+    const BINS: usize = 60;
+    let top_us = series
+        .iter()
+        .map(|(_, s)| {
+            let mut v = s.to_vec();
+            v.sort_unstable();
+            v.get(((v.len() as f64 - 1.0) * 0.999).round() as usize)
+                .copied()
+                .unwrap_or(1) as f64
+                / 1e3
+        })
+        .fold(1.0f64, f64::max);
+    let width = top_us / BINS as f64;
+    let mut chart = Chart::new(title, "latency us", "count").log_y(true);
+    let bar = width / series.len() as f64;
+    for (k, (name, samples)) in series.iter().enumerate() {
+        let mut counts = [0u64; BINS];
+        for &s in *samples {
+            let bin = ((s as f64 / 1e3 / width) as usize).min(BINS - 1);
+            counts[bin] += 1;
+        }
+        let points = counts
+            .iter()
+            .enumerate()
+            .filter(|(_, &c)| c > 0)
+            .map(|(i, &c)| (i as f64 * width + k as f64 * bar, c as f64))
+            .collect();
+        chart = chart.series(Series::bars(name, points, bar));
+    }
+    std::fs::write(path, chart.to_png(800, 420))
+}

@@ -3,7 +3,7 @@
 //! is the floor, so `dgvd p99 / cyclictest p99` is the figure that means something.
 //!
 //! ```text
-//! cargo run --release -p dgv-rt-tests --bin bench-jitter -- --rate-hz 1000 --seconds 10 [--model FILE] [--json out.json]
+//! cargo run --release -p dgv-rt-tests --bin bench-jitter -- --rate-hz 1000 --seconds 10 [--model FILE] [--json out.json] [--png out.png]
 //! ```
 //! Needs `cyclictest` (Debian package rt-tests) and, for SCHED_FIFO, root or LimitRTPRIO.
 
@@ -179,6 +179,7 @@ fn main() {
     let skipped = last.skipped_periods_total - first.skipped_periods_total;
 
     let interval_us = (1e6 / rate_hz).round() as u64;
+    let wake_samples = wake.clone();
     let ours = LatencySummary::of(&mut wake);
     let comp = LatencySummary::of(&mut compute);
     println!("dgvd at {rate_hz} Hz for {seconds} s, SCHED_FIFO {priority}: {cycles} cycles, {} diagnostics sampled, {misses} deadline misses, {skipped} periods skipped", wake.len());
@@ -196,9 +197,11 @@ fn main() {
         "dgvd_wake_us": {"p50": ours.p50_ns as f64 / 1e3, "p99": ours.p99_ns as f64 / 1e3, "p999": ours.p999_ns as f64 / 1e3, "max": ours.max_ns as f64 / 1e3},
         "dgvd_compute_us": {"p50": comp.p50_ns as f64 / 1e3, "p99": comp.p99_ns as f64 / 1e3, "max": comp.max_ns as f64 / 1e3},
     });
+    let mut cyclic_samples = Vec::new();
     match cyclic {
         Ok(mut us) => {
             let mut ns: Vec<u64> = us.drain(..).map(|u| u * 1000).collect();
+            cyclic_samples = ns.clone();
             let c = LatencySummary::of(&mut ns);
             println!(
                 "{}",
@@ -213,5 +216,18 @@ fn main() {
     }
     if let Some(path) = opt("--json") {
         std::fs::write(&path, serde_json::to_string_pretty(&json).unwrap()).expect("write json");
+    }
+    if let Some(path) = opt("--png") {
+        let mut series: Vec<(&str, &[u64])> = vec![("dgvd wake-up", &wake_samples)];
+        if !cyclic_samples.is_empty() {
+            series.push(("cyclictest", &cyclic_samples));
+        }
+        dgv_rt_tests::histogram_png(
+            path.as_ref(),
+            &format!("wake-up latency at {rate_hz} hz, {seconds} s"),
+            &series,
+        )
+        .expect("write png");
+        println!("histogram: {path}");
     }
 }

@@ -82,9 +82,13 @@ def tracking_setpoint(start, increments):
     time-parameterized trajectory (`increments`: the message's samples from `start`, rad).
     robosuite's JOINT_POSITION controller commands q̈ = kp (q_des − q) − kd q̇, so a moving arm
     lags its setpoint by (kd/kp) q̇ ≈ 0.16 s · q̇; the setpoint is therefore the trajectory's
-    position at the end of the message (its coverage, 2 planning periods = 0.1 s ahead),
-    which is also exactly how the demonstrations were driven: the scripted expert commands a
-    target one IK step ahead of the measured position and the PD controller closes the gap."""
+    position at the end of the message (its coverage, 2 planning periods = 0.1 s ahead).
+
+    Measured alternatives (TwoArmLift, trained models, seeds 1000+): the position after one
+    period is held back by the Panda's acceleration limits that ruckig enforces (~0.03 rad
+    offsets where the demonstrations commanded ~0.15: the arms crawl), half the end-of-message
+    displacement still crawls (~0.05), velocity feed-forward p + (kd/kp)·v overshoots (~0.5);
+    the end of the message gives offsets of the demonstrations' size."""
     if len(increments) == 0:
         return np.array(start)
     return start + increments.sum(axis=0)

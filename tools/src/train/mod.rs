@@ -6,7 +6,7 @@
 //! penalty on successive increments of the refined chunk. The split is by episode, the action
 //! and feature normalization are fitted on the training episodes and stored in the model file,
 //! `--seed` fixes initialization, split and batch order (so a run is deterministic), the best
-//! epoch by validation NLL is kept and training stops after `patience` epochs without
+//! epoch by validation NLL is kept (and written as soon as it is reached) and training stops after `patience` epochs without
 //! improvement. Loss curves go to `<out>.csv` (one line per finished epoch) and `<out>.png`, a summary to `<out>.json`.
 //!
 //! Variants: the full model and the paper's ablations (w/o STG: no temporal attention; w/o
@@ -402,6 +402,10 @@ pub fn train(options: &TrainOptions, episodes: &[Episode]) -> Result<TrainReport
         if record.validation_nll < best.0 {
             best = (record.validation_nll, epoch);
             net.store(&mut best_weights)?;
+            // An interrupted run still leaves its best model.
+            best_weights
+                .save(&options.out)
+                .map_err(|e| TrainError::Io(options.out.clone(), e))?;
         } else if epoch - best.1 >= options.patience {
             break;
         }
