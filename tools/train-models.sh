@@ -1,7 +1,12 @@
 #!/usr/bin/env bash
-# Reproduces the shipped models: records the TwoArmLift demonstrations (scripted expert,
-# perturbations, seeds 0..199; resumable) and trains the full DGV model, the MLP-BC baseline
-# and, with --ablations, the paper's four ablations, into configs/models/.
+# Reproduces the shipped TwoArmLift models (configs/models/README.md):
+#  1. 200 scripted demonstrations with perturbations (seeds 0..199)          → data/lift
+#  2. round 0: DGV trained on them                                            → data/models/dgv_lift_round0
+#  3. DAgger round 1: the round-0 model drives (half of the steps the expert),
+#     a shadow expert labels every state (seeds 1000..1074, 2000..2074)       → data/lift_dagger_{a,b}
+#  4. the shipped models, trained on demonstrations + DAgger data             → configs/models/
+# Every step is resumable (recordings skip finished episodes). With --ablations the paper's
+# four ablations are trained on the same data.
 #
 #   bash tools/train-models.sh [--ablations] [--epochs N]
 set -euo pipefail
@@ -19,7 +24,15 @@ while [ $# -gt 0 ]; do
 done
 bash tools/setup-python.sh
 cargo build --release --quiet -p dgv-daemon -p dgv-tools
-.venv/bin/python tools/python/record_demos.py --task TwoArmLift --episodes 200 --out data/lift
+py=.venv/bin/python
+$py tools/python/record_demos.py --task TwoArmLift --episodes 200 --out data/lift
+mkdir -p data/models
+round0=data/models/dgv_lift_round0.safetensors
+[ -f "$round0" ] || target/release/dgv train data/lift --epochs "$epochs" --patience 10 --seed 1 --out "$round0"
+$py tools/python/record_demos.py --model "$round0" --mix 0.5 --first-seed 1000 --episodes 75 --out data/lift_dagger_a &
+$py tools/python/record_demos.py --model "$round0" --mix 0.5 --first-seed 2000 --episodes 75 --out data/lift_dagger_b
+wait
+data=(data/lift data/lift_dagger_a data/lift_dagger_b)
 variants=(full mlp-bc)
 if [ $ablations = 1 ]; then variants+=(no-stg no-dsg no-joc no-da); fi
 for v in "${variants[@]}"; do
@@ -27,6 +40,6 @@ for v in "${variants[@]}"; do
   [ "$v" != full ] && name="dgv_lift_${v//-/_}"
   extra=()
   [ "$v" = mlp-bc ] && extra=(--hidden 128)
-  target/release/dgv train data/lift --variant "$v" "${extra[@]}" --epochs "$epochs" --patience 10 --seed 1 \
-    --out "configs/models/$name.safetensors"
+  target/release/dgv train "${data[@]}" --include-failures --variant "$v" "${extra[@]}" --epochs "$epochs" \
+    --patience 10 --seed 1 --out "configs/models/$name.safetensors"
 done

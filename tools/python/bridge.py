@@ -124,6 +124,11 @@ def run_episode(args, ports, episode, seed):
     env.reset()
     perception = PerceptionEmulator(env, args.task, PerceptionSettings(position_noise_m=args.noise_m), seed=seed)
     expert = EXPERTS[args.task](env) if args.driver == "expert" else None
+    # DAgger labelling: a shadow expert follows the states dgvd drives the arms into; its target
+    # is what gets published as the applied action (the training label). With `mix` > 0 the
+    # expert's own action is executed on that fraction of the steps (β-mixture).
+    labeller = EXPERTS[args.task](env) if getattr(args, "label_with_expert", False) else None
+    mix = getattr(args, "mix", 0.0)
     perturb_at = int(rng.integers(15, 35)) if args.perturb else -1
     task_id = seed + 1
     if ports:
@@ -145,11 +150,17 @@ def run_episode(args, ports, episode, seed):
         if ports:
             ports.joint_state.send_copy(joint_state_message(env, joint_sequence))
             ports.priors.send_copy(perception.observe())
+        label = None
         if expert is not None:
             q_target, gripper = expert.act()
         else:
+            if labeller is not None:
+                label = labeller.act()
             inc = ports.wait_increments(joint_sequence, args.increment_timeout_s)
-            if inc is None:
+            if label is not None and rng.random() < mix:
+                q_target, gripper = label
+                stats["expert_steps"] = stats.get("expert_steps", 0) + 1
+            elif inc is None:
                 stats["missed_increments"] += 1
             else:
                 key = f"{inc['status']}/{inc['reason']}"
@@ -157,7 +168,8 @@ def run_episode(args, ports, episode, seed):
                 q_target = simenv.tracking_setpoint(inc["start"], inc["increments"])
                 gripper = inc["gripper"]
         if ports:
-            ports.publish_applied(joint_sequence, simenv.joint_positions(env), q_target, gripper, task_id)
+            label_q, label_g = label if label is not None else (q_target, gripper)
+            ports.publish_applied(joint_sequence, simenv.joint_positions(env), label_q, label_g, task_id)
         simenv.step_joint_targets(env, q_target, gripper)
         if ports:
             ports.drain_diagnostics()
@@ -211,6 +223,9 @@ def main():
     p.add_argument("--namespace", default="dgv")
     p.add_argument("--no-ipc", action="store_true", help="expert only, publish nothing")
     p.add_argument("--increment-timeout-s", type=float, default=0.5)
+    p.add_argument("--label-with-expert", action="store_true",
+                   help="DAgger: publish a shadow expert's action as applied_actions (the training label)")
+    p.add_argument("--mix", type=float, default=0.0, help="with --label-with-expert: fraction of steps the expert executes")
     p.add_argument("--json", help="append one JSON line per episode to this file")
     p.add_argument("--summary", action="store_true", help="print a readable summary per episode instead of JSON")
     args = p.parse_args()

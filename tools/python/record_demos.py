@@ -5,6 +5,14 @@ actions) while the scripted expert drives robosuite, and the episode's outcome (
 success, perturbation) goes into the MCAP metadata. Resumable: finished episodes are skipped.
 
     .venv/bin/python tools/python/record_demos.py --task TwoArmLift --episodes 200 --out data/lift
+
+DAgger (`--model FILE`): dgvd drives with that model (a β-fraction `--mix` of the steps is
+executed by the expert) while a shadow expert labels every visited state; the labels are
+what the recording's applied actions hold, so `dgv train` learns the expert's correction on
+the states the model itself reaches:
+
+    .venv/bin/python tools/python/record_demos.py --model configs/models/dgv_lift.safetensors \
+        --mix 0.5 --first-seed 1000 --episodes 100 --out data/lift_dagger1
 """
 import argparse
 import json
@@ -27,10 +35,20 @@ def main():
     p.add_argument("--first-seed", type=int, default=0)
     p.add_argument("--out", required=True, help="directory for episode_<seed>.mcap files")
     p.add_argument("--no-perturb", action="store_true")
+    p.add_argument("--model", help="DAgger: dgvd drives with this model, the expert labels")
+    p.add_argument("--mix", type=float, default=0.5, help="DAgger: fraction of steps the expert executes")
     args = p.parse_args()
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     namespace = f"demos{os.getpid()}"
+    dgvd = None
+    if args.model:
+        config = out / ".dgvd.toml"
+        config.write_text(f'[daemon]\nnamespace = "{namespace}"\n[model]\npath = "{pathlib.Path(args.model).resolve()}"\n')
+        dgvd = subprocess.Popen([str(DGV.parent / "dgvd"), "--config", str(config)], stderr=subprocess.DEVNULL,
+                                env=dict(os.environ, DGV_CONFIG_DIR=str(ROOT / "configs")))
+        time.sleep(0.5)
+    driver = "dagger" if args.model else "expert"
     done = successes = 0
     for seed in range(args.first_seed, args.first_seed + args.episodes):
         path = out / f"episode_{seed:05d}.mcap"
@@ -40,10 +58,11 @@ def main():
         outcome = out / f".episode_{seed:05d}.json"
         partial = out / f".episode_{seed:05d}.mcap.partial"
         recorder = subprocess.Popen([str(DGV), "-n", namespace, "record", "--out", str(partial), "--meta-file", str(outcome),
-                                     "--meta", f"task={args.task}", "--meta", f"layout={args.layout}", "--meta", "driver=expert"],
+                                     "--meta", f"task={args.task}", "--meta", f"layout={args.layout}", "--meta", f"driver={driver}"],
                                     stderr=subprocess.DEVNULL)
         time.sleep(0.3)
-        cmd = [sys.executable, str(ROOT / "tools/python/bridge.py"), "--driver", "expert", "--namespace", namespace,
+        drive = ["--driver", "dgvd", "--label-with-expert", "--mix", str(args.mix)] if args.model else ["--driver", "expert"]
+        cmd = [sys.executable, str(ROOT / "tools/python/bridge.py"), *drive, "--namespace", namespace,
                "--task", args.task, "--layout", args.layout, "--seed", str(seed)]
         if not args.no_perturb:
             cmd.append("--perturb")
@@ -64,6 +83,9 @@ def main():
         done += 1
         successes += result["success"]
         print(f"[{done}/{args.episodes}] seed {seed}: {'success' if result['success'] else 'failure'} in {result['steps']} steps", flush=True)
+    if dgvd is not None:
+        dgvd.send_signal(signal.SIGTERM)
+        dgvd.wait(timeout=10)
     print(f"{done} episodes in {out} ({successes} new successes this run)")
 
 
