@@ -3,7 +3,7 @@
 //! is the floor, so `dgvd p99 / cyclictest p99` is the figure that means something.
 //!
 //! ```text
-//! cargo run --release -p dgv-rt-tests --bin bench-jitter -- --rate-hz 1000 --seconds 10 [--model FILE] [--json out.json] [--png out.png]
+//! cargo run --release -p dgv-rt-tests --bin bench-jitter -- --rate-hz 1000 --seconds 10 [--model FILE] [--json out.json] [--png out.png] [--stress-cpus N]
 //! ```
 //! Needs `cyclictest` (Debian package rt-tests) and, for SCHED_FIFO, root or LimitRTPRIO.
 
@@ -102,6 +102,22 @@ fn main() {
             .expect("dgvd (build it: cargo build --release -p dgv-daemon)"),
     );
 
+    // Optional background load for both phases: `stress-ng --cpu N` (apt install stress-ng).
+    let stress_workers: usize = arg("--stress-cpus", 0usize);
+    let mut stress = (stress_workers > 0).then(|| {
+        Command::new("stress-ng")
+            .args([
+                "--cpu",
+                &stress_workers.to_string(),
+                "--timeout",
+                &format!("{}s", 2 * seconds + 10),
+            ])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("stress-ng (apt install stress-ng)")
+    });
+
     let names = ServiceNames::new(&namespace).unwrap();
     let node = NodeBuilder::new().create::<ipc::Service>().unwrap();
     let joint = open_publisher::<_, JointState>(&node, &names.joint_state).unwrap();
@@ -178,6 +194,11 @@ fn main() {
     let misses = last.deadline_misses_total - first.deadline_misses_total;
     let skipped = last.skipped_periods_total - first.skipped_periods_total;
 
+    if let Some(mut child) = stress.take() {
+        let _ = child.kill();
+        let _ = child.wait();
+        println!("background load: stress-ng --cpu {stress_workers} during both phases");
+    }
     let interval_us = (1e6 / rate_hz).round() as u64;
     let wake_samples = wake.clone();
     let ours = LatencySummary::of(&mut wake);
@@ -193,7 +214,7 @@ fn main() {
         }
     }
     let mut json = serde_json::json!({
-        "rate_hz": rate_hz, "seconds": seconds, "priority": priority, "cycles": cycles, "deadline_misses": misses, "skipped_periods": skipped,
+        "rate_hz": rate_hz, "seconds": seconds, "priority": priority, "stress_cpus": stress_workers, "cycles": cycles, "deadline_misses": misses, "skipped_periods": skipped,
         "dgvd_wake_us": {"p50": ours.p50_ns as f64 / 1e3, "p99": ours.p99_ns as f64 / 1e3, "p999": ours.p999_ns as f64 / 1e3, "max": ours.max_ns as f64 / 1e3},
         "dgvd_compute_us": {"p50": comp.p50_ns as f64 / 1e3, "p99": comp.p99_ns as f64 / 1e3, "max": comp.max_ns as f64 / 1e3},
     });
