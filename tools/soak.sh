@@ -1,0 +1,39 @@
+#!/usr/bin/env bash
+# Soak test: dgvd with the shipped model at 20 Hz for N minutes on simulated inputs (a 100 Hz
+# joint-state generator, 10 Hz priors with 4 objects, one started task), sampling dgvd's RSS
+# every 10 s. Prints RSS after the first minute, at the end and the largest, and dgvd's own
+# exit report (cycles, deadline misses, skipped periods, real-time pool).
+#
+#   bash tools/soak.sh [minutes=60] [out_dir=results/soak]
+set -euo pipefail
+root=$(cd "$(dirname "$0")/.." && pwd)
+cd "$root"
+minutes=${1:-60}
+out=${2:-results/soak}
+mkdir -p "$out"
+cargo build --release --quiet -p dgv-daemon -p dgv-tools
+ns="soak$$"
+config="$out/dgvd.toml"
+printf '[daemon]\nnamespace = "%s"\nrate_hz = 20.0\n[model]\npath = "%s"\n' "$ns" "$root/configs/models/dgv_lift.safetensors" > "$config"
+DGV_CONFIG_DIR="$root/configs" target/release/dgvd --config "$config" 2> "$out/dgvd.log" &
+dgvd=$!
+pids=()
+cleanup() { kill "${pids[@]}" 2>/dev/null || true; kill -TERM $dgvd 2>/dev/null || true; }
+trap cleanup EXIT
+sleep 0.5
+target/release/dgv -n "$ns" pub joint_state --generate --rate 100 > /dev/null 2>&1 & pids+=($!)
+target/release/dgv -n "$ns" pub perception_priors --generate --rate 10 --objects 4 > /dev/null 2>&1 & pids+=($!)
+target/release/dgv -n "$ns" pub task_command --command start --arms both --instruction "lift the pot" > /dev/null 2>&1
+echo "t_s,rss_kb" > "$out/rss.csv"
+end=$(( $(date +%s) + minutes * 60 ))
+t0=$(date +%s)
+while [ "$(date +%s)" -lt "$end" ]; do
+  echo "$(( $(date +%s) - t0 )),$(awk '/VmRSS/ {print $2}' /proc/$dgvd/status)" >> "$out/rss.csv"
+  sleep 10
+done
+kill "${pids[@]}" 2>/dev/null || true
+kill -TERM $dgvd
+wait $dgvd
+trap - EXIT
+awk -F, 'NR>1 && $1>=60 && !f {first=$2; f=1} NR>1 {last=$2; if ($2>max) max=$2} END {printf "RSS after 1 min %d kB, at the end %d kB, largest %d kB (growth %d kB)\n", first, last, max, last-first}' "$out/rss.csv" | tee "$out/summary.txt"
+tail -n 1 "$out/dgvd.log" | tee -a "$out/summary.txt"
