@@ -118,6 +118,10 @@ def joint_state_message(env, sequence):
     return msg
 
 
+SAFETY_REASONS = ("position_limit", "velocity_limit", "acceleration_limit", "jerk_limit", "self_collision",
+                  "inter_arm_collision", "object_collision", "non_finite_output")
+
+
 def run_episode(args, ports, episode, seed):
     rng = np.random.default_rng(seed)
     env = simenv.make_env(args.task, args.layout, seed=seed, horizon=args.max_steps + 10)
@@ -182,7 +186,9 @@ def run_episode(args, ports, episode, seed):
         ports.send_task(dgv_ipc.TASK_STOP, task_id, "")
         ports.drain_diagnostics()
         d = ports.last_diagnostics or {}
-        stats["safety_interventions"] = int(sum(d.get("safety", [0] * 8)) - sum(safety_before))
+        after = d.get("safety", [0] * 8)
+        stats["safety_interventions"] = int(sum(after) - sum(safety_before))
+        stats["safety_by_reason"] = {name: int(a - b) for name, a, b in zip(SAFETY_REASONS, after, safety_before) if a != b}
         lat = sorted(ports.wake_latencies)
         comp = sorted(ports.computes)
         pct = lambda xs, p: float(xs[int(round((len(xs) - 1) * p))]) if xs else float("nan")
@@ -205,7 +211,7 @@ def summary(r):
         w, c = r["dgvd_wake_latency_us"], r["dgvd_cycle_compute_us"]
         lines.append(f"  dgvd cycle: wake-up latency p50 {w['p50']:.0f} us, p99 {w['p99']:.0f} us, max {w['max']:.0f} us; "
                      f"compute p50 {c['p50']:.0f} us, p99 {c['p99']:.0f} us; deadline misses {r['dgvd_deadline_misses_total']}")
-        lines.append(f"  safety interventions: {r['safety_interventions']}; missed increments: {r['missed_increments']}; "
+        lines.append(f"  safety interventions: {r['safety_interventions']} {r.get('safety_by_reason') or ''}; missed increments: {r['missed_increments']}; "
                      f"statuses {r['statuses'] or '(expert drove)'}")
     return "\n".join(lines)
 
