@@ -1,10 +1,10 @@
 #!/usr/bin/env bash
 # Reproduces the shipped TwoArmLift models (configs/models/README.md):
 #  1. 200 scripted demonstrations with perturbations (seeds 0..199)          → data/lift
-#  2. round 0: DGV trained on them                                            → data/models/dgv_lift_round0
+#  2. round 0: DGV and MLP-BC trained on them      → configs/models/dgv_lift_round0, dgv_lift_mlp_bc
 #  3. DAgger round 1: the round-0 model drives (half of the steps the expert),
 #     a shadow expert labels every state (seeds 1000..1074, 2000..2074)       → data/lift_dagger_{a,b}
-#  4. the shipped models, trained on demonstrations + DAgger data             → configs/models/
+#  4. the shipped DGV model, trained on demonstrations + DAgger data → configs/models/dgv_lift
 # Every step is resumable (recordings skip finished episodes). With --ablations the paper's
 # four ablations are trained on the same data.
 #
@@ -26,20 +26,19 @@ bash tools/setup-python.sh
 cargo build --release --quiet -p dgv-daemon -p dgv-tools
 py=.venv/bin/python
 $py tools/python/record_demos.py --task TwoArmLift --episodes 200 --out data/lift
-mkdir -p data/models
-round0=data/models/dgv_lift_round0.safetensors
-[ -f "$round0" ] || target/release/dgv train data/lift --epochs "$epochs" --patience 10 --seed 1 --out "$round0"
+round0=configs/models/dgv_lift_round0.safetensors
+target/release/dgv train data/lift --epochs "$epochs" --patience 10 --seed 1 --out "$round0"
+target/release/dgv train data/lift --variant mlp-bc --hidden 128 --epochs "$epochs" --patience 10 --seed 1 \
+  --out configs/models/dgv_lift_mlp_bc.safetensors
 $py tools/python/record_demos.py --model "$round0" --mix 0.5 --first-seed 1000 --episodes 75 --out data/lift_dagger_a &
 $py tools/python/record_demos.py --model "$round0" --mix 0.5 --first-seed 2000 --episodes 75 --out data/lift_dagger_b
 wait
 data=(data/lift data/lift_dagger_a data/lift_dagger_b)
-variants=(full mlp-bc)
+variants=(full)
 if [ $ablations = 1 ]; then variants+=(no-stg no-dsg no-joc no-da); fi
 for v in "${variants[@]}"; do
   name=dgv_lift
   [ "$v" != full ] && name="dgv_lift_${v//-/_}"
-  extra=()
-  [ "$v" = mlp-bc ] && extra=(--hidden 128)
-  target/release/dgv train "${data[@]}" --include-failures --variant "$v" "${extra[@]}" --epochs "$epochs" \
-    --patience 10 --seed 1 --out "configs/models/$name.safetensors"
+  target/release/dgv train "${data[@]}" --include-failures --variant "$v" --epochs 45 --patience 8 --seed 1 \
+    --out "configs/models/$name.safetensors"
 done
