@@ -317,10 +317,17 @@ fn the_planning_pipeline_with_a_model_allocates_nothing_over_10000_cycles() {
     assert!(planned as u64 > CYCLES / 2, "the planning path ran: {planned}");
 }
 
-#[test]
-fn the_whole_cycle_with_iceoryx2_allocates_only_iceoryx2s_48_byte_loan_bookkeeping() {
-    let namespace = format!("rt{}_alloc", std::process::id());
-    assert_eq!(rt_pool::stats().served, 0, "the pool is off on this thread");
+/// A real `Daemon` in its own namespace with live publishers of every input: runs the
+/// start-up cycle (0) and then `CYCLES` cycles, each counted with the counting allocator and
+/// handed to `cycle` with its index. With `pool`, this thread allocates from the real-time
+/// pool during the cycles (not during the set-up), as dgvd's loop thread does. Returns the
+/// daemon and the pool's counters right after the last cycle (the publishers still alive).
+fn run_whole_cycles(
+    name: &str,
+    pool: bool,
+    mut cycle: impl FnMut(u64, dgv_rt_tests::AllocationCount),
+) -> (Daemon, rt_pool::PoolStats) {
+    let namespace = format!("rt{}_{name}", std::process::id());
     let config = Config::from_toml_str(
         &format!("[daemon]\nnamespace = \"{namespace}\"\n[realtime]\nlock_memory = false\npriority = 0\n"),
         None,
@@ -333,10 +340,7 @@ fn the_whole_cycle_with_iceoryx2_allocates_only_iceoryx2s_48_byte_loan_bookkeepi
     let priors_pub = open_publisher::<_, PerceptionPriors>(&node, &names.perception_priors).unwrap();
     let task_pub = open_publisher::<_, TaskCommand>(&node, &names.task_command).unwrap();
     task_pub.send_copy(task(1, monotonic_ns())).unwrap();
-
-    // Cycle 0 is start-up: iceoryx2 sets up the connections to the peers that exist now (about
-    // 110 allocations, 5.6 KB). A peer that connects later costs the same once, in the loop.
-    let mut total = dgv_rt_tests::AllocationCount::default();
+    rt_pool::use_pool_on_this_thread(pool);
     for k in 0..=CYCLES {
         let now = monotonic_ns();
         joint_pub.send_copy(joint_state(k + 1, now)).unwrap();
@@ -349,16 +353,30 @@ fn the_whole_cycle_with_iceoryx2_allocates_only_iceoryx2s_48_byte_loan_bookkeepi
             slept_fully: true,
         };
         let ((), count) = count_allocations(|| daemon.run_cycle(wake));
+        cycle(k, count);
+    }
+    let stats = rt_pool::stats();
+    rt_pool::use_pool_on_this_thread(false);
+    (daemon, stats)
+}
+
+#[test]
+fn the_whole_cycle_with_iceoryx2_allocates_only_iceoryx2s_48_byte_loan_bookkeeping() {
+    assert_eq!(rt_pool::stats().served, 0, "the pool is off on this thread");
+    // Cycle 0 is start-up: iceoryx2 sets up the connections to the peers that exist now (about
+    // 110 allocations, 5.6 KB). A peer that connects later costs the same once, in the loop.
+    let mut total = dgv_rt_tests::AllocationCount::default();
+    let (daemon, _) = run_whole_cycles("alloc", false, |k, count| {
         if k == 0 {
             println!("start-up cycle incl. iceoryx2 connection set-up: {count:?}");
-            continue;
+            return;
         }
         if count.allocations != 2 && std::env::var_os("DGV_DEBUG_ALLOC").is_some() {
             eprintln!("cycle {k}: {count:?}");
         }
         total.allocations += count.allocations;
         total.bytes += count.bytes;
-    }
+    });
     println!(
         "whole cycle incl. iceoryx2: {} allocations / {} bytes over {CYCLES} cycles ({:.2} per cycle, 2 loans per cycle)",
         total.allocations,
@@ -375,47 +393,19 @@ fn the_whole_cycle_with_iceoryx2_allocates_only_iceoryx2s_48_byte_loan_bookkeepi
 
 #[test]
 fn with_the_rt_pool_the_whole_cycle_makes_no_system_allocation_and_the_pool_never_grows() {
-    let namespace = format!("rt{}_pool", std::process::id());
-    let config = Config::from_toml_str(
-        &format!("[daemon]\nnamespace = \"{namespace}\"\n[realtime]\nlock_memory = false\npriority = 0\n"),
-        None,
-    )
-    .unwrap();
-    let mut daemon = Daemon::new(&config).unwrap();
-    let names = ServiceNames::new(&namespace).unwrap();
-    let node = NodeBuilder::new().create::<ipc::Service>().unwrap();
-    let joint_pub = open_publisher::<_, JointState>(&node, &names.joint_state).unwrap();
-    let priors_pub = open_publisher::<_, PerceptionPriors>(&node, &names.perception_priors).unwrap();
-    let task_pub = open_publisher::<_, TaskCommand>(&node, &names.task_command).unwrap();
-    task_pub.send_copy(task(1, monotonic_ns())).unwrap();
-
-    // As dgvd's loop thread does: every allocation of this thread goes to the pool.
-    rt_pool::use_pool_on_this_thread(true);
     let mut system = dgv_rt_tests::AllocationCount::default();
     let mut after_warm_up = rt_pool::PoolStats::default();
     let before = rt_pool::stats();
-    for k in 0..=CYCLES {
-        let now = monotonic_ns();
-        joint_pub.send_copy(joint_state(k + 1, now)).unwrap();
-        if k % 2 == 0 {
-            priors_pub.send_copy(priors(k, now)).unwrap();
-        }
-        let wake = Wakeup {
-            scheduled_ns: now,
-            actual_ns: now,
-            slept_fully: true,
-        };
-        let ((), count) = count_allocations(|| daemon.run_cycle(wake));
+    // As dgvd's loop thread does: every allocation of this thread goes to the pool.
+    let (daemon, end) = run_whole_cycles("pool", true, |k, count| {
         if k == 0 {
             // Start-up (iceoryx2's connection set-up) also lands in the pool.
             after_warm_up = rt_pool::stats();
-            continue;
+            return;
         }
         system.allocations += count.allocations;
         system.bytes += count.bytes;
-    }
-    rt_pool::use_pool_on_this_thread(false);
-    let end = rt_pool::stats();
+    });
     println!(
         "rt pool over {CYCLES} cycles: {} allocations served from the pool (the loop's 2 loans per cycle, \
          and the test's own publishers' 1.5), system allocator calls in the loop {}, \

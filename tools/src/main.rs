@@ -986,32 +986,13 @@ fn model(action: ModelAction) -> Result<(), Error> {
             Ok(())
         }
         ModelAction::Eval { file, data, config } => {
-            use dgv_tools::train::{evaluate_open_loop, load_episodes, net::LossWeights, TrainOptions};
+            use dgv_tools::train::{evaluate_open_loop, load_episodes};
             let weights = ModelWeights::load(&file)?;
             let config = match &config {
                 Some(path) => Config::from_file(path)?,
                 None => Config::embedded_default()?,
             };
-            let options = TrainOptions {
-                data,
-                out: file.clone(),
-                config: config.clone(),
-                spec: weights.spec,
-                epochs: 0,
-                patience: 0,
-                learning_rate: 0.0,
-                batch_episodes: 1,
-                validation_fraction: 0.0,
-                seed: 0,
-                include_failures: true,
-                loss_weights: LossWeights {
-                    refine: 0.0,
-                    smoothness: 0.0,
-                },
-                clip_norm: 0.0,
-                progress: false,
-            };
-            let episodes = load_episodes(&options)?;
+            let episodes = load_episodes(&data, &config, &weights.spec, true)?;
             let r = evaluate_open_loop(&weights, &episodes, &config)?;
             println!(
                 "{}: {} episodes, {} samples: joint increment R² {:.3}, cosine {:.3}, gripper agreement {:.3}",
@@ -1141,7 +1122,12 @@ fn train(args: &TrainArgs) -> Result<(), Error> {
         progress: !args.quiet,
     };
     let t_load = std::time::Instant::now();
-    let episodes = t::load_episodes(&options)?;
+    let episodes = t::load_episodes(
+        &options.data,
+        &options.config,
+        &options.spec,
+        options.include_failures,
+    )?;
     let samples: usize = episodes.iter().map(|e| e.len()).sum();
     eprintln!(
         "dgv train: {} episodes, {samples} samples, graphs built in {:.1} s; {spec:?}",

@@ -19,6 +19,7 @@ use dgv_daemon::dgv::model::ModelWeights;
 use dgv_daemon::dgv::{graph_settings, DgvPlanner};
 use dgv_daemon::robot::RobotModel;
 use dgv_rt_tests::LatencySummary;
+use dgv_tools::train::config_for_spec;
 use dgv_tools::train::dataset::Episode;
 use dgv_tools::train::net::{Batch, Normalization, TrainNet};
 
@@ -32,30 +33,12 @@ fn opt(name: &str) -> Option<String> {
     std::env::args().skip_while(|a| a != name).nth(1)
 }
 
-fn norm_of(w: &ModelWeights) -> Normalization {
-    let pair = |g: &str| {
-        (
-            w.get(&format!("norm.{g}.mean")).to_vec(),
-            w.get(&format!("norm.{g}.std")).to_vec(),
-        )
-    };
-    Normalization {
-        joint: pair("joint"),
-        object: pair("object"),
-        action: pair("action"),
-    }
-}
-
 fn main() {
     let model = opt("--model").unwrap_or_else(|| MODEL.into());
     let repeats: usize = opt("--repeats").map_or(5, |r| r.parse().expect("a number"));
     let weights = ModelWeights::load(Path::new(&model)).expect("model file");
     let spec = weights.spec;
-    let mut config = Config::embedded_default().expect("config");
-    config.graph.window = spec.window;
-    config.model.temporal = spec.temporal;
-    config.model.local_update = spec.local_update;
-    config.model.joint_object_edges = spec.joint_object_edges;
+    let config = config_for_spec(&Config::embedded_default().expect("config"), &spec);
     let robot = || RobotModel::load(&config.robot.urdf, config.graph.max_objects).expect("urdf");
     let episode = Episode::load(
         Path::new(FIXTURE),
@@ -65,7 +48,7 @@ fn main() {
         graph_settings(&config),
     )
     .expect("fixture");
-    let norm = norm_of(&weights);
+    let norm = Normalization::from_weights(&weights);
     let net = TrainNet::new(&weights, DType::F32, &Device::Cpu).expect("candle net");
 
     let (mut runtime, mut reference) = (Vec::new(), Vec::new());

@@ -187,33 +187,38 @@ pub struct TrainReport {
     pub weights: ModelWeights,
 }
 
-/// Loads the episodes of `options.data` replayed through the graph stage the config implies
-/// for `spec` (the ablation switches change the graph).
-pub fn load_episodes(options: &TrainOptions) -> Result<Vec<Episode>, TrainError> {
-    let mut config = options.config.clone();
-    config.model.local_update = options.spec.local_update;
-    config.model.joint_object_edges = options.spec.joint_object_edges;
+/// `config` as dgvd runs a model of `spec`: its ablation switches and (at most) its window.
+pub fn config_for_spec(config: &Config, spec: &ModelSpec) -> Config {
+    let mut config = config.clone();
+    config.model.temporal = spec.temporal;
+    config.model.local_update = spec.local_update;
+    config.model.joint_object_edges = spec.joint_object_edges;
+    config.graph.window = spec.window.min(config.graph.window);
+    config
+}
+
+/// Loads the episodes of `data` (files or directories) replayed through the graph stage the
+/// config implies for `spec` (the ablation switches change the graph); failed episodes only
+/// with `include_failures`.
+pub fn load_episodes(
+    data: &[PathBuf],
+    config: &Config,
+    spec: &ModelSpec,
+    include_failures: bool,
+) -> Result<Vec<Episode>, TrainError> {
+    let config = config_for_spec(config, spec);
     let settings = graph_settings(&config);
     let mut episodes = Vec::new();
-    for path in episode_files(&options.data)? {
+    for path in episode_files(data)? {
         let robot = RobotModel::load(&config.robot.urdf, config.graph.max_objects)
             .map_err(|e| TrainError::Option(format!("robot.urdf: {e}")))?;
-        let e = Episode::load(
-            &path,
-            robot,
-            options.spec.window,
-            config.graph.max_objects,
-            settings,
-        )?;
-        if e.success || options.include_failures {
+        let e = Episode::load(&path, robot, spec.window, config.graph.max_objects, settings)?;
+        if e.success || include_failures {
             episodes.push(e);
         }
     }
-    if episodes.len() < 2 {
-        return Err(TrainError::Data(DatasetError::Empty(format!(
-            "{} usable episodes (need ≥ 2: one to train, one to validate)",
-            episodes.len()
-        ))));
+    if episodes.is_empty() {
+        return Err(TrainError::Data(DatasetError::Empty("no usable episode".into())));
     }
     Ok(episodes)
 }
@@ -272,6 +277,12 @@ pub fn clip_gradients(
 pub fn train(options: &TrainOptions, episodes: &[Episode]) -> Result<TrainReport, TrainError> {
     let started = Instant::now();
     let spec = options.spec;
+    if episodes.len() < 2 {
+        return Err(TrainError::Data(DatasetError::Empty(format!(
+            "{} usable episodes (need ≥ 2: one to train, one to validate)",
+            episodes.len()
+        ))));
+    }
     if options.batch_episodes == 0 {
         return Err(TrainError::Option("--batch-episodes must be ≥ 1".into()));
     }
@@ -497,14 +508,9 @@ pub fn evaluate_open_loop(
     episodes: &[Episode],
     config: &Config,
 ) -> Result<OpenLoopReport, TrainError> {
-    use dgv_daemon::dgv::model::ACTION_DIMS;
     use dgv_daemon::dgv::DgvPlanner;
     use dgv_ipc::limits::{JOINTS_PER_ARM, JOINT_COUNT};
-    let mut config = config.clone();
-    config.model.temporal = weights.spec.temporal;
-    config.model.local_update = weights.spec.local_update;
-    config.model.joint_object_edges = weights.spec.joint_object_edges;
-    config.graph.window = weights.spec.window.min(config.graph.window);
+    let config = config_for_spec(config, &weights.spec);
     let robot = || {
         RobotModel::load(&config.robot.urdf, config.graph.max_objects)
             .map_err(|e| TrainError::Option(format!("robot.urdf: {e}")))
@@ -542,7 +548,6 @@ pub fn evaluate_open_loop(
             n += 1;
         }
     }
-    let _ = ACTION_DIMS;
     let sst: f64 = (0..JOINT_COUNT)
         .map(|j| sum_sq[j] - sum[j] * sum[j] / n.max(1) as f64)
         .sum();

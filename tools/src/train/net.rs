@@ -93,6 +93,21 @@ impl Normalization {
         }
     }
 
+    /// The statistics stored in `weights`.
+    pub fn from_weights(weights: &ModelWeights) -> Self {
+        let pair = |g: &str| {
+            (
+                weights.get(&format!("norm.{g}.mean")).to_vec(),
+                weights.get(&format!("norm.{g}.std")).to_vec(),
+            )
+        };
+        Self {
+            joint: pair("joint"),
+            object: pair("object"),
+            action: pair("action"),
+        }
+    }
+
     /// Writes the statistics into `weights`.
     pub fn store(&self, weights: &mut ModelWeights) {
         for (group, (m, s)) in [
@@ -635,7 +650,7 @@ pub struct Loss {
 
 /// The objective of paper §4.4 for `forward` against the batch labels.
 pub fn loss(forward: &Forward, targets: &Tensor, horizon: usize, weights: LossWeights) -> Result<Loss> {
-    let (s, m, a) = forward.means.dims3()?;
+    let (s, _, a) = forward.means.dims3()?;
     let y = targets.unsqueeze(1)?;
     let z = (y.broadcast_sub(&forward.means)? / forward.log_std.exp()?)?;
     let log_normal = ((z.sqr()? * -0.5)? - &forward.log_std)?.sum(D::Minus1)?
@@ -652,7 +667,6 @@ pub fn loss(forward: &Forward, targets: &Tensor, horizon: usize, weights: LossWe
     } else {
         Tensor::zeros((), forward.refined.dtype(), forward.refined.device())?
     };
-    let _ = m;
     let total = ((&nll + (&refine * weights.refine)?)? + (&smoothness * weights.smoothness)?)?;
     Ok(Loss {
         nll,
