@@ -1,5 +1,5 @@
 //! Our FK equals an independent implementation — robosuite's MuJoCo model — on random
-//! configurations, for both base layouts (fixtures from tools/robot/make_fk_fixtures.py).
+//! configurations, for every base layout (fixtures from tools/robot/make_fk_fixtures.py).
 
 use std::path::PathBuf;
 
@@ -57,13 +57,15 @@ fn is_link(name: &str) -> bool {
     name.contains("_link")
 }
 
-const LAYOUTS: [(&str, &str); 2] = [
+const LAYOUTS: [(&str, &str); 4] = [
     ("dual_panda.urdf", "fk_robosuite_opposed.json"),
     ("dual_panda_parallel.urdf", "fk_robosuite_parallel.json"),
+    ("dual_panda_handover.urdf", "fk_robosuite_handover_opposed.json"),
+    ("dual_panda_handover_parallel.urdf", "fk_robosuite_handover_parallel.json"),
 ];
 
 #[test]
-fn link_frames_match_robosuites_mujoco_model_within_a_micrometre_in_both_layouts() {
+fn link_frames_match_robosuites_mujoco_model_within_a_micrometre_in_every_layout() {
     for (urdf, fixture) in LAYOUTS {
         let (worst_m, worst_rad, compared) = check(urdf, fixture, is_link);
         println!("{urdf}: {compared} link frames, worst position error {worst_m:.3e} m, worst rotation error {worst_rad:.3e} rad");

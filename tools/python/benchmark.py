@@ -29,6 +29,7 @@ import types
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 DGVD = ROOT / "target" / "release" / "dgvd"
 sys.path.insert(0, str(ROOT / "tools" / "python"))
+from dgv_sim import env as simenv  # noqa: E402  (numpy only; robosuite loads in the workers)
 
 
 def parse_config(text):
@@ -50,9 +51,10 @@ def key(r):
     return (r["config"], r["task"], r["layout"], bool(r["perturb"]), int(r["seed"]))
 
 
-def start_dgvd(model, namespace):
+def start_dgvd(model, namespace, urdf):
     cfg = tempfile.NamedTemporaryFile("w", suffix=".toml", delete=False)
-    cfg.write(f'[daemon]\nnamespace = "{namespace}"\n[model]\npath = "{model}"\n')
+    cfg.write(f'[daemon]\nnamespace = "{namespace}"\n[model]\npath = "{model}"\n'
+              f'[robot]\nurdf = "{ROOT / "configs" / urdf}"\n')
     cfg.close()
     env = dict(os.environ, DGV_CONFIG_DIR=str(ROOT / "configs"))
     proc = subprocess.Popen([str(DGVD), "--config", cfg.name], env=env, stdout=subprocess.DEVNULL,
@@ -73,7 +75,8 @@ def worker(jobs, results, worker_id, common):
             c = job["config"]
             if c["driver"] == "dgvd" and c["model"] not in daemons:
                 namespace = f"bench{os.getpid()}_{len(daemons)}"
-                daemons[c["model"]] = start_dgvd(c["model"], namespace)
+                # One task and layout per run, so one daemon per model.
+                daemons[c["model"]] = start_dgvd(c["model"], namespace, simenv.robot_urdf(job["task"], job["layout"]))
                 ports[c["model"]] = bridge.Ports(namespace)
             args = types.SimpleNamespace(task=job["task"], layout=job["layout"], max_steps=common["max_steps"],
                                          noise_m=common["noise_m"], perturb=job["perturb"], driver=c["driver"],

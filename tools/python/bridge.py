@@ -20,11 +20,11 @@ import numpy as np
 
 import dgv_ipc
 from dgv_sim import env as simenv
-from dgv_sim.expert import LiftExpert
+from dgv_sim.expert import HandoverExpert, LiftExpert
 from dgv_sim.perception import PerceptionEmulator, PerceptionSettings
 from dgv_sim.perturb import displace_target
 
-EXPERTS = {"TwoArmLift": LiftExpert}
+EXPERTS = {"TwoArmLift": LiftExpert, "TwoArmHandover": HandoverExpert}
 
 
 class Ports:

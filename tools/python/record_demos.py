@@ -25,6 +25,8 @@ import time
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 DGV = ROOT / "target" / "release" / "dgv"
+sys.path.insert(0, str(ROOT / "tools" / "python"))
+from dgv_sim import env as simenv  # noqa: E402  (numpy only)
 
 
 def main():
@@ -44,7 +46,8 @@ def main():
     dgvd = None
     if args.model:
         config = out / ".dgvd.toml"
-        config.write_text(f'[daemon]\nnamespace = "{namespace}"\n[model]\npath = "{pathlib.Path(args.model).resolve()}"\n')
+        config.write_text(f'[daemon]\nnamespace = "{namespace}"\n[model]\npath = "{pathlib.Path(args.model).resolve()}"\n'
+                          f'[robot]\nurdf = "{ROOT / "configs" / simenv.robot_urdf(args.task, args.layout)}"\n')
         dgvd = subprocess.Popen([str(DGV.parent / "dgvd"), "--config", str(config)], stderr=subprocess.DEVNULL,
                                 env=dict(os.environ, DGV_CONFIG_DIR=str(ROOT / "configs")))
         time.sleep(0.5)

@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """Forward-kinematics fixtures from an independent implementation: robosuite 1.5.2's MuJoCo
-model of the two Pandas (TwoArmLift, "opposed" and "parallel"). For random joint
+model of the two Pandas (TwoArmLift and TwoArmHandover, "opposed" and "parallel"). For random joint
 configurations within the limits it sets qpos, runs mj_forward and records the world pose of
 every link body. The Rust FK test (daemon/tests/kinematics_fixtures.rs) compares against these.
 
@@ -24,9 +24,11 @@ def main():
     out_dir = pathlib.Path(__file__).resolve().parents[2] / "configs" / "robots" / "fixtures"
     out_dir.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(20261212)
-    for layout in ["opposed", "parallel"]:
+    for task, layout, name in [("TwoArmLift", "opposed", "opposed"), ("TwoArmLift", "parallel", "parallel"),
+                               ("TwoArmHandover", "opposed", "handover_opposed"),
+                               ("TwoArmHandover", "parallel", "handover_parallel")]:
         env = suite.make(
-            "TwoArmLift", robots=["Panda", "Panda"], env_configuration=layout,
+            task, robots=["Panda", "Panda"], env_configuration=layout,
             has_renderer=False, has_offscreen_renderer=False, use_camera_obs=False, control_freq=20,
         )
         env.reset()
@@ -46,11 +48,11 @@ def main():
                     frames[f"arm{a}_{ours}"] = [float(v) for v in list(pos) + list(quat)]
             cases.append({"q_rad": q, "frames_xyz_wxyz": frames})
         doc = {
-            "source": "robosuite 1.5.2 / MuJoCo, TwoArmLift, env_configuration=" + layout,
+            "source": f"robosuite 1.5.2 / MuJoCo, {task}, env_configuration={layout}",
             "generator": "tools/robot/make_fk_fixtures.py",
             "cases": cases,
         }
-        (out_dir / f"fk_robosuite_{layout}.json").write_text(json.dumps(doc, indent=1) + "\n")
+        (out_dir / f"fk_robosuite_{name}.json").write_text(json.dumps(doc, indent=1) + "\n")
         env.close()
 
 

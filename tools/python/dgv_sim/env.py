@@ -35,6 +35,13 @@ def joint_position_controller():
     return cfg
 
 
+def robot_urdf(task, layout):
+    """dgvd's `robot.urdf` (relative to configs/) with the arm bases where robosuite puts them
+    for this task and layout (tools/robot/make_dual_panda_urdf.py)."""
+    stem = "dual_panda_handover" if task == "TwoArmHandover" else "dual_panda"
+    return f"robots/{stem}{'_parallel' if layout == 'parallel' else ''}.urdf"
+
+
 def make_env(task="TwoArmLift", layout="opposed", seed=0, horizon=400):
     import robosuite as suite
 

@@ -42,6 +42,21 @@ def eef_mat(env, i):
     return np.array(env.sim.data.site_xmat[env.robots[i].eef_site_id["right"]]).reshape(3, 3)
 
 
+def fingers_along(mat, direction_xy):
+    """`mat` turned about world z by the smaller turn that makes the fingers, which close along
+    the eef x axis, close along the horizontal `direction_xy`. The fingers are symmetric, so a
+    half turn is never needed."""
+    direction = direction_xy / (np.linalg.norm(direction_xy) + 1e-9)
+    finger = mat[:2, 0] / (np.linalg.norm(mat[:2, 0]) + 1e-9)
+    angle = np.arctan2(finger[0] * direction[1] - finger[1] * direction[0], finger @ direction)
+    if angle > np.pi / 2:
+        angle -= np.pi
+    elif angle < -np.pi / 2:
+        angle += np.pi
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]]) @ mat
+
+
 class LiftExpert:
     """TwoArmLift: each arm takes the pot handle on its side, both lift together."""
 
@@ -67,18 +82,7 @@ class LiftExpert:
         along the eef x axis, close along the pot-centre → handle direction (across the handle
         bar). The fingers are symmetric, so the smaller of the two turns is used."""
         centre = np.array(self.env.sim.data.site_xpos[self.env.pot_center_id])
-        radial = handle[:2] - centre[:2]
-        radial /= np.linalg.norm(radial) + 1e-9
-        mat = eef_mat(self.env, i)
-        finger = mat[:2, 0] / (np.linalg.norm(mat[:2, 0]) + 1e-9)
-        angle = np.arctan2(finger[0] * radial[1] - finger[1] * radial[0], finger @ radial)
-        if angle > np.pi / 2:
-            angle -= np.pi
-        elif angle < -np.pi / 2:
-            angle += np.pi
-        c, s = np.cos(angle), np.sin(angle)
-        rz = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
-        return rz @ mat
+        return fingers_along(eef_mat(self.env, i), handle[:2] - centre[:2])
 
     def _set(self, phase):
         self.phase, self.phase_steps = phase, 0
@@ -124,4 +128,145 @@ class LiftExpert:
             if slipped and self.regrasps < 3:
                 self.regrasps += 1
                 self._set("approach")
+        return q_target, np.array(grip)
+
+
+class HandoverExpert:
+    """TwoArmHandover: arm 0 picks the hammer up by the handle, at the end nearer to itself,
+    carries it to a point between the arms while turning it so the handle points at arm 1,
+    arm 1 takes the other end of the handle, arm 0 lets go and backs off. Both grasps are
+    top-down with the fingers across the handle; every target is read from the live hammer
+    pose, so a displaced hammer is followed and a dropped one re-grasped."""
+
+    APPROACH_HEIGHT = 0.08
+    GRASP_OFFSET_M = 0.055  # each grasp's distance from the handle centre, along the handle
+    HANDOVER_HEIGHT_M = 0.22  # handle above the table top
+    RETREAT_M = 0.12
+    MIN_HELD_WIDTH_M = 0.03  # the handle is 0.04 m thick
+
+    def __init__(self, env):
+        self.env = env
+        self.head_geom = env.sim.model.geom_name2id("hammer_head")
+        self.reset()
+
+    def reset(self):
+        self.phase = "approach"
+        self.phase_steps = 0
+        self.mats = [eef_mat(self.env, 0), eef_mat(self.env, 1)]
+        self.rest = [eef_pos(self.env, 0), eef_pos(self.env, 1)]
+        across = self.rest[1] - self.rest[0]
+        across[2] = 0.0
+        self.towards_arm1 = across / (np.linalg.norm(across) + 1e-9)
+        self.regrasps = 0
+        self.retreat_from = None
+        self.carry_mat = None
+
+    def handle_frame(self):
+        """Handle centre and the horizontal unit vector along the handle, signed to point from
+        arm 0's end of the handle to arm 1's."""
+        centre = np.array(self.env._handle_xpos)
+        head = np.array(self.env.sim.data.geom_xpos[self.head_geom])
+        u = head - centre
+        u[2] = 0.0
+        u /= np.linalg.norm(u) + 1e-9
+        return centre, (u if u @ self.towards_arm1 > 0 else -u)
+
+    def grasp_points(self):
+        centre, u = self.handle_frame()
+        return centre - self.GRASP_OFFSET_M * u, centre + self.GRASP_OFFSET_M * u, u
+
+    def handover_point(self):
+        """Where arm 0 brings its grasp point: the handle centred between the arms."""
+        table_z = self.env.sim.data.site_xpos[self.env.table_top_id][2]
+        mid = 0.5 * (self.rest[0] + self.rest[1]) - self.GRASP_OFFSET_M * self.towards_arm1
+        return np.array([mid[0], mid[1], table_z + self.HANDOVER_HEIGHT_M])
+
+    def _turn_to_arm1(self, u):
+        """arm 0's grasp orientation turned about world z so the handle points at arm 1."""
+        t = self.towards_arm1
+        angle = np.arctan2(u[0] * t[1] - u[1] * t[0], u @ t[:2] if len(u) == 2 else u @ t)
+        c, s = np.cos(angle), np.sin(angle)
+        return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]]) @ self.mats[0]
+
+    def _set(self, phase):
+        self.phase, self.phase_steps = phase, 0
+
+    def act(self):
+        env = self.env
+        q = simenv.joint_positions(env)
+        g0, g1, u = self.grasp_points()
+        up = np.array([0, 0, self.APPROACH_HEIGHT])
+        self.phase_steps += 1
+        p = self.phase
+        targets = [eef_pos(env, 0), self.rest[1]]
+        grip = [0.0, 0.0]
+        mats = list(self.mats)
+        if p == "approach":
+            targets[0] = g0 + up
+        elif p == "descend":
+            targets[0] = g0 + np.array([0, 0, -0.005])
+        elif p == "grasp":
+            grip[0] = 1.0
+        elif p == "carry":
+            targets[0] = self.handover_point()
+            targets[1] = g1 + up
+            mats[0] = self.carry_mat
+            grip[0] = 1.0
+        elif p == "receive":
+            targets[0] = self.handover_point()
+            targets[1] = g1 + np.array([0, 0, -0.006])
+            mats[0] = self.carry_mat
+            grip[0] = 1.0
+        elif p == "take":
+            targets = [self.handover_point(), eef_pos(env, 1)]
+            mats[0] = self.carry_mat
+            grip = [1.0, 1.0]
+        elif p == "release":
+            targets = [eef_pos(env, 0), eef_pos(env, 1)]
+            mats[0] = self.carry_mat
+            grip = [0.0, 1.0]
+        else:  # retreat: arm 0 up and back, arm 1 lifts a little
+            if self.retreat_from is None:
+                self.retreat_from = [eef_pos(env, 0), eef_pos(env, 1)]
+            k = min(1.0, self.phase_steps / 20)
+            back = -self.RETREAT_M * self.towards_arm1
+            targets = [self.retreat_from[0] + k * (back + np.array([0, 0, 0.06])),
+                       self.retreat_from[1] + k * np.array([0, 0, 0.05])]
+            mats[0] = self.carry_mat
+            grip = [0.0, 1.0]
+        across = np.array([-u[1], u[0]])
+        if p in ("approach", "descend"):
+            self.mats[0] = mats[0] = fingers_along(eef_mat(env, 0), across)
+        if p in ("carry", "receive"):
+            self.mats[1] = mats[1] = fingers_along(eef_mat(env, 1), across)
+        q_target = q.copy()
+        errors = []
+        for i in range(2):
+            dq, e = ik_step(env, i, targets[i], mats[i])
+            q_target[7 * i : 7 * i + 7] += dq
+            errors.append(e)
+        held = np.linalg.norm(eef_pos(env, 0) - g0) < 0.05
+        if p == "approach" and (errors[0] < 0.01 or self.phase_steps > 80):
+            self._set("descend")
+        elif p == "descend" and (errors[0] < 0.008 or self.phase_steps > 40):
+            self._set("grasp")
+        elif p == "grasp" and self.phase_steps > 8:
+            self._set("carry")
+            self.carry_mat = self._turn_to_arm1(u)
+        elif p in ("carry", "receive") and not held and self.regrasps < 3:
+            self.regrasps += 1
+            self._set("approach")
+        elif p == "carry" and ((max(errors) < 0.012 and self.phase_steps > 10) or self.phase_steps > 120):
+            self._set("receive")
+        elif p == "receive" and (errors[1] < 0.008 or self.phase_steps > 40):
+            self._set("take")
+        elif p == "take" and self.phase_steps > 14:
+            # Fingers that closed well below the handle's width caught an edge or nothing:
+            # open and take it again rather than let arm 0 drop the hammer.
+            missed = simenv.gripper_widths(env)[1] < self.MIN_HELD_WIDTH_M
+            self._set("carry" if missed and self.regrasps < 3 else "release")
+            self.regrasps += int(missed)
+        elif p == "release" and self.phase_steps > 8:
+            self._set("retreat")
+            self.retreat_from = None
         return q_target, np.array(grip)

@@ -30,6 +30,14 @@ def _quat_xyzw(wxyz):
     return [x, y, z, w]
 
 
+def _mat_quat_xyzw(xmat):
+    import mujoco
+
+    wxyz = np.zeros(4)
+    mujoco.mju_mat2Quat(wxyz, np.asarray(xmat, dtype=np.float64).flatten())
+    return _quat_xyzw(wxyz)
+
+
 class PerceptionEmulator:
     def __init__(self, env, task, settings=None, seed=0):
         self.env = env
@@ -54,9 +62,18 @@ class PerceptionEmulator:
             for i, handle in enumerate([env._handle0_xpos, env._handle1_xpos]):
                 objects.append(dict(id=2 + i, class_id=2, pos=np.array(handle), quat=pot_quat, half=np.array([0.045, 0.012, 0.012]),
                                     target=1, alpha=0.85, aff={"graspable": 0.95, "liftable": 0.6}))
+        elif self.task == "TwoArmHandover":
+            handle = dict(target=1, alpha=0.9, aff={"graspable": 0.95, "hand_over": 0.9, "liftable": 0.5})
+            head = dict(target=1, alpha=0.6, aff={"graspable": 0.4, "hand_over": 0.5})
+            for oid, (geom, extra) in enumerate([("hammer_handle", handle), ("hammer_head", head)], start=2):
+                g = sim.model.geom_name2id(geom)
+                objects.append(dict(id=oid, class_id=oid + 1, pos=np.array(sim.data.geom_xpos[g]),
+                                    quat=_mat_quat_xyzw(sim.data.geom_xmat[g]), half=np.array(sim.model.geom_size[g]), **extra))
         table_pos = np.array(sim.data.site_xpos[env.table_top_id]) if hasattr(env, "table_top_id") else np.array([0, 0, 0.8])
+        table_size = getattr(env, "table_true_size", None) or env.table_full_size
         objects.append(dict(id=10, class_id=10, pos=table_pos - np.array([0, 0, 0.025]), quat=[0, 0, 0, 1],
-                            half=np.array([0.4, 0.4, 0.025]), target=0, alpha=0.05, aff={"support": 1.0, "obstacle": 0.3}))
+                            half=np.array([table_size[0] / 2, table_size[1] / 2, 0.025]), target=0, alpha=0.05,
+                            aff={"support": 1.0, "obstacle": 0.3}))
         return objects
 
     def observe(self):

@@ -1,0 +1,54 @@
+"""TwoArmHandover pieces: the scripted expert hands the hammer over in robosuite's physics,
+the perturbation keeps the hammer on the (narrow) table, and the perception emulator reports
+the handle, the head and the table where the simulator has them."""
+import unittest
+
+import numpy as np
+
+from dgv_sim import env as simenv
+from dgv_sim.expert import HandoverExpert
+from dgv_sim.perception import PerceptionEmulator, PerceptionSettings
+from dgv_sim.perturb import displace_target, table_half_extent
+
+
+class HandoverTest(unittest.TestCase):
+    def test_scripted_expert_hands_the_hammer_over_to_arm_1(self):
+        env = simenv.make_env("TwoArmHandover", "opposed", seed=101, horizon=310)
+        env.reset()
+        expert = HandoverExpert(env)
+        for step in range(300):
+            simenv.step_joint_targets(env, *expert.act())
+            if env._check_success():
+                break
+        self.assertTrue(env._check_success(), f"no handover in 300 steps (last phase {expert.phase})")
+        arm0_grasps, arm1_grasps_handle, _, _ = env._get_task_info()
+        self.assertTrue(arm1_grasps_handle and not arm0_grasps)
+
+    def test_displacement_keeps_the_hammer_on_the_table(self):
+        env = simenv.make_env("TwoArmHandover", "opposed", seed=3)
+        rng = np.random.default_rng(0)
+        centre, half = np.array(env.table_offset[:2]), table_half_extent(env)
+        for _ in range(20):
+            env.reset()
+            delta = displace_target(env, "TwoArmHandover", rng)
+            self.assertGreaterEqual(np.linalg.norm(delta), 0.05 - 1e-9)
+            pos = np.array(env.sim.data.get_joint_qpos(env.hammer.joints[0]))[:2]
+            self.assertTrue(np.all(np.abs(pos - centre) <= half + 1e-9), f"hammer at {pos} is off the table")
+
+    def test_priors_carry_handle_head_and_table_at_their_simulated_poses(self):
+        env = simenv.make_env("TwoArmHandover", "opposed", seed=5)
+        env.reset()
+        quiet = PerceptionSettings(position_noise_m=0.0, dropout=0.0, latency_steps=0, false_detection_rate=0.0)
+        msg = PerceptionEmulator(env, "TwoArmHandover", quiet).observe()
+        self.assertEqual(msg.object_count, 3)
+        handle = msg.objects[0]
+        np.testing.assert_allclose(list(handle.pose[:3]), env._handle_xpos, atol=1e-9)
+        self.assertEqual(handle.target, 1)
+        quat = np.array(handle.pose[3:7])
+        self.assertAlmostEqual(float(np.linalg.norm(quat)), 1.0, places=9)
+        table = msg.objects[2]
+        self.assertAlmostEqual(table.box_m[4], 0.15, places=9)  # the 0.3 m wide table
+
+
+if __name__ == "__main__":
+    unittest.main()
