@@ -66,7 +66,7 @@ impl Stream {
         if timestamp_ns < self.last_timestamp_ns {
             return Err(RejectReason::TimestampBackwards);
         }
-        Ok(sequence.saturating_sub(self.last_sequence + 1))
+        Ok(sequence.saturating_sub(self.last_sequence.saturating_add(1)))
     }
 
     fn commit(&mut self, sequence: u64, timestamp_ns: u64) {
@@ -203,7 +203,7 @@ impl InputTracker {
             .and_then(|()| self.joint_stream.check(state.sequence, state.timestamp_ns));
         match verdict {
             Ok(gap) => {
-                self.sequence_gaps_total += gap;
+                self.sequence_gaps_total = self.sequence_gaps_total.saturating_add(gap);
                 self.joint_stream.commit(state.sequence, state.timestamp_ns);
                 self.joint_state = *state;
                 self.joint_state_rejected = false;
@@ -228,7 +228,7 @@ impl InputTracker {
             .and_then(|()| self.priors_stream.check(priors.sequence, priors.timestamp_ns));
         match verdict {
             Ok(gap) => {
-                self.sequence_gaps_total += gap;
+                self.sequence_gaps_total = self.sequence_gaps_total.saturating_add(gap);
                 self.priors_stream.commit(priors.sequence, priors.timestamp_ns);
                 self.priors = *priors;
                 self.priors_received_total += 1;
@@ -254,7 +254,7 @@ impl InputTracker {
             });
         match verdict {
             Ok((kind, gap)) => {
-                self.sequence_gaps_total += gap;
+                self.sequence_gaps_total = self.sequence_gaps_total.saturating_add(gap);
                 self.task_stream.commit(command.sequence, command.timestamp_ns);
                 self.task_commands_received_total += 1;
                 self.task = match kind {

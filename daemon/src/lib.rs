@@ -10,6 +10,7 @@ pub mod config;
 pub mod dgv;
 pub mod hold;
 pub mod inputs;
+pub mod invariants;
 pub mod kinematics;
 pub mod pipeline;
 pub mod robot;

@@ -216,3 +216,17 @@ fn a_hold_commands_the_measured_position_with_zero_increments() {
     assert_eq!(out.joint_state_sequence, 1);
     assert_eq!(out.cycle_sequence, 3);
 }
+
+#[test]
+fn a_sequence_number_at_u64_max_then_a_restarted_publisher_is_accepted_without_overflow() {
+    // Found by the `inputs` fuzz target: the gap after u64::MAX overflowed.
+    let (mut t, _) = tracker();
+    let now = 1_000 * MS;
+    t.offer_joint_state(&state(u64::MAX, now), now).unwrap();
+    t.offer_joint_state(&state(1, now + MS), now + MS).unwrap();
+    t.offer_joint_state(&state(u64::MAX - 1, now + 2 * MS), now + 2 * MS)
+        .unwrap();
+    t.offer_joint_state(&state(u64::MAX, now + 3 * MS), now + 3 * MS)
+        .unwrap();
+    assert_eq!(t.joint_state().unwrap().sequence, u64::MAX);
+}

@@ -61,7 +61,10 @@ const LAYOUTS: [(&str, &str); 4] = [
     ("dual_panda.urdf", "fk_robosuite_opposed.json"),
     ("dual_panda_parallel.urdf", "fk_robosuite_parallel.json"),
     ("dual_panda_handover.urdf", "fk_robosuite_handover_opposed.json"),
-    ("dual_panda_handover_parallel.urdf", "fk_robosuite_handover_parallel.json"),
+    (
+        "dual_panda_handover_parallel.urdf",
+        "fk_robosuite_handover_parallel.json",
+    ),
 ];
 
 #[test]

@@ -17,6 +17,26 @@ macro_rules! zeroed_constructor {
                 // the all-zero bit pattern is a valid value.
                 unsafe { core::mem::zeroed() }
             }
+
+            /// The message a client could have written into shared memory as these bytes
+            /// (exactly `size_of::<Self>()` of them, else `None`). Every bit pattern is a
+            /// value of this type, so nothing is checked here; `validate` does that.
+            pub fn from_wire_bytes(bytes: &[u8]) -> Option<Self> {
+                if bytes.len() != core::mem::size_of::<Self>() {
+                    return None;
+                }
+                let mut message = Self::zeroed();
+                // SAFETY: the lengths are equal, the regions cannot overlap (`message` is a
+                // fresh local), and every bit pattern of an integer or float is valid.
+                unsafe {
+                    core::ptr::copy_nonoverlapping(
+                        bytes.as_ptr(),
+                        (&mut message as *mut Self).cast::<u8>(),
+                        bytes.len(),
+                    );
+                }
+                Some(message)
+            }
         }
     )+};
 }
@@ -249,5 +269,29 @@ impl PerceptionPriors {
     /// The valid objects (clamped to the array).
     pub fn objects(&self) -> &[ObjectPrior] {
         &self.objects[..(self.object_count as usize).min(MAX_OBJECTS)]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn wire_bytes_give_back_the_message_written_and_refuse_a_wrong_length() {
+        let mut state = JointState::zeroed();
+        state.sequence = 7;
+        state.position_rad[3] = -1.25;
+        // SAFETY: reading a POD message as its bytes.
+        let bytes = unsafe {
+            core::slice::from_raw_parts(
+                (&state as *const JointState).cast::<u8>(),
+                core::mem::size_of::<JointState>(),
+            )
+        };
+        assert_eq!(JointState::from_wire_bytes(bytes), Some(state));
+        assert_eq!(JointState::from_wire_bytes(&bytes[1..]), None);
+        let mut longer = bytes.to_vec();
+        longer.push(0);
+        assert_eq!(JointState::from_wire_bytes(&longer), None);
     }
 }

@@ -875,18 +875,15 @@ fn replay(names: &ServiceNames, file: &std::path::Path, topics: &[String], speed
 
 #[derive(Default, Debug)]
 struct Violations {
-    samples: u64,
+    limits: dgv_daemon::invariants::LimitViolations,
     configurations: u64,
-    position: u64,
-    velocity: u64,
-    acceleration: u64,
-    jerk: u64,
     collision: u64,
     within_margin: u64,
 }
 
 fn check_recordings(files: &[PathBuf], config: Option<&std::path::Path>) -> Result<(), Error> {
     use dgv_daemon::collision::ObjectBox;
+    use dgv_daemon::invariants::check_increments;
     let config = match config {
         Some(c) => Config::from_file(c)?,
         None => Config::embedded_default()?,
@@ -894,7 +891,6 @@ fn check_recordings(files: &[PathBuf], config: Option<&std::path::Path>) -> Resu
     let mut robot = RobotModel::load(&config.robot.urdf, dgv_ipc::limits::MAX_OBJECTS)?;
     let l = robot.limits.clone();
     let mut frames = robot.kinematics.frame_buffer();
-    let tol = 1e-6;
     let mut v = Violations::default();
     for file in files {
         let rec = recording::Recording::open(file)?;
@@ -913,43 +909,8 @@ fn check_recordings(files: &[PathBuf], config: Option<&std::path::Path>) -> Resu
                 Topic::ActionIncrements => {
                     let a: ActionIncrements = m.decode().ok_or("bad increments")?;
                     let n = (a.sample_count as usize).min(a.position_increment_rad.len());
-                    let dt = a.sample_period_ns as f64 * 1e-9;
-                    let mut q = a.start_position_rad;
-                    let (mut prev_v, mut prev_a): (Option<[f64; 14]>, Option<[f64; 14]>) = (None, None);
-                    for k in 0..n {
-                        v.samples += 1;
-                        let vel = a.velocity_rad_s[k];
-                        let mut acc = [0.0; 14];
-                        for j in 0..14 {
-                            q[j] += a.position_increment_rad[k][j];
-                            if q[j] < l.position_min_rad[j] - tol || q[j] > l.position_max_rad[j] + tol {
-                                v.position += 1;
-                            }
-                            if vel[j].abs() > l.velocity_max_rad_s[j] + tol
-                                || (a.position_increment_rad[k][j] / dt).abs()
-                                    > l.velocity_max_rad_s[j] * (1.0 + 1e-3)
-                            {
-                                v.velocity += 1;
-                            }
-                            if let Some(pv) = prev_v {
-                                acc[j] = (vel[j] - pv[j]) / dt;
-                                if acc[j].abs() > l.acceleration_max_rad_s2[j] * (1.0 + 1e-3) + tol {
-                                    v.acceleration += 1;
-                                }
-                                if let Some(pa) = prev_a {
-                                    if ((acc[j] - pa[j]) / dt).abs()
-                                        > l.jerk_max_rad_s3[j] * (1.0 + 1e-3) + tol
-                                    {
-                                        v.jerk += 1;
-                                    }
-                                }
-                            }
-                        }
-                        if prev_v.is_some() {
-                            prev_a = Some(acc);
-                        }
-                        prev_v = Some(vel);
-                    }
+                    let mut q = [0.0; dgv_ipc::limits::JOINT_COUNT];
+                    v.limits.add(&check_increments(&a, &l, &mut q));
                     // The configuration at the end of the message's motion.
                     if n > 0 {
                         v.configurations += 1;
@@ -967,11 +928,12 @@ fn check_recordings(files: &[PathBuf], config: Option<&std::path::Path>) -> Resu
             }
         }
     }
+    let lv = &v.limits;
     println!(
-        "{} files, {} samples, {} configurations: position {}, velocity {}, acceleration {}, jerk {}, in collision {} (within the {} m margin: {})",
-        files.len(), v.samples, v.configurations, v.position, v.velocity, v.acceleration, v.jerk, v.collision, config.safety.collision_margin_m, v.within_margin
+        "{} files, {} samples, {} configurations: position {}, velocity {}, acceleration {}, jerk {}, non-finite {}, malformed {}, in collision {} (within the {} m margin: {})",
+        files.len(), lv.samples, v.configurations, lv.position, lv.velocity, lv.acceleration, lv.jerk, lv.non_finite, lv.malformed, v.collision, config.safety.collision_margin_m, v.within_margin
     );
-    if v.position + v.velocity + v.acceleration + v.jerk + v.collision > 0 {
+    if lv.total() + v.collision > 0 {
         return Err("safety invariants violated".into());
     }
     Ok(())

@@ -1,0 +1,235 @@
+//! An independent check of a published [`ActionIncrements`] message against the joint
+//! limits: what `dgv check-recording` runs over recorded episodes and the fuzz targets run
+//! over every message the planner produces from hostile input. It shares no code with the
+//! safety filter that shaped the message, so a bug there is not hidden by the same bug here.
+//!
+//! One exception, for stopping trajectories (`hold`, `brake`): the input stage accepts a
+//! measured state slightly outside the limits (sensor noise, a simulator's soft limits), and a
+//! stop that starts there cannot be inside them at once. In such a message a sample beyond a
+//! position or velocity limit is allowed while that joint only slows down (its speed does not
+//! grow from the previous sample, nor into the next). Planned motion gets no exception.
+//!
+//! ```
+//! use dgv_daemon::invariants::check_increments;
+//! use dgv_daemon::robot::JointLimits;
+//! use dgv_ipc::{ActionIncrements, PlannerStatus};
+//!
+//! let limits = JointLimits::from_urdf_file("../configs/robots/dual_panda.urdf".as_ref()).unwrap();
+//! let mut message = ActionIncrements::zeroed(); // no samples: nothing to violate
+//! message.start_position_rad[3] = -1.5;
+//! let mut end = [0.0; 14];
+//! assert_eq!(check_increments(&message, &limits, &mut end).total(), 0);
+//! assert_eq!(end[3], -1.5);
+//! ```
+
+use dgv_ipc::limits::{ARM_COUNT, JOINT_COUNT, MAX_INCREMENT_SAMPLES};
+use dgv_ipc::{ActionIncrements, PlannerStatus};
+
+use crate::robot::JointLimits;
+
+/// Slack on positions (rad) for floating-point summation of the increments.
+pub const POSITION_TOLERANCE_RAD: f64 = 1e-6;
+/// Relative slack on velocity, acceleration and jerk for finite-difference rounding.
+pub const RELATIVE_TOLERANCE: f64 = 1e-3;
+
+/// Violations found, counted per sample and joint (except `malformed`: per message).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct LimitViolations {
+    /// Samples checked.
+    pub samples: u64,
+    /// NaN or infinity in a position, increment, velocity or gripper command.
+    pub non_finite: u64,
+    /// `sample_count` above the message capacity, a zero sample period with samples, or a
+    /// gripper command outside [0, 1].
+    pub malformed: u64,
+    /// Positions outside the joint limits.
+    pub position: u64,
+    /// Velocities (sent, or implied by the increments) above the limit.
+    pub velocity: u64,
+    /// Finite-difference accelerations above the limit.
+    pub acceleration: u64,
+    /// Finite-difference jerks above the limit.
+    pub jerk: u64,
+}
+
+impl LimitViolations {
+    /// Every violation, of any kind.
+    pub fn total(&self) -> u64 {
+        self.non_finite + self.malformed + self.position + self.velocity + self.acceleration + self.jerk
+    }
+
+    /// Adds another message's counts to these.
+    pub fn add(&mut self, other: &LimitViolations) {
+        self.samples += other.samples;
+        self.non_finite += other.non_finite;
+        self.malformed += other.malformed;
+        self.position += other.position;
+        self.velocity += other.velocity;
+        self.acceleration += other.acceleration;
+        self.jerk += other.jerk;
+    }
+}
+
+/// |x| within `limit` plus the relative tolerance; false for NaN.
+fn within(x: f64, limit: f64) -> bool {
+    x.abs() <= limit * (1.0 + RELATIVE_TOLERANCE)
+}
+
+/// Checks every sample of `message` against `limits`, and writes the configuration at the end
+/// of its motion into `end` (for a collision check by the caller). Allocation-free.
+pub fn check_increments(
+    message: &ActionIncrements,
+    limits: &JointLimits,
+    end: &mut [f64; JOINT_COUNT],
+) -> LimitViolations {
+    let mut v = LimitViolations::default();
+    let count = message.sample_count as usize;
+    if count > MAX_INCREMENT_SAMPLES
+        || (count > 0 && message.sample_period_ns == 0)
+        || !message.gripper_command.iter().all(|g| (0.0..=1.0).contains(g))
+    {
+        v.malformed += 1;
+    }
+    let n = count.min(MAX_INCREMENT_SAMPLES);
+    let dt = message.sample_period_ns as f64 * 1e-9;
+    let finite = |xs: &[f64]| xs.iter().all(|x| x.is_finite());
+    if !finite(&message.start_position_rad) || !finite(&message.gripper_command[..ARM_COUNT]) {
+        v.non_finite += 1;
+    }
+    *end = message.start_position_rad;
+    let stopping = message.status != PlannerStatus::Planning.as_u32();
+    // Beyond-limit samples of a stop are allowed while the joint only slows down.
+    let slowing = |k: usize, j: usize| {
+        let speed = |i: usize| message.velocity_rad_s[i][j].abs();
+        stopping && (k == 0 || speed(k) <= speed(k - 1)) && (k + 1 >= n || speed(k + 1) <= speed(k))
+    };
+    let mut previous_velocity: Option<[f64; JOINT_COUNT]> = None;
+    let mut previous_acceleration: Option<[f64; JOINT_COUNT]> = None;
+    for k in 0..n {
+        v.samples += 1;
+        let increment = &message.position_increment_rad[k];
+        let velocity = message.velocity_rad_s[k];
+        if !finite(increment) || !finite(&velocity) {
+            v.non_finite += 1;
+        }
+        let mut acceleration = [0.0; JOINT_COUNT];
+        for j in 0..JOINT_COUNT {
+            end[j] += increment[j];
+            let q = end[j];
+            // `within` and `contains` are false for NaN, so NaN counts as a violation.
+            let range = limits.position_min_rad[j] - POSITION_TOLERANCE_RAD
+                ..=limits.position_max_rad[j] + POSITION_TOLERANCE_RAD;
+            let excused = q.is_finite() && slowing(k, j);
+            if !range.contains(&q) && !excused {
+                v.position += 1;
+            }
+            let v_max = limits.velocity_max_rad_s[j];
+            let fast = !within(velocity[j], v_max) || !within(increment[j] / dt, v_max);
+            if fast && !(velocity[j].is_finite() && increment[j].is_finite() && slowing(k, j)) {
+                v.velocity += 1;
+            }
+            if let Some(pv) = previous_velocity {
+                acceleration[j] = (velocity[j] - pv[j]) / dt;
+                if !within(acceleration[j], limits.acceleration_max_rad_s2[j]) {
+                    v.acceleration += 1;
+                }
+                if let Some(pa) = previous_acceleration {
+                    let jerk = (acceleration[j] - pa[j]) / dt;
+                    if !within(jerk, limits.jerk_max_rad_s3[j]) {
+                        v.jerk += 1;
+                    }
+                }
+            }
+        }
+        if previous_velocity.is_some() {
+            previous_acceleration = Some(acceleration);
+        }
+        previous_velocity = Some(velocity);
+    }
+    v
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn limits() -> JointLimits {
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/robots/dual_panda.urdf");
+        JointLimits::from_urdf_file(path.as_ref()).unwrap()
+    }
+
+    fn message(samples: usize, step_rad: f64) -> ActionIncrements {
+        let mut m = ActionIncrements::zeroed();
+        m.status = PlannerStatus::Planning.as_u32();
+        m.start_position_rad = [
+            0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785, 0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785,
+        ];
+        m.sample_period_ns = 1_000_000;
+        m.sample_count = samples as u32;
+        for k in 0..samples {
+            m.position_increment_rad[k][0] = step_rad;
+            m.velocity_rad_s[k][0] = step_rad / 1e-3;
+        }
+        m
+    }
+
+    #[test]
+    fn a_slow_constant_motion_passes_and_ends_where_the_increments_sum() {
+        let mut end = [0.0; JOINT_COUNT];
+        let v = check_increments(&message(50, 1e-4), &limits(), &mut end);
+        assert_eq!(v.total(), 0, "{v:?}");
+        assert_eq!(v.samples, 50);
+        assert!((end[0] - 50.0 * 1e-4).abs() < 1e-12);
+    }
+
+    #[test]
+    fn each_kind_of_violation_is_counted() {
+        let l = limits();
+        let mut end = [0.0; JOINT_COUNT];
+        // 0.01 rad per ms = 10 rad/s: over every Panda velocity limit, on every sample.
+        assert_eq!(check_increments(&message(5, 0.01), &l, &mut end).velocity, 5);
+        let mut m = message(3, 1e-4);
+        m.velocity_rad_s[1][0] = 0.0; // 0.1 rad/s dropped to 0 in 1 ms: 100 rad/s²
+        let v = check_increments(&m, &l, &mut end);
+        assert!(v.acceleration >= 1 && v.jerk >= 1, "{v:?}");
+        let mut m = message(1, 0.0);
+        m.start_position_rad[0] = l.position_max_rad[0] + 0.01;
+        assert_eq!(check_increments(&m, &l, &mut end).position, 1);
+        let mut m = message(2, 0.0);
+        m.position_increment_rad[1][4] = f64::NAN;
+        let v = check_increments(&m, &l, &mut end);
+        assert_eq!((v.non_finite, v.position, v.velocity), (1, 1, 1));
+        let mut m = message(1, 0.0);
+        m.sample_count = (MAX_INCREMENT_SAMPLES + 1) as u32;
+        m.gripper_command[1] = 1.5;
+        assert_eq!(check_increments(&m, &l, &mut end).malformed, 1);
+    }
+
+    #[test]
+    fn a_stop_may_start_beyond_a_limit_only_while_it_slows_down() {
+        let l = limits();
+        let mut end = [0.0; JOINT_COUNT];
+        let v0 = l.velocity_max_rad_s[0] * 1.05;
+        let mut m = message(4, 0.0);
+        for k in 0..4 {
+            m.velocity_rad_s[k][0] = v0 - 0.001 * k as f64;
+            m.position_increment_rad[k][0] = m.velocity_rad_s[k][0] * 1e-3;
+        }
+        assert!(
+            check_increments(&m, &l, &mut end).velocity > 0,
+            "planned motion: no exception"
+        );
+        m.status = PlannerStatus::Brake.as_u32();
+        assert_eq!(
+            check_increments(&m, &l, &mut end).velocity,
+            0,
+            "a brake that slows down"
+        );
+        m.velocity_rad_s[2][0] = v0 + 0.01;
+        m.position_increment_rad[2][0] = m.velocity_rad_s[2][0] * 1e-3;
+        assert!(
+            check_increments(&m, &l, &mut end).velocity > 0,
+            "a brake that speeds up"
+        );
+    }
+}
