@@ -129,6 +129,7 @@ impl Daemon {
         let names =
             ServiceNames::new(&config.daemon.namespace).map_err(|e| StartError::Node(e.to_string()))?;
         let node = NodeBuilder::new()
+            .name(&NodeName::new("dgvd").map_err(|e| StartError::Node(format!("{e:?}")))?)
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<ipc::Service>()
             .map_err(|e| StartError::Node(format!("{e:?}")))?;

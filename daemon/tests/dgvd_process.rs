@@ -238,3 +238,43 @@ fn dgvd_refuses_a_urdf_the_planner_cannot_use_naming_the_joint() {
         assert!(stderr.contains(expected), "{name}: {stderr}");
     }
 }
+
+#[test]
+fn the_shared_memory_dgvd_creates_is_not_accessible_to_other_users() {
+    use std::os::unix::fs::{MetadataExt, PermissionsExt};
+    let cfg = write_config(
+        "permissions",
+        &format!("[daemon]\nnamespace = \"perm{}\"\n", std::process::id()),
+    );
+    let started = std::time::SystemTime::now() - Duration::from_secs(1);
+    let mut dgvd = spawn_dgvd(&cfg);
+    std::thread::sleep(Duration::from_millis(800));
+    let mut checked = 0;
+    for dir in ["/dev/shm", "/tmp/iceoryx2/services", "/tmp/iceoryx2/nodes"] {
+        let Ok(entries) = std::fs::read_dir(dir) else {
+            continue;
+        };
+        for entry in entries.flatten() {
+            let Ok(meta) = entry.metadata() else { continue };
+            let ours = meta.uid() == unsafe { libc::geteuid() };
+            let new = meta.modified().is_ok_and(|m| m >= started);
+            if !(ours && new && entry.file_name().to_string_lossy().starts_with("iox2_")) {
+                continue;
+            }
+            let mode = meta.permissions().mode();
+            assert_eq!(
+                mode & 0o007,
+                0,
+                "{} is open to other users: {mode:o}",
+                entry.path().display()
+            );
+            checked += 1;
+        }
+    }
+    unsafe { libc::kill(dgvd.id() as i32, libc::SIGTERM) };
+    dgvd.wait().unwrap();
+    assert!(
+        checked >= 5,
+        "dgvd's five services have shared memory files ({checked} found)"
+    );
+}

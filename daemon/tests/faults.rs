@@ -133,7 +133,7 @@ fn a_dead_joint_state_publisher_makes_dgvd_brake_and_planning_resumes_when_it_re
 }
 
 #[test]
-fn clients_keep_their_ports_across_a_dgvd_sigkill_and_restart() {
+fn clients_keep_their_ports_across_a_dgvd_sigkill_and_restart_which_removes_the_stale_shared_memory() {
     let _serial = serial();
     let ns = format!("fault{}_restart", std::process::id());
     let cfg = config("restart", &ns, "");
@@ -170,12 +170,21 @@ fn clients_keep_their_ports_across_a_dgvd_sigkill_and_restart() {
         run_for(Duration::from_millis(300)).len() <= 4,
         "nothing new while dgvd is dead"
     );
+    assert!(
+        dgv_ipc::count_dead_nodes::<ipc::Service>() >= 1,
+        "the killed dgvd left its node's shared memory behind"
+    );
     let mut daemon = dgvd(&cfg);
     let after = run_for(Duration::from_millis(1200));
     assert!(
         after.iter().filter(|&&s| s > 0).count() >= 10,
         "the restarted dgvd reaches the same ports: {} increments",
         after.len()
+    );
+    assert_eq!(
+        dgv_ipc::count_dead_nodes::<ipc::Service>(),
+        0,
+        "the restarted dgvd removed the stale shared memory"
     );
     kill9(&mut daemon);
 }

@@ -44,7 +44,10 @@ pub use codes::{
     TaskCommandKind,
 };
 pub use messages::{ActionIncrements, Diagnostics, JointState, ObjectPrior, PerceptionPriors, TaskCommand};
-pub use services::{open_publisher, open_subscriber, NamespaceError, OpenPortError, ServiceNames, Topic};
+pub use services::{
+    count_dead_nodes, open_publisher, open_subscriber, remove_dead_nodes, DeadNodeCleanup, NamespaceError,
+    OpenPortError, ServiceNames, Topic,
+};
 
 /// Version of the wire contract; part of every iceoryx2 type name (`dgv.v1.…`).
 pub const CONTRACT_VERSION: u32 = 1;

@@ -265,3 +265,38 @@ mod tests {
         }
     }
 }
+
+/// What [`remove_dead_nodes`] found.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct DeadNodeCleanup {
+    /// Dead nodes whose shared memory was removed.
+    pub removed: usize,
+    /// Dead nodes that could not be removed (no permission, or another process was at it).
+    pub failed: usize,
+}
+
+/// Removes the shared memory of every iceoryx2 node whose process died without cleaning up
+/// (a SIGKILLed `dgvd` or client), so a restarted daemon starts from clean services.
+pub fn remove_dead_nodes<S: iceoryx2::service::Service>() -> DeadNodeCleanup {
+    let mut found = DeadNodeCleanup::default();
+    let _ = Node::<S>::list(Config::global_config(), |state| {
+        if let NodeState::Dead(view) = state {
+            match view.try_remove_stale_resources() {
+                Ok(()) => found.removed += 1,
+                Err(_) => found.failed += 1,
+            }
+        }
+        CallbackProgression::Continue
+    });
+    found
+}
+
+/// Dead nodes currently listed (for tests and diagnostics).
+pub fn count_dead_nodes<S: iceoryx2::service::Service>() -> usize {
+    let mut dead = 0;
+    let _ = Node::<S>::list(Config::global_config(), |state| {
+        dead += matches!(state, NodeState::Dead(_)) as usize;
+        CallbackProgression::Continue
+    });
+    dead
+}

@@ -64,6 +64,19 @@ fn main() -> ExitCode {
     for warning in Daemon::apply_realtime(&config) {
         eprintln!("dgvd: warning: {warning}");
     }
+    // A dgvd or client killed with SIGKILL leaves its shared memory behind; clean it first.
+    let cleanup = dgv_ipc::remove_dead_nodes::<iceoryx2::prelude::ipc::Service>();
+    if cleanup.removed + cleanup.failed > 0 {
+        eprintln!(
+            "dgvd: removed the shared memory of {} dead iceoryx2 node(s){}",
+            cleanup.removed,
+            if cleanup.failed > 0 {
+                format!(", {} could not be removed", cleanup.failed)
+            } else {
+                String::new()
+            }
+        );
+    }
     let mut daemon = match Daemon::new(&config) {
         Ok(d) => d,
         Err(e) => {
