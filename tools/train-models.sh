@@ -7,16 +7,21 @@
 #  4. the shipped DGV model, trained on demonstrations + DAgger data → configs/models/dgv_lift
 # Every step is resumable (recordings skip finished episodes). With --ablations the paper's
 # four ablations are trained on the same data.
+# With --task handover: 200 TwoArmHandover demonstrations (data/handover) and, on them, the
+# DGV and MLP-BC models configs/models/dgv_handover{,_mlp_bc} (configs/handover.toml: the
+# Handover layout's URDF); --ablations adds the four ablations on that data.
 #
-#   bash tools/train-models.sh [--ablations] [--epochs N]
+#   bash tools/train-models.sh [--task lift|handover] [--ablations] [--epochs N]
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 cd "$root"
 ablations=0
 epochs=60
+task=lift
 while [ $# -gt 0 ]; do
   case "$1" in
     --ablations) ablations=1 ;;
+    --task) task=$2; shift ;;
     --epochs) epochs=$2; shift ;;
     *) echo "unknown option $1" >&2; exit 2 ;;
   esac
@@ -25,6 +30,22 @@ done
 bash tools/setup-python.sh
 cargo build --release --quiet -p dgv-daemon -p dgv-tools
 py=.venv/bin/python
+if [ "$task" = handover ]; then
+  $py tools/python/record_demos.py --task TwoArmHandover --episodes 200 --out data/handover
+  cfg=(--config configs/handover.toml)
+  target/release/dgv train data/handover "${cfg[@]}" --epochs 40 --patience 8 --seed 1 \
+    --out configs/models/dgv_handover.safetensors
+  target/release/dgv train data/handover "${cfg[@]}" --variant mlp-bc --hidden 128 --epochs "$epochs" --patience 10 \
+    --seed 1 --out configs/models/dgv_handover_mlp_bc.safetensors
+  if [ $ablations = 1 ]; then
+    for v in no-stg no-dsg no-joc no-da; do
+      target/release/dgv train data/handover "${cfg[@]}" --variant "$v" --epochs 40 --patience 8 --seed 1 \
+        --out "configs/models/dgv_handover_${v//-/_}.safetensors"
+    done
+  fi
+  exit 0
+fi
+[ "$task" = lift ] || { echo "--task: lift or handover" >&2; exit 2; }
 $py tools/python/record_demos.py --task TwoArmLift --episodes 200 --out data/lift
 round0=configs/models/dgv_lift_round0.safetensors
 target/release/dgv train data/lift --epochs "$epochs" --patience 10 --seed 1 --out "$round0"

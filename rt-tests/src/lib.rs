@@ -201,3 +201,42 @@ pub fn histogram_png(path: &std::path::Path, title: &str, series: &[(&str, &[u64
     }
     std::fs::write(path, chart.to_png(800, 420))
 }
+
+impl LatencySummary {
+    /// `{"count", "p50_us", "p99_us", "p999_us", "max_us"}`.
+    pub fn to_json(&self) -> serde_json::Value {
+        let us = |ns: u64| ns as f64 / 1e3;
+        serde_json::json!({
+            "count": self.count, "p50_us": us(self.p50_ns), "p99_us": us(self.p99_ns),
+            "p999_us": us(self.p999_ns), "max_us": us(self.max_ns),
+        })
+    }
+}
+
+/// Where a bench writes `<name>.json` and `<name>.png`: `--out DIR`, else `results/rt/` in the
+/// repository.
+pub fn report_dir() -> std::path::PathBuf {
+    let dir = std::env::args()
+        .skip_while(|a| a != "--out")
+        .nth(1)
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|| std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../results/rt"));
+    std::fs::create_dir_all(&dir).expect("create the report directory");
+    dir
+}
+
+/// Writes `json` to `<dir>/<name>.json` and the latency histogram of `series` to
+/// `<dir>/<name>.png`, and says where.
+pub fn write_report(
+    dir: &std::path::Path,
+    name: &str,
+    title: &str,
+    json: &serde_json::Value,
+    series: &[(&str, &[u64])],
+) {
+    let json_path = dir.join(format!("{name}.json"));
+    std::fs::write(&json_path, serde_json::to_string_pretty(json).unwrap()).expect("write the JSON report");
+    let png_path = dir.join(format!("{name}.png"));
+    histogram_png(&png_path, title, series).expect("write the PNG histogram");
+    println!("wrote {} and {}", json_path.display(), png_path.display());
+}

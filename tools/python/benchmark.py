@@ -82,8 +82,21 @@ def worker(jobs, results, worker_id, common):
                                          noise_m=common["noise_m"], perturb=job["perturb"], driver=c["driver"],
                                          increment_timeout_s=0.5)
             p = ports.get(c["model"]) if c["driver"] == "dgvd" else None
+            recorder = None
+            if common["record"] and p is not None:
+                # Every topic of the episode, for `dgv check-recording` (safety invariants).
+                path = pathlib.Path(common["record"]) / f"{c['name']}_{job['task']}_{job['seed']}.mcap"
+                path.parent.mkdir(parents=True, exist_ok=True)
+                recorder = subprocess.Popen([str(DGVD.parent / "dgv"), "-n", p.namespace, "record", "--out", str(path),
+                                             "--meta", f"config={c['name']}", "--meta", f"seed={job['seed']}"],
+                                            stderr=subprocess.DEVNULL)
+                time.sleep(0.3)
             t0 = time.monotonic()
             r = bridge.run_episode(args, p, job["index"], job["seed"])
+            if recorder is not None:
+                time.sleep(0.2)
+                recorder.send_signal(signal.SIGINT)
+                recorder.wait(timeout=30)
             r.update(config=c["name"], model=c["model"], perturb=job["perturb"], group=job["group"],
                      wall_s=time.monotonic() - t0, worker=worker_id)
             results.put(r)
@@ -170,6 +183,8 @@ def main():
     p.add_argument("--max-steps", type=int, default=250)
     p.add_argument("--noise-m", type=float, default=0.005)
     p.add_argument("--report-only", action="store_true")
+    p.add_argument("--record", type=pathlib.Path,
+                   help="record every dgvd-driven episode (MCAP) here, for `dgv check-recording`")
     args = p.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     log = args.out / "episodes.jsonl"
@@ -195,7 +210,7 @@ def main():
             n = max(1, min(args.workers, total))
             for _ in range(n):
                 q_jobs.put(None)
-            common = dict(max_steps=args.max_steps, noise_m=args.noise_m)
+            common = dict(max_steps=args.max_steps, noise_m=args.noise_m, record=args.record and str(args.record))
             procs = [ctx.Process(target=worker, args=(q_jobs, q_results, k, common)) for k in range(n)]
             for pr in procs:
                 pr.start()

@@ -31,6 +31,7 @@ class Ports:
     def __init__(self, namespace):
         import iceoryx2 as iox
 
+        self.namespace = namespace
         iox.set_log_level_from_env_or(iox.LogLevel.Error)
         self.node = iox.NodeBuilder.new().create(iox.ServiceType.Ipc)
         self.joint_state = dgv_ipc.publisher(self.node, namespace, dgv_ipc.JointState)

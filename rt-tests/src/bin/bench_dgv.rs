@@ -1,9 +1,11 @@
 //! DGV tick cost against objects {4, 16, 32, 64} × window W {4, 8, 16}: the incremental path
 //! (only the new step encoded, older steps from cache) next to a full recompute of the window
-//! in the same process, and their ratio.
+//! in the same process, their ratio, and the least-squares slope (µs per object) of both per
+//! window; `scaling.json` and `scaling.png` (medians against objects) go to `--out DIR`
+//! (default `results/rt/`).
 //!
 //! ```text
-//! cargo run --release -p dgv-rt-tests --bin bench-dgv [-- --ticks 300 --hidden 64]
+//! cargo run --release -p dgv-rt-tests --bin bench-dgv [-- --ticks 300 --hidden 64 --out DIR]
 //! ```
 //! Model: random weights of the shipped shape (D = 64, L = 2, M = 5, H = 8, decoder 256);
 //! timing does not depend on the values. Perturbations: the target jumps every 10 ticks.
@@ -15,6 +17,7 @@ use dgv_daemon::dgv::DgvPlanner;
 use dgv_daemon::robot::RobotModel;
 use dgv_ipc::{JointState, PerceptionPriors};
 use dgv_rt_tests::LatencySummary;
+use dgv_tools::plot::{Chart, Series};
 
 const URDF: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/robots/dual_panda.urdf");
 const HOME: [f64; 7] = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785];
@@ -98,13 +101,12 @@ fn main() {
         "{:>7} {:>3} | {:>12} {:>12} | {:>12} {:>12} | {:>8}",
         "objects", "W", "cached p50", "cached p99", "full p50", "full p99", "full/cached"
     );
-    let mut ratios = Vec::new();
+    let mut cells = Vec::new();
     for objects in [4, 16, 32, 64] {
         for window in [4, 8, 16] {
             let cached = measure(window, objects, ticks, hidden, true);
             let full = measure(window, objects, ticks, hidden, false);
             let ratio = full.p50_ns as f64 / cached.p50_ns.max(1) as f64;
-            ratios.push((objects, window, ratio, cached.p50_ns));
             println!(
                 "{objects:>7} {window:>3} | {:>10.1}µs {:>10.1}µs | {:>10.1}µs {:>10.1}µs | {ratio:>8.2}",
                 cached.p50_ns as f64 / 1e3,
@@ -112,11 +114,55 @@ fn main() {
                 full.p50_ns as f64 / 1e3,
                 full.p99_ns as f64 / 1e3
             );
+            cells.push((objects, window, cached, full, ratio));
         }
     }
-    // Slope of the cached median against objects at W = 8 (µs per object).
-    let at8: Vec<_> = ratios.iter().filter(|r| r.1 == 8).collect();
-    let slope =
-        (at8.last().unwrap().3 as f64 - at8[0].3 as f64) / 1e3 / (at8.last().unwrap().0 - at8[0].0) as f64;
-    println!("cached tick slope at W = 8: {slope:.2} µs per object");
+    // Least-squares slope of the median tick against objects, per window (µs per object).
+    let slope = |window: usize, pick: fn(&(usize, usize, LatencySummary, LatencySummary, f64)) -> u64| {
+        let points: Vec<(f64, f64)> = cells
+            .iter()
+            .filter(|c| c.1 == window)
+            .map(|c| (c.0 as f64, pick(c) as f64 / 1e3))
+            .collect();
+        let n = points.len() as f64;
+        let (mx, my) = (
+            points.iter().map(|p| p.0).sum::<f64>() / n,
+            points.iter().map(|p| p.1).sum::<f64>() / n,
+        );
+        let sxy: f64 = points.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
+        let sxx: f64 = points.iter().map(|p| (p.0 - mx).powi(2)).sum();
+        (sxy / sxx, points)
+    };
+    let mut json_slopes = Vec::new();
+    let mut chart = Chart::new("dgv tick median vs objects", "objects", "tick p50 us");
+    for window in [4, 8, 16] {
+        let (cached_slope, cached_points) = slope(window, |c| c.2.p50_ns);
+        let (full_slope, full_points) = slope(window, |c| c.3.p50_ns);
+        println!(
+            "W = {window:>2}: slope cached {cached_slope:.2} µs/object, full recompute {full_slope:.2} µs/object ({:.1}×)",
+            full_slope / cached_slope
+        );
+        json_slopes.push(serde_json::json!({
+            "window": window, "cached_us_per_object": cached_slope, "full_us_per_object": full_slope,
+        }));
+        chart = chart
+            .series(Series::line(&format!("cached W={window}"), cached_points))
+            .series(Series::line(&format!("full W={window}"), full_points));
+    }
+    let json = serde_json::json!({
+        "ticks_per_cell": ticks, "hidden": hidden, "kernel": dgv_daemon::dgv::linalg::kernel_name(),
+        "cells": cells.iter().map(|(objects, window, cached, full, ratio)| serde_json::json!({
+            "objects": objects, "window": window, "cached": cached.to_json(), "full": full.to_json(),
+            "full_over_cached_p50": ratio,
+        })).collect::<Vec<_>>(),
+        "slopes": json_slopes,
+    });
+    let dir = dgv_rt_tests::report_dir();
+    std::fs::write(
+        dir.join("scaling.json"),
+        serde_json::to_string_pretty(&json).unwrap(),
+    )
+    .expect("write JSON");
+    std::fs::write(dir.join("scaling.png"), chart.to_png(800, 420)).expect("write PNG");
+    println!("wrote {0}/scaling.json and {0}/scaling.png", dir.display());
 }

@@ -5,7 +5,7 @@
 //! beside `period / 2` and the raw iceoryx2 publish→receive time measured in the same run.
 //!
 //! ```text
-//! cargo run --release -p dgv-rt-tests --bin bench-latency -- --rate-hz 1000 --samples 2000 [--model FILE]
+//! cargo run --release -p dgv-rt-tests --bin bench-latency -- --rate-hz 1000 --samples 2000 [--model FILE] [--out DIR]
 //! ```
 
 use std::path::PathBuf;
@@ -103,6 +103,18 @@ fn main() {
     }
     let e2e = LatencySummary::of(&mut end_to_end);
     let raw = LatencySummary::of(&mut transport);
+    let json = serde_json::json!({
+        "rate_hz": rate_hz, "lost": lost, "model": model,
+        "end_to_end": e2e.to_json(), "transport_same_process": raw.to_json(),
+        "median_over_half_period": e2e.p50_ns as f64 / 1e3 / (0.5e6 / rate_hz),
+    });
+    dgv_rt_tests::write_report(
+        &dgv_rt_tests::report_dir(),
+        &format!("latency_{rate_hz}hz"),
+        &format!("JointState to ActionIncrements, dgvd at {rate_hz} Hz"),
+        &json,
+        &[("end to end", &end_to_end)],
+    );
     let half_period_us = 0.5e6 / rate_hz;
     println!("JointState → matching ActionIncrements through a dgvd at {rate_hz} Hz, {} samples ({lost} lost), model: {}", e2e.count, model.as_deref().unwrap_or("none (hold)"));
     println!("{}", latency_header());

@@ -7,7 +7,7 @@
 //! built and is timed from them (index tensors) to ΔΠ, so the ratio favours candle.
 //!
 //! ```text
-//! cargo run --release -p dgv-rt-tests --bin bench-reference [-- --model configs/models/dgv_lift.safetensors --repeats 5]
+//! cargo run --release -p dgv-rt-tests --bin bench-reference [-- --model configs/models/dgv_lift.safetensors --repeats 5 --out DIR]
 //! ```
 
 use std::path::Path;
@@ -89,9 +89,21 @@ fn main() {
     println!("{}", dgv_rt_tests::latency_header());
     println!("{}", r.row("dgvd DgvPlanner::tick (graph + incremental GNN)"));
     println!("{}", c.row("candle batch 1 (window graphs → ΔΠ)"));
-    println!(
-        "candle / dgvd: p50 {:.1}×, p99 {:.1}×",
+    let (p50_ratio, p99_ratio) = (
         c.p50_ns as f64 / r.p50_ns.max(1) as f64,
-        c.p99_ns as f64 / r.p99_ns.max(1) as f64
+        c.p99_ns as f64 / r.p99_ns.max(1) as f64,
+    );
+    println!("candle / dgvd: p50 {p50_ratio:.1}×, p99 {p99_ratio:.1}×");
+    let json = serde_json::json!({
+        "model": model, "architecture": format!("{:?}", spec.architecture), "window": spec.window,
+        "dgvd_tick": r.to_json(), "candle_batch1": c.to_json(),
+        "candle_over_dgvd_p50": p50_ratio, "candle_over_dgvd_p99": p99_ratio,
+    });
+    dgv_rt_tests::write_report(
+        &dgv_rt_tests::report_dir(),
+        "reference",
+        "dgvd tick vs candle batch 1, same weights",
+        &json,
+        &[("dgvd", &runtime), ("candle", &reference)],
     );
 }
