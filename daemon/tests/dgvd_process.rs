@@ -278,3 +278,51 @@ fn the_shared_memory_dgvd_creates_is_not_accessible_to_other_users() {
         "dgvd's five services have shared memory files ({checked} found)"
     );
 }
+
+#[test]
+fn dgvd_refuses_a_corrupt_or_mismatched_model_file_naming_the_problem() {
+    let shipped = std::fs::read(repo().join("configs/models/dgv_lift.safetensors")).unwrap();
+    let dir = std::env::temp_dir().join(format!("dgv-test-{}-models", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    // A NaN in the last tensor's data (the data follow the 8-byte length and the JSON header).
+    let mut nan = shipped.clone();
+    let n = nan.len();
+    nan[n - 4..].copy_from_slice(&f32::NAN.to_le_bytes());
+    for (name, bytes, extra, expected) in [
+        (
+            "truncated",
+            shipped[..shipped.len() / 2].to_vec(),
+            "",
+            "model file is not a valid safetensors file",
+        ),
+        ("nan", nan, "", "contains NaN or infinity"),
+        (
+            "mismatch",
+            shipped.clone(),
+            "temporal = false\n",
+            "`model.temporal` = false is out of range",
+        ),
+        (
+            "empty",
+            Vec::new(),
+            "",
+            "model file is not a valid safetensors file",
+        ),
+    ] {
+        let path = dir.join(format!("{name}.safetensors"));
+        std::fs::write(&path, bytes).unwrap();
+        let config = write_config(
+            &format!("model-{name}"),
+            &format!("[model]\npath = \"{}\"\n{extra}", path.display()),
+        );
+        let out = Command::new(env!("CARGO_BIN_EXE_dgvd"))
+            .arg("--config")
+            .arg(&config)
+            .arg("--check")
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{name}: {stderr}");
+        assert!(stderr.contains(expected), "{name}: {stderr}");
+    }
+}
