@@ -130,6 +130,15 @@ impl LatencySummary {
         }
     }
 
+    /// `{"count", "p50_us", "p99_us", "p999_us", "max_us"}`.
+    pub fn to_json(&self) -> serde_json::Value {
+        let us = |ns: u64| ns as f64 / 1e3;
+        serde_json::json!({
+            "count": self.count, "p50_us": us(self.p50_ns), "p99_us": us(self.p99_ns),
+            "p999_us": us(self.p999_ns), "max_us": us(self.max_ns),
+        })
+    }
+
     /// `name  p50  p99  p99.9  max` in µs, one line.
     pub fn row(&self, name: &str) -> String {
         let us = |ns: u64| ns as f64 / 1e3;
@@ -200,17 +209,6 @@ pub fn histogram_png(path: &std::path::Path, title: &str, series: &[(&str, &[u64
         chart = chart.series(Series::bars(name, points, bar));
     }
     std::fs::write(path, chart.to_png(800, 420))
-}
-
-impl LatencySummary {
-    /// `{"count", "p50_us", "p99_us", "p999_us", "max_us"}`.
-    pub fn to_json(&self) -> serde_json::Value {
-        let us = |ns: u64| ns as f64 / 1e3;
-        serde_json::json!({
-            "count": self.count, "p50_us": us(self.p50_ns), "p99_us": us(self.p99_ns),
-            "p999_us": us(self.p999_ns), "max_us": us(self.max_ns),
-        })
-    }
 }
 
 /// Where a bench writes `<name>.json` and `<name>.png`: `--out DIR`, else `results/rt/` in the

@@ -8,6 +8,17 @@ from . import env as simenv
 
 MAX_JOINT_STEP_RAD = 0.08  # per control step (1.6 rad/s at 20 Hz), inside Panda limits
 DAMPING = 0.05
+LIMIT_MARGIN_RAD = 0.02  # targets stay this far inside the joint range (dgvd clamps at it)
+
+
+def inside_joint_limits(env, q_target):
+    """`q_target` (both arms) clipped into the joint ranges less a margin. IK alone would
+    command a wrist past its range when a grasp turn asks for it; MuJoCo stops the joint there
+    but a demonstration of such a target teaches a policy a command dgvd's safety filter clamps."""
+    model = env.sim.model
+    ids = [model.joint_name2id(n) for r in env.robots for n in r.robot_joints]
+    lo, hi = model.jnt_range[ids, 0] + LIMIT_MARGIN_RAD, model.jnt_range[ids, 1] - LIMIT_MARGIN_RAD
+    return np.clip(q_target, lo, hi)
 
 
 def ik_step(env, robot_index, target_pos, target_mat, weight_rot=0.5):
@@ -128,7 +139,7 @@ class LiftExpert:
             if slipped and self.regrasps < 3:
                 self.regrasps += 1
                 self._set("approach")
-        return q_target, np.array(grip)
+        return inside_joint_limits(env, q_target), np.array(grip)
 
 
 class HandoverExpert:
@@ -269,4 +280,4 @@ class HandoverExpert:
         elif p == "release" and self.phase_steps > 8:
             self._set("retreat")
             self.retreat_from = None
-        return q_target, np.array(grip)
+        return inside_joint_limits(env, q_target), np.array(grip)
