@@ -13,7 +13,8 @@ out=${2:-results/rt}
 stress=0
 [ "${3:-}" = --stress ] && stress=${4:-2}
 mkdir -p "$out"
-command -v cyclictest >/dev/null || { apt-get install -y -qq rt-tests >/dev/null; }
+need() { command -v "$1" >/dev/null || { apt-get update -qq && apt-get install -y -qq "$2" >/dev/null; }; }
+need cyclictest rt-tests
 cargo build --release --quiet -p dgv-daemon -p dgv-rt-tests
 bin=target/release
 model="$root/configs/models/dgv_lift.safetensors"
@@ -27,7 +28,7 @@ jitter() { # name rate extra...
 jitter 20hz 20
 jitter 1khz 1000
 if [ "$stress" -gt 0 ]; then
-  command -v stress-ng >/dev/null || apt-get install -y -qq stress-ng >/dev/null
+  need stress-ng stress-ng
   jitter 20hz_stress 20 --stress-cpus "$stress"
   jitter 1khz_stress 1000 --stress-cpus "$stress"
 fi

@@ -238,3 +238,17 @@ pub fn write_report(
     histogram_png(&png_path, title, series).expect("write the PNG histogram");
     println!("wrote {} and {}", json_path.display(), png_path.display());
 }
+
+/// The `--model FILE` argument of a bench, made absolute (dgvd resolves relative paths in its
+/// config against the config file's folder, which for a bench is a temporary one). Exits with
+/// status 2 and the path named when the file does not exist.
+pub fn model_path_arg() -> Option<String> {
+    let model = std::env::args().skip_while(|a| a != "--model").nth(1)?;
+    match std::fs::canonicalize(&model) {
+        Ok(path) => Some(path.display().to_string()),
+        Err(e) => {
+            eprintln!("--model {model}: {e}");
+            std::process::exit(2);
+        }
+    }
+}

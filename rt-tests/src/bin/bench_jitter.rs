@@ -16,7 +16,7 @@ use dgv_ipc::{
     open_publisher, open_subscriber, Arms, Diagnostics, JointState, ServiceNames, Stage, TaskCommand,
     TaskCommandKind,
 };
-use dgv_rt_tests::LatencySummary;
+use dgv_rt_tests::{model_path_arg, LatencySummary};
 use iceoryx2::prelude::*;
 
 fn arg<T: std::str::FromStr>(name: &str, default: T) -> T {
@@ -89,7 +89,7 @@ fn main() {
     let mut text = format!(
         "[daemon]\nnamespace = \"{namespace}\"\nrate_hz = {rate_hz}\n[robot]\nurdf = \"{urdf}\"\n[realtime]\npriority = {priority}\n[output]\ncoverage_periods = {coverage}\n"
     );
-    if let Some(model) = opt("--model") {
+    if let Some(model) = model_path_arg() {
         text += &format!("[model]\npath = \"{model}\"\n");
     }
     std::fs::write(&config, text).expect("config");
@@ -97,7 +97,7 @@ fn main() {
         Command::new(sibling("dgvd"))
             .arg("--config")
             .arg(&config)
-            .stderr(Stdio::piped())
+            .stderr(std::fs::File::create(dir.join("dgvd.log")).expect("dgvd log"))
             .spawn()
             .expect("dgvd (build it: cargo build --release -p dgv-daemon)"),
     );
@@ -186,10 +186,11 @@ fn main() {
             cyclic = cyclic_child.expect("started").and_then(cyclictest_samples);
         }
     }
-    let (first, last) = (
-        first.expect("diagnostics arrived"),
-        last.expect("diagnostics arrived"),
-    );
+    let (Some(first), Some(last)) = (first, last) else {
+        let log = std::fs::read_to_string(dir.join("dgvd.log")).unwrap_or_default();
+        eprintln!("no diagnostics arrived from dgvd; its log:\n{log}");
+        std::process::exit(1);
+    };
     let cycles = last.cycle_sequence - first.cycle_sequence + 1;
     let misses = last.deadline_misses_total - first.deadline_misses_total;
     let skipped = last.skipped_periods_total - first.skipped_periods_total;

@@ -27,7 +27,7 @@ fn arg<T: std::str::FromStr>(name: &str, default: T) -> T {
 fn main() {
     let rate_hz: f64 = arg("--rate-hz", 1000.0);
     let samples: usize = arg("--samples", 2000);
-    let model: Option<String> = std::env::args().skip_while(|a| a != "--model").nth(1);
+    let model = dgv_rt_tests::model_path_arg();
     let namespace = format!("latency{}", std::process::id());
     let dir = std::env::temp_dir().join(&namespace);
     std::fs::create_dir_all(&dir).unwrap();
