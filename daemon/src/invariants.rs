@@ -3,11 +3,17 @@
 //! over every message the planner produces from hostile input. It shares no code with the
 //! safety filter that shaped the message, so a bug there is not hidden by the same bug here.
 //!
-//! One exception, for stopping trajectories (`hold`, `brake`): the input stage accepts a
-//! measured state slightly outside the limits (sensor noise, a simulator's soft limits), and a
-//! stop that starts there cannot be inside them at once. In such a message a sample beyond a
-//! position or velocity limit is allowed while that joint only slows down (its speed does not
-//! grow from the previous sample, nor into the next). Planned motion gets no exception.
+//! Two exceptions, both for a measured state slightly outside the limits, which the input
+//! stage accepts (sensor noise, a simulator's soft joint limits) and from which no trajectory
+//! can be inside them at once:
+//! - a sample beyond a position limit is allowed while it is *closer* to the range than the
+//!   sample before it (the start counts as the first): the joint is returning into the range;
+//! - in a stopping trajectory (`hold`, `brake`) a sample beyond a position or velocity limit
+//!   is allowed while that joint only slows down (its speed does not grow from the previous
+//!   sample, nor into the next).
+//!
+//! Motion that goes further beyond a position limit, or planned motion beyond a velocity
+//! limit, gets no exception.
 //!
 //! ```
 //! use dgv_daemon::invariants::check_increments;
@@ -103,6 +109,12 @@ pub fn check_increments(
         let speed = |i: usize| message.velocity_rad_s[i][j].abs();
         stopping && (k == 0 || speed(k) <= speed(k - 1)) && (k + 1 >= n || speed(k + 1) <= speed(k))
     };
+    let excess = |q: f64, j: usize| {
+        (q - limits.position_max_rad[j])
+            .max(limits.position_min_rad[j] - q)
+            .max(0.0)
+    };
+    let mut previous_excess: [f64; JOINT_COUNT] = core::array::from_fn(|j| excess(end[j], j));
     let mut previous_velocity: Option<[f64; JOINT_COUNT]> = None;
     let mut previous_acceleration: Option<[f64; JOINT_COUNT]> = None;
     for k in 0..n {
@@ -119,7 +131,9 @@ pub fn check_increments(
             // `within` and `contains` are false for NaN, so NaN counts as a violation.
             let range = limits.position_min_rad[j] - POSITION_TOLERANCE_RAD
                 ..=limits.position_max_rad[j] + POSITION_TOLERANCE_RAD;
-            let excused = q.is_finite() && slowing(k, j);
+            let returning = excess(q, j) < previous_excess[j];
+            previous_excess[j] = excess(q, j);
+            let excused = q.is_finite() && (returning || slowing(k, j));
             if !range.contains(&q) && !excused {
                 v.position += 1;
             }
@@ -203,6 +217,31 @@ mod tests {
         m.sample_count = (MAX_INCREMENT_SAMPLES + 1) as u32;
         m.gripper_command[1] = 1.5;
         assert_eq!(check_increments(&m, &l, &mut end).malformed, 1);
+    }
+
+    #[test]
+    fn a_motion_from_beyond_a_position_limit_may_return_into_the_range_but_not_go_further() {
+        let l = limits();
+        let mut end = [0.0; JOINT_COUNT];
+        // MuJoCo's soft limits let a wrist stand 0.5 mrad past its range; the plan moves back.
+        let mut m = message(8, -1e-4);
+        m.start_position_rad[5] = l.position_max_rad[5] + 5e-4;
+        for k in 0..8 {
+            m.position_increment_rad[k] = [0.0; JOINT_COUNT];
+            m.position_increment_rad[k][5] = -1e-4;
+            m.velocity_rad_s[k] = [0.0; JOINT_COUNT];
+            m.velocity_rad_s[k][5] = -0.1;
+        }
+        assert_eq!(check_increments(&m, &l, &mut end).total(), 0);
+        for k in 0..8 {
+            m.position_increment_rad[k][5] = 1e-4;
+            m.velocity_rad_s[k][5] = 0.1;
+        }
+        assert_eq!(
+            check_increments(&m, &l, &mut end).position,
+            8,
+            "going further out"
+        );
     }
 
     #[test]

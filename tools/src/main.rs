@@ -97,8 +97,11 @@ enum Command {
         speed: f64,
     },
     /// Safety invariants over recordings: every published sample within the URDF's position,
-    /// velocity, acceleration and jerk limits, and no published configuration in collision.
-    /// Exits 1 when any is violated.
+    /// velocity, acceleration and jerk limits (`dgv_daemon::invariants`), and no published
+    /// configuration (every 10th sample and the last) that enters a collision or deepens one
+    /// the measured start already had, checked against the priors each message was planned
+    /// with. Contact no deeper than the measured start is counted apart. Exits 1 on a
+    /// violation and names the first ones on stderr.
     CheckRecording {
         /// .mcap files.
         files: Vec<PathBuf>,
@@ -877,8 +880,25 @@ fn replay(names: &ServiceNames, file: &std::path::Path, topics: &[String], speed
 struct Violations {
     limits: dgv_daemon::invariants::LimitViolations,
     configurations: u64,
+    /// Entered a collision, or deepened one the measured start configuration already had.
     collision: u64,
+    /// In contact, but no deeper than the measured configuration the message starts from.
+    contact_at_start: u64,
     within_margin: u64,
+}
+
+/// How much closer than its measured start a published configuration in contact may be
+/// before it counts as deepening the contact (m): ruckig's path between the safety filter's
+/// targets differs from them by less than this.
+const DEEPENING_TOLERANCE_M: f64 = 1e-3;
+
+/// The clearance kinds of `c` as `(name, signed distance m)`.
+fn clearances(c: &dgv_daemon::collision::Clearance) -> [(&'static str, f64); 3] {
+    [
+        ("self", c.self_m),
+        ("inter-arm", c.inter_arm_m),
+        ("object", c.object_m),
+    ]
 }
 
 fn check_recordings(files: &[PathBuf], config: Option<&std::path::Path>) -> Result<(), Error> {
@@ -892,34 +912,97 @@ fn check_recordings(files: &[PathBuf], config: Option<&std::path::Path>) -> Resu
     let l = robot.limits.clone();
     let mut frames = robot.kinematics.frame_buffer();
     let mut v = Violations::default();
+    let mut details = 0;
     for file in files {
         let rec = recording::Recording::open(file)?;
-        let mut boxes: Vec<ObjectBox> = Vec::new();
+        // The priors each message was planned with (by sequence number), as the pipeline
+        // saw them: every object, targets included (the collision model lets the hand touch
+        // those).
+        let mut priors: std::collections::VecDeque<(u64, Vec<ObjectBox>)> = Default::default();
         for m in &rec.messages {
             match m.topic {
                 Topic::PerceptionPriors => {
                     let p: PerceptionPriors = m.decode().ok_or("bad priors")?;
-                    boxes = p
-                        .objects()
-                        .iter()
-                        .filter(|o| o.target == 0)
-                        .map(ObjectBox::from_prior)
-                        .collect();
+                    if priors.len() == 64 {
+                        priors.pop_front();
+                    }
+                    priors.push_back((
+                        p.sequence,
+                        p.objects().iter().map(ObjectBox::from_prior).collect(),
+                    ));
                 }
                 Topic::ActionIncrements => {
                     let a: ActionIncrements = m.decode().ok_or("bad increments")?;
                     let n = (a.sample_count as usize).min(a.position_increment_rad.len());
                     let mut q = [0.0; dgv_ipc::limits::JOINT_COUNT];
-                    v.limits.add(&check_increments(&a, &l, &mut q));
-                    // The configuration at the end of the message's motion.
-                    if n > 0 {
+                    let lv = check_increments(&a, &l, &mut q);
+                    if lv.total() > 0 && details < 10 {
+                        details += 1;
+                        eprintln!(
+                            "{}: cycle {} (status {}, reason {}): {lv:?}",
+                            file.display(),
+                            a.cycle_sequence,
+                            a.status,
+                            a.reason
+                        );
+                        // Where it first leaves the position range, if it does.
+                        let mut q = a.start_position_rad;
+                        'samples: for k in 0..n {
+                            for (j, qj) in q.iter_mut().enumerate() {
+                                *qj += a.position_increment_rad[k][j];
+                                let (lo, hi) = (l.position_min_rad[j], l.position_max_rad[j]);
+                                if !(lo..=hi).contains(qj) {
+                                    eprintln!(
+                                        "  sample {k}: joint {j} at {qj:.5} rad, range {lo:.5}..{hi:.5}, velocity {:.4} rad/s (start {:.5} rad)",
+                                        a.velocity_rad_s[k][j], a.start_position_rad[j]
+                                    );
+                                    break 'samples;
+                                }
+                            }
+                        }
+                    }
+                    v.limits.add(&lv);
+                    if n == 0 {
+                        continue;
+                    }
+                    let no_objects = Vec::new();
+                    let boxes = priors
+                        .iter()
+                        .rev()
+                        .find(|(s, _)| *s <= a.priors_sequence)
+                        .map_or(&no_objects, |(_, b)| b);
+                    robot.kinematics.compute(&a.start_position_rad, &mut frames);
+                    let start = clearances(&robot.collision.clearance(&frames, boxes));
+                    // Every 10th sample and the end of the message's motion.
+                    let mut q = a.start_position_rad;
+                    for k in 0..n {
+                        for (qj, dq) in q.iter_mut().zip(&a.position_increment_rad[k]) {
+                            *qj += dq;
+                        }
+                        if k % 10 != 9 && k + 1 != n {
+                            continue;
+                        }
                         v.configurations += 1;
                         robot.kinematics.compute(&q, &mut frames);
-                        let c = robot.collision.clearance(&frames, &boxes);
-                        let worst = c.self_m.min(c.inter_arm_m).min(c.object_m);
-                        if worst < 0.0 {
+                        let now = clearances(&robot.collision.clearance(&frames, boxes));
+                        let (mut in_contact, mut deepened) = (false, false);
+                        for ((kind, d), (_, d_start)) in now.iter().zip(&start) {
+                            if *d < 0.0 {
+                                in_contact = true;
+                                if *d < d_start - DEEPENING_TOLERANCE_M {
+                                    deepened = true;
+                                    if details < 10 {
+                                        details += 1;
+                                        eprintln!("{}: cycle {} sample {k}: {kind} clearance {d:.4} m, {d_start:.4} m at the start", file.display(), a.cycle_sequence);
+                                    }
+                                }
+                            }
+                        }
+                        if deepened {
                             v.collision += 1;
-                        } else if worst < config.safety.collision_margin_m {
+                        } else if in_contact {
+                            v.contact_at_start += 1;
+                        } else if now.iter().any(|(_, d)| *d < config.safety.collision_margin_m) {
                             v.within_margin += 1;
                         }
                     }
@@ -930,8 +1013,8 @@ fn check_recordings(files: &[PathBuf], config: Option<&std::path::Path>) -> Resu
     }
     let lv = &v.limits;
     println!(
-        "{} files, {} samples, {} configurations: position {}, velocity {}, acceleration {}, jerk {}, non-finite {}, malformed {}, in collision {} (within the {} m margin: {})",
-        files.len(), lv.samples, v.configurations, lv.position, lv.velocity, lv.acceleration, lv.jerk, lv.non_finite, lv.malformed, v.collision, config.safety.collision_margin_m, v.within_margin
+        "{} files, {} samples, {} configurations: position {}, velocity {}, acceleration {}, jerk {}, non-finite {}, malformed {}, entering or deepening a collision {} (in contact no deeper than the measured start {}; within the {} m margin {})",
+        files.len(), lv.samples, v.configurations, lv.position, lv.velocity, lv.acceleration, lv.jerk, lv.non_finite, lv.malformed, v.collision, v.contact_at_start, config.safety.collision_margin_m, v.within_margin
     );
     if lv.total() + v.collision > 0 {
         return Err("safety invariants violated".into());

@@ -54,13 +54,34 @@ fn a_sample_faster_than_the_velocity_limit_is_reported() {
     assert!(report.contains("acceleration 2"), "{report}");
 }
 
-#[test]
-fn a_configuration_in_self_collision_is_reported() {
-    let mut m = at_home(1);
-    m.start_position_rad[3] = -3.05; // elbow folded
+fn folded(samples: u32, elbow_rad_s: f64) -> ActionIncrements {
+    let mut m = at_home(samples);
+    m.start_position_rad[3] = -2.95; // elbow folded onto the upper arm
     m.start_position_rad[1] = 0.0;
     m.start_position_rad[5] = 0.5;
-    let (ok, report) = check(&recording("folded", m));
-    assert!(!ok);
-    assert!(report.contains("in collision 1"), "{report}");
+    for k in 0..samples as usize {
+        m.position_increment_rad[k][3] = elbow_rad_s * 1e-3;
+        m.velocity_rad_s[k][3] = elbow_rad_s;
+    }
+    m
+}
+
+#[test]
+fn a_motion_that_deepens_a_self_collision_is_reported() {
+    let (ok, report) = check(&recording("folding", folded(100, -1.0)));
+    assert!(!ok, "{report}");
+    assert!(
+        report.contains("entering or deepening a collision 10"),
+        "{report}"
+    );
+}
+
+#[test]
+fn a_hold_in_a_measured_configuration_already_in_contact_passes_and_is_counted_as_such() {
+    let (ok, report) = check(&recording("folded-hold", folded(10, 0.0)));
+    assert!(ok, "{report}");
+    assert!(
+        report.contains("in contact no deeper than the measured start 1;"),
+        "{report}"
+    );
 }
