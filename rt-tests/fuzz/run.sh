@@ -3,6 +3,7 @@
 #   bash rt-tests/fuzz/run.sh                 # 20 s per target (what CI runs)
 #   bash rt-tests/fuzz/run.sh 600             # 10 min per target
 #   RUNS=10000000 bash rt-tests/fuzz/run.sh 0 inputs   # a fixed number of executions
+#   MAX_LEN=1024 …                            # shorter inputs (default 65536 bytes)
 # Sanitizer "none" builds on the stable toolchain; Rust's own checks (bounds, overflow: the
 # build has debug assertions) and the targets' assertions are what can fail. Corpora grow in
 # target/fuzz-corpus/<target> (seeded from rt-tests/fuzz/seeds/); a failing input is written to
@@ -26,7 +27,7 @@ for t in "${targets[@]}"; do
   limit=(-max_total_time="$seconds")
   [ -n "${RUNS:-}" ] && limit=(-runs="$RUNS")
   echo "== fuzz $t (${RUNS:-$seconds s})"
-  "$bin/$t" "$corpus" "${limit[@]}" -max_len=65536 -print_final_stats=1 -artifact_prefix="$artifacts" \
+  "$bin/$t" "$corpus" "${limit[@]}" -max_len="${MAX_LEN:-65536}" -print_final_stats=1 -artifact_prefix="$artifacts" \
     2> "$root/target/fuzz-$t.log" || { tail -n 40 "$root/target/fuzz-$t.log"; echo "fuzz $t: FAILED (input in $artifacts)"; exit 1; }
   grep -E "stat::number_of_executed_units|stat::average_exec_per_sec|stat::new_units_added" "$root/target/fuzz-$t.log" | tr '\n' ' '
   echo
