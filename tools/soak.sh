@@ -6,14 +6,14 @@
 # the first minute, at the end and the largest, the misses in 10-s windows with the CPU under
 # and over 90 % busy, and dgvd's own exit report (cycles, misses, skipped periods, rt pool).
 #
-#   bash tools/soak.sh [minutes=60] [out_dir=results/soak]
+#   bash tools/soak.sh [minutes=60] [out_dir=results/soak]     (SKIP_BUILD=1: use target/release as it is)
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 cd "$root"
 minutes=${1:-60}
 out=${2:-results/soak}
 mkdir -p "$out"
-cargo build --release --quiet -p dgv-daemon -p dgv-tools
+[ -n "${SKIP_BUILD:-}" ] || cargo build --release --quiet -p dgv-daemon -p dgv-tools
 ns="soak$$"
 config="$out/dgvd.toml"
 printf '[daemon]\nnamespace = "%s"\nrate_hz = 20.0\n[model]\npath = "%s"\n' "$ns" "$root/configs/models/dgv_lift.safetensors" > "$config"
@@ -26,19 +26,22 @@ sleep 0.5
 target/release/dgv -n "$ns" pub joint_state --generate --rate 100 > /dev/null 2>&1 & pids+=($!)
 target/release/dgv -n "$ns" pub perception_priors --generate --rate 10 --objects 4 > /dev/null 2>&1 & pids+=($!)
 target/release/dgv -n "$ns" pub task_command --command start --arms both --instruction "lift the pot" > /dev/null 2>&1
-echo "t_s,rss_kb,load1,cpu_busy_pct,misses_total" > "$out/rss.csv"
+echo "t_s,rss_kb,load1,cpu_busy_pct,misses_total,steal_pct" > "$out/rss.csv"
 end=$(( $(date +%s) + minutes * 60 ))
 t0=$(date +%s)
-cpu() { awk '/^cpu / {print $2+$3+$4+$7+$8, $2+$3+$4+$5+$6+$7+$8}' /proc/stat; }
-read -r busy0 total0 < <(cpu)
+# busy (user nice system irq softirq), total without steal, and steal: the time the hypervisor
+# ran something else while this VM wanted the CPU.
+cpu() { awk '/^cpu / {print $2+$3+$4+$7+$8, $2+$3+$4+$5+$6+$7+$8, $9}' /proc/stat; }
+read -r busy0 total0 steal0 < <(cpu)
 while [ "$(date +%s)" -lt "$end" ]; do
   sleep 10
-  read -r busy1 total1 < <(cpu)
+  read -r busy1 total1 steal1 < <(cpu)
   pct=$(( total1 > total0 ? 100 * (busy1 - busy0) / (total1 - total0) : 0 ))
-  busy0=$busy1 total0=$total1
+  steal=$(( total1 > total0 ? 100 * (steal1 - steal0) / (total1 - total0 + steal1 - steal0) : 0 ))
+  busy0=$busy1 total0=$total1 steal0=$steal1
   misses=$(target/release/dgv -n "$ns" echo diagnostics --count 1 --timeout-s 2 2>/dev/null \
     | grep -o 'misses=[0-9]*' | head -n 1 | cut -d= -f2)
-  echo "$(( $(date +%s) - t0 )),$(awk '/VmRSS/ {print $2}' /proc/$dgvd/status),$(cut -d' ' -f1 /proc/loadavg),$pct,${misses:-}" >> "$out/rss.csv"
+  echo "$(( $(date +%s) - t0 )),$(awk '/VmRSS/ {print $2}' /proc/$dgvd/status),$(cut -d' ' -f1 /proc/loadavg),$pct,${misses:-},$steal" >> "$out/rss.csv"
 done
 kill "${pids[@]}" 2>/dev/null || true
 kill -TERM $dgvd
