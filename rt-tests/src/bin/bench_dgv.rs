@@ -1,4 +1,4 @@
-//! DGV tick cost against objects {4, 16, 32, 64} × window W {4, 8, 16}: the incremental path
+//! DGV tick cost against objects {4, 16, 32, 64} × window W {2, 4, 8, 16}: the incremental path
 //! (only the new step encoded, older steps from cache) next to a full recompute of the window
 //! in the same process, their ratio, and the least-squares slope (µs per object) of both per
 //! window; `scaling.json` and `scaling.png` (medians against objects) go to `--out DIR`
@@ -103,7 +103,7 @@ fn main() {
     );
     let mut cells = Vec::new();
     for objects in [4, 16, 32, 64] {
-        for window in [4, 8, 16] {
+        for window in [2, 4, 8, 16] {
             let cached = measure(window, objects, ticks, hidden, true);
             let full = measure(window, objects, ticks, hidden, false);
             let ratio = full.p50_ns as f64 / cached.p50_ns.max(1) as f64;
@@ -135,7 +135,7 @@ fn main() {
     };
     let mut json_slopes = Vec::new();
     let mut chart = Chart::new("dgv tick median vs objects", "objects", "tick p50 us");
-    for window in [4, 8, 16] {
+    for window in [2, 4, 8, 16] {
         let (cached_slope, cached_points) = slope(window, |c| c.2.p50_ns);
         let (full_slope, full_points) = slope(window, |c| c.3.p50_ns);
         println!(
