@@ -109,6 +109,15 @@ enum Command {
         #[arg(long)]
         config: Option<PathBuf>,
     },
+    /// The cycles of recordings' diagnostics that missed their deadline and the slowest
+    /// ones, each with its wake-up latency and compute per stage: which stage a miss came from.
+    CycleReport {
+        /// .mcap files with the diagnostics topic.
+        files: Vec<PathBuf>,
+        /// How many of the slowest cycles to list.
+        #[arg(long, default_value_t = 5)]
+        slowest: usize,
+    },
     /// Model files: `info FILE`, or `init --out FILE` (random, untrained weights for tests).
     Model {
         #[command(subcommand)]
@@ -876,6 +885,55 @@ fn replay(names: &ServiceNames, file: &std::path::Path, topics: &[String], speed
     Ok(())
 }
 
+/// One line for a cycle: wake-up latency, compute and every stage (µs).
+fn describe_cycle(d: &Diagnostics) -> String {
+    let us = |ns: u64| ns as f64 * 1e-3;
+    let stages: Vec<String> = dgv_ipc::Stage::ALL
+        .iter()
+        .map(|s| format!("{} {:.0}", s.name(), us(d.stage_compute_ns[*s as usize])))
+        .collect();
+    format!(
+        "cycle {}: wake {:.0} µs late, compute {:.0} µs [{}]",
+        d.cycle_sequence,
+        us(d.actual_wakeup_ns.saturating_sub(d.scheduled_wakeup_ns)),
+        us(d.cycle_compute_ns),
+        stages.join(", ")
+    )
+}
+
+fn cycle_report(files: &[PathBuf], slowest: usize) -> Result<(), Error> {
+    for file in files {
+        let rec = recording::Recording::open(file)?;
+        let mut cycles: Vec<Diagnostics> = Vec::new();
+        for m in rec.messages.iter().filter(|m| m.topic == Topic::Diagnostics) {
+            cycles.push(m.decode().ok_or("bad diagnostics")?);
+        }
+        println!("{}: {} cycles", file.display(), cycles.len());
+        for pair in cycles.windows(2) {
+            let (before, d) = (&pair[0], &pair[1]);
+            let missed = d
+                .deadline_misses_total
+                .saturating_sub(before.deadline_misses_total);
+            let skipped = d
+                .skipped_periods_total
+                .saturating_sub(before.skipped_periods_total);
+            if missed + skipped > 0 || d.cycle_sequence > before.cycle_sequence + 1 {
+                println!(
+                    "  miss ({missed} missed, {skipped} skipped; cycle before: {})",
+                    describe_cycle(before)
+                );
+                println!("    {}", describe_cycle(d));
+            }
+        }
+        cycles.sort_by_key(|d| std::cmp::Reverse(d.cycle_compute_ns));
+        println!("  slowest:");
+        for d in cycles.iter().take(slowest) {
+            println!("    {}", describe_cycle(d));
+        }
+    }
+    Ok(())
+}
+
 #[derive(Default, Debug)]
 struct Violations {
     limits: dgv_daemon::invariants::LimitViolations,
@@ -1098,6 +1156,7 @@ fn run(cli: Cli) -> Result<(), Error> {
         Command::Model { action } => model(action),
         Command::Train(args) => train(&args),
         Command::CheckRecording { files, config } => check_recordings(&files, config.as_deref()),
+        Command::CycleReport { files, slowest } => cycle_report(&files, slowest),
         Command::Record {
             out,
             duration_s,

@@ -85,3 +85,38 @@ fn a_hold_in_a_measured_configuration_already_in_contact_passes_and_is_counted_a
         "{report}"
     );
 }
+
+#[test]
+fn cycle_report_names_the_cycle_that_missed_and_its_slowest_stage() {
+    use dgv_ipc::{Diagnostics, Stage};
+    let path = std::env::temp_dir().join(format!("dgv-cycles-{}.mcap", std::process::id()));
+    let mut r = Recorder::create(&path).unwrap();
+    for cycle in 1..=3u64 {
+        let mut d = Diagnostics::zeroed();
+        d.cycle_sequence = cycle;
+        d.cycle_compute_ns = 300_000;
+        if cycle == 3 {
+            d.deadline_misses_total = 1;
+            d.skipped_periods_total = 1;
+            d.cycle_compute_ns = 70_000_000;
+            d.stage_compute_ns[Stage::Gnn as usize] = 69_000_000;
+        }
+        r.write(Topic::Diagnostics, &d, cycle).unwrap();
+    }
+    r.finish(Default::default()).unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_dgv"))
+        .args(["cycle-report", "--slowest", "1"])
+        .arg(&path)
+        .output()
+        .unwrap();
+    let report = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{report}");
+    assert!(report.contains("3 cycles"), "{report}");
+    assert!(report.contains("miss (1 missed, 1 skipped"), "{report}");
+    assert!(report.contains("cycle 3: wake 0 µs late, compute 70000 µs [inputs 0, graph_window 0, subgraph_update 0, gnn 69000"), "{report}");
+    assert_eq!(
+        report.matches("cycle 3:").count(),
+        2,
+        "the miss and the slowest: {report}"
+    );
+}
