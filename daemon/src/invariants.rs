@@ -56,6 +56,8 @@ pub struct LimitViolations {
     pub acceleration: u64,
     /// Finite-difference jerks above the limit.
     pub jerk: u64,
+    /// `(sample, joint)` of the first position violation, if any.
+    pub first_position: Option<(usize, usize)>,
 }
 
 impl LimitViolations {
@@ -73,6 +75,7 @@ impl LimitViolations {
         self.velocity += other.velocity;
         self.acceleration += other.acceleration;
         self.jerk += other.jerk;
+        self.first_position = self.first_position.or(other.first_position);
     }
 }
 
@@ -131,11 +134,13 @@ pub fn check_increments(
             // `within` and `contains` are false for NaN, so NaN counts as a violation.
             let range = limits.position_min_rad[j] - POSITION_TOLERANCE_RAD
                 ..=limits.position_max_rad[j] + POSITION_TOLERANCE_RAD;
-            let returning = excess(q, j) < previous_excess[j];
-            previous_excess[j] = excess(q, j);
+            let beyond = excess(q, j);
+            let returning = beyond < previous_excess[j];
+            previous_excess[j] = beyond;
             let excused = q.is_finite() && (returning || slowing(k, j));
             if !range.contains(&q) && !excused {
                 v.position += 1;
+                v.first_position.get_or_insert((k, j));
             }
             let v_max = limits.velocity_max_rad_s[j];
             let fast = !within(velocity[j], v_max) || !within(increment[j] / dt, v_max);
@@ -237,11 +242,9 @@ mod tests {
             m.position_increment_rad[k][5] = 1e-4;
             m.velocity_rad_s[k][5] = 0.1;
         }
-        assert_eq!(
-            check_increments(&m, &l, &mut end).position,
-            8,
-            "going further out"
-        );
+        let v = check_increments(&m, &l, &mut end);
+        assert_eq!(v.position, 8, "going further out");
+        assert_eq!(v.first_position, Some((0, 5)));
     }
 
     #[test]

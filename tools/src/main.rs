@@ -992,8 +992,8 @@ fn check_recordings(files: &[PathBuf], config: Option<&std::path::Path>) -> Resu
                 Topic::ActionIncrements => {
                     let a: ActionIncrements = m.decode().ok_or("bad increments")?;
                     let n = (a.sample_count as usize).min(a.position_increment_rad.len());
-                    let mut q = [0.0; dgv_ipc::limits::JOINT_COUNT];
-                    let lv = check_increments(&a, &l, &mut q);
+                    let mut end = [0.0; dgv_ipc::limits::JOINT_COUNT];
+                    let lv = check_increments(&a, &l, &mut end);
                     if lv.total() > 0 && details < 10 {
                         details += 1;
                         eprintln!(
@@ -1003,20 +1003,16 @@ fn check_recordings(files: &[PathBuf], config: Option<&std::path::Path>) -> Resu
                             a.status,
                             a.reason
                         );
-                        // Where it first leaves the position range, if it does.
-                        let mut q = a.start_position_rad;
-                        'samples: for k in 0..n {
-                            for (j, qj) in q.iter_mut().enumerate() {
-                                *qj += a.position_increment_rad[k][j];
-                                let (lo, hi) = (l.position_min_rad[j], l.position_max_rad[j]);
-                                if !(lo..=hi).contains(qj) {
-                                    eprintln!(
-                                        "  sample {k}: joint {j} at {qj:.5} rad, range {lo:.5}..{hi:.5}, velocity {:.4} rad/s (start {:.5} rad)",
-                                        a.velocity_rad_s[k][j], a.start_position_rad[j]
-                                    );
-                                    break 'samples;
-                                }
-                            }
+                        if let Some((k, j)) = lv.first_position {
+                            let q_j = a.start_position_rad[j]
+                                + a.position_increment_rad[..=k]
+                                    .iter()
+                                    .map(|inc| inc[j])
+                                    .sum::<f64>();
+                            eprintln!(
+                                "  first beyond its range: sample {k}, joint {j} at {q_j:.5} rad, range {:.5}..{:.5}, velocity {:.4} rad/s (start {:.5} rad)",
+                                l.position_min_rad[j], l.position_max_rad[j], a.velocity_rad_s[k][j], a.start_position_rad[j]
+                            );
                         }
                     }
                     v.limits.add(&lv);
