@@ -4,8 +4,8 @@
   <link name="world"/>
   <link name="arm0_link0">
     <collision>
-      <origin xyz="-0.04 0 0.115" rpy="0 0 0"/>
-      <geometry><capsule radius="0.09" length="0.13"/></geometry>
+      <origin xyz="-0.02835 -5e-05 0.03315" rpy="0 0.9988358357 0.001763666602"/>
+      <geometry><capsule radius="0.1059" length="0.0674325589"/></geometry>
     </collision>
   </link>
   <joint name="arm0_base_joint" type="fixed">
@@ -14,8 +14,8 @@
   </joint>
   <link name="arm0_link1">
     <collision>
-      <origin xyz="0 0 -0.12" rpy="0 0 0"/>
-      <geometry><capsule radius="0.07" length="0.14"/></geometry>
+      <origin xyz="0.0004 -0.0268 -0.0701" rpy="0 0.3602147754 -1.585946683"/>
+      <geometry><capsule radius="0.0778" length="0.1498149525"/></geometry>
     </collision>
   </link>
   <joint name="arm0_joint1" type="revolute">
@@ -26,8 +26,8 @@
   </joint>
   <link name="arm0_link2">
     <collision>
-      <origin xyz="0 -0.1 0" rpy="0 1.570796327 -1.570796327"/>
-      <geometry><capsule radius="0.07" length="0.2"/></geometry>
+      <origin xyz="-0.0012 -0.07095 0.02775" rpy="0 1.910224306 -1.587000175"/>
+      <geometry><capsule radius="0.0775" length="0.1570816985"/></geometry>
     </collision>
   </link>
   <joint name="arm0_joint2" type="revolute">
@@ -38,8 +38,8 @@
   </joint>
   <link name="arm0_link3">
     <collision>
-      <origin xyz="0 0 -0.075" rpy="0 0 0"/>
-      <geometry><capsule radius="0.065" length="0.11"/></geometry>
+      <origin xyz="0.04145 0.02225 -0.04075" rpy="0 0.8428894263 0.4563838142"/>
+      <geometry><capsule radius="0.0708" length="0.123702021"/></geometry>
     </collision>
   </link>
   <joint name="arm0_joint3" type="revolute">
@@ -50,8 +50,8 @@
   </joint>
   <link name="arm0_link4">
     <collision>
-      <origin xyz="-0.04 0.06 0" rpy="0 1.570796327 2.15879893"/>
-      <geometry><capsule radius="0.065" length="0.144222051"/></geometry>
+      <origin xyz="-0.0409 0.04145 0.02135" rpy="0 1.223538352 -0.7933007344"/>
+      <geometry><capsule radius="0.071" length="0.1237068309"/></geometry>
     </collision>
   </link>
   <joint name="arm0_joint4" type="revolute">
@@ -62,8 +62,8 @@
   </joint>
   <link name="arm0_link5">
     <collision>
-      <origin xyz="0 0 -0.14" rpy="0 0 0"/>
-      <geometry><capsule radius="0.06" length="0.24"/></geometry>
+      <origin xyz="0.0001 0.0371 -0.1202" rpy="0 0.2145346257 1.574527653"/>
+      <geometry><capsule radius="0.0689" length="0.251771722"/></geometry>
     </collision>
   </link>
   <joint name="arm0_joint5" type="revolute">
@@ -74,8 +74,8 @@
   </joint>
   <link name="arm0_link6">
     <collision>
-      <origin xyz="0.044 0 -0.01" rpy="0 1.347319726 0"/>
-      <geometry><capsule radius="0.06" length="0.09024411338"/></geometry>
+      <origin xyz="0.0554 0.00615 0.00185" rpy="0 1.638015909 0.09250254989"/>
+      <geometry><capsule radius="0.0768" length="0.06401765382"/></geometry>
     </collision>
   </link>
   <joint name="arm0_joint6" type="revolute">
@@ -86,8 +86,8 @@
   </joint>
   <link name="arm0_link7">
     <collision>
-      <origin xyz="0 0 0.025" rpy="0 0 0"/>
-      <geometry><capsule radius="0.05" length="0.11"/></geometry>
+      <origin xyz="0.0148 0.0146 0.0753" rpy="0 1.520461239 0.7777647239"/>
+      <geometry><capsule radius="0.0508" length="0.05565069631"/></geometry>
     </collision>
   </link>
   <joint name="arm0_joint7" type="revolute">
@@ -104,8 +104,8 @@
   </joint>
   <link name="arm0_hand">
     <collision>
-      <origin xyz="0 0 0.05" rpy="0 1.570796327 1.570796327"/>
-      <geometry><capsule radius="0.04" length="0.14"/></geometry>
+      <origin xyz="-0.0001 -0.0079 0.02635" rpy="0 1.495094436 1.570796327"/>
+      <geometry><capsule radius="0.0508" length="0.136190051"/></geometry>
     </collision>
   </link>
   <joint name="arm0_hand_joint" type="fixed">
@@ -120,8 +120,8 @@
   </joint>
   <link name="arm1_link0">
     <collision>
-      <origin xyz="-0.04 0 0.115" rpy="0 0 0"/>
-      <geometry><capsule radius="0.09" length="0.13"/></geometry>
+      <origin xyz="-0.02835 -5e-05 0.03315" rpy="0 0.9988358357 0.001763666602"/>
+      <geometry><capsule radius="0.1059" length="0.0674325589"/></geometry>
     </collision>
   </link>
   <joint name="arm1_base_joint" type="fixed">
@@ -130,8 +130,8 @@
   </joint>
   <link name="arm1_link1">
     <collision>
-      <origin xyz="0 0 -0.12" rpy="0 0 0"/>
-      <geometry><capsule radius="0.07" length="0.14"/></geometry>
+      <origin xyz="0.0004 -0.0268 -0.0701" rpy="0 0.3602147754 -1.585946683"/>
+      <geometry><capsule radius="0.0778" length="0.1498149525"/></geometry>
     </collision>
   </link>
   <joint name="arm1_joint1" type="revolute">
@@ -142,8 +142,8 @@
   </joint>
   <link name="arm1_link2">
     <collision>
-      <origin xyz="0 -0.1 0" rpy="0 1.570796327 -1.570796327"/>
-      <geometry><capsule radius="0.07" length="0.2"/></geometry>
+      <origin xyz="-0.0012 -0.07095 0.02775" rpy="0 1.910224306 -1.587000175"/>
+      <geometry><capsule radius="0.0775" length="0.1570816985"/></geometry>
     </collision>
   </link>
   <joint name="arm1_joint2" type="revolute">
@@ -154,8 +154,8 @@
   </joint>
   <link name="arm1_link3">
     <collision>
-      <origin xyz="0 0 -0.075" rpy="0 0 0"/>
-      <geometry><capsule radius="0.065" length="0.11"/></geometry>
+      <origin xyz="0.04145 0.02225 -0.04075" rpy="0 0.8428894263 0.4563838142"/>
+      <geometry><capsule radius="0.0708" length="0.123702021"/></geometry>
     </collision>
   </link>
   <joint name="arm1_joint3" type="revolute">
@@ -166,8 +166,8 @@
   </joint>
   <link name="arm1_link4">
     <collision>
-      <origin xyz="-0.04 0.06 0" rpy="0 1.570796327 2.15879893"/>
-      <geometry><capsule radius="0.065" length="0.144222051"/></geometry>
+      <origin xyz="-0.0409 0.04145 0.02135" rpy="0 1.223538352 -0.7933007344"/>
+      <geometry><capsule radius="0.071" length="0.1237068309"/></geometry>
     </collision>
   </link>
   <joint name="arm1_joint4" type="revolute">
@@ -178,8 +178,8 @@
   </joint>
   <link name="arm1_link5">
     <collision>
-      <origin xyz="0 0 -0.14" rpy="0 0 0"/>
-      <geometry><capsule radius="0.06" length="0.24"/></geometry>
+      <origin xyz="0.0001 0.0371 -0.1202" rpy="0 0.2145346257 1.574527653"/>
+      <geometry><capsule radius="0.0689" length="0.251771722"/></geometry>
     </collision>
   </link>
   <joint name="arm1_joint5" type="revolute">
@@ -190,8 +190,8 @@
   </joint>
   <link name="arm1_link6">
     <collision>
-      <origin xyz="0.044 0 -0.01" rpy="0 1.347319726 0"/>
-      <geometry><capsule radius="0.06" length="0.09024411338"/></geometry>
+      <origin xyz="0.0554 0.00615 0.00185" rpy="0 1.638015909 0.09250254989"/>
+      <geometry><capsule radius="0.0768" length="0.06401765382"/></geometry>
     </collision>
   </link>
   <joint name="arm1_joint6" type="revolute">
@@ -202,8 +202,8 @@
   </joint>
   <link name="arm1_link7">
     <collision>
-      <origin xyz="0 0 0.025" rpy="0 0 0"/>
-      <geometry><capsule radius="0.05" length="0.11"/></geometry>
+      <origin xyz="0.0148 0.0146 0.0753" rpy="0 1.520461239 0.7777647239"/>
+      <geometry><capsule radius="0.0508" length="0.05565069631"/></geometry>
     </collision>
   </link>
   <joint name="arm1_joint7" type="revolute">
@@ -220,8 +220,8 @@
   </joint>
   <link name="arm1_hand">
     <collision>
-      <origin xyz="0 0 0.05" rpy="0 1.570796327 1.570796327"/>
-      <geometry><capsule radius="0.04" length="0.14"/></geometry>
+      <origin xyz="-0.0001 -0.0079 0.02635" rpy="0 1.495094436 1.570796327"/>
+      <geometry><capsule radius="0.0508" length="0.136190051"/></geometry>
     </collision>
   </link>
   <joint name="arm1_hand_joint" type="fixed">

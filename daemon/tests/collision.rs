@@ -134,7 +134,9 @@ fn an_obstacle_at_the_hand_collides_but_a_target_there_may_be_grasped() {
     let mut frames = fk.frame_buffer();
     fk.compute(&both(HOME), &mut frames);
     let grasp = frames[fk.frame_index("arm0_grasp").unwrap()].translation.vector;
-    let mut object = cuboid([grasp.x, grasp.y, grasp.z], 0.0, [0.02, 0.02, 0.02]);
+    // A cube between the fingers big enough to reach the hand body (the fingers themselves
+    // are not in the collision model: they are what touches a grasped object).
+    let mut object = cuboid([grasp.x, grasp.y, grasp.z], 0.0, [0.035, 0.035, 0.035]);
     let c = model.clearance(&frames, &[object]);
     assert!(c.object_m < 0.0, "obstacle in the hand: {c:?}");
     object.target = true;

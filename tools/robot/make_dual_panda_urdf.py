@@ -33,17 +33,20 @@ EFFORT = [87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0]
 HAND_YAW = -math.pi / 4
 GRASP_Z = 0.1034
 
-# Conservative capsules per link, in the link frame: (start xyz, end xyz, radius) in m.
+# Collision capsules per link, in the link frame: [(start xyz, end xyz, radius)] in m, fitted
+# by tools/robot/fit_capsules.py to contain the convex hulls of the Panda collision meshes
+# robosuite simulates (the hand's covers the hand body, not the fingers); `fit_capsules.py
+# --check` verifies it.
 CAPSULES = {
-    "link0": ((-0.04, 0.0, 0.05), (-0.04, 0.0, 0.18), 0.09),
-    "link1": ((0.0, 0.0, -0.19), (0.0, 0.0, -0.05), 0.07),
-    "link2": ((0.0, 0.0, 0.0), (0.0, -0.2, 0.0), 0.07),
-    "link3": ((0.0, 0.0, -0.13), (0.0, 0.0, -0.02), 0.065),
-    "link4": ((0.0, 0.0, 0.0), (-0.08, 0.12, 0.0), 0.065),
-    "link5": ((0.0, 0.0, -0.26), (0.0, 0.0, -0.02), 0.06),
-    "link6": ((0.0, 0.0, -0.02), (0.088, 0.0, 0.0), 0.06),
-    "link7": ((0.0, 0.0, -0.03), (0.0, 0.0, 0.08), 0.05),
-    "hand": ((0.0, -0.07, 0.05), (0.0, 0.07, 0.05), 0.04),
+    "link0": [((-0.0567, -0.0001, 0.0149), (-0.0000, 0.0000, 0.0514), 0.1059)],
+    "link1": [((0.0008, -0.0004, -0.1402), (-0.0000, -0.0532, -0.0000), 0.0778)],
+    "link2": [((-0.0000, 0.0031, 0.0539), (-0.0024, -0.1450, 0.0016), 0.0775)],
+    "link3": [((-0.0000, 0.0019, -0.0819), (0.0829, 0.0426, 0.0004), 0.0708)],
+    "link4": [((-0.0817, 0.0829, 0.0003), (-0.0001, -0.0000, 0.0424), 0.0710)],
+    "link5": [((0.0002, 0.0103, -0.2432), (0.0000, 0.0639, 0.0028), 0.0689)],
+    "link6": [((0.0236, 0.0032, 0.0040), (0.0872, 0.0091, -0.0003), 0.0768)],
+    "link7": [((-0.0050, -0.0049, 0.0739), (0.0346, 0.0341, 0.0767), 0.0508)],
+    "hand": [((-0.0001, -0.0758, 0.0212), (-0.0001, 0.0600, 0.0315), 0.0508)],
 }
 
 LAYOUTS = {
@@ -80,7 +83,7 @@ def capsule_geometry(start, end, radius):
 
 
 def link(name, capsule_key=None):
-    body = capsule_geometry(*CAPSULES[capsule_key]) if capsule_key else ""
+    body = "".join(capsule_geometry(*c) for c in CAPSULES[capsule_key]) if capsule_key else ""
     return f'  <link name="{name}">\n{body}  </link>\n'
 
 

@@ -13,6 +13,7 @@ mod json;
 
 use dgv_tools::recording;
 
+use std::collections::BTreeMap;
 use std::io::BufRead;
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -101,7 +102,8 @@ enum Command {
     /// configuration (every 10th sample and the last) that enters a collision or deepens one
     /// the measured start already had, checked against the priors each message was planned
     /// with. Contact no deeper than the measured start is counted apart. Exits 1 on a
-    /// violation and names the first ones on stderr.
+    /// violation and names the first ones on stderr. Also lists, for the messages the safety
+    /// filter turned into holds, the closest pair at their measured start (why it held).
     CheckRecording {
         /// .mcap files.
         files: Vec<PathBuf>,
@@ -959,6 +961,28 @@ fn clearances(c: &dgv_daemon::collision::Clearance) -> [(&'static str, f64); 3] 
     ]
 }
 
+/// The pairs of `c` closer than `within_m`, as (kind, link, other) with object ids from the
+/// priors: the candidates for why the safety filter refused a plan starting there.
+fn pairs_within(
+    c: &dgv_daemon::collision::Clearance,
+    within_m: f64,
+    link: &dyn Fn(usize) -> String,
+    object_ids: &[u32],
+) -> Vec<(&'static str, String, String)> {
+    let object = |o: usize| object_ids.get(o).map_or("?".into(), |id| format!("object {id}"));
+    let mut out = Vec::new();
+    if c.self_m < within_m {
+        out.push(("self", link(c.self_pair.0), link(c.self_pair.1)));
+    }
+    if c.inter_arm_m < within_m {
+        out.push(("inter-arm", link(c.inter_arm_pair.0), link(c.inter_arm_pair.1)));
+    }
+    if c.object_m < within_m {
+        out.push(("object", link(c.object_pair.0), object(c.object_pair.1)));
+    }
+    out
+}
+
 fn check_recordings(files: &[PathBuf], config: Option<&std::path::Path>) -> Result<(), Error> {
     use dgv_daemon::collision::ObjectBox;
     use dgv_daemon::invariants::check_increments;
@@ -971,12 +995,24 @@ fn check_recordings(files: &[PathBuf], config: Option<&std::path::Path>) -> Resu
     let mut frames = robot.kinematics.frame_buffer();
     let mut v = Violations::default();
     let mut details = 0;
+    // Safety holds by the closest pair at the measured start: (kind, link, other) → count.
+    let mut holds: BTreeMap<(&'static str, String, String), u64> = BTreeMap::new();
+    let mut safety_holds = 0u64;
+    // Closest approach of the measured joint states, per kind: (m, pair).
+    let mut measured: [(f64, String); 3] = Default::default();
+    for m in &mut measured {
+        m.0 = f64::INFINITY;
+    }
+    let capsule_links: Vec<String> = (0..robot.collision.capsule_count())
+        .map(|c| robot.kinematics.frame_names()[robot.collision.capsule_frame(c)].clone())
+        .collect();
+    let capsule_link = |c: usize| capsule_links[c].clone();
     for file in files {
         let rec = recording::Recording::open(file)?;
         // The priors each message was planned with (by sequence number), as the pipeline
         // saw them: every object, targets included (the collision model lets the hand touch
         // those).
-        let mut priors: std::collections::VecDeque<(u64, Vec<ObjectBox>)> = Default::default();
+        let mut priors: std::collections::VecDeque<(u64, Vec<ObjectBox>, Vec<u32>)> = Default::default();
         for m in &rec.messages {
             match m.topic {
                 Topic::PerceptionPriors => {
@@ -987,7 +1023,25 @@ fn check_recordings(files: &[PathBuf], config: Option<&std::path::Path>) -> Resu
                     priors.push_back((
                         p.sequence,
                         p.objects().iter().map(ObjectBox::from_prior).collect(),
+                        p.objects().iter().map(|o| o.id).collect(),
                     ));
+                }
+                Topic::JointState => {
+                    let js: JointState = m.decode().ok_or("bad joint state")?;
+                    let (boxes, ids) = priors
+                        .back()
+                        .map_or((&[][..], &[][..]), |(_, b, i)| (&b[..], &i[..]));
+                    robot.kinematics.compute(&js.position_rad, &mut frames);
+                    let c = robot.collision.clearance(&frames, boxes);
+                    for (slot, (kind, d)) in measured.iter_mut().zip(clearances(&c)) {
+                        if d < slot.0 {
+                            let pair = pairs_within(&c, f64::INFINITY, &capsule_link, ids)
+                                .into_iter()
+                                .find(|p| p.0 == kind)
+                                .map_or(String::new(), |(_, a, b)| format!("{a} – {b}"));
+                            *slot = (d, pair);
+                        }
+                    }
                 }
                 Topic::ActionIncrements => {
                     let a: ActionIncrements = m.decode().ok_or("bad increments")?;
@@ -1019,14 +1073,22 @@ fn check_recordings(files: &[PathBuf], config: Option<&std::path::Path>) -> Resu
                     if n == 0 {
                         continue;
                     }
-                    let no_objects = Vec::new();
-                    let boxes = priors
+                    let (no_objects, no_ids) = (Vec::new(), Vec::new());
+                    let (boxes, ids) = priors
                         .iter()
                         .rev()
-                        .find(|(s, _)| *s <= a.priors_sequence)
-                        .map_or(&no_objects, |(_, b)| b);
+                        .find(|(s, _, _)| *s <= a.priors_sequence)
+                        .map_or((&no_objects, &no_ids), |(_, b, i)| (b, i));
                     robot.kinematics.compute(&a.start_position_rad, &mut frames);
-                    let start = clearances(&robot.collision.clearance(&frames, boxes));
+                    let at_start = robot.collision.clearance(&frames, boxes);
+                    if a.reason == StatusReason::SafetyHold as u32 {
+                        let near = 2.0 * config.safety.collision_margin_m;
+                        for key in pairs_within(&at_start, near, &capsule_link, ids) {
+                            *holds.entry(key).or_default() += 1;
+                        }
+                        safety_holds += 1;
+                    }
+                    let start = clearances(&at_start);
                     // Every 10th sample and the end of the message's motion.
                     let mut q = a.start_position_rad;
                     for k in 0..n {
@@ -1070,6 +1132,20 @@ fn check_recordings(files: &[PathBuf], config: Option<&std::path::Path>) -> Resu
         "{} files, {} samples, {} configurations: position {}, velocity {}, acceleration {}, jerk {}, non-finite {}, malformed {}, entering or deepening a collision {} (in contact no deeper than the measured start {}; within the {} m margin {})",
         files.len(), lv.samples, v.configurations, lv.position, lv.velocity, lv.acceleration, lv.jerk, lv.non_finite, lv.malformed, v.collision, v.contact_at_start, config.safety.collision_margin_m, v.within_margin
     );
+    if measured[0].0.is_finite() {
+        println!("closest approach of the measured joint states:");
+        for (kind, (d, pair)) in ["self", "inter-arm", "object"].iter().zip(&measured) {
+            println!("  {kind:<9} {d:.4} m  {pair}");
+        }
+    }
+    if safety_holds > 0 {
+        println!("{safety_holds} safety holds; pairs closer than twice the margin at their measured start:");
+        let mut by_count: Vec<_> = holds.into_iter().collect();
+        by_count.sort_by_key(|(_, n)| std::cmp::Reverse(*n));
+        for ((kind, link, other), n) in by_count.iter().take(12) {
+            println!("  {n:>7}  {kind:<9} {link} – {other}");
+        }
+    }
     if lv.total() + v.collision > 0 {
         return Err("safety invariants violated".into());
     }

@@ -120,3 +120,45 @@ fn cycle_report_names_the_cycle_that_missed_and_its_slowest_stage() {
         "the miss and the slowest: {report}"
     );
 }
+
+#[test]
+fn a_safety_hold_is_attributed_to_the_pair_it_was_close_to_and_measured_states_get_their_closest_approach() {
+    use dgv_daemon::{config::Config, robot::RobotModel};
+    use dgv_ipc::{JointState, ObjectPrior, PerceptionPriors, StatusReason};
+    let config = Config::embedded_default().unwrap();
+    let robot = RobotModel::load(&config.robot.urdf, dgv_ipc::limits::MAX_OBJECTS).unwrap();
+    let mut frames = robot.kinematics.frame_buffer();
+    let home: [f64; 14] = core::array::from_fn(|j| HOME[j % 7]);
+    robot.kinematics.compute(&home, &mut frames);
+    let grasp = frames[robot.kinematics.frame_index("arm0_grasp").unwrap()].translation;
+    // A 2-cm obstacle cube between arm 0's fingers: closer to the hand than the margin.
+    let mut priors = PerceptionPriors::zeroed();
+    priors.sequence = 1;
+    priors.object_count = 1;
+    priors.objects[0] = ObjectPrior {
+        id: 7,
+        pose: [grasp.x, grasp.y, grasp.z, 0.0, 0.0, 0.0, 1.0],
+        box_m: [-0.01, -0.01, -0.01, 0.01, 0.01, 0.01],
+        ..ObjectPrior::zeroed()
+    };
+    let mut state = JointState::zeroed();
+    state.position_rad = home;
+    let mut hold = at_home(10);
+    hold.reason = StatusReason::SafetyHold as u32;
+    hold.priors_sequence = 1;
+    let path = std::env::temp_dir().join(format!("dgv-check-{}-hold.mcap", std::process::id()));
+    let mut r = Recorder::create(&path).unwrap();
+    r.write(Topic::PerceptionPriors, &priors, 1).unwrap();
+    r.write(Topic::JointState, &state, 2).unwrap();
+    r.write(Topic::ActionIncrements, &hold, 3).unwrap();
+    r.finish(Default::default()).unwrap();
+    let (ok, report) = check(&path);
+    assert!(ok, "{report}");
+    assert!(report.contains("1 safety holds"), "{report}");
+    assert!(report.contains("object    arm0_hand – object 7"), "{report}");
+    assert!(
+        report.contains("closest approach of the measured joint states"),
+        "{report}"
+    );
+    assert!(report.contains("arm0_hand – object 7"), "{report}");
+}
