@@ -31,7 +31,8 @@ use crate::kinematics::Kinematics;
 use crate::robot::RobotModelError;
 
 /// Links this close or closer along a chain are never checked against each other: their
-/// capsules overlap at the shared joint by construction.
+/// capsules overlap at the shared joint by construction. Counted over the links that have
+/// collision geometry, so the hand (behind the flange frame) is two links from link 6.
 pub const MIN_CHAIN_SEPARATION: usize = 3;
 
 /// A link capsule, in its link frame.
@@ -247,7 +248,7 @@ impl CollisionModel {
         fk: &Kinematics,
         max_objects: usize,
     ) -> Result<Self, RobotModelError> {
-        let mut capsules = Vec::new();
+        let mut capsules: Vec<LinkCapsule> = Vec::new();
         for (frame, name) in fk.frame_names().iter().enumerate() {
             let link = robot.links.iter().find(|l| &l.name == name).ok_or_else(|| {
                 RobotModelError::MissingJoint {
@@ -255,7 +256,17 @@ impl CollisionModel {
                 }
             })?;
             let arm = fk.arm_of_frame(frame);
-            let chain_position = (0..frame).filter(|&f| fk.arm_of_frame(f) == arm).count();
+            // Position among the arm's links that have collision geometry: frames without any
+            // (flange, grasp) do not separate two links.
+            let chain_position = {
+                let mut earlier: Vec<usize> = capsules
+                    .iter()
+                    .filter(|c| c.arm == arm && c.frame != frame)
+                    .map(|c| c.frame)
+                    .collect();
+                earlier.dedup();
+                earlier.len()
+            };
             for collision in &link.collision {
                 let urdf_rs::Geometry::Capsule { radius, length } = collision.geometry else {
                     return Err(RobotModelError::BadLimit {

@@ -118,6 +118,19 @@ pub fn check_increments(
             .max(0.0)
     };
     let mut previous_excess: [f64; JOINT_COUNT] = core::array::from_fn(|j| excess(end[j], j));
+    // A plan that starts beyond a limit moving outward (MuJoCo's soft limits let a joint
+    // overshoot) cannot stop at once under the jerk limit: further out is allowed while
+    // the joint brakes, its speed falling at every sample.
+    let started_beyond = previous_excess.map(|e| e > POSITION_TOLERANCE_RAD);
+    let braking = |k: usize, j: usize| {
+        let speed = |i: usize| message.velocity_rad_s[i][j].abs();
+        started_beyond[j]
+            && if k == 0 {
+                n > 1 && speed(1) < speed(0)
+            } else {
+                speed(k) < speed(k - 1)
+            }
+    };
     let mut previous_velocity: Option<[f64; JOINT_COUNT]> = None;
     let mut previous_acceleration: Option<[f64; JOINT_COUNT]> = None;
     for k in 0..n {
@@ -137,7 +150,7 @@ pub fn check_increments(
             let beyond = excess(q, j);
             let returning = beyond < previous_excess[j];
             previous_excess[j] = beyond;
-            let excused = q.is_finite() && (returning || slowing(k, j));
+            let excused = q.is_finite() && (returning || slowing(k, j) || braking(k, j));
             if !range.contains(&q) && !excused {
                 v.position += 1;
                 v.first_position.get_or_insert((k, j));
@@ -245,6 +258,25 @@ mod tests {
         let v = check_increments(&m, &l, &mut end);
         assert_eq!(v.position, 8, "going further out");
         assert_eq!(v.first_position, Some((0, 5)));
+    }
+
+    #[test]
+    fn a_plan_starting_beyond_a_limit_moving_outward_may_go_further_only_while_it_brakes() {
+        let l = limits();
+        let mut end = [0.0; JOINT_COUNT];
+        let mut m = message(8, 0.0);
+        m.start_position_rad[5] = l.position_max_rad[5] + 1.4e-3;
+        for k in 0..8 {
+            m.velocity_rad_s[k][5] = 0.008 - 0.001 * k as f64;
+            m.position_increment_rad[k][5] = m.velocity_rad_s[k][5] * 1e-3;
+        }
+        assert_eq!(check_increments(&m, &l, &mut end).total(), 0);
+        for k in 0..8 {
+            m.velocity_rad_s[k][5] = 0.008;
+            m.position_increment_rad[k][5] = 8e-6;
+        }
+        let v = check_increments(&m, &l, &mut end);
+        assert_eq!(v.position, 8, "no braking: {v:?}");
     }
 
     #[test]

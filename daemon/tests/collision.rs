@@ -100,7 +100,9 @@ fn the_home_pose_is_free_of_every_collision_class() {
     let mut frames = fk.frame_buffer();
     fk.compute(&both(HOME), &mut frames);
     let c = model.clearance(&frames, &[]);
-    assert!(c.self_m > 0.0, "{c:?}");
+    // Beyond the default 0.02 m margin, so the filter never holds a rotation of the wrist
+    // at home (link 6 and the hand, two links apart, are not a checked pair).
+    assert!(c.self_m > 0.02, "{c:?}");
     assert!(c.inter_arm_m > 0.3, "{c:?}");
     assert_eq!(c.object_m, f64::INFINITY);
     let (self_pairs, inter_pairs) = model.pair_counts();
