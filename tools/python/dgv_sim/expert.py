@@ -154,10 +154,6 @@ class HandoverExpert:
     HANDOVER_HEIGHT_M = 0.22  # handle above the table top
     RETREAT_M = 0.12
     MIN_HELD_WIDTH_M = 0.03  # the handle is 0.04 m thick
-    # At the handover each hand leans back towards its own arm by this much (about the
-    # horizontal axis across the handle), so the two wrists, which top-down grasps 0.11 m
-    # apart would put side by side, stay clear of each other.
-    HANDOVER_TILT_RAD = 0.5
 
     def __init__(self, env):
         self.env = env
@@ -168,7 +164,6 @@ class HandoverExpert:
         self.phase = "approach"
         self.phase_steps = 0
         self.mats = [eef_mat(self.env, 0), eef_mat(self.env, 1)]
-        self.rest_mat1 = self.mats[1]
         self.rest = [eef_pos(self.env, 0), eef_pos(self.env, 1)]
         across = self.rest[1] - self.rest[0]
         across[2] = 0.0
@@ -202,22 +197,7 @@ class HandoverExpert:
         t = self.towards_arm1
         angle = np.arctan2(u[0] * t[1] - u[1] * t[0], u @ t[:2] if len(u) == 2 else u @ t)
         c, s = np.cos(angle), np.sin(angle)
-        return self._lean(np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]]) @ self.mats[0], 0)
-
-    def _lean(self, mat, arm):
-        """`mat` turned about the horizontal axis across `towards_arm1` so the hand's approach
-        axis (z, wrist to fingertips) points away from arm `arm`'s side: its wrist leans back."""
-        t = self.towards_arm1
-        axis = np.array([-t[1], t[0], 0.0])
-        away = t if arm == 0 else -t
-        best = None
-        for angle in (self.HANDOVER_TILT_RAD, -self.HANDOVER_TILT_RAD):
-            k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
-            r = np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * (k @ k)
-            turned = r @ mat
-            if best is None or turned[:, 2] @ away > best[:, 2] @ away:
-                best = turned
-        return best
+        return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]]) @ self.mats[0]
 
     def _set(self, phase):
         self.phase, self.phase_steps = phase, 0
@@ -269,7 +249,7 @@ class HandoverExpert:
         if p in ("approach", "descend"):
             self.mats[0] = mats[0] = fingers_along(eef_mat(env, 0), across)
         if p in ("carry", "receive"):
-            self.mats[1] = mats[1] = self._lean(fingers_along(self.rest_mat1, across), 1)
+            self.mats[1] = mats[1] = fingers_along(eef_mat(env, 1), across)
         q_target = q.copy()
         errors = []
         for i in range(2):
