@@ -37,6 +37,9 @@ use crate::robot::JointLimits;
 pub const POSITION_TOLERANCE_RAD: f64 = 1e-6;
 /// Relative slack on velocity, acceleration and jerk for finite-difference rounding.
 pub const RELATIVE_TOLERANCE: f64 = 1e-3;
+/// Relative slack on the stopping distance a plan that cannot stop before a limit may
+/// overshoot it by (its start acceleration is estimated from two samples).
+pub const STOPPING_SLACK: f64 = 0.05;
 
 /// Violations found, counted per sample and joint (except `malformed`: per message).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -77,6 +80,34 @@ impl LimitViolations {
         self.jerk += other.jerk;
         self.first_position = self.first_position.or(other.first_position);
     }
+}
+
+/// The shortest distance a joint moving at `speed_rad_s` (≥ 0) with acceleration
+/// `acceleration_rad_s2` (positive: speeding up) still travels before it stands still, under
+/// `|a| ≤ a_max` and `|jerk| ≤ j_max` (rad): jerk −j_max until the deceleration reaches a_max,
+/// hold it, and ramp it back to zero as the speed runs out. Integrated in 1-µs steps.
+pub fn stopping_distance_rad(speed_rad_s: f64, acceleration_rad_s2: f64, a_max: f64, j_max: f64) -> f64 {
+    const DT_S: f64 = 1e-6;
+    let (mut v, mut a, mut x) = (speed_rad_s, acceleration_rad_s2.min(a_max), 0.0);
+    // At most ten seconds of braking: bounded for any input.
+    for _ in 0..10_000_000 {
+        if v <= 0.0 {
+            break;
+        }
+        // Speed that ramping the deceleration back to zero takes off: a² / (2 j).
+        let ramp_out = if a < 0.0 { a * a / (2.0 * j_max) } else { 0.0 };
+        let jerk = if v <= ramp_out {
+            j_max
+        } else if a > -a_max {
+            -j_max
+        } else {
+            0.0
+        };
+        a = (a + jerk * DT_S).clamp(-a_max, a_max);
+        v += a * DT_S;
+        x += v.max(0.0) * DT_S;
+    }
+    x
 }
 
 /// |x| within `limit` plus the relative tolerance; false for NaN.
@@ -121,16 +152,41 @@ pub fn check_increments(
     // A plan that starts beyond a limit moving outward (MuJoCo's soft limits let a joint
     // overshoot) cannot stop at once under the jerk limit: further out is allowed while
     // the joint brakes, its speed falling at every sample.
+    // So may a plan whose start, moving towards a limit, is closer to it than the joint can
+    // stop in (MuJoCo's tracking lags the targets kept POSITION_MARGIN_RAD inside): beyond
+    // the limit by no more than that stopping distance allows, while it brakes.
+    let overshoot_allowed: [f64; JOINT_COUNT] = core::array::from_fn(|j| {
+        if n < 2 || dt <= 0.0 {
+            return 0.0;
+        }
+        let v0 = message.velocity_rad_s[0][j];
+        let a_along = (message.velocity_rad_s[1][j] - v0) / dt * v0.signum();
+        let reach = message.position_increment_rad[0][j].abs()
+            + stopping_distance_rad(
+                v0.abs(),
+                a_along,
+                limits.acceleration_max_rad_s2[j],
+                limits.jerk_max_rad_s3[j],
+            );
+        let room = if v0 > 0.0 {
+            limits.position_max_rad[j] - message.start_position_rad[j]
+        } else {
+            message.start_position_rad[j] - limits.position_min_rad[j]
+        };
+        // 5 % slack: the start acceleration is a 1-ms finite difference.
+        (reach * (1.0 + STOPPING_SLACK) - room).max(0.0)
+    });
     let started_beyond = previous_excess.map(|e| e > POSITION_TOLERANCE_RAD);
-    let braking = |k: usize, j: usize| {
+    let braking = |k: usize, j: usize, beyond: f64| {
         let speed = |i: usize| message.velocity_rad_s[i][j].abs();
-        started_beyond[j]
-            && if k == 0 {
-                n > 1 && speed(1) < speed(0)
-            } else {
-                speed(k) < speed(k - 1)
-            }
+        let slowing_down = if k == 0 {
+            n > 1 && speed(1) < speed(0)
+        } else {
+            speed(k) < speed(k - 1)
+        };
+        slowing_down && (started_beyond[j] || beyond <= overshoot_allowed[j] + POSITION_TOLERANCE_RAD)
     };
+    let mut braked = [false; JOINT_COUNT];
     let mut previous_velocity: Option<[f64; JOINT_COUNT]> = None;
     let mut previous_acceleration: Option<[f64; JOINT_COUNT]> = None;
     for k in 0..n {
@@ -148,9 +204,13 @@ pub fn check_increments(
             let range = limits.position_min_rad[j] - POSITION_TOLERANCE_RAD
                 ..=limits.position_max_rad[j] + POSITION_TOLERANCE_RAD;
             let beyond = excess(q, j);
-            let returning = beyond < previous_excess[j];
+            // Moving back towards the range, or standing where this message's braking ended.
+            let returning = beyond < previous_excess[j]
+                || (braked[j] && velocity[j] == 0.0 && beyond <= previous_excess[j]);
             previous_excess[j] = beyond;
-            let excused = q.is_finite() && (returning || slowing(k, j) || braking(k, j));
+            let brakes = braking(k, j, beyond);
+            braked[j] |= brakes && beyond > 0.0;
+            let excused = q.is_finite() && (returning || slowing(k, j) || brakes);
             if !range.contains(&q) && !excused {
                 v.position += 1;
                 v.first_position.get_or_insert((k, j));
@@ -277,6 +337,38 @@ mod tests {
         }
         let v = check_increments(&m, &l, &mut end);
         assert_eq!(v.position, 8, "no braking: {v:?}");
+    }
+
+    #[test]
+    fn stopping_distance_matches_the_constant_deceleration_case_and_grows_with_outward_acceleration() {
+        // Nearly infinite jerk: v² / (2 a).
+        let d = stopping_distance_rad(1.0, -10.0, 10.0, 1e9);
+        assert!((d - 0.05).abs() < 1e-4, "{d}");
+        let from_rest = stopping_distance_rad(0.133, 0.0, 20.0, 10_000.0);
+        assert!(from_rest > 0.133 * 0.133 / 40.0, "{from_rest}");
+        assert!(stopping_distance_rad(0.133, 15.0, 20.0, 10_000.0) > from_rest);
+        assert_eq!(stopping_distance_rad(0.0, 0.0, 20.0, 10_000.0), 0.0);
+    }
+
+    #[test]
+    fn a_plan_that_cannot_stop_before_a_limit_may_overshoot_it_by_its_stopping_distance_only() {
+        let l = limits();
+        let mut end = [0.0; JOINT_COUNT];
+        // 0.1 mrad from the limit at 0.133 rad/s, braking at 20 rad/s²: it cannot stop in time.
+        let mut m = message(12, 0.0);
+        m.start_position_rad[5] = l.position_max_rad[5] - 1e-4;
+        let mut v: f64 = 0.133;
+        for k in 0..12 {
+            v -= 20.0 * 1e-3;
+            m.velocity_rad_s[k][5] = v.max(0.0);
+            m.position_increment_rad[k][5] = v.max(0.0) * 1e-3;
+        }
+        assert_eq!(check_increments(&m, &l, &mut end).position, 0);
+        // The same motion three times as far: beyond what braking explains.
+        for k in 0..12 {
+            m.position_increment_rad[k][5] *= 3.0;
+        }
+        assert!(check_increments(&m, &l, &mut end).position > 0);
     }
 
     #[test]
