@@ -181,8 +181,10 @@ pub struct OutputSection {
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SafetySection {
-    /// Collision margin (m).
+    /// Clearance kept between the arms and between an arm and an object (m).
     pub collision_margin_m: f64,
+    /// Clearance kept between links of the same arm (m).
+    pub self_collision_margin_m: f64,
 }
 
 /// `[realtime]`
@@ -464,6 +466,13 @@ impl Config {
         check_range(
             "safety.collision_margin_m",
             self.safety.collision_margin_m,
+            0.0,
+            0.5,
+            "0..=0.5 (m)",
+        )?;
+        check_range(
+            "safety.self_collision_margin_m",
+            self.safety.self_collision_margin_m,
             0.0,
             0.5,
             "0..=0.5 (m)",

@@ -38,7 +38,7 @@ use crate::dgv::DgvPlanner;
 use crate::hold::write_hold;
 use crate::inputs::{InputStatus, InputTracker};
 use crate::robot::RobotModel;
-use crate::safety::SafetyFilter;
+use crate::safety::{CollisionMargins, SafetyFilter};
 use crate::time_parameterization::TimeParameterizer;
 
 /// Timing and identity of one cycle.
@@ -142,7 +142,10 @@ impl Pipeline {
             timing: TimeParameterizer::new(limits.clone(), config.sample_period_ns() as f64 * 1e-9, samples),
             safety: SafetyFilter::new(
                 limits,
-                config.safety.collision_margin_m,
+                CollisionMargins {
+                    self_m: config.safety.self_collision_margin_m,
+                    others_m: config.safety.collision_margin_m,
+                },
                 robot.kinematics,
                 collision,
                 horizon,

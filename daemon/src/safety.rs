@@ -6,8 +6,8 @@
 //! position limits (minus a margin); the chunk is scaled towards the measured position so its
 //! finite-difference velocity, acceleration and jerk stay within the limits; each step's
 //! configuration is checked for self, inter-arm and arm–object clearance, and the chunk ends
-//! before the first step that comes closer than `collision_margin_m` (unless it moves *away*
-//! from a contact that the measured configuration already has). The transition from the
+//! before the first step that comes closer than its [`CollisionMargins`] (unless it moves
+//! *away* from a contact that the measured configuration already has). The transition from the
 //! measured state into the first target is left to ruckig, which is exact for jerk limits.
 
 use dgv_ipc::limits::{JOINT_COUNT, SAFETY_REASON_COUNT};
@@ -45,23 +45,43 @@ impl FilteredChunk {
     }
 }
 
+/// The clearances the filter keeps (m): between links of one arm, and between the arms and
+/// between an arm and an object.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CollisionMargins {
+    /// Between links of the same arm (`safety.self_collision_margin_m`).
+    pub self_m: f64,
+    /// Between the two arms and between an arm and an object (`safety.collision_margin_m`).
+    pub others_m: f64,
+}
+
+impl CollisionMargins {
+    /// The same margin for every class.
+    pub fn uniform(margin_m: f64) -> Self {
+        Self {
+            self_m: margin_m,
+            others_m: margin_m,
+        }
+    }
+}
+
 /// The filter with its preallocated scratch.
 pub struct SafetyFilter {
     limits: JointLimits,
-    margin_m: f64,
+    margins: CollisionMargins,
     fk: Kinematics,
     collision: CollisionModel,
     frames: Vec<Isometry3<f64>>,
     out: FilteredChunk,
 }
 
-fn collision_reason(now: &Clearance, step: &Clearance, margin: f64) -> Option<SafetyReason> {
-    let violates = |d: f64, d_now: f64| d < margin && d < d_now - IMPROVEMENT_M;
-    if violates(step.self_m, now.self_m) {
+fn collision_reason(now: &Clearance, step: &Clearance, margins: CollisionMargins) -> Option<SafetyReason> {
+    let violates = |d: f64, d_now: f64, margin: f64| d < margin && d < d_now - IMPROVEMENT_M;
+    if violates(step.self_m, now.self_m, margins.self_m) {
         Some(SafetyReason::SelfCollision)
-    } else if violates(step.inter_arm_m, now.inter_arm_m) {
+    } else if violates(step.inter_arm_m, now.inter_arm_m, margins.others_m) {
         Some(SafetyReason::InterArmCollision)
-    } else if violates(step.object_m, now.object_m) {
+    } else if violates(step.object_m, now.object_m, margins.others_m) {
         Some(SafetyReason::ObjectCollision)
     } else {
         None
@@ -72,7 +92,7 @@ impl SafetyFilter {
     /// A filter for chunks of up to `max_steps` steps.
     pub fn new(
         limits: JointLimits,
-        collision_margin_m: f64,
+        margins: CollisionMargins,
         fk: Kinematics,
         collision: CollisionModel,
         max_steps: usize,
@@ -88,7 +108,7 @@ impl SafetyFilter {
         };
         Self {
             limits,
-            margin_m: collision_margin_m,
+            margins,
             fk,
             collision,
             frames,
@@ -200,7 +220,7 @@ impl SafetyFilter {
         for k in 0..steps {
             let target = self.out.targets_rad[k];
             let clearance = self.clearance_at(&target, objects);
-            if let Some(reason) = collision_reason(&now, &clearance, self.margin_m) {
+            if let Some(reason) = collision_reason(&now, &clearance, self.margins) {
                 self.out.interventions[reason as usize] += 1;
                 safe_steps = k;
                 break;

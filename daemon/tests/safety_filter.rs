@@ -8,7 +8,7 @@
 use dgv_daemon::collision::{CollisionModel, ObjectBox};
 use dgv_daemon::kinematics::Kinematics;
 use dgv_daemon::robot::JointLimits;
-use dgv_daemon::safety::{FilteredChunk, SafetyFilter, POSITION_MARGIN_RAD};
+use dgv_daemon::safety::{CollisionMargins, FilteredChunk, SafetyFilter, POSITION_MARGIN_RAD};
 use dgv_daemon::time_parameterization::TimeParameterizer;
 use dgv_ipc::{ActionIncrements, JointState, SafetyReason};
 use nalgebra::{Isometry3, Vector3};
@@ -28,7 +28,13 @@ fn setup() -> (SafetyFilter, JointLimits, Kinematics) {
     let collision = CollisionModel::from_urdf(&robot, &fk, 8).unwrap();
     let limits = JointLimits::from_urdf(&robot).unwrap();
     (
-        SafetyFilter::new(limits.clone(), MARGIN_M, fk.clone(), collision, 32),
+        SafetyFilter::new(
+            limits.clone(),
+            CollisionMargins::uniform(MARGIN_M),
+            fk.clone(),
+            collision,
+            32,
+        ),
         limits,
         fk,
     )
@@ -167,6 +173,61 @@ fn a_chunk_that_folds_an_arm_into_itself_is_cut_before_the_contact() {
         out.interventions
     );
     assert!(out.steps < chunk.len());
+}
+
+#[test]
+fn the_self_collision_margin_is_kept_apart_from_the_inter_arm_and_object_margin() {
+    // Fold the wrist (joint 6) from where the hand is more than 0.03 m from the forearm to
+    // where it is between 0.005 and 0.012 m: held under a uniform 0.02 m margin, passed with
+    // 0.005 m for self collision.
+    let (mut probe, limits, fk) = setup();
+    let wrist = |q6: f64| both([HOME[0], HOME[1], HOME[2], HOME[3], HOME[4], q6, HOME[6]]);
+    let self_m =
+        |probe: &mut SafetyFilter, q6: f64| probe.filter(&wrist(q6), &[], DT, &[]).clearance_now.self_m;
+    let mut from = HOME[5];
+    while self_m(&mut probe, from) > 0.03 && from > limits.position_min_rad[5] {
+        from -= 0.01;
+    }
+    let mut to = from;
+    while self_m(&mut probe, to) > 0.012 && to > limits.position_min_rad[5] {
+        to -= 0.002;
+    }
+    let (d_from, d_to) = (self_m(&mut probe, from), self_m(&mut probe, to));
+    assert!(
+        d_from > 0.02 && d_to > 0.005 && d_to <= 0.012,
+        "{from}: {d_from} m, {to}: {d_to} m"
+    );
+    let start = wrist(from);
+    let chunk = path(5, (to - from) / 10.0, 10);
+    let robot = urdf_rs::read_file(URDF).unwrap();
+    let collision = || CollisionModel::from_urdf(&robot, &fk, 8).unwrap();
+    let mut uniform = SafetyFilter::new(
+        limits.clone(),
+        CollisionMargins::uniform(0.02),
+        fk.clone(),
+        collision(),
+        32,
+    );
+    let out = uniform.filter(&start, &chunk, 10.0, &[]);
+    assert_eq!(
+        count(out, SafetyReason::SelfCollision),
+        1,
+        "{:?}",
+        out.interventions
+    );
+    let margins = CollisionMargins {
+        self_m: 0.005,
+        others_m: 0.02,
+    };
+    let mut split = SafetyFilter::new(limits, margins, fk.clone(), collision(), 32);
+    let out = split.filter(&start, &chunk, 10.0, &[]);
+    assert_eq!(
+        count(out, SafetyReason::SelfCollision),
+        0,
+        "{:?}",
+        out.interventions
+    );
+    assert_eq!(out.steps, chunk.len());
 }
 
 #[test]

@@ -191,13 +191,13 @@ fn collision_distances_with_16_objects_allocate_nothing() {
 #[test]
 fn the_safety_filter_allocates_nothing() {
     use dgv_daemon::collision::{CollisionModel, ObjectBox};
-    use dgv_daemon::safety::SafetyFilter;
+    use dgv_daemon::safety::{CollisionMargins, SafetyFilter};
     let config = Config::embedded_default().unwrap();
     let robot = urdf_rs::read_file(&config.robot.urdf).unwrap();
     let fk = dgv_daemon::kinematics::Kinematics::from_urdf(&robot).unwrap();
     let collision = CollisionModel::from_urdf(&robot, &fk, 64).unwrap();
     let limits = JointLimits::from_urdf(&robot).unwrap();
-    let mut filter = SafetyFilter::new(limits, 0.02, fk, collision, 16);
+    let mut filter = SafetyFilter::new(limits, CollisionMargins::uniform(0.02), fk, collision, 16);
     let cases: Vec<_> = (1..=500u64)
         .map(|k| {
             let boxes: Vec<_> = priors(k, 0).objects().iter().map(ObjectBox::from_prior).collect();

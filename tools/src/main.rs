@@ -995,6 +995,13 @@ fn check_recordings(files: &[PathBuf], config: Option<&std::path::Path>) -> Resu
     let mut frames = robot.kinematics.frame_buffer();
     let mut v = Violations::default();
     let mut details = 0;
+    let margin_of = |kind: &str| {
+        if kind == "self" {
+            config.safety.self_collision_margin_m
+        } else {
+            config.safety.collision_margin_m
+        }
+    };
     // Safety holds by the closest pair at the measured start: (kind, link, other) → count.
     let mut holds: BTreeMap<(&'static str, String, String), u64> = BTreeMap::new();
     let mut safety_holds = 0u64;
@@ -1082,7 +1089,11 @@ fn check_recordings(files: &[PathBuf], config: Option<&std::path::Path>) -> Resu
                     robot.kinematics.compute(&a.start_position_rad, &mut frames);
                     let at_start = robot.collision.clearance(&frames, boxes);
                     if a.reason == StatusReason::SafetyHold as u32 {
-                        let near = 2.0 * config.safety.collision_margin_m;
+                        let near = 2.0
+                            * config
+                                .safety
+                                .collision_margin_m
+                                .max(config.safety.self_collision_margin_m);
                         for key in pairs_within(&at_start, near, &capsule_link, ids) {
                             *holds.entry(key).or_default() += 1;
                         }
@@ -1118,7 +1129,7 @@ fn check_recordings(files: &[PathBuf], config: Option<&std::path::Path>) -> Resu
                             v.collision += 1;
                         } else if in_contact {
                             v.contact_at_start += 1;
-                        } else if now.iter().any(|(_, d)| *d < config.safety.collision_margin_m) {
+                        } else if now.iter().any(|(kind, d)| *d < margin_of(kind)) {
                             v.within_margin += 1;
                         }
                     }
@@ -1129,8 +1140,8 @@ fn check_recordings(files: &[PathBuf], config: Option<&std::path::Path>) -> Resu
     }
     let lv = &v.limits;
     println!(
-        "{} files, {} samples, {} configurations: position {}, velocity {}, acceleration {}, jerk {}, non-finite {}, malformed {}, entering or deepening a collision {} (in contact no deeper than the measured start {}; within the {} m margin {})",
-        files.len(), lv.samples, v.configurations, lv.position, lv.velocity, lv.acceleration, lv.jerk, lv.non_finite, lv.malformed, v.collision, v.contact_at_start, config.safety.collision_margin_m, v.within_margin
+        "{} files, {} samples, {} configurations: position {}, velocity {}, acceleration {}, jerk {}, non-finite {}, malformed {}, entering or deepening a collision {} (in contact no deeper than the measured start {}; within the margins ({} m self, {} m others) {})",
+        files.len(), lv.samples, v.configurations, lv.position, lv.velocity, lv.acceleration, lv.jerk, lv.non_finite, lv.malformed, v.collision, v.contact_at_start, config.safety.self_collision_margin_m, config.safety.collision_margin_m, v.within_margin
     );
     if measured[0].0.is_finite() {
         println!("closest approach of the measured joint states:");
