@@ -95,6 +95,18 @@ class LiftExpert:
         centre = np.array(self.env.sim.data.site_xpos[self.env.pot_center_id])
         return fingers_along(eef_mat(self.env, i), handle[:2] - centre[:2])
 
+    def _leaning_back(self, mat):
+        """`mat` turned about the horizontal axis across `towards_arm1` so that the hand's
+        approach axis (z, wrist to fingertips) points towards arm 0: arm 1's wrist leans back."""
+        t = self.towards_arm1
+        axis = np.array([-t[1], t[0], 0.0])
+        k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+        turns = []
+        for angle in (self.RECEIVE_LEAN_RAD, -self.RECEIVE_LEAN_RAD):
+            r = np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * (k @ k)
+            turns.append(r @ mat)
+        return max(turns, key=lambda m: -(m[:, 2] @ t))
+
     def _set(self, phase):
         self.phase, self.phase_steps = phase, 0
 
@@ -145,7 +157,8 @@ class LiftExpert:
 class HandoverExpert:
     """TwoArmHandover: arm 0 picks the hammer up by the handle, at the end nearer to itself,
     carries it to a point between the arms while turning it so the handle points at arm 1,
-    arm 1 takes the other end of the handle, arm 0 lets go and backs off. Both grasps are
+    arm 1 takes the other end of the handle (its hand leaning back, so the wrists stay outside
+    dgvd's inter-arm margin), arm 0 lets go and backs off. Both grasps are
     top-down with the fingers across the handle; every target is read from the live hammer
     pose, so a displaced hammer is followed and a dropped one re-grasped."""
 
@@ -154,6 +167,13 @@ class HandoverExpert:
     HANDOVER_HEIGHT_M = 0.22  # handle above the table top
     RETREAT_M = 0.12
     MIN_HELD_WIDTH_M = 0.03  # the handle is 0.04 m thick
+    # Arm 1 takes the handle with its hand leaning back towards itself by this much (about
+    # the horizontal axis across the handle): top-down grasps 0.11 m apart would put the two
+    # wrists side by side, inside dgvd's inter-arm margin.
+    RECEIVE_LEAN_RAD = 0.75
+    # Arm 0's grasp point above the handle's centre line (m): keeps its hand 0.02 m (dgvd's
+    # object margin) clear of the table it picks the hammer from.
+    GRASP_HEIGHT_M = 0.006
 
     def __init__(self, env):
         self.env = env
@@ -164,6 +184,7 @@ class HandoverExpert:
         self.phase = "approach"
         self.phase_steps = 0
         self.mats = [eef_mat(self.env, 0), eef_mat(self.env, 1)]
+        self.rest_mat1 = self.mats[1]
         self.rest = [eef_pos(self.env, 0), eef_pos(self.env, 1)]
         across = self.rest[1] - self.rest[0]
         across[2] = 0.0
@@ -199,6 +220,18 @@ class HandoverExpert:
         c, s = np.cos(angle), np.sin(angle)
         return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]]) @ self.mats[0]
 
+    def _leaning_back(self, mat):
+        """`mat` turned about the horizontal axis across `towards_arm1` so that the hand's
+        approach axis (z, wrist to fingertips) points towards arm 0: arm 1's wrist leans back."""
+        t = self.towards_arm1
+        axis = np.array([-t[1], t[0], 0.0])
+        k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+        turns = []
+        for angle in (self.RECEIVE_LEAN_RAD, -self.RECEIVE_LEAN_RAD):
+            r = np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * (k @ k)
+            turns.append(r @ mat)
+        return max(turns, key=lambda m: -(m[:, 2] @ t))
+
     def _set(self, phase):
         self.phase, self.phase_steps = phase, 0
 
@@ -215,7 +248,7 @@ class HandoverExpert:
         if p == "approach":
             targets[0] = g0 + up
         elif p == "descend":
-            targets[0] = g0 + np.array([0, 0, -0.005])
+            targets[0] = g0 + np.array([0, 0, self.GRASP_HEIGHT_M])
         elif p == "grasp":
             grip[0] = 1.0
         elif p == "carry":
@@ -249,7 +282,7 @@ class HandoverExpert:
         if p in ("approach", "descend"):
             self.mats[0] = mats[0] = fingers_along(eef_mat(env, 0), across)
         if p in ("carry", "receive"):
-            self.mats[1] = mats[1] = fingers_along(eef_mat(env, 1), across)
+            self.mats[1] = mats[1] = self._leaning_back(fingers_along(self.rest_mat1, across))
         q_target = q.copy()
         errors = []
         for i in range(2):
