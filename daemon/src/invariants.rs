@@ -177,12 +177,15 @@ pub fn check_increments(
         (reach * (1.0 + STOPPING_SLACK) - room).max(0.0)
     });
     let started_beyond = previous_excess.map(|e| e > POSITION_TOLERANCE_RAD);
-    let braking = |k: usize, j: usize, beyond: f64| {
-        let speed = |i: usize| message.velocity_rad_s[i][j].abs();
+    let braking = |k: usize, j: usize, beyond: f64, q: f64| {
+        // Velocity towards the limit the sample is beyond: falling means braking, or already
+        // reversing back into the range.
+        let outward = if q > limits.position_max_rad[j] { 1.0 } else { -1.0 };
+        let v_out = |i: usize| message.velocity_rad_s[i][j] * outward;
         let slowing_down = if k == 0 {
-            n > 1 && speed(1) < speed(0)
+            n > 1 && v_out(1) < v_out(0)
         } else {
-            speed(k) < speed(k - 1)
+            v_out(k) < v_out(k - 1)
         };
         slowing_down && (started_beyond[j] || beyond <= overshoot_allowed[j] + POSITION_TOLERANCE_RAD)
     };
@@ -208,7 +211,7 @@ pub fn check_increments(
             let returning = beyond < previous_excess[j]
                 || (braked[j] && velocity[j] == 0.0 && beyond <= previous_excess[j]);
             previous_excess[j] = beyond;
-            let brakes = braking(k, j, beyond);
+            let brakes = braking(k, j, beyond, q);
             braked[j] |= brakes && beyond > 0.0;
             let excused = q.is_finite() && (returning || slowing(k, j) || brakes);
             if !range.contains(&q) && !excused {
@@ -369,6 +372,28 @@ mod tests {
             m.position_increment_rad[k][5] *= 3.0;
         }
         assert!(check_increments(&m, &l, &mut end).position > 0);
+    }
+
+    #[test]
+    fn a_joint_reversing_beyond_a_limit_passes_while_its_outward_velocity_falls() {
+        let l = limits();
+        let mut end = [0.0; JOINT_COUNT];
+        // 0.35 mrad beyond, the first sample still creeps out while the velocity has turned.
+        let mut m = message(4, 0.0);
+        m.start_position_rad[5] = l.position_max_rad[5] + 3.5e-4;
+        let velocities = [-0.0027, -0.02, -0.04, -0.06];
+        let increments = [1e-7, -1e-5, -3e-5, -5e-5];
+        for k in 0..4 {
+            m.velocity_rad_s[k][5] = velocities[k];
+            m.position_increment_rad[k][5] = increments[k];
+        }
+        assert_eq!(check_increments(&m, &l, &mut end).position, 0);
+        // Accelerating outward from there is not braking.
+        for k in 0..4 {
+            m.velocity_rad_s[k][5] = 0.001 * (k + 1) as f64;
+            m.position_increment_rad[k][5] = 1e-6 * (k + 1) as f64;
+        }
+        assert_eq!(check_increments(&m, &l, &mut end).position, 4);
     }
 
     #[test]
