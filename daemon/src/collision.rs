@@ -248,7 +248,8 @@ impl CollisionModel {
         fk: &Kinematics,
         max_objects: usize,
     ) -> Result<Self, RobotModelError> {
-        let mut capsules: Vec<LinkCapsule> = Vec::new();
+        let mut capsules = Vec::new();
+        let mut geometric_links = std::collections::BTreeMap::<usize, usize>::new();
         for (frame, name) in fk.frame_names().iter().enumerate() {
             let link = robot.links.iter().find(|l| &l.name == name).ok_or_else(|| {
                 RobotModelError::MissingJoint {
@@ -258,15 +259,11 @@ impl CollisionModel {
             let arm = fk.arm_of_frame(frame);
             // Position among the arm's links that have collision geometry: frames without any
             // (flange, grasp) do not separate two links.
-            let chain_position = {
-                let mut earlier: Vec<usize> = capsules
-                    .iter()
-                    .filter(|c| c.arm == arm && c.frame != frame)
-                    .map(|c| c.frame)
-                    .collect();
-                earlier.dedup();
-                earlier.len()
-            };
+            let links_before = geometric_links.entry(arm).or_insert(0);
+            let chain_position = *links_before;
+            if !link.collision.is_empty() {
+                *links_before += 1;
+            }
             for collision in &link.collision {
                 let urdf_rs::Geometry::Capsule { radius, length } = collision.geometry else {
                     return Err(RobotModelError::BadLimit {

@@ -155,7 +155,8 @@ pub fn check_increments(
     // So may a plan whose start, moving towards a limit, is closer to it than the joint can
     // stop in (MuJoCo's tracking lags the targets kept POSITION_MARGIN_RAD inside): beyond
     // the limit by no more than that stopping distance allows, while it brakes.
-    let overshoot_allowed: [f64; JOINT_COUNT] = core::array::from_fn(|j| {
+    // Evaluated only for a sample beyond a limit (it integrates the braking).
+    let overshoot_allowed = |j: usize| {
         if n < 2 || dt <= 0.0 {
             return 0.0;
         }
@@ -175,7 +176,7 @@ pub fn check_increments(
         };
         // 5 % slack: the start acceleration is a 1-ms finite difference.
         (reach * (1.0 + STOPPING_SLACK) - room).max(0.0)
-    });
+    };
     let started_beyond = previous_excess.map(|e| e > POSITION_TOLERANCE_RAD);
     let braking = |k: usize, j: usize, beyond: f64, q: f64| {
         // Velocity towards the limit the sample is beyond: falling means braking, or already
@@ -187,7 +188,7 @@ pub fn check_increments(
         } else {
             v_out(k) < v_out(k - 1)
         };
-        slowing_down && (started_beyond[j] || beyond <= overshoot_allowed[j] + POSITION_TOLERANCE_RAD)
+        slowing_down && (started_beyond[j] || beyond <= overshoot_allowed(j) + POSITION_TOLERANCE_RAD)
     };
     let mut braked = [false; JOINT_COUNT];
     let mut previous_velocity: Option<[f64; JOINT_COUNT]> = None;
@@ -211,8 +212,8 @@ pub fn check_increments(
             let returning = beyond < previous_excess[j]
                 || (braked[j] && velocity[j] == 0.0 && beyond <= previous_excess[j]);
             previous_excess[j] = beyond;
-            let brakes = braking(k, j, beyond, q);
-            braked[j] |= brakes && beyond > 0.0;
+            let brakes = beyond > 0.0 && braking(k, j, beyond, q);
+            braked[j] |= brakes;
             let excused = q.is_finite() && (returning || slowing(k, j) || brakes);
             if !range.contains(&q) && !excused {
                 v.position += 1;

@@ -128,7 +128,7 @@ def fit_two(points, rounds=8):
 
 
 def outside_m(points, capsules):
-    """How far the furthest point lies outside the union of `capsules` grown by SPACING_M
+    """How far the furthest point lies outside the union of `capsules` shrunk by GROW_M
     (m; ≤ 0: covered)."""
     return np.min([segment_distance(points, np.array(a), np.array(b)) - (r - GROW_M) for a, b, r in capsules], axis=0).max()
 

@@ -952,35 +952,50 @@ struct Violations {
 /// targets differs from them by less than this.
 const DEEPENING_TOLERANCE_M: f64 = 1e-3;
 
+/// Names of the clearance kinds, in the order [`clearances`] gives them.
+const CLEARANCE_KINDS: [&str; 3] = ["self", "inter-arm", "object"];
+
 /// The clearance kinds of `c` as `(name, signed distance m)`.
 fn clearances(c: &dgv_daemon::collision::Clearance) -> [(&'static str, f64); 3] {
-    [
-        ("self", c.self_m),
-        ("inter-arm", c.inter_arm_m),
-        ("object", c.object_m),
-    ]
+    let [s, i, o] = CLEARANCE_KINDS;
+    [(s, c.self_m), (i, c.inter_arm_m), (o, c.object_m)]
 }
 
-/// The pairs of `c` closer than `within_m`, as (kind, link, other) with object ids from the
-/// priors: the candidates for why the safety filter refused a plan starting there.
+/// The (link, other) names of `c`'s closest pair of `kind` (a name from [`clearances`]),
+/// with object ids from the priors.
+fn pair_names(
+    c: &dgv_daemon::collision::Clearance,
+    kind: &str,
+    link: &dyn Fn(usize) -> String,
+    object_ids: &[u32],
+) -> (String, String) {
+    match kind {
+        "self" => (link(c.self_pair.0), link(c.self_pair.1)),
+        "inter-arm" => (link(c.inter_arm_pair.0), link(c.inter_arm_pair.1)),
+        _ => {
+            let (capsule, o) = c.object_pair;
+            let object = object_ids.get(o).map_or("?".into(), |id| format!("object {id}"));
+            (link(capsule), object)
+        }
+    }
+}
+
+/// The pairs of `c` closer than `within_m`, as (kind, link, other): the candidates for why
+/// the safety filter refused a plan starting there.
 fn pairs_within(
     c: &dgv_daemon::collision::Clearance,
     within_m: f64,
     link: &dyn Fn(usize) -> String,
     object_ids: &[u32],
 ) -> Vec<(&'static str, String, String)> {
-    let object = |o: usize| object_ids.get(o).map_or("?".into(), |id| format!("object {id}"));
-    let mut out = Vec::new();
-    if c.self_m < within_m {
-        out.push(("self", link(c.self_pair.0), link(c.self_pair.1)));
-    }
-    if c.inter_arm_m < within_m {
-        out.push(("inter-arm", link(c.inter_arm_pair.0), link(c.inter_arm_pair.1)));
-    }
-    if c.object_m < within_m {
-        out.push(("object", link(c.object_pair.0), object(c.object_pair.1)));
-    }
-    out
+    clearances(c)
+        .into_iter()
+        .filter(|(_, d)| *d < within_m)
+        .map(|(kind, _)| {
+            let (a, b) = pair_names(c, kind, link, object_ids);
+            (kind, a, b)
+        })
+        .collect()
 }
 
 fn check_recordings(files: &[PathBuf], config: Option<&std::path::Path>) -> Result<(), Error> {
@@ -1006,10 +1021,7 @@ fn check_recordings(files: &[PathBuf], config: Option<&std::path::Path>) -> Resu
     let mut holds: BTreeMap<(&'static str, String, String), u64> = BTreeMap::new();
     let mut safety_holds = 0u64;
     // Closest approach of the measured joint states, per kind: (m, pair).
-    let mut measured: [(f64, String); 3] = Default::default();
-    for m in &mut measured {
-        m.0 = f64::INFINITY;
-    }
+    let mut measured: [(f64, String); 3] = core::array::from_fn(|_| (f64::INFINITY, String::new()));
     let capsule_links: Vec<String> = (0..robot.collision.capsule_count())
         .map(|c| robot.kinematics.frame_names()[robot.collision.capsule_frame(c)].clone())
         .collect();
@@ -1042,11 +1054,8 @@ fn check_recordings(files: &[PathBuf], config: Option<&std::path::Path>) -> Resu
                     let c = robot.collision.clearance(&frames, boxes);
                     for (slot, (kind, d)) in measured.iter_mut().zip(clearances(&c)) {
                         if d < slot.0 {
-                            let pair = pairs_within(&c, f64::INFINITY, &capsule_link, ids)
-                                .into_iter()
-                                .find(|p| p.0 == kind)
-                                .map_or(String::new(), |(_, a, b)| format!("{a} – {b}"));
-                            *slot = (d, pair);
+                            let (a, b) = pair_names(&c, kind, &capsule_link, ids);
+                            *slot = (d, format!("{a} – {b}"));
                         }
                     }
                 }
@@ -1145,7 +1154,7 @@ fn check_recordings(files: &[PathBuf], config: Option<&std::path::Path>) -> Resu
     );
     if measured[0].0.is_finite() {
         println!("closest approach of the measured joint states:");
-        for (kind, (d, pair)) in ["self", "inter-arm", "object"].iter().zip(&measured) {
+        for (kind, (d, pair)) in CLEARANCE_KINDS.iter().zip(&measured) {
             println!("  {kind:<9} {d:.4} m  {pair}");
         }
     }

@@ -95,18 +95,6 @@ class LiftExpert:
         centre = np.array(self.env.sim.data.site_xpos[self.env.pot_center_id])
         return fingers_along(eef_mat(self.env, i), handle[:2] - centre[:2])
 
-    def _leaning_back(self, mat):
-        """`mat` turned about the horizontal axis across `towards_arm1` so that the hand's
-        approach axis (z, wrist to fingertips) points towards arm 0: arm 1's wrist leans back."""
-        t = self.towards_arm1
-        axis = np.array([-t[1], t[0], 0.0])
-        k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
-        turns = []
-        for angle in (self.RECEIVE_LEAN_RAD, -self.RECEIVE_LEAN_RAD):
-            r = np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * (k @ k)
-            turns.append(r @ mat)
-        return max(turns, key=lambda m: -(m[:, 2] @ t))
-
     def _set(self, phase):
         self.phase, self.phase_steps = phase, 0
 
