@@ -333,6 +333,11 @@ impl CollisionModel {
         self.exact_within_m = distance_m;
     }
 
+    /// The distance within which arm–object pairs are computed exactly (m).
+    pub fn exact_within_m(&self) -> f64 {
+        self.exact_within_m
+    }
+
     /// Number of link capsules.
     pub fn capsule_count(&self) -> usize {
         self.capsules.len()

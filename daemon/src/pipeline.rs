@@ -38,8 +38,101 @@ use crate::dgv::DgvPlanner;
 use crate::hold::write_hold;
 use crate::inputs::{InputStatus, InputTracker};
 use crate::robot::RobotModel;
+use crate::ruckig_shim::RuckigResult;
 use crate::safety::{CollisionMargins, SafetyFilter};
-use crate::time_parameterization::TimeParameterizer;
+use crate::time_parameterization::{commanded_path, TimeParameterizer};
+
+/// Commanded paths are checked for collision at least this often (s).
+pub const PATH_CHECK_STRIDE_S: f64 = 0.01;
+
+/// Why [`parameterize_checked`] sends no plan.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PlanRefusal {
+    /// Even the shortest plan, or the brake after it, comes closer than this class's margin.
+    Collision(dgv_ipc::SafetyReason),
+    /// ruckig refused the state or target.
+    Ruckig(RuckigResult),
+}
+
+/// Scratch for [`parameterize_checked`], sized at start-up.
+pub struct PathCheck {
+    path: Vec<[f64; JOINT_COUNT]>,
+    stride_samples: usize,
+    stride_s: f64,
+}
+
+impl PathCheck {
+    /// Room for `samples` message samples `sample_period_s` apart and the longest brake the
+    /// `limits` allow, both checked every [`PATH_CHECK_STRIDE_S`].
+    pub fn new(limits: &crate::robot::JointLimits, samples: usize, sample_period_s: f64) -> Self {
+        let stride_samples = ((PATH_CHECK_STRIDE_S / sample_period_s).floor() as usize).max(1);
+        let stride_s = stride_samples as f64 * sample_period_s;
+        // Braking from full speed and acceleration: ramp the acceleration down and up again,
+        // then decelerate (generous: the brake path is sampled more coarsely if it is longer).
+        let brake_s = (0..JOINT_COUNT)
+            .map(|j| {
+                let (v, a, jerk) = (
+                    limits.velocity_max_rad_s[j],
+                    limits.acceleration_max_rad_s2[j],
+                    limits.jerk_max_rad_s3[j],
+                );
+                if a > 0.0 && jerk > 0.0 {
+                    v / a + 3.0 * a / jerk
+                } else {
+                    0.0
+                }
+            })
+            .fold(0.0, f64::max);
+        let capacity = samples.div_ceil(stride_samples) + (brake_s / stride_s).ceil() as usize + 2;
+        Self {
+            path: vec![[0.0; JOINT_COUNT]; capacity],
+            stride_samples,
+            stride_s,
+        }
+    }
+}
+
+/// Time-parameterizes the chunk the safety filter just let through and checks what would be
+/// commanded: the message's samples, and the brake from where the next cycle takes over
+/// (`period_s` in), must keep the margins. Tries the chunk's first `max_steps` steps (each
+/// `period_s` long), then fewer. Returns the steps used, and the collision classes of the
+/// tries it dropped in `dropped` (one count per call, for the first).
+#[allow(clippy::too_many_arguments)]
+pub fn parameterize_checked(
+    safety: &mut SafetyFilter,
+    timing: &mut TimeParameterizer,
+    check: &mut PathCheck,
+    state: &JointState,
+    max_steps: usize,
+    period_s: f64,
+    objects: &[ObjectBox],
+    out: &mut ActionIncrements,
+    dropped: &mut [u32; SAFETY_REASON_COUNT],
+) -> Result<usize, PlanRefusal> {
+    let mut refusal = None;
+    for m in (1..=max_steps.min(safety.steps())).rev() {
+        let target = safety.target(m - 1);
+        timing
+            .to_target(state, &target, m as f64 * period_s, out)
+            .map_err(PlanRefusal::Ruckig)?;
+        let n = commanded_path(out, check.stride_samples, &mut check.path);
+        let b = timing
+            .brake_path(period_s, check.stride_s, &mut check.path[n..])
+            .map_err(PlanRefusal::Ruckig)?;
+        match safety.check_path(&check.path[..n + b], objects) {
+            None => return Ok(m),
+            Some(reason) => {
+                if refusal.is_none() {
+                    dropped[reason as usize] += 1;
+                }
+                refusal = refusal.or(Some(reason));
+            }
+        }
+    }
+    Err(PlanRefusal::Collision(
+        refusal.unwrap_or(dgv_ipc::SafetyReason::ObjectCollision),
+    ))
+}
 
 /// Timing and identity of one cycle.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -79,6 +172,7 @@ pub struct Pipeline {
     coverage_steps: usize,
     timing: TimeParameterizer,
     safety: SafetyFilter,
+    path_check: PathCheck,
     planner: Option<DgvPlanner>,
     increments: Vec<[f64; JOINT_COUNT]>,
     boxes: Vec<ObjectBox>,
@@ -140,6 +234,7 @@ impl Pipeline {
             period_s: config.period_ns() as f64 * 1e-9,
             coverage_steps: (config.output.coverage_periods.ceil() as usize).max(1),
             timing: TimeParameterizer::new(limits.clone(), config.sample_period_ns() as f64 * 1e-9, samples),
+            path_check: PathCheck::new(&limits, samples, config.sample_period_ns() as f64 * 1e-9),
             safety: SafetyFilter::new(
                 limits,
                 CollisionMargins {
@@ -335,14 +430,22 @@ impl Pipeline {
         if steps == 0 {
             return (PlannerStatus::Hold, StatusReason::SafetyHold);
         }
-        let m = steps.min(self.coverage_steps);
-        let target = filtered.targets_rad[m - 1];
-        let result = self
-            .timing
-            .to_target(state, &target, m as f64 * self.period_s, out);
+        let result = parameterize_checked(
+            &mut self.safety,
+            &mut self.timing,
+            &mut self.path_check,
+            state,
+            self.coverage_steps,
+            self.period_s,
+            &self.boxes,
+            out,
+            &mut report.safety_interventions,
+        );
         report.stage_compute_ns[Stage::TimeParameterization as usize] = monotonic_ns() - t3;
-        if result.is_err() {
-            return (PlannerStatus::Fault, StatusReason::SafetyHold);
+        match result {
+            Ok(_) => {}
+            Err(PlanRefusal::Collision(_)) => return (PlannerStatus::Hold, StatusReason::SafetyHold),
+            Err(PlanRefusal::Ruckig(_)) => return (PlannerStatus::Fault, StatusReason::SafetyHold),
         }
         out.status = PlannerStatus::Planning.as_u32();
         out.reason = StatusReason::None.as_u32();

@@ -8,7 +8,9 @@
 //! configuration is checked for self, inter-arm and arm–object clearance, and the chunk ends
 //! before the first step that comes closer than its [`CollisionMargins`] (unless it moves
 //! *away* from a contact that the measured configuration already has). The transition from the
-//! measured state into the first target is left to ruckig, which is exact for jerk limits.
+//! measured state into the first target is left to ruckig, which is exact for jerk limits; what
+//! ruckig then commands, and the brake from where the next cycle takes over, are checked again
+//! with [`SafetyFilter::check_path`], so a plan is only sent if stopping after it is safe too.
 
 use dgv_ipc::limits::{JOINT_COUNT, SAFETY_REASON_COUNT};
 use dgv_ipc::SafetyReason;
@@ -127,9 +129,38 @@ impl SafetyFilter {
         &self.collision
     }
 
+    /// Valid steps of the last [`filter`](Self::filter) call.
+    pub fn steps(&self) -> usize {
+        self.out.steps
+    }
+
+    /// Target `k` of the last [`filter`](Self::filter) call (rad).
+    pub fn target(&self, k: usize) -> [f64; JOINT_COUNT] {
+        self.out.targets_rad[k]
+    }
+
     fn clearance_at(&mut self, q: &[f64; JOINT_COUNT], objects: &[ObjectBox]) -> Clearance {
         self.fk.compute(q, &mut self.frames);
         self.collision.clearance(&self.frames, objects)
+    }
+
+    /// Checks configurations the arms will pass through (in time order: a plan's samples, the
+    /// brake that may follow it) against the margins, relative to the clearance measured by the
+    /// last [`filter`](Self::filter) call. Returns the class of the first configuration that
+    /// comes closer than its margin and closer than the measured one; `None` when all keep it.
+    pub fn check_path(&mut self, path: &[[f64; JOINT_COUNT]], objects: &[ObjectBox]) -> Option<SafetyReason> {
+        let now = self.out.clearance_now;
+        // Only distances below the margin decide here: farther pairs may keep their cheap
+        // bounding-sphere lower bound.
+        let exact_within_m = self.collision.exact_within_m();
+        self.collision
+            .set_exact_within_m(exact_within_m.min(self.margins.self_m.max(self.margins.others_m) + 0.01));
+        let reason = path.iter().find_map(|q| {
+            let clearance = self.clearance_at(q, objects);
+            collision_reason(&now, &clearance, self.margins)
+        });
+        self.collision.set_exact_within_m(exact_within_m);
+        reason
     }
 
     /// Filters `increments_rad` (per step, from the measured position `measured_rad`; a step

@@ -1,6 +1,8 @@
 //! Time parameterization: the jerk-limited trajectory (ruckig, 14 DoF) from the measured state
 //! to a target, sampled at the driver's rate into [`ActionIncrements`]. Also the brake: from
-//! the measured velocity to standstill as fast as the acceleration and jerk limits allow.
+//! the measured velocity to standstill as fast as the acceleration and jerk limits allow, and
+//! the configurations a plan will command ([`commanded_path`], [`TimeParameterizer::brake_path`])
+//! for the safety filter to check.
 
 use dgv_ipc::limits::JOINT_COUNT;
 use dgv_ipc::{ActionIncrements, JointState};
@@ -62,6 +64,46 @@ impl TimeParameterizer {
         self.plan_and_sample(&input, measured, out)
     }
 
+    /// The configurations of the brake from the last planned trajectory's state at `from_s`
+    /// to standstill, every `stride_s` (coarser where `path` could not hold the whole brake),
+    /// ending with the standstill configuration. Returns how many were written to `path`.
+    pub fn brake_path(
+        &mut self,
+        from_s: f64,
+        stride_s: f64,
+        path: &mut [[f64; JOINT_COUNT]],
+    ) -> Result<usize, RuckigResult> {
+        if path.is_empty() {
+            return Ok(0);
+        }
+        let (p, v, a) = self.otg.at_time(from_s);
+        let l = &self.limits;
+        let mut input = RuckigInput::at_rest(
+            &p,
+            &l.velocity_max_rad_s,
+            &l.acceleration_max_rad_s2,
+            &l.jerk_max_rad_s3,
+        );
+        input.current_velocity = v;
+        input.current_acceleration = a;
+        input.control_interface = ControlInterface::Velocity as i32;
+        input.synchronization = Synchronization::None as i32;
+        let (result, duration) = self.otg.calculate(&input);
+        if !result.is_ok() {
+            return Err(result);
+        }
+        let stride_s = stride_s.max(duration / path.len() as f64);
+        let mut n = 0;
+        let mut t = stride_s;
+        while t < duration && n + 1 < path.len() {
+            path[n] = self.otg.at_time(t).0;
+            n += 1;
+            t += stride_s;
+        }
+        path[n] = self.otg.at_time(duration).0;
+        Ok(n + 1)
+    }
+
     fn plan_and_sample(
         &mut self,
         input: &RuckigInput<JOINT_COUNT>,
@@ -86,4 +128,23 @@ impl TimeParameterizer {
         out.sample_count = n as u32;
         Ok(duration)
     }
+}
+
+/// The absolute configurations `out` commands, every `stride`-th sample and the last one,
+/// written to `path`; returns how many were written.
+pub fn commanded_path(out: &ActionIncrements, stride: usize, path: &mut [[f64; JOINT_COUNT]]) -> usize {
+    let n = (out.sample_count as usize).min(out.position_increment_rad.len());
+    let stride = stride.max(1);
+    let mut q = out.start_position_rad;
+    let mut written = 0;
+    for (k, increment) in out.position_increment_rad[..n].iter().enumerate() {
+        for (qj, dj) in q.iter_mut().zip(increment) {
+            *qj += dj;
+        }
+        if ((k + 1) % stride == 0 || k + 1 == n) && written < path.len() {
+            path[written] = q;
+            written += 1;
+        }
+    }
+    written
 }

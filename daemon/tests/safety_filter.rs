@@ -7,9 +7,10 @@
 
 use dgv_daemon::collision::{CollisionModel, ObjectBox};
 use dgv_daemon::kinematics::Kinematics;
+use dgv_daemon::pipeline::{parameterize_checked, PathCheck, PlanRefusal};
 use dgv_daemon::robot::JointLimits;
 use dgv_daemon::safety::{CollisionMargins, FilteredChunk, SafetyFilter, POSITION_MARGIN_RAD};
-use dgv_daemon::time_parameterization::TimeParameterizer;
+use dgv_daemon::time_parameterization::{commanded_path, TimeParameterizer};
 use dgv_ipc::{ActionIncrements, JointState, SafetyReason};
 use nalgebra::{Isometry3, Vector3};
 
@@ -372,5 +373,167 @@ fn the_brake_stops_a_moving_arm_within_the_acceleration_and_jerk_limits() {
     assert!(
         last.iter().all(|v| v.abs() < 1e-9),
         "at rest after {duration} s: {last:?}"
+    );
+}
+
+/// A box whose nearest face is `gap_m` beyond the surface of arm 0's hand at `q`, in the
+/// direction the hand moves when joint 0 turns positively.
+fn box_ahead_of_the_hand(fk: &Kinematics, q: &[f64; 14], gap_m: f64) -> ObjectBox {
+    let mut frames = fk.frame_buffer();
+    fk.compute(q, &mut frames);
+    let hand = frames[fk.frame_index("arm0_grasp").unwrap()].translation.vector;
+    let mut ahead = *q;
+    ahead[0] += 0.01;
+    fk.compute(&ahead, &mut frames);
+    let direction = (frames[fk.frame_index("arm0_grasp").unwrap()].translation.vector - hand).normalize();
+    let half = 0.02;
+    let centre = hand + direction * (gap_m + half);
+    ObjectBox {
+        pose: Isometry3::translation(centre.x, centre.y, centre.z),
+        half_extents: Vector3::new(half, half, half),
+        target: false,
+    }
+}
+
+#[test]
+fn a_plan_is_sent_only_if_its_samples_and_the_brake_after_it_keep_the_margin() {
+    let (mut filter, limits, fk) = setup();
+    let (sample_s, period_s, samples) = (0.001, 0.05, 100);
+    let mut timing = TimeParameterizer::new(limits.clone(), sample_s, samples);
+    let mut check = PathCheck::new(&limits, samples, sample_s);
+    let start = both(HOME);
+    // Joint 0 of arm 0 swings at 2 rad/s; the policy asks to stop where the arm is, which is
+    // clear, but no jerk-limited motion can stop there: it overshoots by ~0.13 rad (v²/2a).
+    let mut velocity = [0.0; 14];
+    velocity[0] = 2.0;
+    let clearance_of = |filter: &mut SafetyFilter, q: [f64; 14], obstacle| {
+        filter
+            .filter(&q, &[[0.0; 14]], period_s, &[obstacle])
+            .clearance_now
+            .object_m
+    };
+    let mut gap = 0.2;
+    let mut obstacle = box_ahead_of_the_hand(&fk, &start, gap);
+    while clearance_of(&mut filter, start, obstacle) > 2.0 * MARGIN_M {
+        gap -= 0.005;
+        obstacle = box_ahead_of_the_hand(&fk, &start, gap);
+    }
+    let chunk = vec![[0.0; 14]; 4];
+    let out = filter.filter(&start, &chunk, period_s, &[obstacle]);
+    assert_eq!(
+        out.steps, 4,
+        "the targets themselves are clear: {:?}",
+        out.interventions
+    );
+    let now_m = out.clearance_now.object_m;
+    assert!(now_m > MARGIN_M, "{now_m}");
+
+    // Unchecked, the commanded samples would come closer than the margin.
+    let moving = state(start, velocity);
+    let mut message = ActionIncrements::zeroed();
+    timing
+        .to_target(&moving, &start, 2.0 * period_s, &mut message)
+        .unwrap();
+    let mut path = vec![[0.0; 14]; samples];
+    let n = commanded_path(&message, 1, &mut path);
+    assert_eq!(
+        filter.check_path(&path[..n], &[obstacle]),
+        Some(SafetyReason::ObjectCollision),
+        "the scenario must overshoot into the margin"
+    );
+
+    let mut dropped = [0; 8];
+    let refused = parameterize_checked(
+        &mut filter,
+        &mut timing,
+        &mut check,
+        &moving,
+        2,
+        period_s,
+        &[obstacle],
+        &mut message,
+        &mut dropped,
+    );
+    assert_eq!(
+        refused,
+        Err(PlanRefusal::Collision(SafetyReason::ObjectCollision))
+    );
+    assert_eq!(dropped[SafetyReason::ObjectCollision as usize], 1);
+
+    // A message of 10 ms whose own samples stay clear is refused for the brake that would
+    // follow it at the next cycle (the path a hold then takes).
+    let mut short_timing = TimeParameterizer::new(limits.clone(), sample_s, 10);
+    let mut short_check = PathCheck::new(&limits, 10, sample_s);
+    short_timing
+        .to_target(&moving, &start, 2.0 * period_s, &mut message)
+        .unwrap();
+    let n = commanded_path(&message, 1, &mut path);
+    assert_eq!(n, 10);
+    assert_eq!(
+        filter.check_path(&path[..n], &[obstacle]),
+        None,
+        "10 ms of samples are clear"
+    );
+    let mut dropped = [0; 8];
+    let refused = parameterize_checked(
+        &mut filter,
+        &mut short_timing,
+        &mut short_check,
+        &moving,
+        2,
+        period_s,
+        &[obstacle],
+        &mut message,
+        &mut dropped,
+    );
+    assert_eq!(
+        refused,
+        Err(PlanRefusal::Collision(SafetyReason::ObjectCollision))
+    );
+
+    // At rest the same plan is sent whole.
+    let mut dropped = [0; 8];
+    let resting = state(start, [0.0; 14]);
+    let sent = parameterize_checked(
+        &mut filter,
+        &mut timing,
+        &mut check,
+        &resting,
+        2,
+        period_s,
+        &[obstacle],
+        &mut message,
+        &mut dropped,
+    );
+    assert_eq!(sent, Ok(2));
+    assert_eq!(dropped, [0; 8]);
+}
+
+#[test]
+fn the_brake_path_is_sampled_to_standstill_even_when_its_buffer_is_short() {
+    let (_, limits, _) = setup();
+    let mut timing = TimeParameterizer::new(limits.clone(), 0.001, 100);
+    let mut velocity = [0.0; 14];
+    velocity[0] = 2.0;
+    let start = both(HOME);
+    let mut message = ActionIncrements::zeroed();
+    // Plan "stay here" from 2 rad/s and brake from 1 ms in: ~0.13 rad further on.
+    timing
+        .to_target(&state(start, velocity), &start, 0.1, &mut message)
+        .unwrap();
+    let mut long = vec![[0.0; 14]; 200];
+    let mut short = vec![[0.0; 14]; 4];
+    let n_long = timing.brake_path(0.001, 0.01, &mut long).unwrap();
+    timing
+        .to_target(&state(start, velocity), &start, 0.1, &mut message)
+        .unwrap();
+    let n_short = timing.brake_path(0.001, 0.01, &mut short).unwrap();
+    assert!(n_long > 10, "{n_long}");
+    assert_eq!(n_short, 4);
+    let stop = long[n_long - 1][0] - start[0];
+    assert!((0.1..0.2).contains(&stop), "stopped {stop} rad further");
+    assert!(
+        (short[3][0] - long[n_long - 1][0]).abs() < 1e-9,
+        "both end at standstill"
     );
 }

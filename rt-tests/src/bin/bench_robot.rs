@@ -1,6 +1,8 @@
 //! Benchmarks of the physical layer, each next to a baseline run in the same process:
 //! forward kinematics of both arms, the collision sweep (self + inter-arm + 16 objects), and
-//! ruckig per call (our allocation-free shim vs the official `ruckig` crate).
+//! ruckig per call (our allocation-free shim vs the official `ruckig` crate), and sending a
+//! plan: ruckig to the target with its samples checked and the brake after it (vs ruckig and
+//! sampling alone, the unchecked path).
 //!
 //! ```text
 //! cargo run --release -p dgv-rt-tests --bin bench-robot [-- --iterations 20000]
@@ -10,7 +12,11 @@
 use dgv_daemon::clock::monotonic_ns;
 use dgv_daemon::collision::{CollisionModel, ObjectBox};
 use dgv_daemon::kinematics::Kinematics;
+use dgv_daemon::pipeline::{parameterize_checked, PathCheck};
 use dgv_daemon::ruckig_shim::{Ruckig, RuckigInput};
+use dgv_daemon::safety::{CollisionMargins, SafetyFilter};
+use dgv_daemon::time_parameterization::TimeParameterizer;
+use dgv_ipc::{ActionIncrements, JointState};
 use dgv_rt_tests::{latency_header, LatencySummary};
 use nalgebra::{Isometry3, Vector3};
 
@@ -182,7 +188,75 @@ fn main() {
     println!("{}", c7.row("ruckig calculate, 7 DoF, ruckig crate"));
     println!("{}", s14.row("ruckig calculate, 14 DoF, dgv shim"));
     println!("{}", c14.row("ruckig calculate, 14 DoF, ruckig crate"));
+
+    // Sending a plan at dgvd's defaults: 100 samples of 1 ms, 2 periods of 50 ms.
+    let limits = dgv_daemon::robot::JointLimits::from_urdf(&robot).expect("limits");
+    let (sample_s, period_s, samples) = (0.001, 0.05, 100);
+    let mut timing = TimeParameterizer::new(limits.clone(), sample_s, samples);
+    let mut check = PathCheck::new(&limits, samples, sample_s);
+    let mut filter = SafetyFilter::new(
+        limits,
+        CollisionMargins {
+            self_m: 0.005,
+            others_m: 0.02,
+        },
+        fk.clone(),
+        {
+            // As dgvd sizes it: exact within the operating distance (0.25 m) + 0.05 m.
+            let mut model = CollisionModel::from_urdf(&robot, &fk, 64).expect("collision model");
+            model.set_exact_within_m(0.30);
+            model
+        },
+        8,
+    );
+    let mut message = ActionIncrements::zeroed();
+    let plan_inputs = |k: usize| {
+        let mut state = JointState::zeroed();
+        state.position_rad = configuration(k);
+        state.velocity_rad_s = core::array::from_fn(|j| 0.3 * ((k + j) as f64 * 0.11).cos());
+        let chunk: Vec<[f64; 14]> = (0..2)
+            .map(|s| core::array::from_fn(|j| 0.01 * (s + 1) as f64 * ((k * 3 + j) as f64 * 0.21).cos()))
+            .collect();
+        (state, chunk)
+    };
+    let problems: Vec<_> = (0..iterations / 10).map(plan_inputs).collect();
+    let (unchecked, _) = time(problems.len(), |k| {
+        let (state, chunk) = &problems[k];
+        let steps = filter
+            .filter(&state.position_rad, chunk, period_s, &objects)
+            .steps;
+        let target = filter.target(steps.max(1) - 1);
+        timing
+            .to_target(state, &target, 2.0 * period_s, &mut message)
+            .map_or(0.0, |d| d)
+    });
+    let mut sent = 0;
+    let (checked, _) = time(problems.len(), |k| {
+        let (state, chunk) = &problems[k];
+        filter.filter(&state.position_rad, chunk, period_s, &objects);
+        let mut dropped = [0; 8];
+        let r = parameterize_checked(
+            &mut filter,
+            &mut timing,
+            &mut check,
+            state,
+            2,
+            period_s,
+            &objects,
+            &mut message,
+            &mut dropped,
+        );
+        sent += r.is_ok() as usize;
+        r.map_or(0, |m| m)
+    });
+    println!(
+        "{}",
+        unchecked.row("filter + ruckig to target, samples unchecked")
+    );
+    println!("{}", checked.row("filter + ruckig + samples and brake checked"));
+    println!("  ({sent} of {} plans sent after the check)", problems.len());
+
     let ratio = |a: &LatencySummary, b: &LatencySummary| a.p50_ns as f64 / b.p50_ns.max(1) as f64;
     println!();
-    println!("median ratios: persistent GJK / parry::query::distance = {:.2}; shim / crate: 7 DoF {:.2}, 14 DoF {:.2}", ratio(&ours_pairs, &generic_pairs), ratio(&s7, &c7), ratio(&s14, &c14));
+    println!("median ratios: persistent GJK / parry::query::distance = {:.2}; shim / crate: 7 DoF {:.2}, 14 DoF {:.2}; checked / unchecked plan {:.2}", ratio(&ours_pairs, &generic_pairs), ratio(&s7, &c7), ratio(&s14, &c14), ratio(&checked, &unchecked));
 }
