@@ -130,8 +130,13 @@ def report(out, records):
         steps = [r["steps"] for r in rs if r["success"]]
         interventions = sum(r.get("safety_interventions", 0) or 0 for r in rs)
         missed = sum(r.get("missed_increments", 0) for r in rs)
+        stage_names = simenv.STAGES.get(task, ())
+        with_stages = [r for r in rs if r.get("stages_reached")]
+        stages_pct = {name: 100.0 * sum(bool(r["stages_reached"].get(name)) for r in with_stages) / len(with_stages)
+                      for name in stage_names} if with_stages else {}
         rows.append(dict(config=config, task=task, layout=layout, perturbation=perturb, seed_groups=len(rates),
                          episodes=len(rs), success_mean_pct=m, success_std_pct=s, per_group_pct=rates,
+                         stages_reached_pct=stages_pct, episodes_with_stages=len(with_stages),
                          mean_steps_when_successful=(sum(steps) / len(steps)) if steps else None,
                          safety_interventions=interventions, missed_increments=missed))
     (out / "results.json").write_text(json.dumps(rows, indent=2))
@@ -143,6 +148,17 @@ def report(out, records):
         lines.append(f"| {r['config']} | {r['task']} | {r['layout']} | {'yes' if r['perturbation'] else 'no'} | "
                      f"{r['seed_groups']} × {per} | {r['success_mean_pct']:.1f} ± {r['success_std_pct']:.1f} | {steps} | "
                      f"{r['safety_interventions']} | {r['missed_increments']} |")
+    staged = [r for r in rows if r["stages_reached_pct"]]
+    if staged:
+        lines += ["", "Stages reached at some step (% of episodes; robosuite's grasp checks):", ""]
+        for task in sorted({r["task"] for r in staged}):
+            names = simenv.STAGES[task]
+            lines += ["| config | task | perturbation | episodes | " + " | ".join(names) + " |",
+                      "|---|---|---|---|" + "---|" * len(names)]
+            for r in (r for r in staged if r["task"] == task):
+                lines.append(f"| {r['config']} | {task} | {'yes' if r['perturbation'] else 'no'} | "
+                             f"{r['episodes_with_stages']} | "
+                             + " | ".join(f"{r['stages_reached_pct'][n]:.0f}" for n in names) + " |")
     (out / "results.md").write_text("\n".join(lines) + "\n")
     bar_chart(out / "results.png", rows)
     print("\n".join(lines))

@@ -147,6 +147,7 @@ def run_episode(args, ports, episode, seed):
     q_start = q_target.copy()
     gripper = np.zeros(2)
     joint_sequence = 1000 * episode
+    stages = {}  # task stage → reached at some step
     for step in range(args.max_steps):
         t_step = time.monotonic()
         if step == perturb_at:
@@ -178,6 +179,8 @@ def run_episode(args, ports, episode, seed):
         simenv.step_joint_targets(env, q_target, gripper)
         if ports:
             ports.drain_diagnostics()
+        for stage, now in simenv.task_stages(env, args.task).items():
+            stages[stage] = stages.get(stage, False) or bool(now)
         stats["steps"] = step + 1
         stats["step_ms"].append((time.monotonic() - t_step) * 1e3)
         if env._check_success():
@@ -196,6 +199,7 @@ def run_episode(args, ports, episode, seed):
         stats["dgvd_wake_latency_us"] = dict(p50=pct(lat, 0.5), p99=pct(lat, 0.99), max=lat[-1] if lat else float("nan"))
         stats["dgvd_cycle_compute_us"] = dict(p50=pct(comp, 0.5), p99=pct(comp, 0.99))
         stats["dgvd_deadline_misses_total"] = d.get("misses")
+    stats["stages_reached"] = stages
     stats["joint_travel_rad"] = float(np.abs(simenv.joint_positions(env) - q_start).sum())
     steps_ms = sorted(stats.pop("step_ms"))
     stats["sim_step_ms_p50"] = float(steps_ms[len(steps_ms) // 2]) if steps_ms else None
@@ -206,6 +210,8 @@ def run_episode(args, ports, episode, seed):
 def summary(r):
     lines = [f"{r['task']} ({r['layout']}), driver {r['driver']}, seed {r['seed']}: "
              f"{'SUCCESS' if r['success'] else 'failure'} after {r['steps']} steps (robosuite _check_success)"]
+    if r.get("stages_reached"):
+        lines.append("  stages reached: " + ", ".join(f"{k} {'yes' if v else 'no'}" for k, v in r["stages_reached"].items()))
     if r["perturbation_m"] is not None:
         lines.append(f"  perturbation: target displaced {r['perturbation_m'] * 100:.1f} cm mid-episode")
     if "dgvd_wake_latency_us" in r:

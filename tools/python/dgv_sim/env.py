@@ -106,3 +106,28 @@ def step_joint_targets(env, q_target, gripper_command):
     g = [2.0 * float(np.clip(c, 0.0, 1.0)) - 1.0 for c in gripper_command]
     action = np.concatenate([q_target[:7], [g[0]], q_target[7:], [g[1]]])
     return env.step(action)
+
+
+# Stages of each task, in order, as `task_stages` reports them.
+STAGES = {
+    "TwoArmLift": ("arm0_grasped_handle", "arm1_grasped_handle", "both_grasped", "pot_raised_5cm"),
+    "TwoArmHandover": ("arm0_grasped_hammer", "hammer_raised", "arm1_grasped_handle", "arm1_holds_alone"),
+}
+
+
+def task_stages(env, task):
+    """Which stages of the task hold now (robosuite's own grasp checks), for reporting how far
+    a failed episode got. Tasks without stages give {}."""
+    if task == "TwoArmLift":
+        g0 = env._check_grasp(gripper=env.robots[0].gripper, object_geoms=env.pot.handle0_geoms)
+        g1 = env._check_grasp(gripper=env.robots[1].gripper, object_geoms=env.pot.handle1_geoms)
+        bottom = env.sim.data.site_xpos[env.pot_center_id][2] - env.pot.top_offset[2]
+        table = env.sim.data.site_xpos[env.table_top_id][2]
+        return dict(arm0_grasped_handle=g0, arm1_grasped_handle=g1, both_grasped=g0 and g1,
+                    pot_raised_5cm=bool(bottom > table + 0.05))
+    if task == "TwoArmHandover":
+        arm0_any, arm1_handle, hammer_z, table_z = env._get_task_info()
+        raised = bool(hammer_z - table_z > env.height_threshold)
+        return dict(arm0_grasped_hammer=arm0_any, hammer_raised=raised and arm0_any,
+                    arm1_grasped_handle=arm1_handle, arm1_holds_alone=arm1_handle and not arm0_any and raised)
+    return {}
