@@ -7,7 +7,10 @@
 //! finite-difference velocity, acceleration and jerk stay within the limits; each step's
 //! configuration is checked for self, inter-arm and arm–object clearance, and the chunk ends
 //! before the first step that comes closer than its [`CollisionMargins`] (unless it moves
-//! *away* from a contact that the measured configuration already has). The transition from the
+//! *away* from a contact that the measured configuration already has). When already the first
+//! step would cross a margin, that step is slid along it instead (the part of its motion
+//! into the margin projected out, re-checked exactly), and only a step that cannot be slid
+//! is held. The transition from the
 //! measured state into the first target is left to ruckig, which is exact for jerk limits; what
 //! ruckig then commands, and the brake from where the next cycle takes over, are checked again
 //! with [`SafetyFilter::check_path`], so a plan is only sent if stopping after it is safe too.
@@ -24,6 +27,13 @@ use crate::robot::JointLimits;
 pub const POSITION_MARGIN_RAD: f64 = 0.01;
 /// A step counts as "moving away" from an existing contact only by at least this much (m).
 pub const IMPROVEMENT_M: f64 = 1e-4;
+/// A slid step aims this far outside the margin (or the measured distance, when already
+/// inside it), so the linearization's error does not take it back in (m).
+pub const SLIDE_CLEARANCE_M: f64 = 5e-4;
+/// Projections tried before a step that cannot be slid is held.
+pub const SLIDE_ITERATIONS: usize = 3;
+/// Finite-difference step of the clearance gradient (rad).
+const GRADIENT_STEP_RAD: f64 = 1e-4;
 
 /// What the filter let through.
 #[derive(Debug, Clone)]
@@ -75,6 +85,15 @@ pub struct SafetyFilter {
     collision: CollisionModel,
     frames: Vec<Isometry3<f64>>,
     out: FilteredChunk,
+}
+
+/// The distance of `reason`'s class in `c` and that class's margin.
+fn class_distance(c: &Clearance, reason: SafetyReason, margins: CollisionMargins) -> (f64, f64) {
+    match reason {
+        SafetyReason::SelfCollision => (c.self_m, margins.self_m),
+        SafetyReason::InterArmCollision => (c.inter_arm_m, margins.others_m),
+        _ => (c.object_m, margins.others_m),
+    }
 }
 
 fn collision_reason(now: &Clearance, step: &Clearance, margins: CollisionMargins) -> Option<SafetyReason> {
@@ -257,7 +276,76 @@ impl SafetyFilter {
                 break;
             }
         }
+        // Already the first step crosses a margin: rather than hold (a policy that keeps
+        // proposing the same step would stay held for good), slide that step along the margin.
+        if safe_steps == 0 && steps > 0 {
+            let moving: [bool; JOINT_COUNT] =
+                core::array::from_fn(|j| increments_rad[..steps].iter().any(|inc| inc[j] != 0.0));
+            let first = self.out.targets_rad[0];
+            if let Some(slid) = self.slide_along_margin(&start, &first, &now, &moving, dt, objects) {
+                self.out.targets_rad[0] = slid;
+                safe_steps = 1;
+            }
+        }
         self.out.steps = safe_steps;
         &self.out
+    }
+
+    /// `first` with the part of its motion from `start` that would cross a margin removed:
+    /// while a class is violated, the step is moved along the finite-difference gradient of
+    /// that class's distance at `start` (over the `moving` joints only) by the distance still
+    /// missing, towards the boundary just outside the margin — or, where the measured configuration is already
+    /// inside it, onto not coming any closer. The result is checked exactly for every class
+    /// and kept within the position and per-step velocity limits; `None` when no such step is
+    /// found within [`SLIDE_ITERATIONS`] (the caller holds).
+    fn slide_along_margin(
+        &mut self,
+        start: &[f64; JOINT_COUNT],
+        first: &[f64; JOINT_COUNT],
+        now: &Clearance,
+        moving: &[bool; JOINT_COUNT],
+        dt: f64,
+        objects: &[ObjectBox],
+    ) -> Option<[f64; JOINT_COUNT]> {
+        let margins = self.margins;
+        let mut step: [f64; JOINT_COUNT] = core::array::from_fn(|j| first[j] - start[j]);
+        for _ in 0..SLIDE_ITERATIONS {
+            let q: [f64; JOINT_COUNT] = core::array::from_fn(|j| start[j] + step[j]);
+            let clearance = self.clearance_at(&q, objects);
+            let Some(reason) = collision_reason(now, &clearance, margins) else {
+                return Some(q);
+            };
+            let (d_now, margin) = class_distance(now, reason, margins);
+            let mut gradient = [0.0; JOINT_COUNT];
+            for j in (0..JOINT_COUNT).filter(|&j| moving[j]) {
+                let mut probe = *start;
+                probe[j] += GRADIENT_STEP_RAD;
+                let probed = self.clearance_at(&probe, objects);
+                gradient[j] = (class_distance(&probed, reason, margins).0 - d_now) / GRADIENT_STEP_RAD;
+            }
+            let norm2: f64 = gradient.iter().map(|g| g * g).sum();
+            if norm2 < 1e-12 {
+                return None;
+            }
+            // Newton-like on the exact distance at the current step, with the gradient at start.
+            let required = d_now.min(margin) + SLIDE_CLEARANCE_M;
+            let actual = class_distance(&clearance, reason, margins).0;
+            let correction = (required - actual).max(0.0) / norm2;
+            let l = &self.limits;
+            let mut ratio = 1.0f64;
+            for j in 0..JOINT_COUNT {
+                step[j] += correction * gradient[j];
+                let lo = l.position_min_rad[j] + POSITION_MARGIN_RAD;
+                let hi = l.position_max_rad[j] - POSITION_MARGIN_RAD;
+                step[j] = (start[j] + step[j]).clamp(lo, hi) - start[j];
+                ratio = ratio.max(step[j].abs() / (l.velocity_max_rad_s[j] * dt));
+            }
+            for s in &mut step {
+                *s /= ratio;
+            }
+        }
+        let q: [f64; JOINT_COUNT] = core::array::from_fn(|j| start[j] + step[j]);
+        let clearance = self.clearance_at(&q, objects);
+        collision_reason(now, &clearance, margins).is_none().then_some(q)
     }
 }

@@ -537,3 +537,91 @@ fn the_brake_path_is_sampled_to_standstill_even_when_its_buffer_is_short() {
         "both end at standstill"
     );
 }
+
+/// Arm 0 reaching forward and down, arm 1 at home.
+fn arm0_reaching() -> [f64; 14] {
+    let arm0 = [0.0, 0.3, 0.0, -1.8, 0.0, 2.1, 0.785];
+    core::array::from_fn(|j| if j < 7 { arm0[j] } else { HOME[j - 7] })
+}
+
+/// A 0.3 m × 0.3 m slab whose top is `gap_m` below the lowest point of arm 0 at `q`.
+fn slab_under_arm0(filter: &mut SafetyFilter, fk: &Kinematics, q: &[f64; 14], clearance_m: f64) -> ObjectBox {
+    let mut frames = fk.frame_buffer();
+    fk.compute(q, &mut frames);
+    let hand = frames[fk.frame_index("arm0_grasp").unwrap()].translation.vector;
+    let slab = |top_z: f64| ObjectBox {
+        pose: Isometry3::translation(hand.x, hand.y, top_z - 0.05),
+        half_extents: Vector3::new(0.15, 0.15, 0.05),
+        target: false,
+    };
+    let mut top = hand.z - 0.5;
+    while filter
+        .filter(q, &[], DT, &[slab(top + 0.001)])
+        .clearance_now
+        .object_m
+        > clearance_m
+    {
+        top += 0.001;
+    }
+    slab(top)
+}
+
+#[test]
+fn a_first_step_into_a_margin_is_slid_along_it_instead_of_held() {
+    let (mut filter, _, fk) = setup();
+    let start = arm0_reaching();
+    let slab = slab_under_arm0(&mut filter, &fk, &start, 0.025);
+    // Arm 0 swings about its vertical base axis (along the slab) and reaches down (into it).
+    let mut step = [0.0; 14];
+    step[0] = 0.05;
+    step[1] = 0.08;
+    step[3] = 0.08;
+    let chunk = vec![step; 3];
+    let out = filter.filter(&start, &chunk, DT, &[slab]);
+    assert_eq!(
+        count(out, SafetyReason::ObjectCollision),
+        1,
+        "{:?}",
+        out.interventions
+    );
+    assert_eq!(out.steps, 1, "slid, not held");
+    let slid = out.targets_rad[0];
+    assert!(
+        (slid[0] - start[0] - 0.05).abs() < 0.01,
+        "the motion along the slab is kept: joint 0 moved {}",
+        slid[0] - start[0]
+    );
+    assert_eq!(
+        slid[7..],
+        start[7..],
+        "joints the proposal does not move stay put"
+    );
+    let (mut check, _, _) = setup();
+    let at_slid = check.filter(&slid, &[], DT, &[slab]).clearance_now.object_m;
+    assert!(at_slid >= MARGIN_M, "{at_slid}");
+}
+
+#[test]
+fn a_step_straight_into_a_margin_is_shortened_to_its_boundary() {
+    let (mut filter, _, fk) = setup();
+    let start = arm0_reaching();
+    let slab = slab_under_arm0(&mut filter, &fk, &start, 0.03);
+    let chunk = path(1, 0.1, 2); // the shoulder reaches down
+    let out = filter.filter(&start, &chunk, DT, &[slab]);
+    assert_eq!(
+        count(out, SafetyReason::ObjectCollision),
+        1,
+        "{:?}",
+        out.interventions
+    );
+    assert_eq!(out.steps, 1);
+    let slid = out.targets_rad[0];
+    assert!(
+        slid[1] > start[1] && slid[1] < start[1] + 0.1,
+        "{}",
+        slid[1] - start[1]
+    );
+    let (mut check, _, _) = setup();
+    let at_slid = check.filter(&slid, &[], DT, &[slab]).clearance_now.object_m;
+    assert!((MARGIN_M..0.03).contains(&at_slid), "{at_slid}");
+}
