@@ -7,9 +7,11 @@
 #  4. the shipped DGV model, trained on demonstrations + DAgger data → configs/models/dgv_lift
 # Every step is resumable (recordings skip finished episodes). With --ablations the paper's
 # four ablations are trained on the same data.
-# With --task handover: 200 TwoArmHandover demonstrations (data/handover) and, on them, the
-# DGV and MLP-BC models configs/models/dgv_handover{,_mlp_bc} (configs/handover.toml: the
-# Handover layout's URDF); --ablations adds the four ablations on that data.
+# With --task handover (configs/handover.toml: the Handover layout's URDF): 200 TwoArmHandover
+# demonstrations (data/handover); on them DGV round 0 and MLP-BC
+# (configs/models/dgv_handover_round0, dgv_handover_mlp_bc); a DAgger round with round 0
+# driving (seeds 1000..1033, 2000..2033, 3000..3033 → data/handover_dagger_{a,b,c}); the shipped
+# configs/models/dgv_handover on all of it; --ablations adds the four ablations on that data.
 #
 #   bash tools/train-models.sh [--task lift|handover] [--ablations] [--epochs N]
 set -euo pipefail
@@ -33,16 +35,25 @@ py=.venv/bin/python
 if [ "$task" = handover ]; then
   $py tools/python/record_demos.py --task TwoArmHandover --episodes 200 --out data/handover
   cfg=(--config configs/handover.toml)
-  target/release/dgv train data/handover "${cfg[@]}" --epochs 40 --patience 8 --seed 1 \
-    --out configs/models/dgv_handover.safetensors
+  round0=configs/models/dgv_handover_round0.safetensors
+  target/release/dgv train data/handover "${cfg[@]}" --epochs 40 --patience 8 --seed 1 --out "$round0"
   target/release/dgv train data/handover "${cfg[@]}" --variant mlp-bc --hidden 128 --epochs "$epochs" --patience 10 \
     --seed 1 --out configs/models/dgv_handover_mlp_bc.safetensors
-  if [ $ablations = 1 ]; then
-    for v in no-stg no-dsg no-joc no-da; do
-      target/release/dgv train data/handover "${cfg[@]}" --variant "$v" --epochs 40 --patience 8 --seed 1 \
-        --out "configs/models/dgv_handover_${v//-/_}.safetensors"
-    done
-  fi
+  # DAgger round 1: round 0 drives, the expert executes half of the steps and labels all.
+  for part in a:1000 b:2000 c:3000; do
+    $py tools/python/record_demos.py --task TwoArmHandover --model "$round0" --mix 0.5 --first-seed "${part#*:}" \
+      --episodes 34 --out "data/handover_dagger_${part%%:*}" &
+  done
+  wait
+  data=(data/handover data/handover_dagger_a data/handover_dagger_b data/handover_dagger_c)
+  variants=(full)
+  if [ $ablations = 1 ]; then variants+=(no-stg no-dsg no-joc no-da); fi
+  for v in "${variants[@]}"; do
+    name=dgv_handover
+    [ "$v" != full ] && name="dgv_handover_${v//-/_}"
+    target/release/dgv train "${data[@]}" "${cfg[@]}" --include-failures --variant "$v" --epochs 40 --patience 8 \
+      --seed 1 --out "configs/models/$name.safetensors"
+  done
   exit 0
 fi
 [ "$task" = lift ] || { echo "--task: lift or handover" >&2; exit 2; }
