@@ -30,6 +30,7 @@ ROOT = pathlib.Path(__file__).resolve().parents[2]
 DGVD = ROOT / "target" / "release" / "dgvd"
 sys.path.insert(0, str(ROOT / "tools" / "python"))
 from dgv_sim import env as simenv  # noqa: E402  (numpy only; robosuite loads in the workers)
+from dgv_sim.lifetime import die_with_parent, linked  # noqa: E402
 
 
 def parse_config(text):
@@ -57,7 +58,7 @@ def start_dgvd(model, namespace, urdf):
               f'[robot]\nurdf = "{ROOT / "configs" / urdf}"\n')
     cfg.close()
     env = dict(os.environ, DGV_CONFIG_DIR=str(ROOT / "configs"))
-    proc = subprocess.Popen([str(DGVD), "--config", cfg.name], env=env, stdout=subprocess.DEVNULL,
+    proc = subprocess.Popen(linked([str(DGVD), "--config", cfg.name]), env=env, stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE, text=True)
     time.sleep(0.5)
     if proc.poll() is not None:
@@ -66,6 +67,8 @@ def start_dgvd(model, namespace, urdf):
 
 
 def worker(jobs, results, worker_id, common):
+    # A killed run must not leave this worker taking queued episodes (and recording them).
+    die_with_parent(common["parent_pid"])
     import bridge  # robosuite is imported here, once per worker
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     daemons = {}
@@ -87,8 +90,9 @@ def worker(jobs, results, worker_id, common):
                 # Every topic of the episode, for `dgv check-recording` (safety invariants).
                 path = pathlib.Path(common["record"]) / f"{c['name']}_{job['task']}_{job['seed']}.mcap"
                 path.parent.mkdir(parents=True, exist_ok=True)
-                recorder = subprocess.Popen([str(DGVD.parent / "dgv"), "-n", p.namespace, "record", "--out", str(path),
-                                             "--meta", f"config={c['name']}", "--meta", f"seed={job['seed']}"],
+                recorder = subprocess.Popen(linked([str(DGVD.parent / "dgv"), "-n", p.namespace, "record", "--out",
+                                                    str(path), "--meta", f"config={c['name']}",
+                                                    "--meta", f"seed={job['seed']}"]),
                                             stderr=subprocess.DEVNULL)
                 time.sleep(0.3)
             t0 = time.monotonic()
@@ -226,7 +230,8 @@ def main():
             n = max(1, min(args.workers, total))
             for _ in range(n):
                 q_jobs.put(None)
-            common = dict(max_steps=args.max_steps, noise_m=args.noise_m, record=args.record and str(args.record))
+            common = dict(max_steps=args.max_steps, noise_m=args.noise_m, record=args.record and str(args.record),
+                          parent_pid=os.getpid())
             procs = [ctx.Process(target=worker, args=(q_jobs, q_results, k, common)) for k in range(n)]
             for pr in procs:
                 pr.start()

@@ -27,6 +27,7 @@ ROOT = pathlib.Path(__file__).resolve().parents[2]
 DGV = ROOT / "target" / "release" / "dgv"
 sys.path.insert(0, str(ROOT / "tools" / "python"))
 from dgv_sim import env as simenv  # noqa: E402  (numpy only)
+from dgv_sim.lifetime import linked  # noqa: E402
 
 
 def main():
@@ -48,7 +49,7 @@ def main():
         config = out / ".dgvd.toml"
         config.write_text(f'[daemon]\nnamespace = "{namespace}"\n[model]\npath = "{pathlib.Path(args.model).resolve()}"\n'
                           f'[robot]\nurdf = "{ROOT / "configs" / simenv.robot_urdf(args.task, args.layout)}"\n')
-        dgvd = subprocess.Popen([str(DGV.parent / "dgvd"), "--config", str(config)], stderr=subprocess.DEVNULL,
+        dgvd = subprocess.Popen(linked([str(DGV.parent / "dgvd"), "--config", str(config)]), stderr=subprocess.DEVNULL,
                                 env=dict(os.environ, DGV_CONFIG_DIR=str(ROOT / "configs")))
         time.sleep(0.5)
     driver = "dagger" if args.model else "expert"
@@ -60,8 +61,9 @@ def main():
             continue
         outcome = out / f".episode_{seed:05d}.json"
         partial = out / f".episode_{seed:05d}.mcap.partial"
-        recorder = subprocess.Popen([str(DGV), "-n", namespace, "record", "--out", str(partial), "--meta-file", str(outcome),
-                                     "--meta", f"task={args.task}", "--meta", f"layout={args.layout}", "--meta", f"driver={driver}"],
+        recorder = subprocess.Popen(linked([str(DGV), "-n", namespace, "record", "--out", str(partial), "--meta-file",
+                                            str(outcome), "--meta", f"task={args.task}", "--meta", f"layout={args.layout}",
+                                            "--meta", f"driver={driver}"]),
                                     stderr=subprocess.DEVNULL)
         time.sleep(0.3)
         drive = ["--driver", "dgvd", "--label-with-expert", "--mix", str(args.mix)] if args.model else ["--driver", "expert"]
@@ -69,7 +71,7 @@ def main():
                "--task", args.task, "--layout", args.layout, "--seed", str(seed)]
         if not args.no_perturb:
             cmd.append("--perturb")
-        run = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT / "tools/python")
+        run = subprocess.run(linked(cmd), capture_output=True, text=True, cwd=ROOT / "tools/python")
         result = next((json.loads(l) for l in run.stdout.splitlines() if l.startswith("{")), None)
         if result is not None:
             outcome.write_text(json.dumps({"seed": str(seed), "success": str(result["success"]).lower(), "steps": str(result["steps"]),
