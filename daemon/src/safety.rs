@@ -10,9 +10,8 @@
 //! *away* from a contact that the measured configuration already has). When already the first
 //! step would cross a margin, that step is slid along it instead (the part of its motion
 //! into the margin projected out, re-checked exactly), and only a step that cannot be slid
-//! is held. The transition from the
-//! measured state into the first target is left to ruckig, which is exact for jerk limits; what
-//! ruckig then commands, and the brake from where the next cycle takes over, are checked again
+//! is held. The transition from the measured state into the first target is left to ruckig,
+//! which is exact for jerk limits; what ruckig then commands, and the brake from where the next cycle takes over, are checked again
 //! with [`SafetyFilter::check_path`], so a plan is only sent if stopping after it is safe too.
 
 use dgv_ipc::limits::{JOINT_COUNT, SAFETY_REASON_COUNT};
@@ -85,6 +84,14 @@ pub struct SafetyFilter {
     collision: CollisionModel,
     frames: Vec<Isometry3<f64>>,
     out: FilteredChunk,
+}
+
+/// The box targets are kept in for joint `j`: its position limits less [`POSITION_MARGIN_RAD`].
+fn position_box(limits: &JointLimits, j: usize) -> (f64, f64) {
+    (
+        limits.position_min_rad[j] + POSITION_MARGIN_RAD,
+        limits.position_max_rad[j] - POSITION_MARGIN_RAD,
+    )
 }
 
 /// The distance of `reason`'s class in `c` and that class's margin.
@@ -196,9 +203,11 @@ impl SafetyFilter {
         self.out.slowdown = 1.0;
         self.out.steps = 0;
         let l = &self.limits;
-        let lo = |j: usize| l.position_min_rad[j] + POSITION_MARGIN_RAD;
-        let hi = |j: usize| l.position_max_rad[j] - POSITION_MARGIN_RAD;
-        let start: [f64; JOINT_COUNT] = core::array::from_fn(|j| measured_rad[j].clamp(lo(j), hi(j)));
+        let clamp = |j: usize, q: f64| {
+            let (lo, hi) = position_box(l, j);
+            q.clamp(lo, hi)
+        };
+        let start: [f64; JOINT_COUNT] = core::array::from_fn(|j| clamp(j, measured_rad[j]));
 
         if increments_rad[..steps].iter().flatten().any(|d| !d.is_finite()) {
             self.out.interventions[SafetyReason::NonFiniteOutput as usize] += 1;
@@ -211,7 +220,7 @@ impl SafetyFilter {
         for (k, increment) in increments_rad[..steps].iter().enumerate() {
             for j in 0..JOINT_COUNT {
                 let wanted = q[j] + increment[j];
-                q[j] = wanted.clamp(lo(j), hi(j));
+                q[j] = clamp(j, wanted);
                 clamped |= q[j] != wanted;
             }
             self.out.targets_rad[k] = q;
@@ -294,8 +303,8 @@ impl SafetyFilter {
     /// `first` with the part of its motion from `start` that would cross a margin removed:
     /// while a class is violated, the step is moved along the finite-difference gradient of
     /// that class's distance at `start` (over the `moving` joints only) by the distance still
-    /// missing, towards the boundary just outside the margin — or, where the measured configuration is already
-    /// inside it, onto not coming any closer. The result is checked exactly for every class
+    /// missing, towards the boundary just outside the margin — or, where the measured
+    /// configuration is already inside it, onto not coming any closer. The result is checked exactly for every class
     /// and kept within the position and per-step velocity limits; `None` when no such step is
     /// found within [`SLIDE_ITERATIONS`] (the caller holds).
     fn slide_along_margin(
@@ -309,6 +318,9 @@ impl SafetyFilter {
     ) -> Option<[f64; JOINT_COUNT]> {
         let margins = self.margins;
         let mut step: [f64; JOINT_COUNT] = core::array::from_fn(|j| first[j] - start[j]);
+        // The gradient at start of the class last projected for (the same class again reuses it).
+        let mut gradient_of: Option<SafetyReason> = None;
+        let mut gradient = [0.0; JOINT_COUNT];
         for _ in 0..SLIDE_ITERATIONS {
             let q: [f64; JOINT_COUNT] = core::array::from_fn(|j| start[j] + step[j]);
             let clearance = self.clearance_at(&q, objects);
@@ -316,12 +328,15 @@ impl SafetyFilter {
                 return Some(q);
             };
             let (d_now, margin) = class_distance(now, reason, margins);
-            let mut gradient = [0.0; JOINT_COUNT];
-            for j in (0..JOINT_COUNT).filter(|&j| moving[j]) {
-                let mut probe = *start;
-                probe[j] += GRADIENT_STEP_RAD;
-                let probed = self.clearance_at(&probe, objects);
-                gradient[j] = (class_distance(&probed, reason, margins).0 - d_now) / GRADIENT_STEP_RAD;
+            if gradient_of != Some(reason) {
+                gradient = [0.0; JOINT_COUNT];
+                for j in (0..JOINT_COUNT).filter(|&j| moving[j]) {
+                    let mut probe = *start;
+                    probe[j] += GRADIENT_STEP_RAD;
+                    let probed = self.clearance_at(&probe, objects);
+                    gradient[j] = (class_distance(&probed, reason, margins).0 - d_now) / GRADIENT_STEP_RAD;
+                }
+                gradient_of = Some(reason);
             }
             let norm2: f64 = gradient.iter().map(|g| g * g).sum();
             if norm2 < 1e-12 {
@@ -335,8 +350,7 @@ impl SafetyFilter {
             let mut ratio = 1.0f64;
             for j in 0..JOINT_COUNT {
                 step[j] += correction * gradient[j];
-                let lo = l.position_min_rad[j] + POSITION_MARGIN_RAD;
-                let hi = l.position_max_rad[j] - POSITION_MARGIN_RAD;
+                let (lo, hi) = position_box(l, j);
                 step[j] = (start[j] + step[j]).clamp(lo, hi) - start[j];
                 ratio = ratio.max(step[j].abs() / (l.velocity_max_rad_s[j] * dt));
             }

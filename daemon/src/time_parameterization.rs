@@ -29,15 +29,35 @@ impl TimeParameterizer {
         }
     }
 
-    fn input_from(&self, measured: &JointState) -> RuckigInput<JOINT_COUNT> {
+    /// Input from the state (`position`, `velocity`, `acceleration`) with the joint limits.
+    fn input_from(
+        &self,
+        position: &[f64; JOINT_COUNT],
+        velocity: &[f64; JOINT_COUNT],
+        acceleration: &[f64; JOINT_COUNT],
+    ) -> RuckigInput<JOINT_COUNT> {
         let l = &self.limits;
         let mut input = RuckigInput::at_rest(
-            &measured.position_rad,
+            position,
             &l.velocity_max_rad_s,
             &l.acceleration_max_rad_s2,
             &l.jerk_max_rad_s3,
         );
-        input.current_velocity = measured.velocity_rad_s;
+        input.current_velocity = *velocity;
+        input.current_acceleration = *acceleration;
+        input
+    }
+
+    /// Input braking from that state to standstill, each joint as fast as it can.
+    fn brake_input(
+        &self,
+        position: &[f64; JOINT_COUNT],
+        velocity: &[f64; JOINT_COUNT],
+        acceleration: &[f64; JOINT_COUNT],
+    ) -> RuckigInput<JOINT_COUNT> {
+        let mut input = self.input_from(position, velocity, acceleration);
+        input.control_interface = ControlInterface::Velocity as i32;
+        input.synchronization = Synchronization::None as i32;
         input
     }
 
@@ -50,7 +70,11 @@ impl TimeParameterizer {
         min_duration_s: f64,
         out: &mut ActionIncrements,
     ) -> Result<f64, RuckigResult> {
-        let mut input = self.input_from(measured);
+        let mut input = self.input_from(
+            &measured.position_rad,
+            &measured.velocity_rad_s,
+            &[0.0; JOINT_COUNT],
+        );
         input.target_position = *target_rad;
         input.minimum_duration = min_duration_s;
         self.plan_and_sample(&input, measured, out)
@@ -58,9 +82,11 @@ impl TimeParameterizer {
 
     /// Brakes from the measured velocity to standstill, each joint as fast as it can.
     pub fn brake(&mut self, measured: &JointState, out: &mut ActionIncrements) -> Result<f64, RuckigResult> {
-        let mut input = self.input_from(measured);
-        input.control_interface = ControlInterface::Velocity as i32;
-        input.synchronization = Synchronization::None as i32;
+        let input = self.brake_input(
+            &measured.position_rad,
+            &measured.velocity_rad_s,
+            &[0.0; JOINT_COUNT],
+        );
         self.plan_and_sample(&input, measured, out)
     }
 
@@ -77,17 +103,7 @@ impl TimeParameterizer {
             return Ok(0);
         }
         let (p, v, a) = self.otg.at_time(from_s);
-        let l = &self.limits;
-        let mut input = RuckigInput::at_rest(
-            &p,
-            &l.velocity_max_rad_s,
-            &l.acceleration_max_rad_s2,
-            &l.jerk_max_rad_s3,
-        );
-        input.current_velocity = v;
-        input.current_acceleration = a;
-        input.control_interface = ControlInterface::Velocity as i32;
-        input.synchronization = Synchronization::None as i32;
+        let input = self.brake_input(&p, &v, &a);
         let (result, duration) = self.otg.calculate(&input);
         if !result.is_ok() {
             return Err(result);

@@ -395,6 +395,31 @@ fn box_ahead_of_the_hand(fk: &Kinematics, q: &[f64; 14], gap_m: f64) -> ObjectBo
     }
 }
 
+/// `parameterize_checked` with two coverage periods of 50 ms against `obstacle`: the result
+/// and the interventions it counted.
+fn send(
+    filter: &mut SafetyFilter,
+    timing: &mut TimeParameterizer,
+    check: &mut PathCheck,
+    state: &JointState,
+    obstacle: &ObjectBox,
+    message: &mut ActionIncrements,
+) -> (Result<usize, PlanRefusal>, [u32; 8]) {
+    let mut dropped = [0; 8];
+    let result = parameterize_checked(
+        filter,
+        timing,
+        check,
+        state,
+        2,
+        0.05,
+        &[*obstacle],
+        message,
+        &mut dropped,
+    );
+    (result, dropped)
+}
+
 #[test]
 fn a_plan_is_sent_only_if_its_samples_and_the_brake_after_it_keep_the_margin() {
     let (mut filter, limits, fk) = setup();
@@ -442,17 +467,13 @@ fn a_plan_is_sent_only_if_its_samples_and_the_brake_after_it_keep_the_margin() {
         "the scenario must overshoot into the margin"
     );
 
-    let mut dropped = [0; 8];
-    let refused = parameterize_checked(
+    let (refused, dropped) = send(
         &mut filter,
         &mut timing,
         &mut check,
         &moving,
-        2,
-        period_s,
-        &[obstacle],
+        &obstacle,
         &mut message,
-        &mut dropped,
     );
     assert_eq!(
         refused,
@@ -474,17 +495,13 @@ fn a_plan_is_sent_only_if_its_samples_and_the_brake_after_it_keep_the_margin() {
         None,
         "10 ms of samples are clear"
     );
-    let mut dropped = [0; 8];
-    let refused = parameterize_checked(
+    let (refused, _) = send(
         &mut filter,
         &mut short_timing,
         &mut short_check,
         &moving,
-        2,
-        period_s,
-        &[obstacle],
+        &obstacle,
         &mut message,
-        &mut dropped,
     );
     assert_eq!(
         refused,
@@ -492,18 +509,14 @@ fn a_plan_is_sent_only_if_its_samples_and_the_brake_after_it_keep_the_margin() {
     );
 
     // At rest the same plan is sent whole.
-    let mut dropped = [0; 8];
     let resting = state(start, [0.0; 14]);
-    let sent = parameterize_checked(
+    let (sent, dropped) = send(
         &mut filter,
         &mut timing,
         &mut check,
         &resting,
-        2,
-        period_s,
-        &[obstacle],
+        &obstacle,
         &mut message,
-        &mut dropped,
     );
     assert_eq!(sent, Ok(2));
     assert_eq!(dropped, [0; 8]);
@@ -544,7 +557,7 @@ fn arm0_reaching() -> [f64; 14] {
     core::array::from_fn(|j| if j < 7 { arm0[j] } else { HOME[j - 7] })
 }
 
-/// A 0.3 m × 0.3 m slab whose top is `gap_m` below the lowest point of arm 0 at `q`.
+/// A 0.3 m × 0.3 m slab under arm 0's hand, raised until arm 0 at `q` is `clearance_m` from it.
 fn slab_under_arm0(filter: &mut SafetyFilter, fk: &Kinematics, q: &[f64; 14], clearance_m: f64) -> ObjectBox {
     let mut frames = fk.frame_buffer();
     fk.compute(q, &mut frames);
