@@ -7,6 +7,14 @@
       <origin xyz="-0.02835 -5e-05 0.03315" rpy="0 0.9988358357 0.001763666602"/>
       <geometry><capsule radius="0.1059" length="0.0674325589"/></geometry>
     </collision>
+    <collision>
+      <origin xyz="-0.02 0 -0.28" rpy="0 0 0"/>
+      <geometry><box size="0.36 0.36 0.62"/></geometry>
+    </collision>
+    <collision>
+      <origin xyz="-0.325 0 -0.37" rpy="0 0 0"/>
+      <geometry><box size="0.22 0.4 0.53"/></geometry>
+    </collision>
   </link>
   <joint name="arm0_base_joint" type="fixed">
     <parent link="world"/><child link="arm0_link0"/>
@@ -122,6 +130,14 @@
     <collision>
       <origin xyz="-0.02835 -5e-05 0.03315" rpy="0 0.9988358357 0.001763666602"/>
       <geometry><capsule radius="0.1059" length="0.0674325589"/></geometry>
+    </collision>
+    <collision>
+      <origin xyz="-0.02 0 -0.28" rpy="0 0 0"/>
+      <geometry><box size="0.36 0.36 0.62"/></geometry>
+    </collision>
+    <collision>
+      <origin xyz="-0.325 0 -0.37" rpy="0 0 0"/>
+      <geometry><box size="0.22 0.4 0.53"/></geometry>
     </collision>
   </link>
   <joint name="arm1_base_joint" type="fixed">

@@ -1,7 +1,9 @@
 //! Collision distances of both arms — self, inter-arm and arm–object — with parry3d-f64
 //! (f64 throughout: f32 GJK over-estimates capsule distances by up to 11 mm, DESIGN.md).
 //!
-//! Links are capsules from the URDF's `<collision><capsule>`; objects are the priors' boxes.
+//! Links are capsules from the URDF's `<collision><capsule>`; a `<collision><box>` is a box
+//! fixed to its link (the mount an arm stands on), part of the robot like a link; objects are
+//! the priors' boxes.
 //! Capsule pairs use the exact segment–segment distance minus the radii (negative: depth of
 //! penetration); capsule–box pairs use GJK with a persistent simplex, and EPA (persistent too)
 //! for the penetration depth. Everything is sized at start-up: [`CollisionModel::clearance`]
@@ -46,6 +48,17 @@ struct LinkCapsule {
     radius: f64,
     /// The hand and the links just before it, which may touch a grasped target.
     near_hand: bool,
+}
+
+/// A box fixed in a link's frame (the mount an arm stands on): checked against that arm's
+/// links like a self-collision pair, and against the other arm's like an inter-arm pair.
+#[derive(Debug, Clone)]
+struct FixedBox {
+    frame: usize,
+    chain_position: usize,
+    /// Box centre pose in the link frame.
+    pose: Isometry3<f64>,
+    half_extents: Vector3<f64>,
 }
 
 /// An object box in the world frame.
@@ -175,6 +188,20 @@ impl CapsuleBoxQuery {
         )
     }
 
+    /// The signed distance, exact when the bounding spheres of capsule and box are within
+    /// `exact_within_m` of each other, else that bound (a lower bound of the distance).
+    fn bounded_distance_m(&mut self, capsule: &Capsule, box_pose: &Pose, cuboid: &Cuboid, exact_within_m: f64) -> f64 {
+        let s = &capsule.segment;
+        let centre = (s.a + s.b) * 0.5;
+        let reach = (s.b - s.a).length() * 0.5 + capsule.radius;
+        let lower_bound = (centre - box_pose.translation).length() - reach - cuboid.half_extents.length();
+        if lower_bound > exact_within_m {
+            lower_bound
+        } else {
+            self.capsule_cuboid(capsule, box_pose, cuboid)
+        }
+    }
+
     fn capsule_cuboid(&mut self, capsule: &Capsule, box_pose: &Pose, cuboid: &Cuboid) -> f64 {
         let dir = -box_pose.translation;
         let dir = if dir.length_squared() > 1e-18 {
@@ -203,11 +230,11 @@ impl CapsuleBoxQuery {
 pub struct Clearance {
     /// Between links of the same arm (m).
     pub self_m: f64,
-    /// Capsules of the closest self pair.
+    /// Parts of the closest self pair (see [`CollisionModel::part_frame`]).
     pub self_pair: (usize, usize),
     /// Between the two arms (m).
     pub inter_arm_m: f64,
-    /// Capsules of the closest inter-arm pair.
+    /// Parts of the closest inter-arm pair.
     pub inter_arm_pair: (usize, usize),
     /// Between an arm and an object (m).
     pub object_m: f64,
@@ -220,6 +247,12 @@ pub struct CollisionModel {
     capsules: Vec<LinkCapsule>,
     self_pairs: Vec<(usize, usize)>,
     inter_arm_pairs: Vec<(usize, usize)>,
+    fixed_boxes: Vec<FixedBox>,
+    /// (capsule, fixed box) pairs counted as self collision, then as inter-arm collision.
+    self_box_pairs: Vec<(usize, usize)>,
+    inter_arm_box_pairs: Vec<(usize, usize)>,
+    /// World poses of the fixed boxes in the last query.
+    fixed_box_world: Vec<Pose>,
     world: Vec<Capsule>,
     /// Capsule × object signed distances of the last query (row-major by capsule).
     link_object_m: Vec<f64>,
@@ -249,6 +282,7 @@ impl CollisionModel {
         max_objects: usize,
     ) -> Result<Self, RobotModelError> {
         let mut capsules = Vec::new();
+        let mut fixed_boxes = Vec::new();
         let mut geometric_links = std::collections::BTreeMap::<usize, usize>::new();
         for (frame, name) in fk.frame_names().iter().enumerate() {
             let link = robot.links.iter().find(|l| &l.name == name).ok_or_else(|| {
@@ -265,12 +299,39 @@ impl CollisionModel {
                 *links_before += 1;
             }
             for collision in &link.collision {
-                let urdf_rs::Geometry::Capsule { radius, length } = collision.geometry else {
-                    return Err(RobotModelError::BadLimit {
-                        joint: name.clone(),
-                        limit: "collision",
-                        problem: "must be a <capsule radius length> (the planner checks capsules)".into(),
-                    });
+                let [x, y, z] = collision.origin.xyz.0;
+                let [r, p, yaw] = collision.origin.rpy.0;
+                let origin = Isometry3::from_parts(
+                    Vector3::new(x, y, z).into(),
+                    UnitQuaternion::from_euler_angles(r, p, yaw),
+                );
+                let (radius, length) = match collision.geometry {
+                    urdf_rs::Geometry::Capsule { radius, length } => (radius, length),
+                    urdf_rs::Geometry::Box { ref size } => {
+                        let [sx, sy, sz] = size.0;
+                        if !(sx > 0.0 && sy > 0.0 && sz > 0.0) {
+                            return Err(RobotModelError::BadLimit {
+                                joint: name.clone(),
+                                limit: "collision",
+                                problem: format!("box size {sx} {sy} {sz} must be positive"),
+                            });
+                        }
+                        fixed_boxes.push(FixedBox {
+                            frame,
+                            chain_position,
+                            pose: origin,
+                            half_extents: Vector3::new(sx, sy, sz) * 0.5,
+                        });
+                        continue;
+                    }
+                    _ => {
+                        return Err(RobotModelError::BadLimit {
+                            joint: name.clone(),
+                            limit: "collision",
+                            problem: "must be a <capsule radius length> or a <box size> (the planner checks capsules and boxes)"
+                                .into(),
+                        })
+                    }
                 };
                 if !(radius > 0.0 && length >= 0.0) {
                     return Err(RobotModelError::BadLimit {
@@ -279,12 +340,6 @@ impl CollisionModel {
                         problem: format!("capsule radius {radius} / length {length} must be positive"),
                     });
                 }
-                let [x, y, z] = collision.origin.xyz.0;
-                let [r, p, yaw] = collision.origin.rpy.0;
-                let origin = Isometry3::from_parts(
-                    Vector3::new(x, y, z).into(),
-                    UnitQuaternion::from_euler_angles(r, p, yaw),
-                );
                 let half = length / 2.0;
                 capsules.push(LinkCapsule {
                     frame,
@@ -309,6 +364,18 @@ impl CollisionModel {
                 }
             }
         }
+        let mut self_box_pairs = Vec::new();
+        let mut inter_arm_box_pairs = Vec::new();
+        for (b, fixed) in fixed_boxes.iter().enumerate() {
+            let box_arm = fk.arm_of_frame(fixed.frame);
+            for (c, capsule) in capsules.iter().enumerate() {
+                if capsule.arm != box_arm {
+                    inter_arm_box_pairs.push((c, b));
+                } else if capsule.chain_position.abs_diff(fixed.chain_position) >= MIN_CHAIN_SEPARATION {
+                    self_box_pairs.push((c, b));
+                }
+            }
+        }
         let world = capsules
             .iter()
             .map(|c| Capsule::new(to_parry(&c.a), to_parry(&c.b), c.radius))
@@ -318,6 +385,10 @@ impl CollisionModel {
             capsules,
             self_pairs,
             inter_arm_pairs,
+            fixed_box_world: vec![Pose::IDENTITY; fixed_boxes.len()],
+            fixed_boxes,
+            self_box_pairs,
+            inter_arm_box_pairs,
             world,
             max_objects,
             exact_within_m: DEFAULT_EXACT_WITHIN_M,
@@ -348,9 +419,26 @@ impl CollisionModel {
         self.capsules[capsule].frame
     }
 
-    /// Self-collision and inter-arm pairs checked.
+    /// Number of parts a [`Clearance`] self or inter-arm pair names: the capsules, then the
+    /// fixed boxes (index `capsule_count() + k` is box `k`).
+    pub fn part_count(&self) -> usize {
+        self.capsules.len() + self.fixed_boxes.len()
+    }
+
+    /// FK frame index of part `part` (a capsule or, from `capsule_count()` on, a fixed box).
+    pub fn part_frame(&self, part: usize) -> usize {
+        match part.checked_sub(self.capsules.len()) {
+            Some(b) => self.fixed_boxes[b].frame,
+            None => self.capsules[part].frame,
+        }
+    }
+
+    /// Self-collision and inter-arm pairs checked, fixed-box pairs included.
     pub fn pair_counts(&self) -> (usize, usize) {
-        (self.self_pairs.len(), self.inter_arm_pairs.len())
+        (
+            self.self_pairs.len() + self.self_box_pairs.len(),
+            self.inter_arm_pairs.len() + self.inter_arm_box_pairs.len(),
+        )
     }
 
     /// Signed distance between capsule `capsule` and object `object` from the last
@@ -392,24 +480,36 @@ impl CollisionModel {
                 (out.inter_arm_m, out.inter_arm_pair) = (d, pair);
             }
         }
+        for (world, fixed) in self.fixed_box_world.iter_mut().zip(&self.fixed_boxes) {
+            *world = pose_to_parry(&(frames[fixed.frame] * fixed.pose));
+        }
+        let boxes_from = self.capsules.len();
+        for (pairs, distance, pair) in [
+            (&self.self_box_pairs, &mut out.self_m, &mut out.self_pair),
+            (&self.inter_arm_box_pairs, &mut out.inter_arm_m, &mut out.inter_arm_pair),
+        ] {
+            for &(c, b) in pairs.iter() {
+                let he = self.fixed_boxes[b].half_extents;
+                let d = self.boxes.bounded_distance_m(
+                    &self.world[c],
+                    &self.fixed_box_world[b],
+                    &Cuboid::new(Vector::new(he.x, he.y, he.z)),
+                    self.exact_within_m,
+                );
+                if d < *distance {
+                    (*distance, *pair) = (d, (c, boxes_from + b));
+                }
+            }
+        }
         self.link_object_m.fill(f64::INFINITY);
         for (o, object) in objects.iter().take(self.max_objects).enumerate() {
             let box_pose = pose_to_parry(&object.pose);
             let he = object.half_extents;
             let cuboid = Cuboid::new(Vector::new(he.x, he.y, he.z));
-            let box_centre = box_pose.translation;
-            let box_radius = he.norm();
             for c in 0..self.capsules.len() {
-                let capsule = self.world[c];
-                let s = &capsule.segment;
-                let centre = (s.a + s.b) * 0.5;
-                let reach = (s.b - s.a).length() * 0.5 + capsule.radius;
-                let lower_bound = (centre - box_centre).length() - reach - box_radius;
-                let d = if lower_bound > self.exact_within_m {
-                    lower_bound
-                } else {
-                    self.boxes.capsule_cuboid(&capsule, &box_pose, &cuboid)
-                };
+                let d = self
+                    .boxes
+                    .bounded_distance_m(&self.world[c], &box_pose, &cuboid, self.exact_within_m);
                 self.link_object_m[c * self.max_objects + o] = d;
                 let exempt = object.target && self.capsules[c].near_hand;
                 if !exempt && d < out.object_m {

@@ -106,8 +106,9 @@ fn the_home_pose_is_free_of_every_collision_class() {
     assert!(c.inter_arm_m > 0.3, "{c:?}");
     assert_eq!(c.object_m, f64::INFINITY);
     let (self_pairs, inter_pairs) = model.pair_counts();
+    // 9 × 9 capsule pairs, and each arm's 9 capsules against the other arm's 2 mount boxes.
     assert!(
-        self_pairs > 20 && inter_pairs == 81,
+        self_pairs > 20 && inter_pairs == 81 + 2 * 9 * 2,
         "{self_pairs} self, {inter_pairs} inter-arm pairs"
     );
 }
@@ -191,4 +192,34 @@ fn the_broad_phase_only_ever_under_estimates_far_distances() {
         }
     }
     assert!(bounded > 0, "some far pairs took the fast path");
+}
+
+#[test]
+fn a_hand_folded_down_beside_its_base_collides_with_the_pedestal_it_stands_on() {
+    let (fk, mut model) = model();
+    let mut frames = fk.frame_buffer();
+    // Shoulder forward, elbow folded back: arm 0's hand ends low beside its own base.
+    let mut q = both(HOME);
+    q[..7].copy_from_slice(&[0.0, 1.2, 0.0, -2.5, 0.0, 2.5, 0.785]);
+    fk.compute(&q, &mut frames);
+    let c = model.clearance(&frames, &[]);
+    assert!(c.self_m < -0.05, "{c:?}");
+    let (link, part) = c.self_pair;
+    assert_eq!(fk.frame_names()[model.part_frame(link)], "arm0_hand");
+    assert!(part >= model.capsule_count(), "the other part is a fixed box: {c:?}");
+    assert_eq!(fk.frame_names()[model.part_frame(part)], "arm0_link0");
+
+    // The same robot without its mount boxes sees nothing there: the links keep 3 cm.
+    let mut robot = urdf_rs::read_file(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../configs/robots/dual_panda.urdf"
+    ))
+    .unwrap();
+    for link in &mut robot.links {
+        link.collision
+            .retain(|c| !matches!(c.geometry, urdf_rs::Geometry::Box { .. }));
+    }
+    let mut bare = CollisionModel::from_urdf(&robot, &fk, 8).unwrap();
+    assert_eq!(bare.part_count(), bare.capsule_count());
+    assert!(bare.clearance(&frames, &[]).self_m > 0.02);
 }

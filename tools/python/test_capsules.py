@@ -1,6 +1,6 @@
 """The robot models' collision capsules contain the Panda collision meshes robosuite simulates
-(their convex hulls, which is what MuJoCo collides), and the shipped URDFs are what the
-generator writes from that capsule table.
+(their convex hulls, which is what MuJoCo collides), their mount boxes the mount each Panda
+stands on, and the shipped URDFs are what the generator writes from those tables.
 
     .venv/bin/python -m unittest tools/python/test_capsules.py
 """
@@ -12,6 +12,48 @@ ROOT = pathlib.Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "tools" / "robot"))
 import fit_capsules  # noqa: E402
 import make_dual_panda_urdf  # noqa: E402
+
+
+def mount_points(task, layout):
+    """Surface points of robosuite's mount collision geoms (`fixed_mount*_pedestal_col`, a
+    cylinder, and `fixed_mount*_controller_box_col`, a box), in each arm's base frame:
+    {(robot, geom): N×3}."""
+    import numpy as np
+    sys.path.insert(0, str(ROOT / "tools" / "python"))
+    from dgv_sim.env import make_env
+
+    env = make_env(task, layout=layout)
+    env.reset()
+    m, d = env.sim.model, env.sim.data
+    out = {}
+    for r in (0, 1):
+        base = m.body_name2id(f"robot{r}_base")
+        rot, pos = d.xmat[base].reshape(3, 3), d.xpos[base]
+        for geom in ("pedestal_col", "controller_box_col"):
+            g = m.geom_name2id(f"fixed_mount{r}_{geom}")
+            size = m.geom_size[g]
+            if geom == "pedestal_col":  # cylinder: radius, half height
+                a = np.linspace(0, 2 * np.pi, 73)
+                local = np.array([[size[0] * np.cos(t), size[0] * np.sin(t), z * size[1]]
+                                  for t in a for z in (-1, 1)])
+            else:
+                local = np.array([[sx * size[0], sy * size[1], sz * size[2]]
+                                  for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
+            world = d.geom_xpos[g] + local @ d.geom_xmat[g].reshape(3, 3).T
+            out[(r, geom)] = (world - pos) @ rot
+    env.close()
+    return out
+
+
+def outside_boxes_m(points, boxes):
+    """How far the point furthest outside every box (centre, half extents) lies outside (m)."""
+    import numpy as np
+
+    worst = 0.0
+    for p in points:
+        best = min(float(np.max(np.abs(np.asarray(p) - c) - np.asarray(h))) for c, h in boxes)
+        worst = max(worst, best)
+    return worst
 
 
 class CapsuleCoverageTest(unittest.TestCase):
@@ -26,6 +68,18 @@ class CapsuleCoverageTest(unittest.TestCase):
         (a, b, r), = make_dual_panda_urdf.CAPSULES["link6"]
         points = fit_capsules.link_vertices("link6")
         self.assertGreater(fit_capsules.outside_m(points, [(a, b, r - 0.01)]), 0.005)
+
+    def test_the_mount_boxes_contain_the_mount_robosuite_stands_each_arm_on(self):
+        for task, layout in (("TwoArmLift", "opposed"), ("TwoArmHandover", "parallel")):
+            points = mount_points(task, layout)
+            for (robot, geom), p in points.items():
+                with self.subTest(task=task, layout=layout, robot=robot, geom=geom):
+                    self.assertLessEqual(outside_boxes_m(p, make_dual_panda_urdf.MOUNT_BOXES), 1e-6)
+
+    def test_a_pedestal_box_a_centimetre_too_narrow_is_reported(self):
+        points = mount_points("TwoArmLift", "opposed")[(0, "pedestal_col")]
+        (centre, (hx, hy, hz)), rest = make_dual_panda_urdf.MOUNT_BOXES[0], make_dual_panda_urdf.MOUNT_BOXES[1:]
+        self.assertGreater(outside_boxes_m(points, [(centre, (hx - 0.01, hy, hz))] + rest), 0.005)
 
     def test_the_shipped_urdfs_are_the_generators_output(self):
         for stem in make_dual_panda_urdf.LAYOUTS:

@@ -49,6 +49,17 @@ CAPSULES = {
     "hand": [((-0.0001, -0.0758, 0.0212), (-0.0001, 0.0600, 0.0315), 0.0508)],
 }
 
+# The fixed mount robosuite stands every Panda on, as boxes in link0's (the base's) frame:
+# (centre xyz, half extents xyz) in m. Read off env.sim (the same for every task, layout and
+# arm): `fixed_mount*_pedestal_col` is a cylinder of radius 0.18 m and half-height 0.31 m
+# centred at (-0.02, 0, -0.28), here its bounding box, whose top is 3 cm above the base frame;
+# `fixed_mount*_controller_box_col` is a box behind and below the arm. A hand folded down
+# beside the base meets the pedestal top (it did, measured, in DGV Handover episodes).
+MOUNT_BOXES = [
+    ((-0.02, 0.0, -0.28), (0.18, 0.18, 0.31)),
+    ((-0.325, 0.0, -0.37), (0.11, 0.2, 0.265)),
+]
+
 LAYOUTS = {
     # file stem: {arm prefix: (x, y, z, yaw)}
     "dual_panda": {"arm0": (0.0, -0.56, 0.912, math.pi / 2), "arm1": (0.0, 0.56, 0.912, -math.pi / 2)},
@@ -82,14 +93,24 @@ def capsule_geometry(start, end, radius):
     )
 
 
-def link(name, capsule_key=None):
+def box_geometry(centre, half):
+    """URDF <collision> for an axis-aligned box (the planner keeps it fixed in its link)."""
+    return (
+        f'    <collision>\n      <origin xyz="{f(centre[0])} {f(centre[1])} {f(centre[2])}" rpy="0 0 0"/>\n'
+        f'      <geometry><box size="{f(2 * half[0])} {f(2 * half[1])} {f(2 * half[2])}"/></geometry>\n'
+        f"    </collision>\n"
+    )
+
+
+def link(name, capsule_key=None, boxes=()):
     body = "".join(capsule_geometry(*c) for c in CAPSULES[capsule_key]) if capsule_key else ""
+    body += "".join(box_geometry(*b) for b in boxes)
     return f'  <link name="{name}">\n{body}  </link>\n'
 
 
 def arm(prefix, base):
     x, y, z, yaw = base
-    out = [link(f"{prefix}_link0", "link0")]
+    out = [link(f"{prefix}_link0", "link0", MOUNT_BOXES)]
     out.append(
         f'  <joint name="{prefix}_base_joint" type="fixed">\n'
         f'    <parent link="world"/><child link="{prefix}_link0"/>\n'

@@ -339,13 +339,14 @@ fn check_config(file: Option<PathBuf>) -> Result<(), Error> {
     };
     let robot = RobotModel::load(&config.robot.urdf, config.graph.max_objects)?;
     println!(
-        "config OK: {} Hz, W={}, max_objects={}, urdf {} ({} frames, {} collision capsules), model {}",
+        "config OK: {} Hz, W={}, max_objects={}, urdf {} ({} frames, {} collision capsules, {} fixed boxes), model {}",
         config.daemon.rate_hz,
         config.graph.window,
         config.graph.max_objects,
         config.robot.urdf.display(),
         robot.kinematics.frame_count(),
         robot.collision.capsule_count(),
+        robot.collision.part_count() - robot.collision.capsule_count(),
         config
             .model
             .path
@@ -1022,8 +1023,16 @@ fn check_recordings(files: &[PathBuf], config: Option<&std::path::Path>) -> Resu
     let mut safety_holds = 0u64;
     // Closest approach of the measured joint states, per kind: (m, pair).
     let mut measured: [(f64, String); 3] = core::array::from_fn(|_| (f64::INFINITY, String::new()));
-    let capsule_links: Vec<String> = (0..robot.collision.capsule_count())
-        .map(|c| robot.kinematics.frame_names()[robot.collision.capsule_frame(c)].clone())
+    // Names of the collision parts: a capsule by its link, a fixed box as "<link> box <k>".
+    let capsule_count = robot.collision.capsule_count();
+    let capsule_links: Vec<String> = (0..robot.collision.part_count())
+        .map(|c| {
+            let link = &robot.kinematics.frame_names()[robot.collision.part_frame(c)];
+            match c.checked_sub(capsule_count) {
+                Some(k) => format!("{link} box {k}"),
+                None => link.clone(),
+            }
+        })
         .collect();
     let capsule_link = |c: usize| capsule_links[c].clone();
     for file in files {
