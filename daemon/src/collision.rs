@@ -190,7 +190,13 @@ impl CapsuleBoxQuery {
 
     /// The signed distance, exact when the bounding spheres of capsule and box are within
     /// `exact_within_m` of each other, else that bound (a lower bound of the distance).
-    fn bounded_distance_m(&mut self, capsule: &Capsule, box_pose: &Pose, cuboid: &Cuboid, exact_within_m: f64) -> f64 {
+    fn bounded_distance_m(
+        &mut self,
+        capsule: &Capsule,
+        box_pose: &Pose,
+        cuboid: &Cuboid,
+        exact_within_m: f64,
+    ) -> f64 {
         let s = &capsule.segment;
         let centre = (s.a + s.b) * 0.5;
         let reach = (s.b - s.a).length() * 0.5 + capsule.radius;
@@ -486,7 +492,11 @@ impl CollisionModel {
         let boxes_from = self.capsules.len();
         for (pairs, distance, pair) in [
             (&self.self_box_pairs, &mut out.self_m, &mut out.self_pair),
-            (&self.inter_arm_box_pairs, &mut out.inter_arm_m, &mut out.inter_arm_pair),
+            (
+                &self.inter_arm_box_pairs,
+                &mut out.inter_arm_m,
+                &mut out.inter_arm_pair,
+            ),
         ] {
             for &(c, b) in pairs.iter() {
                 let he = self.fixed_boxes[b].half_extents;
@@ -507,9 +517,9 @@ impl CollisionModel {
             let he = object.half_extents;
             let cuboid = Cuboid::new(Vector::new(he.x, he.y, he.z));
             for c in 0..self.capsules.len() {
-                let d = self
-                    .boxes
-                    .bounded_distance_m(&self.world[c], &box_pose, &cuboid, self.exact_within_m);
+                let d =
+                    self.boxes
+                        .bounded_distance_m(&self.world[c], &box_pose, &cuboid, self.exact_within_m);
                 self.link_object_m[c * self.max_objects + o] = d;
                 let exempt = object.target && self.capsules[c].near_hand;
                 if !exempt && d < out.object_m {

@@ -206,7 +206,10 @@ fn a_hand_folded_down_beside_its_base_collides_with_the_pedestal_it_stands_on() 
     assert!(c.self_m < -0.05, "{c:?}");
     let (link, part) = c.self_pair;
     assert_eq!(fk.frame_names()[model.part_frame(link)], "arm0_hand");
-    assert!(part >= model.capsule_count(), "the other part is a fixed box: {c:?}");
+    assert!(
+        part >= model.capsule_count(),
+        "the other part is a fixed box: {c:?}"
+    );
     assert_eq!(fk.frame_names()[model.part_frame(part)], "arm0_link0");
 
     // The same robot without its mount boxes sees nothing there: the links keep 3 cm.
