@@ -7,11 +7,11 @@
       <origin xyz="-0.02835 -5e-05 0.03315" rpy="0 0.9988358357 0.001763666602"/>
       <geometry><capsule radius="0.1059" length="0.0674325589"/></geometry>
     </collision>
-    <collision>
+    <collision name="pedestal">
       <origin xyz="-0.02 0 -0.28" rpy="0 0 0"/>
-      <geometry><box size="0.36 0.36 0.62"/></geometry>
+      <geometry><cylinder radius="0.18" length="0.62"/></geometry>
     </collision>
-    <collision>
+    <collision name="controller_box">
       <origin xyz="-0.325 0 -0.37" rpy="0 0 0"/>
       <geometry><box size="0.22 0.4 0.53"/></geometry>
     </collision>
@@ -131,11 +131,11 @@
       <origin xyz="-0.02835 -5e-05 0.03315" rpy="0 0.9988358357 0.001763666602"/>
       <geometry><capsule radius="0.1059" length="0.0674325589"/></geometry>
     </collision>
-    <collision>
+    <collision name="pedestal">
       <origin xyz="-0.02 0 -0.28" rpy="0 0 0"/>
-      <geometry><box size="0.36 0.36 0.62"/></geometry>
+      <geometry><cylinder radius="0.18" length="0.62"/></geometry>
     </collision>
-    <collision>
+    <collision name="controller_box">
       <origin xyz="-0.325 0 -0.37" rpy="0 0 0"/>
       <geometry><box size="0.22 0.4 0.53"/></geometry>
     </collision>

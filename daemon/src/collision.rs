@@ -1,9 +1,9 @@
 //! Collision distances of both arms — self, inter-arm and arm–object — with parry3d-f64
 //! (f64 throughout: f32 GJK over-estimates capsule distances by up to 11 mm, DESIGN.md).
 //!
-//! Links are capsules from the URDF's `<collision><capsule>`; a `<collision><box>` is a box
-//! fixed to its link (the mount an arm stands on), part of the robot like a link; objects are
-//! the priors' boxes.
+//! Links are capsules from the URDF's `<collision><capsule>`; a `<collision><box>` or
+//! `<cylinder>` is a shape fixed to its link (the mount an arm stands on), part of the robot
+//! like a link; objects are the priors' boxes.
 //! Capsule pairs use the exact segment–segment distance minus the radii (negative: depth of
 //! penetration); capsule–box pairs use GJK with a persistent simplex, and EPA (persistent too)
 //! for the penetration depth. Everything is sized at start-up: [`CollisionModel::clearance`]
@@ -27,7 +27,7 @@ use parry3d_f64::math::{Pose, Rot3, Vector};
 use parry3d_f64::query::details::distance_segment_segment;
 use parry3d_f64::query::epa::EPA;
 use parry3d_f64::query::gjk::{self, CsoPoint, GJKResult, VoronoiSimplex};
-use parry3d_f64::shape::{Ball, Capsule, Cuboid, Segment};
+use parry3d_f64::shape::{Ball, Capsule, Cuboid, Cylinder, Segment, SupportMap};
 
 use crate::kinematics::Kinematics;
 use crate::robot::RobotModelError;
@@ -50,15 +50,36 @@ struct LinkCapsule {
     near_hand: bool,
 }
 
-/// A box fixed in a link's frame (the mount an arm stands on): checked against that arm's
-/// links like a self-collision pair, and against the other arm's like an inter-arm pair.
+/// The geometry of a [`FixedShape`].
+#[derive(Debug, Clone, Copy)]
+enum FixedGeometry {
+    Cuboid(Cuboid),
+    /// parry's cylinders lie along their local y axis (the pose turns URDF's z onto it).
+    Cylinder(Cylinder),
+}
+
+impl FixedGeometry {
+    /// Radius of the sphere about the shape's centre that contains it (m).
+    fn bounding_radius_m(&self) -> f64 {
+        match self {
+            Self::Cuboid(c) => c.half_extents.length(),
+            Self::Cylinder(c) => c.radius.hypot(c.half_height),
+        }
+    }
+}
+
+/// A box or cylinder fixed in a link's frame (the mount an arm stands on): checked against
+/// that arm's links like a self-collision pair, and against the other arm's like an
+/// inter-arm pair.
 #[derive(Debug, Clone)]
-struct FixedBox {
+struct FixedShape {
     frame: usize,
     chain_position: usize,
-    /// Box centre pose in the link frame.
+    /// Shape centre pose in the link frame.
     pose: Isometry3<f64>,
-    half_extents: Vector3<f64>,
+    geometry: FixedGeometry,
+    /// The URDF `<collision name>`, if any.
+    name: Option<String>,
 }
 
 /// An object box in the world frame.
@@ -181,50 +202,50 @@ impl CapsuleBoxQuery {
     ) -> f64 {
         let capsule = Capsule::new(to_parry(&segment.0), to_parry(&segment.1), radius);
         let he = object.half_extents;
-        self.capsule_cuboid(
+        self.capsule_convex(
             &capsule,
             &pose_to_parry(&object.pose),
             &Cuboid::new(Vector::new(he.x, he.y, he.z)),
         )
     }
 
-    /// The signed distance, exact when the bounding spheres of capsule and box are within
+    /// The signed distance to a convex `shape` at `pose` whose bounding sphere has radius
+    /// `bounding_radius_m`: exact when the bounding spheres of capsule and shape are within
     /// `exact_within_m` of each other, else that bound (a lower bound of the distance).
-    fn bounded_distance_m(
+    fn bounded_distance_m<S: SupportMap>(
         &mut self,
         capsule: &Capsule,
-        box_pose: &Pose,
-        cuboid: &Cuboid,
+        pose: &Pose,
+        shape: &S,
+        bounding_radius_m: f64,
         exact_within_m: f64,
     ) -> f64 {
         let s = &capsule.segment;
         let centre = (s.a + s.b) * 0.5;
         let reach = (s.b - s.a).length() * 0.5 + capsule.radius;
-        let lower_bound = (centre - box_pose.translation).length() - reach - cuboid.half_extents.length();
+        let lower_bound = (centre - pose.translation).length() - reach - bounding_radius_m;
         if lower_bound > exact_within_m {
             lower_bound
         } else {
-            self.capsule_cuboid(capsule, box_pose, cuboid)
+            self.capsule_convex(capsule, pose, shape)
         }
     }
 
-    fn capsule_cuboid(&mut self, capsule: &Capsule, box_pose: &Pose, cuboid: &Cuboid) -> f64 {
-        let dir = -box_pose.translation;
+    fn capsule_convex<S: SupportMap>(&mut self, capsule: &Capsule, pose: &Pose, shape: &S) -> f64 {
+        let dir = -pose.translation;
         let dir = if dir.length_squared() > 1e-18 {
             dir.normalize()
         } else {
             Vector::X
         };
         self.simplex
-            .reset(CsoPoint::from_shapes(box_pose, capsule, cuboid, dir));
-        match gjk::closest_points(box_pose, capsule, cuboid, f64::MAX, true, &mut self.simplex) {
+            .reset(CsoPoint::from_shapes(pose, capsule, shape, dir));
+        match gjk::closest_points(pose, capsule, shape, f64::MAX, true, &mut self.simplex) {
             GJKResult::ClosestPoints(p1, p2, _) => (p1 - p2).length(),
-            GJKResult::Intersection => {
-                match self.epa.closest_points(box_pose, capsule, cuboid, &self.simplex) {
-                    Some((p1, p2, _)) => -(p1 - p2).length(),
-                    None => 0.0,
-                }
-            }
+            GJKResult::Intersection => match self.epa.closest_points(pose, capsule, shape, &self.simplex) {
+                Some((p1, p2, _)) => -(p1 - p2).length(),
+                None => 0.0,
+            },
             GJKResult::NoIntersection(_) | GJKResult::Proximity(_) => 0.0,
         }
     }
@@ -253,12 +274,12 @@ pub struct CollisionModel {
     capsules: Vec<LinkCapsule>,
     self_pairs: Vec<(usize, usize)>,
     inter_arm_pairs: Vec<(usize, usize)>,
-    fixed_boxes: Vec<FixedBox>,
-    /// (capsule, fixed box) pairs counted as self collision, then as inter-arm collision.
+    fixed_shapes: Vec<FixedShape>,
+    /// (capsule, fixed shape) pairs counted as self collision, then as inter-arm collision.
     self_box_pairs: Vec<(usize, usize)>,
     inter_arm_box_pairs: Vec<(usize, usize)>,
-    /// World poses of the fixed boxes in the last query.
-    fixed_box_world: Vec<Pose>,
+    /// World poses of the fixed shapes in the last query.
+    fixed_shape_world: Vec<Pose>,
     world: Vec<Capsule>,
     /// Capsule × object signed distances of the last query (row-major by capsule).
     link_object_m: Vec<f64>,
@@ -288,7 +309,7 @@ impl CollisionModel {
         max_objects: usize,
     ) -> Result<Self, RobotModelError> {
         let mut capsules = Vec::new();
-        let mut fixed_boxes = Vec::new();
+        let mut fixed_shapes = Vec::new();
         let mut geometric_links = std::collections::BTreeMap::<usize, usize>::new();
         for (frame, name) in fk.frame_names().iter().enumerate() {
             let link = robot.links.iter().find(|l| &l.name == name).ok_or_else(|| {
@@ -322,11 +343,31 @@ impl CollisionModel {
                                 problem: format!("box size {sx} {sy} {sz} must be positive"),
                             });
                         }
-                        fixed_boxes.push(FixedBox {
+                        fixed_shapes.push(FixedShape {
                             frame,
                             chain_position,
                             pose: origin,
-                            half_extents: Vector3::new(sx, sy, sz) * 0.5,
+                            name: collision.name.clone(),
+                            geometry: FixedGeometry::Cuboid(Cuboid::new(Vector::new(sx, sy, sz) * 0.5)),
+                        });
+                        continue;
+                    }
+                    urdf_rs::Geometry::Cylinder { radius, length } => {
+                        if !(radius > 0.0 && length > 0.0) {
+                            return Err(RobotModelError::BadLimit {
+                                joint: name.clone(),
+                                limit: "collision",
+                                problem: format!("cylinder radius {radius} / length {length} must be positive"),
+                            });
+                        }
+                        // URDF's cylinder axis is z, parry's y.
+                        let y_to_z = UnitQuaternion::from_euler_angles(core::f64::consts::FRAC_PI_2, 0.0, 0.0);
+                        fixed_shapes.push(FixedShape {
+                            frame,
+                            chain_position,
+                            pose: origin * Isometry3::from_parts(Vector3::zeros().into(), y_to_z),
+                            name: collision.name.clone(),
+                            geometry: FixedGeometry::Cylinder(Cylinder::new(length / 2.0, radius)),
                         });
                         continue;
                     }
@@ -334,7 +375,7 @@ impl CollisionModel {
                         return Err(RobotModelError::BadLimit {
                             joint: name.clone(),
                             limit: "collision",
-                            problem: "must be a <capsule radius length> or a <box size> (the planner checks capsules and boxes)"
+                            problem: "must be a <capsule radius length>, a <box size> or a <cylinder radius length> (boxes and cylinders stay fixed to their link)"
                                 .into(),
                         })
                     }
@@ -372,7 +413,7 @@ impl CollisionModel {
         }
         let mut self_box_pairs = Vec::new();
         let mut inter_arm_box_pairs = Vec::new();
-        for (b, fixed) in fixed_boxes.iter().enumerate() {
+        for (b, fixed) in fixed_shapes.iter().enumerate() {
             let box_arm = fk.arm_of_frame(fixed.frame);
             for (c, capsule) in capsules.iter().enumerate() {
                 if capsule.arm != box_arm {
@@ -391,8 +432,8 @@ impl CollisionModel {
             capsules,
             self_pairs,
             inter_arm_pairs,
-            fixed_box_world: vec![Pose::IDENTITY; fixed_boxes.len()],
-            fixed_boxes,
+            fixed_shape_world: vec![Pose::IDENTITY; fixed_shapes.len()],
+            fixed_shapes,
             self_box_pairs,
             inter_arm_box_pairs,
             world,
@@ -426,20 +467,26 @@ impl CollisionModel {
     }
 
     /// Number of parts a [`Clearance`] self or inter-arm pair names: the capsules, then the
-    /// fixed boxes (index `capsule_count() + k` is box `k`).
+    /// fixed boxes and cylinders (index `capsule_count() + k` is fixed shape `k`).
     pub fn part_count(&self) -> usize {
-        self.capsules.len() + self.fixed_boxes.len()
+        self.capsules.len() + self.fixed_shapes.len()
     }
 
-    /// FK frame index of part `part` (a capsule or, from `capsule_count()` on, a fixed box).
+    /// FK frame index of part `part` (a capsule or, from `capsule_count()` on, a fixed shape).
     pub fn part_frame(&self, part: usize) -> usize {
         match part.checked_sub(self.capsules.len()) {
-            Some(b) => self.fixed_boxes[b].frame,
+            Some(b) => self.fixed_shapes[b].frame,
             None => self.capsules[part].frame,
         }
     }
 
-    /// Self-collision and inter-arm pairs checked, fixed-box pairs included.
+    /// The URDF `<collision name>` of part `part` when it is a named fixed shape.
+    pub fn part_name(&self, part: usize) -> Option<&str> {
+        let k = part.checked_sub(self.capsules.len())?;
+        self.fixed_shapes[k].name.as_deref()
+    }
+
+    /// Self-collision and inter-arm pairs checked, fixed-shape pairs included.
     pub fn pair_counts(&self) -> (usize, usize) {
         (
             self.self_pairs.len() + self.self_box_pairs.len(),
@@ -486,7 +533,7 @@ impl CollisionModel {
                 (out.inter_arm_m, out.inter_arm_pair) = (d, pair);
             }
         }
-        for (world, fixed) in self.fixed_box_world.iter_mut().zip(&self.fixed_boxes) {
+        for (world, fixed) in self.fixed_shape_world.iter_mut().zip(&self.fixed_shapes) {
             *world = pose_to_parry(&(frames[fixed.frame] * fixed.pose));
         }
         let boxes_from = self.capsules.len();
@@ -499,13 +546,19 @@ impl CollisionModel {
             ),
         ] {
             for &(c, b) in pairs.iter() {
-                let he = self.fixed_boxes[b].half_extents;
-                let d = self.boxes.bounded_distance_m(
-                    &self.world[c],
-                    &self.fixed_box_world[b],
-                    &Cuboid::new(Vector::new(he.x, he.y, he.z)),
-                    self.exact_within_m,
-                );
+                let (capsule, pose) = (&self.world[c], &self.fixed_shape_world[b]);
+                let geometry = self.fixed_shapes[b].geometry;
+                let bound = geometry.bounding_radius_m();
+                let d = match &geometry {
+                    FixedGeometry::Cuboid(s) => {
+                        self.boxes
+                            .bounded_distance_m(capsule, pose, s, bound, self.exact_within_m)
+                    }
+                    FixedGeometry::Cylinder(s) => {
+                        self.boxes
+                            .bounded_distance_m(capsule, pose, s, bound, self.exact_within_m)
+                    }
+                };
                 if d < *distance {
                     (*distance, *pair) = (d, (c, boxes_from + b));
                 }
@@ -517,9 +570,13 @@ impl CollisionModel {
             let he = object.half_extents;
             let cuboid = Cuboid::new(Vector::new(he.x, he.y, he.z));
             for c in 0..self.capsules.len() {
-                let d =
-                    self.boxes
-                        .bounded_distance_m(&self.world[c], &box_pose, &cuboid, self.exact_within_m);
+                let d = self.boxes.bounded_distance_m(
+                    &self.world[c],
+                    &box_pose,
+                    &cuboid,
+                    he.norm(),
+                    self.exact_within_m,
+                );
                 self.link_object_m[c * self.max_objects + o] = d;
                 let exempt = object.target && self.capsules[c].near_hand;
                 if !exempt && d < out.object_m {

@@ -208,11 +208,12 @@ fn a_hand_folded_down_beside_its_base_collides_with_the_pedestal_it_stands_on() 
     assert_eq!(fk.frame_names()[model.part_frame(link)], "arm0_hand");
     assert!(
         part >= model.capsule_count(),
-        "the other part is a fixed box: {c:?}"
+        "the other part is a fixed shape: {c:?}"
     );
     assert_eq!(fk.frame_names()[model.part_frame(part)], "arm0_link0");
+    assert_eq!(model.part_name(part), Some("pedestal"));
 
-    // The same robot without its mount boxes sees nothing there: the links keep 3 cm.
+    // The same robot without its mount sees nothing there: the links keep 3 cm.
     let mut robot = urdf_rs::read_file(concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/../configs/robots/dual_panda.urdf"
@@ -220,7 +221,7 @@ fn a_hand_folded_down_beside_its_base_collides_with_the_pedestal_it_stands_on() 
     .unwrap();
     for link in &mut robot.links {
         link.collision
-            .retain(|c| !matches!(c.geometry, urdf_rs::Geometry::Box { .. }));
+            .retain(|c| matches!(c.geometry, urdf_rs::Geometry::Capsule { .. }));
     }
     let mut bare = CollisionModel::from_urdf(&robot, &fk, 8).unwrap();
     assert_eq!(bare.part_count(), bare.capsule_count());

@@ -45,13 +45,22 @@ def mount_points(task, layout):
     return out
 
 
-def outside_boxes_m(points, boxes):
-    """How far the point furthest outside every box (centre, half extents) lies outside (m)."""
+def outside_mount_m(points, cylinders, boxes):
+    """How far the point furthest outside every mount shape lies outside it (m): z-axis
+    cylinders (name, centre, radius, half height) and boxes (name, centre, half extents)."""
     import numpy as np
+
+    def outside_cylinder(p, c, r, h):
+        d = np.asarray(p) - c
+        return max(float(np.hypot(d[0], d[1])) - r, abs(float(d[2])) - h)
+
+    def outside_box(p, c, half):
+        return float(np.max(np.abs(np.asarray(p) - c) - np.asarray(half)))
 
     worst = 0.0
     for p in points:
-        best = min(float(np.max(np.abs(np.asarray(p) - c) - np.asarray(h))) for c, h in boxes)
+        best = min([outside_cylinder(p, c, r, h) for _, c, r, h in cylinders]
+                   + [outside_box(p, c, half) for _, c, half in boxes])
         worst = max(worst, best)
     return worst
 
@@ -74,12 +83,13 @@ class CapsuleCoverageTest(unittest.TestCase):
             points = mount_points(task, layout)
             for (robot, geom), p in points.items():
                 with self.subTest(task=task, layout=layout, robot=robot, geom=geom):
-                    self.assertLessEqual(outside_boxes_m(p, make_dual_panda_urdf.MOUNT_BOXES), 1e-6)
+                    self.assertLessEqual(outside_mount_m(p, make_dual_panda_urdf.MOUNT_CYLINDERS,
+                                                         make_dual_panda_urdf.MOUNT_BOXES), 1e-6)
 
-    def test_a_pedestal_box_a_centimetre_too_narrow_is_reported(self):
+    def test_a_pedestal_a_centimetre_too_narrow_is_reported(self):
         points = mount_points("TwoArmLift", "opposed")[(0, "pedestal_col")]
-        (centre, (hx, hy, hz)), rest = make_dual_panda_urdf.MOUNT_BOXES[0], make_dual_panda_urdf.MOUNT_BOXES[1:]
-        self.assertGreater(outside_boxes_m(points, [(centre, (hx - 0.01, hy, hz))] + rest), 0.005)
+        (name, centre, r, h), = make_dual_panda_urdf.MOUNT_CYLINDERS
+        self.assertGreater(outside_mount_m(points, [(name, centre, r - 0.01, h)], make_dual_panda_urdf.MOUNT_BOXES), 0.005)
 
     def test_the_shipped_urdfs_are_the_generators_output(self):
         for stem in make_dual_panda_urdf.LAYOUTS:

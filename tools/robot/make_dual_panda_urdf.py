@@ -49,16 +49,14 @@ CAPSULES = {
     "hand": [((-0.0001, -0.0758, 0.0212), (-0.0001, 0.0600, 0.0315), 0.0508)],
 }
 
-# The fixed mount robosuite stands every Panda on, as boxes in link0's (the base's) frame:
-# (centre xyz, half extents xyz) in m. Read off env.sim (the same for every task, layout and
-# arm): `fixed_mount*_pedestal_col` is a cylinder of radius 0.18 m and half-height 0.31 m
-# centred at (-0.02, 0, -0.28), here its bounding box, whose top is 3 cm above the base frame;
-# `fixed_mount*_controller_box_col` is a box behind and below the arm. A hand folded down
-# beside the base meets the pedestal top (it did, measured, in DGV Handover episodes).
-MOUNT_BOXES = [
-    ((-0.02, 0.0, -0.28), (0.18, 0.18, 0.31)),
-    ((-0.325, 0.0, -0.37), (0.11, 0.2, 0.265)),
-]
+# The fixed mount robosuite stands every Panda on, in link0's (the base's) frame, as robosuite
+# collides it (read off env.sim; the same for every task, layout and arm):
+# `fixed_mount*_pedestal_col`, a cylinder (centre xyz, radius, half height) whose top is 3 cm
+# above the base frame, and `fixed_mount*_controller_box_col`, a box (centre xyz, half
+# extents) behind and below the arm. A hand folded down beside the base meets the pedestal top
+# (it did, measured, in DGV Handover and Lift episodes).
+MOUNT_CYLINDERS = [("pedestal", (-0.02, 0.0, -0.28), 0.18, 0.31)]
+MOUNT_BOXES = [("controller_box", (-0.325, 0.0, -0.37), (0.11, 0.2, 0.265))]
 
 LAYOUTS = {
     # file stem: {arm prefix: (x, y, z, yaw)}
@@ -93,24 +91,31 @@ def capsule_geometry(start, end, radius):
     )
 
 
-def box_geometry(centre, half):
-    """URDF <collision> for an axis-aligned box (the planner keeps it fixed in its link)."""
+def fixed_geometry(name, centre, shape):
+    """URDF <collision> for a shape the planner keeps fixed in its link (axis-aligned)."""
     return (
-        f'    <collision>\n      <origin xyz="{f(centre[0])} {f(centre[1])} {f(centre[2])}" rpy="0 0 0"/>\n'
-        f'      <geometry><box size="{f(2 * half[0])} {f(2 * half[1])} {f(2 * half[2])}"/></geometry>\n'
+        f'    <collision name="{name}">\n      <origin xyz="{f(centre[0])} {f(centre[1])} {f(centre[2])}" rpy="0 0 0"/>\n'
+        f"      <geometry>{shape}</geometry>\n"
         f"    </collision>\n"
     )
 
 
-def link(name, capsule_key=None, boxes=()):
+def mount_geometry():
+    cylinders = [fixed_geometry(n, c, f'<cylinder radius="{f(r)}" length="{f(2 * h)}"/>')
+                 for n, c, r, h in MOUNT_CYLINDERS]
+    boxes = [fixed_geometry(n, c, f'<box size="{f(2 * x)} {f(2 * y)} {f(2 * z)}"/>') for n, c, (x, y, z) in MOUNT_BOXES]
+    return "".join(cylinders + boxes)
+
+
+def link(name, capsule_key=None, fixed=""):
     body = "".join(capsule_geometry(*c) for c in CAPSULES[capsule_key]) if capsule_key else ""
-    body += "".join(box_geometry(*b) for b in boxes)
+    body += fixed
     return f'  <link name="{name}">\n{body}  </link>\n'
 
 
 def arm(prefix, base):
     x, y, z, yaw = base
-    out = [link(f"{prefix}_link0", "link0", MOUNT_BOXES)]
+    out = [link(f"{prefix}_link0", "link0", mount_geometry())]
     out.append(
         f'  <joint name="{prefix}_base_joint" type="fixed">\n'
         f'    <parent link="world"/><child link="{prefix}_link0"/>\n'
