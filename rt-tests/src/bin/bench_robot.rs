@@ -83,6 +83,26 @@ fn main() {
         "{}",
         no_objects.row("FK + collision sweep, self + inter-arm only")
     );
+    // Baseline for the mount shapes (pedestal cylinder, controller box): the same robot with
+    // its link capsules only.
+    let mut capsules_only = robot.clone();
+    for link in &mut capsules_only.links {
+        link.collision
+            .retain(|c| matches!(c.geometry, urdf_rs::Geometry::Capsule { .. }));
+    }
+    let mut bare = CollisionModel::from_urdf(&capsules_only, &fk, 64).expect("collision model");
+    let (bare_sweep, _) = time(iterations, |k| {
+        fk.compute(&configuration(k), &mut frames);
+        bare.clearance(&frames, &[]).self_m
+    });
+    println!(
+        "{}",
+        bare_sweep.row("  same, link capsules only (no mount shapes)")
+    );
+    println!(
+        "  mount shapes / capsules only at p50: {:.2}",
+        no_objects.p50_ns as f64 / bare_sweep.p50_ns as f64
+    );
 
     // Baseline: parry's generic one-shot `query::distance` (dyn dispatch, fresh GJK state per
     // call) on the same capsule–box pairs the sweep checks.
