@@ -11,7 +11,8 @@
 # demonstrations (data/handover); on them DGV round 0 and MLP-BC
 # (configs/models/dgv_handover_round0, dgv_handover_mlp_bc); a DAgger round with round 0
 # driving (seeds 1000..1033, 2000..2033, 3000..3033 → data/handover_dagger_{a,b,c}); the shipped
-# configs/models/dgv_handover on all of it; --ablations adds the four ablations on that data.
+# configs/models/dgv_handover on all of it; --ablations adds the ablation table's models on
+# that data (the four ablations and the full model, 20 epochs each → configs/models/ablation/).
 #
 #   bash tools/train-models.sh [--task lift|handover] [--ablations] [--epochs N]
 set -euo pipefail
@@ -46,14 +47,17 @@ if [ "$task" = handover ]; then
   done
   wait
   data=(data/handover data/handover_dagger_a data/handover_dagger_b data/handover_dagger_c)
-  variants=(full)
-  if [ $ablations = 1 ]; then variants+=(no-stg no-dsg no-joc no-da); fi
-  for v in "${variants[@]}"; do
-    name=dgv_handover
-    [ "$v" != full ] && name="dgv_handover_${v//-/_}"
-    target/release/dgv train "${data[@]}" "${cfg[@]}" --include-failures --variant "$v" --epochs 40 --patience 8 \
-      --seed 1 --out "configs/models/$name.safetensors"
-  done
+  target/release/dgv train "${data[@]}" "${cfg[@]}" --include-failures --epochs 40 --patience 8 \
+    --seed 1 --out configs/models/dgv_handover.safetensors
+  if [ $ablations = 1 ]; then
+    # The ablation table's models: each variant and the full model with the same budget
+    # (20 epochs, seed 1) on the same data → configs/models/ablation/.
+    mkdir -p configs/models/ablation
+    for v in full no-stg no-dsg no-joc no-da; do
+      target/release/dgv train "${data[@]}" "${cfg[@]}" --include-failures --variant "$v" --epochs 20 --patience 8 \
+        --seed 1 --out "configs/models/ablation/dgv_handover_${v//-/_}.safetensors"
+    done
+  fi
   exit 0
 fi
 [ "$task" = lift ] || { echo "--task: lift or handover" >&2; exit 2; }
