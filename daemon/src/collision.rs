@@ -276,8 +276,8 @@ pub struct CollisionModel {
     inter_arm_pairs: Vec<(usize, usize)>,
     fixed_shapes: Vec<FixedShape>,
     /// (capsule, fixed shape) pairs counted as self collision, then as inter-arm collision.
-    self_box_pairs: Vec<(usize, usize)>,
-    inter_arm_box_pairs: Vec<(usize, usize)>,
+    self_fixed_pairs: Vec<(usize, usize)>,
+    inter_arm_fixed_pairs: Vec<(usize, usize)>,
     /// World poses of the fixed shapes in the last query.
     fixed_shape_world: Vec<Pose>,
     world: Vec<Capsule>,
@@ -411,15 +411,15 @@ impl CollisionModel {
                 }
             }
         }
-        let mut self_box_pairs = Vec::new();
-        let mut inter_arm_box_pairs = Vec::new();
+        let mut self_fixed_pairs = Vec::new();
+        let mut inter_arm_fixed_pairs = Vec::new();
         for (b, fixed) in fixed_shapes.iter().enumerate() {
             let box_arm = fk.arm_of_frame(fixed.frame);
             for (c, capsule) in capsules.iter().enumerate() {
                 if capsule.arm != box_arm {
-                    inter_arm_box_pairs.push((c, b));
+                    inter_arm_fixed_pairs.push((c, b));
                 } else if capsule.chain_position.abs_diff(fixed.chain_position) >= MIN_CHAIN_SEPARATION {
-                    self_box_pairs.push((c, b));
+                    self_fixed_pairs.push((c, b));
                 }
             }
         }
@@ -434,8 +434,8 @@ impl CollisionModel {
             inter_arm_pairs,
             fixed_shape_world: vec![Pose::IDENTITY; fixed_shapes.len()],
             fixed_shapes,
-            self_box_pairs,
-            inter_arm_box_pairs,
+            self_fixed_pairs,
+            inter_arm_fixed_pairs,
             world,
             max_objects,
             exact_within_m: DEFAULT_EXACT_WITHIN_M,
@@ -489,8 +489,8 @@ impl CollisionModel {
     /// Self-collision and inter-arm pairs checked, fixed-shape pairs included.
     pub fn pair_counts(&self) -> (usize, usize) {
         (
-            self.self_pairs.len() + self.self_box_pairs.len(),
-            self.inter_arm_pairs.len() + self.inter_arm_box_pairs.len(),
+            self.self_pairs.len() + self.self_fixed_pairs.len(),
+            self.inter_arm_pairs.len() + self.inter_arm_fixed_pairs.len(),
         )
     }
 
@@ -536,11 +536,11 @@ impl CollisionModel {
         for (world, fixed) in self.fixed_shape_world.iter_mut().zip(&self.fixed_shapes) {
             *world = pose_to_parry(&(frames[fixed.frame] * fixed.pose));
         }
-        let boxes_from = self.capsules.len();
+        let fixed_from = self.capsules.len();
         for (pairs, distance, pair) in [
-            (&self.self_box_pairs, &mut out.self_m, &mut out.self_pair),
+            (&self.self_fixed_pairs, &mut out.self_m, &mut out.self_pair),
             (
-                &self.inter_arm_box_pairs,
+                &self.inter_arm_fixed_pairs,
                 &mut out.inter_arm_m,
                 &mut out.inter_arm_pair,
             ),
@@ -560,7 +560,7 @@ impl CollisionModel {
                     }
                 };
                 if d < *distance {
-                    (*distance, *pair) = (d, (c, boxes_from + b));
+                    (*distance, *pair) = (d, (c, fixed_from + b));
                 }
             }
         }
