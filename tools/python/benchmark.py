@@ -20,7 +20,6 @@ import multiprocessing as mp
 import os
 import pathlib
 import signal
-import struct
 import subprocess
 import sys
 import tempfile
@@ -31,6 +30,7 @@ ROOT = pathlib.Path(__file__).resolve().parents[2]
 DGVD = ROOT / "target" / "release" / "dgvd"
 sys.path.insert(0, str(ROOT / "tools" / "python"))
 from dgv_sim import env as simenv  # noqa: E402  (numpy only; robosuite loads in the workers)
+from dgv_sim.daemon_config import dgvd_config  # noqa: E402
 from dgv_sim.lifetime import die_with_parent, linked  # noqa: E402
 
 
@@ -53,23 +53,9 @@ def key(r):
     return (r["config"], r["task"], r["layout"], bool(r["perturb"]), int(r["seed"]))
 
 
-ABLATION_SWITCHES = ("temporal", "local_update", "joint_object_edges")
-
-
-def model_switches(model):
-    """The ablation switches a model was trained with (its safetensors metadata `dgv.<switch>`),
-    as dgvd's `[model]` keys: dgvd refuses a config that does not match them."""
-    with open(model, "rb") as f:
-        (length,) = struct.unpack("<Q", f.read(8))
-        metadata = json.loads(f.read(length)).get("__metadata__", {})
-    return {k: metadata[f"dgv.{k}"] for k in ABLATION_SWITCHES if f"dgv.{k}" in metadata}
-
-
 def start_dgvd(model, namespace, urdf):
     cfg = tempfile.NamedTemporaryFile("w", suffix=".toml", delete=False)
-    switches = "".join(f"{k} = {v}\n" for k, v in model_switches(model).items())
-    cfg.write(f'[daemon]\nnamespace = "{namespace}"\n[model]\npath = "{model}"\n{switches}'
-              f'[robot]\nurdf = "{ROOT / "configs" / urdf}"\n')
+    cfg.write(dgvd_config(namespace, model, ROOT / "configs" / urdf))
     cfg.close()
     env = dict(os.environ, DGV_CONFIG_DIR=str(ROOT / "configs"))
     proc = subprocess.Popen(linked([str(DGVD), "--config", cfg.name]), env=env, stdout=subprocess.DEVNULL,

@@ -27,6 +27,7 @@ ROOT = pathlib.Path(__file__).resolve().parents[2]
 DGV = ROOT / "target" / "release" / "dgv"
 sys.path.insert(0, str(ROOT / "tools" / "python"))
 from dgv_sim import env as simenv  # noqa: E402  (numpy only)
+from dgv_sim.daemon_config import dgvd_config  # noqa: E402
 from dgv_sim.lifetime import linked  # noqa: E402
 
 
@@ -47,8 +48,8 @@ def main():
     dgvd = None
     if args.model:
         config = out / ".dgvd.toml"
-        config.write_text(f'[daemon]\nnamespace = "{namespace}"\n[model]\npath = "{pathlib.Path(args.model).resolve()}"\n'
-                          f'[robot]\nurdf = "{ROOT / "configs" / simenv.robot_urdf(args.task, args.layout)}"\n')
+        config.write_text(dgvd_config(namespace, pathlib.Path(args.model).resolve(),
+                                      ROOT / "configs" / simenv.robot_urdf(args.task, args.layout)))
         dgvd = subprocess.Popen(linked([str(DGV.parent / "dgvd"), "--config", str(config)]), stderr=subprocess.DEVNULL,
                                 env=dict(os.environ, DGV_CONFIG_DIR=str(ROOT / "configs")))
         time.sleep(0.5)

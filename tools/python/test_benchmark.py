@@ -1,6 +1,6 @@
 """The benchmark starts dgvd with each model's ablation switches: dgvd refuses a config whose
 `[model]` switches differ from the model's metadata, so an ablation model (here w/o STG) only
-runs because benchmark.py copies them over.
+runs because benchmark.py (and record_demos.py) copy them over (`dgv_sim.daemon_config`).
 
     .venv/bin/python -m unittest tools/python/test_benchmark.py
 """
@@ -15,13 +15,14 @@ import uuid
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "tools" / "python"))
 import benchmark  # noqa: E402
+from dgv_sim import daemon_config  # noqa: E402
 
 NO_STG = ROOT / "configs" / "models" / "ablation" / "dgv_handover_no_stg.safetensors"
 
 
 class ModelSwitchesTest(unittest.TestCase):
     def test_an_ablation_models_switches_are_read_from_its_metadata(self):
-        self.assertEqual(benchmark.model_switches(NO_STG),
+        self.assertEqual(daemon_config.model_switches(NO_STG),
                          {"temporal": "false", "local_update": "true", "joint_object_edges": "true"})
 
     def test_dgvd_runs_an_ablation_model_with_its_switches_and_refuses_it_without(self):

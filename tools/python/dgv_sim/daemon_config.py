@@ -1,0 +1,23 @@
+"""The dgvd config the Python tools start the daemon with: namespace, model, robot URDF, and
+the model's ablation switches (dgvd refuses a config whose `[model]` switches differ from the
+model's metadata)."""
+import json
+import struct
+
+ABLATION_SWITCHES = ("temporal", "local_update", "joint_object_edges")
+
+
+def model_switches(model):
+    """The ablation switches a model was trained with (its safetensors metadata `dgv.<switch>`),
+    as dgvd's `[model]` keys and TOML values."""
+    with open(model, "rb") as f:
+        (length,) = struct.unpack("<Q", f.read(8))
+        metadata = json.loads(f.read(length)).get("__metadata__", {})
+    return {k: metadata[f"dgv.{k}"] for k in ABLATION_SWITCHES if f"dgv.{k}" in metadata}
+
+
+def dgvd_config(namespace, model, urdf):
+    """TOML text merged over dgvd's embedded default: `urdf` is an absolute path."""
+    switches = "".join(f"{k} = {v}\n" for k, v in model_switches(model).items())
+    return (f'[daemon]\nnamespace = "{namespace}"\n[model]\npath = "{model}"\n{switches}'
+            f'[robot]\nurdf = "{urdf}"\n')
