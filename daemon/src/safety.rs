@@ -273,7 +273,9 @@ impl SafetyFilter {
         }
 
         // Collision, step by step: stop before the first step that violates the margin.
-        let now = self.clearance_at(&start, objects);
+        // The reference is where the arm is, not its clamp into the position box: a measured
+        // state beyond the box (pushed past it) would otherwise hide how deep it already is.
+        let now = self.clearance_at(measured_rad, objects);
         self.out.clearance_now = now;
         let mut safe_steps = steps;
         for k in 0..steps {
