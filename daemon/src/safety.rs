@@ -293,7 +293,9 @@ impl SafetyFilter {
             let moving: [bool; JOINT_COUNT] =
                 core::array::from_fn(|j| increments_rad[..steps].iter().any(|inc| inc[j] != 0.0));
             let first = self.out.targets_rad[0];
-            if let Some(slid) = self.slide_along_margin(&start, &first, &now, &moving, dt, objects) {
+            if let Some(slid) =
+                self.slide_along_margin(&start, measured_rad, &first, &now, &moving, dt, objects)
+            {
                 self.out.targets_rad[0] = slid;
                 safe_steps = 1;
             }
@@ -309,9 +311,11 @@ impl SafetyFilter {
     /// configuration is already inside it, onto not coming any closer. The result is checked exactly for every class
     /// and kept within the position and per-step velocity limits; `None` when no such step is
     /// found within [`SLIDE_ITERATIONS`] (the caller holds).
+    #[allow(clippy::too_many_arguments)]
     fn slide_along_margin(
         &mut self,
         start: &[f64; JOINT_COUNT],
+        measured: &[f64; JOINT_COUNT],
         first: &[f64; JOINT_COUNT],
         now: &Clearance,
         moving: &[bool; JOINT_COUNT],
@@ -331,12 +335,19 @@ impl SafetyFilter {
             };
             let (d_now, margin) = class_distance(now, reason, margins);
             if gradient_of != Some(reason) {
+                // `now` is the measured configuration's; the differences are taken at `start`,
+                // which is that configuration clamped into the position box.
+                let d_start = if start == measured {
+                    d_now
+                } else {
+                    class_distance(&self.clearance_at(start, objects), reason, margins).0
+                };
                 gradient = [0.0; JOINT_COUNT];
                 for j in (0..JOINT_COUNT).filter(|&j| moving[j]) {
                     let mut probe = *start;
                     probe[j] += GRADIENT_STEP_RAD;
                     let probed = self.clearance_at(&probe, objects);
-                    gradient[j] = (class_distance(&probed, reason, margins).0 - d_now) / GRADIENT_STEP_RAD;
+                    gradient[j] = (class_distance(&probed, reason, margins).0 - d_start) / GRADIENT_STEP_RAD;
                 }
                 gradient_of = Some(reason);
             }
