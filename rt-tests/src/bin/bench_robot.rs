@@ -75,10 +75,15 @@ fn main() {
         collision.clearance(&frames, &objects).object_m
     });
     println!("{}", sweep.row("FK + collision sweep, 16 objects"));
-    let (no_objects, _) = time(iterations, |k| {
-        fk.compute(&configuration(k), &mut frames);
-        collision.clearance(&frames, &[]).self_m
-    });
+    // FK + the self and inter-arm part of the sweep (no objects) of `model`.
+    let sweep_without_objects = |model: &mut CollisionModel, frames: &mut Vec<Isometry3<f64>>| {
+        time(iterations, |k| {
+            fk.compute(&configuration(k), frames);
+            model.clearance(frames, &[]).self_m
+        })
+        .0
+    };
+    let no_objects = sweep_without_objects(&mut collision, &mut frames);
     println!(
         "{}",
         no_objects.row("FK + collision sweep, self + inter-arm only")
@@ -91,10 +96,7 @@ fn main() {
             .retain(|c| matches!(c.geometry, urdf_rs::Geometry::Capsule { .. }));
     }
     let mut bare = CollisionModel::from_urdf(&capsules_only, &fk, 64).expect("collision model");
-    let (bare_sweep, _) = time(iterations, |k| {
-        fk.compute(&configuration(k), &mut frames);
-        bare.clearance(&frames, &[]).self_m
-    });
+    let bare_sweep = sweep_without_objects(&mut bare, &mut frames);
     println!(
         "{}",
         bare_sweep.row("  same, link capsules only (no mount shapes)")
