@@ -35,7 +35,7 @@ use crate::collision::ObjectBox;
 use crate::config::Config;
 use crate::dgv::model::ACTION_DIMS;
 use crate::dgv::DgvPlanner;
-use crate::hold::write_hold;
+use crate::hold::{write_hold, HoldAnchor};
 use crate::inputs::{InputStatus, InputTracker};
 use crate::robot::RobotModel;
 use crate::ruckig_shim::RuckigResult;
@@ -115,11 +115,7 @@ pub fn parameterize_checked(
         timing
             .to_target(state, &target, m as f64 * period_s, out)
             .map_err(PlanRefusal::Ruckig)?;
-        let n = commanded_path(out, check.stride_samples, &mut check.path);
-        let b = timing
-            .brake_path(period_s, check.stride_s, &mut check.path[n..])
-            .map_err(PlanRefusal::Ruckig)?;
-        match safety.check_path(&check.path[..n + b], objects) {
+        match check_commanded(safety, timing, check, period_s, objects, out).map_err(PlanRefusal::Ruckig)? {
             None => return Ok(m),
             Some(reason) => {
                 if refusal.is_none() {
@@ -132,6 +128,22 @@ pub fn parameterize_checked(
     Err(PlanRefusal::Collision(
         refusal.unwrap_or(dgv_ipc::SafetyReason::ObjectCollision),
     ))
+}
+
+/// Checks what the plan just written to `out` commands, and the brake from where the next cycle
+/// takes over (`period_s` in), against the clearance of the safety filter's last reference
+/// (see [`SafetyFilter::check_path`]): the first class that comes too close, or `None`.
+fn check_commanded(
+    safety: &mut SafetyFilter,
+    timing: &mut TimeParameterizer,
+    check: &mut PathCheck,
+    period_s: f64,
+    objects: &[ObjectBox],
+    out: &ActionIncrements,
+) -> Result<Option<dgv_ipc::SafetyReason>, RuckigResult> {
+    let n = commanded_path(out, check.stride_samples, &mut check.path);
+    let b = timing.brake_path(period_s, check.stride_s, &mut check.path[n..])?;
+    Ok(safety.check_path(&check.path[..n + b], objects))
 }
 
 /// Timing and identity of one cycle.
@@ -177,6 +189,7 @@ pub struct Pipeline {
     increments: Vec<[f64; JOINT_COUNT]>,
     boxes: Vec<ObjectBox>,
     task: Option<u64>,
+    anchor: HoldAnchor,
 }
 
 /// Why no plan can be made from `status`, in priority order; `None` when planning may run.
@@ -249,12 +262,17 @@ impl Pipeline {
             increments: vec![[0.0; JOINT_COUNT]; horizon],
             boxes: Vec::with_capacity(config.graph.max_objects),
             task: None,
+            anchor: HoldAnchor::default(),
         }
     }
 
-    /// Writes a stop into `out`: from the measured state to standstill as fast as the
-    /// acceleration and jerk limits allow (zero increments when already at rest). Without a
-    /// measured state, or if ruckig refuses the state, no motion is commanded at all.
+    /// Writes a stop into `out`. A hold brakes from the measured state to standstill as fast as
+    /// the acceleration and jerk limits allow (zero increments when already at rest) and
+    /// latches where it comes to rest; the holds after it plan back to that point (checked like
+    /// a plan, against the last known objects) while the arms are within
+    /// [`HOLD_RETURN_MAX_RAD`](crate::hold::HOLD_RETURN_MAX_RAD) of it, and keep the grippers as
+    /// the last plan of the task commanded them. Other stops only brake. Without a measured
+    /// state, or if ruckig refuses the state, no motion is commanded at all.
     pub fn write_stop(
         &mut self,
         out: &mut ActionIncrements,
@@ -263,10 +281,58 @@ impl Pipeline {
         reason: StatusReason,
     ) {
         write_hold(out, measured, self.samples_per_message, status, reason);
-        if let Some(state) = measured {
+        let Some(state) = measured else {
+            self.anchor.release();
+            return;
+        };
+        if status != PlannerStatus::Hold {
+            self.anchor.release();
             // A refused brake writes nothing, so the hold above stands.
             let _ = self.timing.brake(state, out);
+            return;
         }
+        if let Some(gripper) = self.anchor.gripper_command() {
+            out.gripper_command = gripper;
+        }
+        if let Some(anchor) = self.anchor.return_target(&state.position_rad) {
+            if self.return_to(state, &anchor, out) {
+                return;
+            }
+            // Refused: the hold written above stands until the brake replaces it.
+            let gripper = out.gripper_command;
+            write_hold(out, measured, self.samples_per_message, status, reason);
+            out.gripper_command = gripper;
+        }
+        match self.timing.brake(state, out) {
+            Ok(duration_s) => self.anchor.latch(self.timing.position_at(duration_s)),
+            Err(_) => self.anchor.latch(state.position_rad),
+        }
+    }
+
+    /// Plans from `state` back to the hold's `anchor` into `out`; `false` (with `out` partly
+    /// written) when ruckig refuses it or the path or the brake after it comes closer than a
+    /// margin and closer than the arms are now.
+    fn return_to(
+        &mut self,
+        state: &JointState,
+        anchor: &[f64; JOINT_COUNT],
+        out: &mut ActionIncrements,
+    ) -> bool {
+        if self.timing.to_target(state, anchor, 0.0, out).is_err() {
+            return false;
+        }
+        self.safety.set_reference(&state.position_rad, &self.boxes);
+        matches!(
+            check_commanded(
+                &mut self.safety,
+                &mut self.timing,
+                &mut self.path_check,
+                self.period_s,
+                &self.boxes,
+                out,
+            ),
+            Ok(None)
+        )
     }
 
     /// Samples written per message.
@@ -347,6 +413,13 @@ impl Pipeline {
                 planner.reset();
             }
             self.task = current_task;
+            self.anchor.clear();
+        }
+        // The objects a hold's return is checked against: the newest known (planning
+        // refreshes them from the priors it uses).
+        if let Some(p) = inputs.priors() {
+            self.boxes.clear();
+            self.boxes.extend(p.objects().iter().map(ObjectBox::from_prior));
         }
 
         let mut report = PlanReport {
@@ -416,9 +489,9 @@ impl Pipeline {
         report.stage_compute_ns[Stage::GraphWindow as usize] = t1 - t0;
         report.stage_compute_ns[Stage::SubgraphUpdate as usize] = subgraph_ns;
         report.stage_compute_ns[Stage::Gnn as usize] = (t2 - t1).saturating_sub(subgraph_ns);
-        self.boxes.clear();
-        if let Some(p) = priors {
-            self.boxes.extend(p.objects().iter().map(ObjectBox::from_prior));
+        // `plan` refreshed the boxes from these priors; without priors there are no objects.
+        if priors.is_none() {
+            self.boxes.clear();
         }
         let filtered = self
             .safety
@@ -449,6 +522,7 @@ impl Pipeline {
         }
         out.status = PlannerStatus::Planning.as_u32();
         out.reason = StatusReason::None.as_u32();
+        self.anchor.planned(out.gripper_command);
         (PlannerStatus::Planning, StatusReason::None)
     }
 }

@@ -170,6 +170,14 @@ impl SafetyFilter {
         self.collision.clearance(&self.frames, objects)
     }
 
+    /// Makes the arms' configuration `measured_rad` the reference [`check_path`](Self::check_path)
+    /// compares against (as [`filter`](Self::filter) does), for paths planned without a
+    /// proposal (a hold's return); returns its clearance.
+    pub fn set_reference(&mut self, measured_rad: &[f64; JOINT_COUNT], objects: &[ObjectBox]) -> Clearance {
+        self.out.clearance_now = self.clearance_at(measured_rad, objects);
+        self.out.clearance_now
+    }
+
     /// Checks configurations the arms will pass through (in time order: a plan's samples, the
     /// brake that may follow it) against the margins, relative to the clearance measured by the
     /// last [`filter`](Self::filter) call. Returns the class of the first configuration that

@@ -120,6 +120,12 @@ impl TimeParameterizer {
         Ok(n + 1)
     }
 
+    /// Position of the last planned trajectory (a plan, a brake or a brake path) at `time_s`;
+    /// at its duration, where it comes to rest.
+    pub fn position_at(&self, time_s: f64) -> [f64; JOINT_COUNT] {
+        self.otg.at_time(time_s).0
+    }
+
     fn plan_and_sample(
         &mut self,
         input: &RuckigInput<JOINT_COUNT>,

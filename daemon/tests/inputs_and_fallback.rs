@@ -230,3 +230,78 @@ fn a_sequence_number_at_u64_max_then_a_restarted_publisher_is_accepted_without_o
         .unwrap();
     assert_eq!(t.joint_state().unwrap().sequence, u64::MAX);
 }
+
+/// The configuration `out` commands at its last sample.
+fn commanded_end(out: &ActionIncrements) -> [f64; 14] {
+    let mut q = out.start_position_rad;
+    for increment in &out.position_increment_rad[..out.sample_count as usize] {
+        for j in 0..14 {
+            q[j] += increment[j];
+        }
+    }
+    q
+}
+
+fn max_deviation(a: &[f64; 14], b: &[f64; 14]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max)
+}
+
+#[test]
+fn a_streak_of_holds_keeps_the_arms_where_it_began_while_a_load_drags_them() {
+    let (mut t, mut p) = tracker();
+    let limits = JointLimits::from_urdf_file(&Config::embedded_default().unwrap().robot.urdf).unwrap();
+    let mut out = ActionIncrements::zeroed();
+    let mut hold_at = |t: &mut InputTracker, p: &mut Pipeline, k: u64, position: [f64; 14]| {
+        let now = 1_000 * MS + k * 50 * MS;
+        let mut s = state(k, now);
+        s.position_rad = position;
+        t.offer_joint_state(&s, now).unwrap();
+        let r = p.plan(
+            &CycleContext {
+                cycle_sequence: k,
+                t0_ns: now,
+                now_ns: now,
+            },
+            t,
+            &mut out,
+        );
+        assert_eq!((r.status, r.reason), (PlannerStatus::Hold, StatusReason::NoTask));
+        assert_eq!(
+            out.start_position_rad, position,
+            "every message starts at the measured state"
+        );
+        let mut previous = [0.0; 14];
+        for v in &out.velocity_rad_s[..out.sample_count as usize] {
+            for j in 0..14 {
+                assert!(v[j].abs() <= limits.velocity_max_rad_s[j] + 1e-9);
+                assert!(
+                    ((v[j] - previous[j]) / 1e-3).abs() <= limits.acceleration_max_rad_s2[j] * 1.001 + 1e-6
+                );
+            }
+            previous = *v;
+        }
+        commanded_end(&out)
+    };
+    let begun = state(0, 0).position_rad;
+    assert_eq!(
+        hold_at(&mut t, &mut p, 1, begun),
+        begun,
+        "at rest: held where it is"
+    );
+    // A load drags the shoulders down a few milliradians per cycle: each hold commands back
+    // to where the streak began, instead of to where the arm has sagged to.
+    for (k, sag_rad) in [(2, 0.004), (3, 0.009), (4, 0.012)] {
+        let mut sagged = begun;
+        sagged[1] += sag_rad;
+        sagged[8] -= sag_rad;
+        let end = hold_at(&mut t, &mut p, k, sagged);
+        assert!(max_deviation(&end, &begun) < 1e-9, "cycle {k}: commanded {end:?}");
+    }
+    // Moved farther than a drift (0.1 rad): the hold starts again where the arm is.
+    let mut moved = begun;
+    moved[1] += 0.1;
+    assert_eq!(hold_at(&mut t, &mut p, 5, moved), moved);
+    let mut sagged = moved;
+    sagged[1] += 0.003;
+    assert!(max_deviation(&hold_at(&mut t, &mut p, 6, sagged), &moved) < 1e-9);
+}

@@ -638,3 +638,50 @@ fn a_step_straight_into_a_margin_is_shortened_to_its_boundary() {
     let at_slid = check.filter(&slid, &[], DT, &[slab]).clearance_now.object_m;
     assert!((MARGIN_M..0.03).contains(&at_slid), "{at_slid}");
 }
+
+#[test]
+fn an_arm_measured_beyond_the_position_box_is_not_allowed_deeper_than_it_is() {
+    let (mut filter, limits, fk) = setup();
+    // Arm 0's base joint pushed past the box the filter keeps targets in (the limit less
+    // POSITION_MARGIN_RAD), still inside the URDF limit.
+    let mut measured = both(HOME);
+    measured[0] = limits.position_max_rad[0] - 0.004;
+    let mut clamped = measured;
+    clamped[0] = limits.position_max_rad[0] - POSITION_MARGIN_RAD;
+    // An obstacle on the side the clamp into the box turns the hand towards, 10 mm away (inside
+    // the 20 mm margin): the clamped start is closer to it than the arm really is.
+    let mut frames = fk.frame_buffer();
+    fk.compute(&measured, &mut frames);
+    let hand = frames[fk.frame_index("arm0_grasp").unwrap()].translation.vector;
+    fk.compute(&clamped, &mut frames);
+    let direction = (frames[fk.frame_index("arm0_grasp").unwrap()].translation.vector - hand).normalize();
+    let mut gap_m = 0.0;
+    let mut obstacle = box_ahead_of_the_hand(&fk, &measured, 0.0);
+    while filter.set_reference(&measured, &[obstacle]).object_m < 0.01 {
+        gap_m += 0.0005;
+        obstacle.pose = Isometry3::translation(
+            hand.x + direction.x * (gap_m + 0.02),
+            hand.y + direction.y * (gap_m + 0.02),
+            hand.z + direction.z * (gap_m + 0.02),
+        );
+    }
+    let at_measured = filter.set_reference(&measured, &[obstacle]).object_m;
+    let at_clamped = filter.set_reference(&clamped, &[obstacle]).object_m;
+    assert!(
+        at_clamped < at_measured - 5e-4,
+        "the clamp turns towards the obstacle: {at_clamped} vs {at_measured}"
+    );
+    // The policy proposes to stay: its targets are the clamped start, deeper than the arm is.
+    let out = filter.filter(&measured, &vec![[0.0; 14]; 4], DT, &[obstacle]);
+    assert_eq!(count(out, SafetyReason::PositionLimit), 0);
+    assert_eq!(
+        count(out, SafetyReason::ObjectCollision),
+        1,
+        "{:?}",
+        out.interventions
+    );
+    assert_eq!(
+        out.steps, 0,
+        "held: every target would come closer than the arm is"
+    );
+}

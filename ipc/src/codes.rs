@@ -47,7 +47,8 @@ wire_code! {
     /// What the planner is doing; [`ActionIncrements::status`](crate::ActionIncrements).
     /// The zero value is `Hold`, so a zeroed message is the safe one.
     PlannerStatus {
-        /// Stay at the start position: zero increments.
+        /// Stay where the hold began: brake to standstill (zero increments once at rest), and
+        /// over a streak of holds return small drifts to that standstill position.
         Hold = 0 => "hold",
         /// Following a plan from the planning core.
         Planning = 1 => "planning",

@@ -27,7 +27,8 @@ import time
 import types
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
-DGVD = ROOT / "target" / "release" / "dgvd"
+# DGV_BIN_DIR: run dgvd and dgv from a copy (a long run is then not disturbed by a rebuild).
+DGVD = pathlib.Path(os.environ.get("DGV_BIN_DIR", ROOT / "target" / "release")) / "dgvd"
 sys.path.insert(0, str(ROOT / "tools" / "python"))
 from dgv_sim import env as simenv  # noqa: E402  (numpy only; robosuite loads in the workers)
 from dgv_sim.daemon_config import dgvd_config  # noqa: E402
