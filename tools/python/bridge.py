@@ -20,11 +20,11 @@ import numpy as np
 
 import dgv_ipc
 from dgv_sim import env as simenv
-from dgv_sim.expert import HandoverExpert, LiftExpert
+from dgv_sim.expert import HandoverExpert, LiftExpert, PegInHoleExpert
 from dgv_sim.perception import PerceptionEmulator, PerceptionSettings
-from dgv_sim.perturb import displace_target
+from dgv_sim.perturb import displace_target, target_joint
 
-EXPERTS = {"TwoArmLift": LiftExpert, "TwoArmHandover": HandoverExpert}
+EXPERTS = {"TwoArmLift": LiftExpert, "TwoArmHandover": HandoverExpert, "TwoArmPegInHole": PegInHoleExpert}
 
 
 class Ports:
@@ -127,6 +127,8 @@ def run_episode(args, ports, episode, seed):
     rng = np.random.default_rng(seed)
     env = simenv.make_env(args.task, args.layout, seed=seed, horizon=args.max_steps + 10)
     env.reset()
+    if args.perturb:
+        target_joint(env, args.task)  # refuses a task without a perturbation, before the episode
     perception = PerceptionEmulator(env, args.task, PerceptionSettings(position_noise_m=args.noise_m), seed=seed)
     expert = EXPERTS[args.task](env) if args.driver == "expert" else None
     # DAgger labelling: a shadow expert follows the states dgvd drives the arms into; its target

@@ -29,6 +29,7 @@ sys.path.insert(0, str(ROOT / "tools" / "python"))
 from dgv_sim import env as simenv  # noqa: E402  (numpy only)
 from dgv_sim.daemon_config import dgvd_config  # noqa: E402
 from dgv_sim.lifetime import linked  # noqa: E402
+from dgv_sim.perturb import PERTURBED_TASKS  # noqa: E402
 
 
 def main():
@@ -38,7 +39,7 @@ def main():
     p.add_argument("--episodes", type=int, default=200)
     p.add_argument("--first-seed", type=int, default=0)
     p.add_argument("--out", required=True, help="directory for episode_<seed>.mcap files")
-    p.add_argument("--no-perturb", action="store_true")
+    p.add_argument("--no-perturb", action="store_true", help="no target displacement (tasks without one never get it)")
     p.add_argument("--model", help="DAgger: dgvd drives with this model, the expert labels")
     p.add_argument("--mix", type=float, default=0.5, help="DAgger: fraction of steps the expert executes")
     args = p.parse_args()
@@ -70,7 +71,7 @@ def main():
         drive = ["--driver", "dgvd", "--label-with-expert", "--mix", str(args.mix)] if args.model else ["--driver", "expert"]
         cmd = [sys.executable, str(ROOT / "tools/python/bridge.py"), *drive, "--namespace", namespace,
                "--task", args.task, "--layout", args.layout, "--seed", str(seed)]
-        if not args.no_perturb:
+        if not args.no_perturb and args.task in PERTURBED_TASKS:
             cmd.append("--perturb")
         run = subprocess.run(linked(cmd), capture_output=True, text=True, cwd=ROOT / "tools/python")
         result = next((json.loads(l) for l in run.stdout.splitlines() if l.startswith("{")), None)

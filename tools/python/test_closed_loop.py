@@ -11,6 +11,8 @@ import sys
 import tempfile
 import unittest
 
+from dgv_sim import env as simenv
+
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 BIN = ROOT / "target" / "release"
 
@@ -22,7 +24,9 @@ def bridge(*args):
 
 
 class ClosedLoopTest(unittest.TestCase):
-    def test_dgvd_increments_flow_to_the_simulator_and_are_applied(self):
+    def closed_loop(self, task, *bridge_args):
+        """One 20-step episode of `task` driven by a real dgvd (untrained weights) over shared
+        memory; checks that its increments arrived for every step and were applied."""
         namespace = f"loop{os.getpid()}"
         with tempfile.TemporaryDirectory() as tmp:
             model = pathlib.Path(tmp) / "random.safetensors"
@@ -30,12 +34,13 @@ class ClosedLoopTest(unittest.TestCase):
             config = pathlib.Path(tmp) / "dgvd.toml"
             config.write_text(
                 f'[daemon]\nnamespace = "{namespace}"\n[model]\npath = "{model}"\n'
-                f'[robot]\nurdf = "{ROOT / "configs/robots/dual_panda.urdf"}"\n'
+                f'[robot]\nurdf = "{ROOT / "configs" / simenv.robot_urdf(task, "opposed")}"\n'
                 "[realtime]\nlock_memory = false\npriority = 0\n"
             )
             dgvd = subprocess.Popen([str(BIN / "dgvd"), "--config", str(config)], stderr=subprocess.PIPE, text=True)
             try:
-                out, episodes = bridge("--driver", "dgvd", "--namespace", namespace, "--max-steps", "20", "--perturb")
+                out, episodes = bridge("--driver", "dgvd", "--namespace", namespace, "--max-steps", "20", "--task", task,
+                                       *bridge_args)
             finally:
                 dgvd.send_signal(signal.SIGTERM)
                 _, stderr = dgvd.communicate(timeout=10)
@@ -50,6 +55,12 @@ class ClosedLoopTest(unittest.TestCase):
         self.assertGreaterEqual(statuses.get("planning/none", 0), 15, statuses)
         self.assertTrue(set(statuses) <= {"planning/none", "hold/priors_stale", "brake/joint_state_stale"}, statuses)
         self.assertGreater(episode["joint_travel_rad"], 0.01, "the increments were applied")
+
+    def test_dgvd_increments_flow_to_the_simulator_and_are_applied(self):
+        self.closed_loop("TwoArmLift", "--perturb")
+
+    def test_dgvd_drives_the_gripperless_arms_of_peg_in_hole(self):
+        self.closed_loop("TwoArmPegInHole")
 
     def test_the_scripted_expert_lifts_the_pot_after_a_perturbation(self):
         out, episodes = bridge("--driver", "expert", "--no-ipc", "--perturb", "--seed", "3")

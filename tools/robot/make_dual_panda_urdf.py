@@ -4,8 +4,11 @@ modified-DH kinematics (Craig) and joint limits, with capsule collision geometry
 hand and a grasp frame.
 
 Base placements are robosuite 1.5.2's layouts (read off env.sim for env_configuration
-"opposed" and "parallel"): robot0 / robot1 base position and yaw. TwoArmLift, TwoArmPegInHole
-and TwoArmTransport share one pair; TwoArmHandover puts its bases further apart.
+"opposed" and "parallel"): robot0 / robot1 base position and yaw. Each task has its own pair,
+except that TwoArmTransport's equal TwoArmHandover's (`dgv_sim.env.robot_urdf` maps a task and
+layout to its file; `tools/python/test_robot_placement.py` checks every one against robosuite).
+TwoArmPegInHole's Pandas carry no gripper (the peg and the plate are fixed to the hands); the
+hand capsule and grasp frame are kept, so the model covers the peg's root.
 
     python3 tools/robot/make_dual_panda_urdf.py   # rewrites every file
 """
@@ -64,6 +67,8 @@ LAYOUTS = {
     "dual_panda_parallel": {"arm0": (-0.56, -0.25, 0.912, 0.0), "arm1": (-0.56, 0.25, 0.912, 0.0)},
     "dual_panda_handover": {"arm0": (0.0, -0.81, 0.912, math.pi / 2), "arm1": (0.0, 0.81, 0.912, -math.pi / 2)},
     "dual_panda_handover_parallel": {"arm0": (-0.56, -0.6, 0.912, 0.0), "arm1": (-0.56, 0.6, 0.912, 0.0)},
+    "dual_panda_peg_in_hole": {"arm0": (0.0, -0.6, 0.912, math.pi / 2), "arm1": (0.0, 0.6, 0.912, -math.pi / 2)},
+    "dual_panda_peg_in_hole_parallel": {"arm0": (-0.6, -0.25, 0.912, 0.0), "arm1": (-0.6, 0.25, 0.912, 0.0)},
 }
 
 # The first two files predate the Handover layouts; their robot names stay as they were.

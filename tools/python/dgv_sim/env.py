@@ -35,11 +35,20 @@ def joint_position_controller():
     return cfg
 
 
+# The URDF stem (configs/robots/) per task: robosuite places the bases differently per task;
+# TwoArmTransport's placements equal TwoArmHandover's.
+URDF_STEMS = {
+    "TwoArmLift": "dual_panda",
+    "TwoArmHandover": "dual_panda_handover",
+    "TwoArmPegInHole": "dual_panda_peg_in_hole",
+    "TwoArmTransport": "dual_panda_handover",
+}
+
+
 def robot_urdf(task, layout):
     """dgvd's `robot.urdf` (relative to configs/) with the arm bases where robosuite puts them
     for this task and layout (tools/robot/make_dual_panda_urdf.py)."""
-    stem = "dual_panda_handover" if task == "TwoArmHandover" else "dual_panda"
-    return f"robots/{stem}{'_parallel' if layout == 'parallel' else ''}.urdf"
+    return f"robots/{URDF_STEMS[task]}{'_parallel' if layout == 'parallel' else ''}.urdf"
 
 
 def make_env(task="TwoArmLift", layout="opposed", seed=0, horizon=400):
@@ -75,10 +84,20 @@ def joint_velocities(env):
     return np.concatenate([env.sim.data.qvel[r._ref_joint_vel_indexes] for r in env.robots])
 
 
+def has_grippers(env):
+    """Whether the arms carry grippers (TwoArmPegInHole's do not: the peg and the plate are
+    fixed to the hands)."""
+    return all(r._ref_gripper_joint_pos_indexes["right"] is not None for r in env.robots)
+
+
 def gripper_widths(env):
+    """Finger opening per arm (m); 0 for an arm without a gripper."""
     widths = []
     for r in env.robots:
         idx = r._ref_gripper_joint_pos_indexes["right"]
+        if idx is None:
+            widths.append(0.0)
+            continue
         q = env.sim.data.qpos[idx]
         widths.append(float(np.clip(abs(q[0] - q[1]), 0.0, GRIPPER_OPEN_WIDTH_M)))
     return np.array(widths)
@@ -102,7 +121,10 @@ def tracking_setpoint(start, increments):
 
 
 def step_joint_targets(env, q_target, gripper_command):
-    """Applies 14 joint targets (rad) and 2 gripper commands in [0, 1] (1 = closed)."""
+    """Applies 14 joint targets (rad) and 2 gripper commands in [0, 1] (1 = closed; ignored
+    where the arms carry no gripper)."""
+    if not has_grippers(env):
+        return env.step(np.asarray(q_target, dtype=float))
     g = [2.0 * float(np.clip(c, 0.0, 1.0)) - 1.0 for c in gripper_command]
     action = np.concatenate([q_target[:7], [g[0]], q_target[7:], [g[1]]])
     return env.step(action)
@@ -112,6 +134,7 @@ def step_joint_targets(env, q_target, gripper_command):
 STAGES = {
     "TwoArmLift": ("arm0_grasped_handle", "arm1_grasped_handle", "both_grasped", "pot_raised_5cm"),
     "TwoArmHandover": ("arm0_grasped_hammer", "hammer_raised", "arm1_grasped_handle", "arm1_holds_alone"),
+    "TwoArmPegInHole": ("peg_aligned", "peg_line_through_hole", "peg_in_hole"),
 }
 
 
@@ -130,4 +153,11 @@ def task_stages(env, task):
         raised = bool(hammer_z - table_z > env.height_threshold)
         return dict(arm0_grasped_hammer=arm0_any, hammer_raised=raised and arm0_any,
                     arm1_grasped_handle=arm1_handle, arm1_holds_alone=arm1_handle and not arm0_any and raised)
+    if task == "TwoArmPegInHole":
+        # robosuite's own terms (`_compute_orientation`): t along the peg from its centre to
+        # the hole's, d from the hole's centre to the peg's line, cos of peg axis to hole normal.
+        t, d, cos = env._compute_orientation()
+        aligned = bool(cos > 0.95)
+        return dict(peg_aligned=aligned, peg_line_through_hole=aligned and bool(d < 0.06),
+                    peg_in_hole=bool(env._check_success()))
     return {}

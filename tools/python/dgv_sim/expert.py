@@ -302,3 +302,167 @@ class HandoverExpert:
             self._set("retreat")
             self.retreat_from = None
         return inside_joint_limits(env, q_target), np.array(grip)
+
+
+def rotation_between(a, b):
+    """The smallest rotation taking direction `a` to direction `b`."""
+    a = a / np.linalg.norm(a)
+    b = b / np.linalg.norm(b)
+    v, c = np.cross(a, b), float(a @ b)
+    if c < -1.0 + 1e-9:  # opposite: half a turn about any axis across `a`
+        axis = np.cross(a, [1.0, 0.0, 0.0] if abs(a[0]) < 0.9 else [0.0, 1.0, 0.0])
+        axis /= np.linalg.norm(axis)
+        return 2.0 * np.outer(axis, axis) - np.eye(3)
+    k = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
+    return np.eye(3) + k + k @ k / (1.0 + c)
+
+
+def solve_ik(env, robot_index, target_pos, target_mat, q_start, iterations=300):
+    """Joint positions of robot `robot_index` (its 7 joints) that put its eef at a pose, by
+    damped least squares on a scratch copy of the simulator state (the simulation itself is
+    not touched), from `q_start` and kept inside the joint ranges; with the remaining position
+    error (m) and rotation error (rad)."""
+    model = env.sim.model._model
+    data = mujoco.MjData(model)
+    data.qpos[:] = env.sim.data.qpos
+    robot = env.robots[robot_index]
+    site = robot.eef_site_id["right"]
+    qpos_idx, cols = robot._ref_joint_pos_indexes, robot._ref_joint_vel_indexes
+    ids = [model.jnt_qposadr.tolist().index(i) for i in qpos_idx]
+    lo, hi = model.jnt_range[ids, 0] + LIMIT_MARGIN_RAD, model.jnt_range[ids, 1] - LIMIT_MARGIN_RAD
+    q = np.clip(np.array(q_start, dtype=float), lo, hi)
+    jacp, jacr = np.zeros((3, model.nv)), np.zeros((3, model.nv))
+    for _ in range(iterations):
+        data.qpos[qpos_idx] = q
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_comPos(model, data)
+        mujoco.mj_jacSite(model, data, jacp, jacr, site)
+        err_pos = target_pos - data.site_xpos[site]
+        quat = np.zeros(4)
+        mujoco.mju_mat2Quat(quat, (target_mat @ data.site_xmat[site].reshape(3, 3).T).flatten())
+        err_rot = np.zeros(3)
+        mujoco.mju_quat2Vel(err_rot, quat, 1.0)
+        if np.linalg.norm(err_pos) < 1e-4 and np.linalg.norm(err_rot) < 1e-3:
+            break
+        J = np.vstack([jacp[:, cols], jacr[:, cols]])
+        dq = J.T @ np.linalg.solve(J @ J.T + DAMPING**2 * np.eye(6), np.concatenate([err_pos, err_rot]))
+        q = np.clip(q + dq / max(1.0, np.abs(dq).max() / 0.2), lo, hi)
+    return q, float(np.linalg.norm(err_pos)), float(np.linalg.norm(err_rot))
+
+
+class PegInHoleExpert:
+    """TwoArmPegInHole: the peg is fixed to arm 0's hand, the plate with the hole to arm 1's.
+    Arm 1 turns the plate to face arm 0 and presents it between the arms; arm 0 turns the peg
+    (which hangs down at the start) to point through the hole. Both first move in joint space
+    to a presentation pose solved once per episode (the peg's 90° turn is too far for
+    step-wise IK, which runs arm 0's wrist into its joint limit), then arm 0 lines the peg up
+    in front of the plate on the hole's live axis and pushes it in until robosuite's check
+    holds. A peg that drifts off the hole's line while pushing is backed out and lined up
+    again."""
+
+    PRESENT_OFFSET_M = 0.2  # the hole's centre this far from the hands' midpoint, towards arm 1
+    PRESENT_RAISE_M = 0.0  # and this much higher
+    STANDOFF_M = 0.05  # peg tip this far in front of the plate before pushing
+    INSERT_T_M = 0.07  # pushed until the hole's centre is this far ahead of the peg's centre
+    ALIGN_TOLERANCE_M = 0.006
+    OFF_LINE_M = 0.02  # while pushing: back out beyond this distance of the hole's centre
+    # Starting points for the presentation pose's IK (arm joints 2, 4, 6; joints 3 and 5 at
+    # 0, joints 1 and 7 from the arm's current configuration).
+    IK_STARTS = [(a, b, c) for a in (-0.5, 0.0, 0.5, 1.0) for b in (-1.2, -1.8, -2.4) for c in (0.3, 1.0, 1.8)]
+
+    def __init__(self, env):
+        self.env = env
+        self.reset()
+
+    def _peg(self):
+        data = self.env.sim.data
+        mat = np.array(data.body_xmat[self.env.peg_body_id]).reshape(3, 3)
+        return np.array(data.body_xpos[self.env.peg_body_id]), mat[:, 2]
+
+    def _hole(self):
+        data = self.env.sim.data
+        mat = np.array(data.body_xmat[self.env.hole_body_id]).reshape(3, 3)
+        return np.array(data.body_xpos[self.env.hole_body_id]) + mat @ np.array([0.11, 0.0, 0.0]), mat[:, 2]
+
+    def reset(self):
+        env = self.env
+        self.phase, self.phase_steps, self.retries = "present", 0, 0
+        sites = [eef_pos(env, 0), eef_pos(env, 1)]
+        mats = [eef_mat(env, 0), eef_mat(env, 1)]
+        # Rigid offsets of the peg and the hole in their hands' eef frames.
+        peg_pos, peg_axis = self._peg()
+        hole_pos, hole_normal = self._hole()
+        self.peg_offset = mats[0].T @ (peg_pos - sites[0])
+        self.hole_offset = mats[1].T @ (hole_pos - sites[1])
+        self.half_length = float(env.peg.size[1])
+        across = sites[1] - sites[0]
+        across[2] = 0.0
+        self.towards_arm1 = across / np.linalg.norm(across)
+        # The plate faces arm 0 (its normal along the line between the hands, the sign that
+        # needs the smaller turn); the peg points at arm 1.
+        normal_goal = self.towards_arm1 if hole_normal @ self.towards_arm1 >= 0 else -self.towards_arm1
+        self.mat_goal = [rotation_between(peg_axis, self.towards_arm1) @ mats[0],
+                         rotation_between(hole_normal, normal_goal) @ mats[1]]
+        self.hole_goal = (0.5 * (sites[0] + sites[1]) + self.PRESENT_OFFSET_M * self.towards_arm1
+                          + np.array([0.0, 0.0, self.PRESENT_RAISE_M]))
+        peg_goal = self.hole_goal - (self.half_length + self.STANDOFF_M) * self.towards_arm1
+        site_goals = [peg_goal - self.mat_goal[0] @ self.peg_offset,
+                      self.hole_goal - self.mat_goal[1] @ self.hole_offset]
+        q = simenv.joint_positions(env)
+        self.q_present = q.copy()
+        for i in range(2):
+            own = q[7 * i : 7 * i + 7]
+            starts = [own] + [np.array([own[0], a, 0.0, b, 0.0, c, own[6]]) for a, b, c in self.IK_STARTS]
+            solutions = [solve_ik(env, i, site_goals[i], self.mat_goal[i], s) for s in starts]
+            reached = [r for r in solutions if r[1] < 0.003 and r[2] < 0.02]
+            if reached:
+                # The one nearest the arm's configuration, away from the joint limits.
+                best = min(reached, key=lambda r: np.abs(r[0] - own).sum() + 2.0 * self._limit_penalty(i, r[0]))
+            else:
+                best = min(solutions, key=lambda r: r[1] + 0.1 * r[2])
+            self.q_present[7 * i : 7 * i + 7] = best[0]
+
+    def _limit_penalty(self, robot_index, q):
+        """How far `q` reaches into the 0.3 rad next to each joint limit (rad, summed)."""
+        model = self.env.sim.model
+        ids = [model.joint_name2id(n) for n in self.env.robots[robot_index].robot_joints]
+        lo, hi = model.jnt_range[ids, 0], model.jnt_range[ids, 1]
+        return float(np.sum(np.maximum(0.0, 0.3 - (q - lo)) + np.maximum(0.0, 0.3 - (hi - q))))
+
+    def _set(self, phase):
+        self.phase, self.phase_steps = phase, 0
+
+    def act(self):
+        env = self.env
+        q = simenv.joint_positions(env)
+        self.phase_steps += 1
+        hole_pos, hole_normal = self._hole()
+        peg_pos, peg_axis = self._peg()
+        # The hole's live axis, oriented from arm 0's side to arm 1's.
+        axis = hole_normal if hole_normal @ self.towards_arm1 >= 0 else -hole_normal
+        if self.phase == "present":
+            q_target = q + np.clip(self.q_present - q, -MAX_JOINT_STEP_RAD, MAX_JOINT_STEP_RAD)
+            if np.abs(self.q_present - q).max() < 0.02 or self.phase_steps > 100:
+                self._set("align")
+            return inside_joint_limits(env, q_target), np.zeros(2)
+        if self.phase == "align":
+            peg_goal = hole_pos - (self.half_length + self.STANDOFF_M) * axis
+        else:  # insert
+            peg_goal = hole_pos - self.INSERT_T_M * axis
+        site_goals = [peg_goal - self.mat_goal[0] @ self.peg_offset,
+                      self.hole_goal - self.mat_goal[1] @ self.hole_offset]
+        q_target = q.copy()
+        for i in range(2):
+            dq, _ = ik_step(env, i, site_goals[i], self.mat_goal[i])
+            q_target[7 * i : 7 * i + 7] += dq
+        # How far the peg's line passes from the hole's centre, and how parallel it is.
+        off_line = float(np.linalg.norm(np.cross(peg_axis, hole_pos - peg_pos)))
+        parallel = abs(float(peg_axis @ hole_normal))
+        if self.phase == "align" and (
+            (off_line < self.ALIGN_TOLERANCE_M and parallel > 0.995 and np.linalg.norm(peg_pos - peg_goal) < 0.01)
+            or self.phase_steps > 60):
+            self._set("insert")
+        elif self.phase == "insert" and off_line > self.OFF_LINE_M and self.retries < 3:
+            self.retries += 1
+            self._set("align")
+        return inside_joint_limits(env, q_target), np.zeros(2)

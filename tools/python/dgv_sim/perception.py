@@ -69,7 +69,23 @@ class PerceptionEmulator:
                 g = sim.model.geom_name2id(geom)
                 objects.append(dict(id=oid, class_id=oid + 1, pos=np.array(sim.data.geom_xpos[g]),
                                     quat=_mat_quat_xyzw(sim.data.geom_xmat[g]), half=np.array(sim.model.geom_size[g]), **extra))
-        table_pos = np.array(sim.data.site_xpos[env.table_top_id]) if hasattr(env, "table_top_id") else np.array([0, 0, 0.8])
+        elif self.task == "TwoArmPegInHole":
+            # The peg (a cylinder along its body z, fixed to arm 0's hand) and the plate with the
+            # hole (fixed to arm 1's hand; its four bars span x -0.06…0.28, y ±0.17, z ±0.01 in
+            # the plate's frame, the 10 cm hole centred at x 0.11).
+            peg_mat = np.array(sim.data.body_xmat[env.peg_body_id]).reshape(3, 3)
+            radius, half_length = env.peg.size
+            objects.append(dict(id=2, class_id=4, pos=np.array(sim.data.body_xpos[env.peg_body_id]),
+                                quat=_mat_quat_xyzw(peg_mat), half=np.array([radius, radius, half_length]),
+                                target=1, alpha=0.9, aff={"insertable": 0.95, "graspable": 0.2}))
+            plate_mat = np.array(sim.data.body_xmat[env.hole_body_id]).reshape(3, 3)
+            plate_pos = np.array(sim.data.body_xpos[env.hole_body_id]) + plate_mat @ np.array([0.11, 0.0, 0.0])
+            objects.append(dict(id=3, class_id=5, pos=plate_pos, quat=_mat_quat_xyzw(plate_mat),
+                                half=np.array([0.17, 0.17, 0.01]), target=1, alpha=0.85,
+                                aff={"receptacle": 0.9, "support": 0.3}))
+        if not hasattr(env, "table_top_id"):
+            return objects  # TwoArmPegInHole stands in an empty arena (TwoArmTransport: not modelled yet)
+        table_pos = np.array(sim.data.site_xpos[env.table_top_id])
         table_size = getattr(env, "table_true_size", None) or env.table_full_size
         objects.append(dict(id=10, class_id=10, pos=table_pos - np.array([0, 0, 0.025]), quat=[0, 0, 0, 1],
                             half=np.array([table_size[0] / 2, table_size[1] / 2, 0.025]), target=0, alpha=0.05,

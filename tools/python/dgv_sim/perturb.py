@@ -3,12 +3,17 @@ joint (zero velocity, re-forwarded), before the arms have grasped it."""
 import numpy as np
 
 
+# Tasks with a target displacement (a free object on the table).
+PERTURBED_TASKS = ("TwoArmLift", "TwoArmHandover")
+
+
 def target_joint(env, task):
     if task == "TwoArmLift":
         return env.pot.joints[0]
     if task == "TwoArmHandover":
         return env.hammer.joints[0]
-    raise ValueError(f"no perturbation defined for {task}")
+    raise ValueError(f"--perturb: no perturbation defined for {task} (target displacement needs a free object: "
+                     "TwoArmLift's pot, TwoArmHandover's hammer; TwoArmPegInHole's peg and plate are fixed to the hands)")
 
 
 TABLE_MARGIN_M = 0.04
