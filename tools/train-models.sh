@@ -14,7 +14,10 @@
 # configs/models/dgv_handover on all of it; --ablations adds the ablation table's models on
 # that data (the four ablations and the full model, 20 epochs each → configs/models/ablation/).
 #
-#   bash tools/train-models.sh [--task lift|handover] [--ablations] [--epochs N]
+# With --task peg-in-hole (configs/peg_in_hole.toml): the same steps for TwoArmPegInHole
+# (demonstrations without perturbation; no ablations).
+#
+#   bash tools/train-models.sh [--task lift|handover|peg-in-hole] [--ablations] [--epochs N]
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 cd "$root"
@@ -60,7 +63,26 @@ if [ "$task" = handover ]; then
   fi
   exit 0
 fi
-[ "$task" = lift ] || { echo "--task: lift or handover" >&2; exit 2; }
+if [ "$task" = peg-in-hole ]; then
+  # TwoArmPegInHole (configs/peg_in_hole.toml): 200 demonstrations (no perturbation: the peg
+  # and the plate are fixed to the hands) → data/peg_in_hole; DGV round 0 and MLP-BC; a DAgger
+  # round with round 0 driving (seeds 1000..1049, 2000..2049); the DGV model on all of it.
+  $py tools/python/record_demos.py --task TwoArmPegInHole --episodes 200 --out data/peg_in_hole
+  cfg=(--config configs/peg_in_hole.toml)
+  round0=configs/models/dgv_peg_in_hole_round0.safetensors
+  target/release/dgv train data/peg_in_hole "${cfg[@]}" --epochs 40 --patience 8 --seed 1 --out "$round0"
+  target/release/dgv train data/peg_in_hole "${cfg[@]}" --variant mlp-bc --hidden 128 --epochs "$epochs" \
+    --patience 10 --seed 1 --out configs/models/dgv_peg_in_hole_mlp_bc.safetensors
+  for part in a:1000 b:2000; do
+    $py tools/python/record_demos.py --task TwoArmPegInHole --model "$round0" --mix 0.5 --first-seed "${part#*:}" \
+      --episodes 50 --out "data/peg_in_hole_dagger_${part%%:*}" &
+  done
+  wait
+  target/release/dgv train data/peg_in_hole data/peg_in_hole_dagger_a data/peg_in_hole_dagger_b "${cfg[@]}" \
+    --include-failures --epochs 40 --patience 8 --seed 1 --out configs/models/dgv_peg_in_hole.safetensors
+  exit 0
+fi
+[ "$task" = lift ] || { echo "--task: lift, handover or peg-in-hole" >&2; exit 2; }
 $py tools/python/record_demos.py --task TwoArmLift --episodes 200 --out data/lift
 round0=configs/models/dgv_lift_round0.safetensors
 target/release/dgv train data/lift --epochs "$epochs" --patience 10 --seed 1 --out "$round0"
