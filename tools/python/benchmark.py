@@ -51,7 +51,13 @@ def parse_config(text):
 
 
 def key(r):
-    return (r["config"], r["task"], r["layout"], bool(r["perturb"]), int(r["seed"]))
+    return (r["config"], r["task"], r["layout"], bool(r["perturb"]), bool(r.get("obstacle", False)), int(r["seed"]))
+
+
+def perturbation_label(row):
+    """The table's perturbation column: target displacement, the appearing obstacle, both, or none."""
+    parts = (["target"] if row["perturbation"] else []) + (["obstacle"] if row.get("obstacle") else [])
+    return " + ".join(parts) or "no"
 
 
 def start_dgvd(model, namespace, urdf):
@@ -83,7 +89,8 @@ def worker(jobs, results, worker_id, common):
                 daemons[c["model"]] = start_dgvd(c["model"], namespace, simenv.robot_urdf(job["task"], job["layout"]))
                 ports[c["model"]] = bridge.Ports(namespace)
             args = types.SimpleNamespace(task=job["task"], layout=job["layout"], max_steps=common["max_steps"],
-                                         noise_m=common["noise_m"], perturb=job["perturb"], driver=c["driver"],
+                                         noise_m=common["noise_m"], perturb=job["perturb"], obstacle=job["obstacle"],
+                                         driver=c["driver"],
                                          increment_timeout_s=0.5)
             p = ports.get(c["model"]) if c["driver"] == "dgvd" else None
             recorder = None
@@ -102,7 +109,7 @@ def worker(jobs, results, worker_id, common):
                 time.sleep(0.2)
                 recorder.send_signal(signal.SIGINT)
                 recorder.wait(timeout=30)
-            r.update(config=c["name"], model=c["model"], perturb=job["perturb"], group=job["group"],
+            r.update(config=c["name"], model=c["model"], perturb=job["perturb"], obstacle=job["obstacle"], group=job["group"],
                      wall_s=time.monotonic() - t0, worker=worker_id)
             results.put(r)
     finally:
@@ -124,9 +131,10 @@ def mean_std(xs):
 def report(out, records):
     groups = {}
     for r in records:
-        groups.setdefault((r["config"], r["task"], r["layout"], bool(r["perturb"])), []).append(r)
+        groups.setdefault((r["config"], r["task"], r["layout"], bool(r["perturb"]), bool(r.get("obstacle", False))),
+                          []).append(r)
     rows = []
-    for (config, task, layout, perturb), rs in sorted(groups.items()):
+    for (config, task, layout, perturb, obstacle), rs in sorted(groups.items()):
         per_group = {}
         for r in rs:
             per_group.setdefault(r["group"], []).append(bool(r["success"]))
@@ -139,7 +147,8 @@ def report(out, records):
         with_stages = [r for r in rs if r.get("stages_reached")]
         stages_pct = {name: 100.0 * sum(bool(r["stages_reached"].get(name)) for r in with_stages) / len(with_stages)
                       for name in stage_names} if with_stages else {}
-        rows.append(dict(config=config, task=task, layout=layout, perturbation=perturb, seed_groups=len(rates),
+        rows.append(dict(config=config, task=task, layout=layout, perturbation=perturb, obstacle=obstacle,
+                         seed_groups=len(rates),
                          episodes=len(rs), success_mean_pct=m, success_std_pct=s, per_group_pct=rates,
                          stages_reached_pct=stages_pct, episodes_with_stages=len(with_stages),
                          mean_steps_when_successful=(sum(steps) / len(steps)) if steps else None,
@@ -150,7 +159,7 @@ def report(out, records):
     for r in rows:
         per = r["episodes"] // max(r["seed_groups"], 1)
         steps = f"{r['mean_steps_when_successful']:.0f}" if r["mean_steps_when_successful"] else "–"
-        lines.append(f"| {r['config']} | {r['task']} | {r['layout']} | {'yes' if r['perturbation'] else 'no'} | "
+        lines.append(f"| {r['config']} | {r['task']} | {r['layout']} | {perturbation_label(r)} | "
                      f"{r['seed_groups']} × {per} | {r['success_mean_pct']:.1f} ± {r['success_std_pct']:.1f} | {steps} | "
                      f"{r['safety_interventions']} | {r['missed_increments']} |")
     staged = [r for r in rows if r["stages_reached_pct"]]
@@ -161,7 +170,7 @@ def report(out, records):
             lines += ["| config | task | perturbation | episodes | " + " | ".join(names) + " |",
                       "|---|---|---|---|" + "---|" * len(names)]
             for r in (r for r in staged if r["task"] == task):
-                lines.append(f"| {r['config']} | {task} | {'yes' if r['perturbation'] else 'no'} | "
+                lines.append(f"| {r['config']} | {task} | {perturbation_label(r)} | "
                              f"{r['episodes_with_stages']} | "
                              + " | ".join(f"{r['stages_reached_pct'][n]:.0f}" for n in names) + " |")
     (out / "results.md").write_text("\n".join(lines) + "\n")
@@ -187,7 +196,7 @@ def bar_chart(path, rows):
         d.line([(x + 30, bottom - int((m + s) * 3)), (x + 30, bottom - int(max(m - s, 0) * 3))], fill="black", width=2)
         d.text((x, bottom + 6), r["config"][:14], fill="black")
         d.text((x, bottom + 20), f"{r['task'].replace('TwoArm', '')[:10]}", fill="black")
-        d.text((x, bottom + 34), f"{'pert.' if r['perturbation'] else 'clean'} {m:.0f}%", fill="black")
+        d.text((x, bottom + 34), f"{'pert.' if r['perturbation'] or r.get('obstacle') else 'clean'} {m:.0f}%", fill="black")
     img.save(path)
 
 
@@ -197,7 +206,8 @@ def main():
     p.add_argument("--config", action="append", default=[], help="NAME=MODEL_PATH or expert (repeatable)")
     p.add_argument("--task", default="TwoArmLift")
     p.add_argument("--layout", default="opposed")
-    p.add_argument("--perturb", action="store_true")
+    p.add_argument("--perturb", action="store_true", help="displace the target 5–15 cm mid-episode")
+    p.add_argument("--obstacle", action="store_true", help="an obstacle appears on the table mid-episode, then goes")
     p.add_argument("--seeds", type=int, default=5, help="seed groups")
     p.add_argument("--episodes", type=int, default=50, help="episodes per seed group")
     p.add_argument("--workers", type=int, default=2)
@@ -218,8 +228,9 @@ def main():
             for g in range(args.seeds):
                 for i in range(args.episodes):
                     seed = 100000 + 1000 * g + i
-                    job = dict(config=c, task=args.task, layout=args.layout, perturb=args.perturb, group=g, index=i, seed=seed)
-                    if (c["name"], args.task, args.layout, args.perturb, seed) not in done:
+                    job = dict(config=c, task=args.task, layout=args.layout, perturb=args.perturb, obstacle=args.obstacle,
+                               group=g, index=i, seed=seed)
+                    if (c["name"], args.task, args.layout, args.perturb, args.obstacle, seed) not in done:
                         jobs.append(job)
         total = len(jobs)
         print(f"{total} episodes to run ({len(records)} already in {log})", file=sys.stderr, flush=True)

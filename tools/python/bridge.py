@@ -22,7 +22,7 @@ import dgv_ipc
 from dgv_sim import env as simenv
 from dgv_sim.expert import HandoverExpert, LiftExpert, PegInHoleExpert
 from dgv_sim.perception import PerceptionEmulator, PerceptionSettings
-from dgv_sim.perturb import displace_target, target_joint
+from dgv_sim.perturb import ObstacleEvents, displace_target, target_joint
 
 EXPERTS = {"TwoArmLift": LiftExpert, "TwoArmHandover": HandoverExpert, "TwoArmPegInHole": PegInHoleExpert}
 
@@ -125,10 +125,13 @@ SAFETY_REASONS = ("position_limit", "velocity_limit", "acceleration_limit", "jer
 
 def run_episode(args, ports, episode, seed):
     rng = np.random.default_rng(seed)
-    env = simenv.make_env(args.task, args.layout, seed=seed, horizon=args.max_steps + 10)
+    with_obstacle = getattr(args, "obstacle", False)
+    env = simenv.make_env(args.task, args.layout, seed=seed, horizon=args.max_steps + 10, obstacle=with_obstacle)
     env.reset()
     if args.perturb:
         target_joint(env, args.task)  # refuses a task without a perturbation, before the episode
+    # Its own generator: episodes without the obstacle draw what they drew before it existed.
+    obstacle = ObstacleEvents(env, args.task, np.random.default_rng([seed, 1])) if with_obstacle else None
     perception = PerceptionEmulator(env, args.task, PerceptionSettings(position_noise_m=args.noise_m), seed=seed)
     expert = EXPERTS[args.task](env) if args.driver == "expert" else None
     # DAgger labelling: a shadow expert follows the states dgvd drives the arms into; its target
@@ -145,6 +148,8 @@ def run_episode(args, ports, episode, seed):
         safety_before = (ports.last_diagnostics or {}).get("safety", [0] * 8)
     stats = dict(episode=episode, seed=seed, task=args.task, layout=args.layout, driver=args.driver, success=False,
                  steps=0, perturbation_m=None, missed_increments=0, statuses={}, step_ms=[])
+    if obstacle is not None:
+        stats["obstacle"] = dict(appear_step=obstacle.appear_step, vanish_step=obstacle.vanish_step, events={})
     q_target = simenv.joint_positions(env)
     q_start = q_target.copy()
     gripper = np.zeros(2)
@@ -153,7 +158,12 @@ def run_episode(args, ports, episode, seed):
     for step in range(args.max_steps):
         t_step = time.monotonic()
         if step == perturb_at:
-            stats["perturbation_m"] = float(np.linalg.norm(displace_target(env, args.task, rng)))
+            standing = obstacle.position if obstacle is not None and obstacle.appeared else None
+            stats["perturbation_m"] = float(np.linalg.norm(displace_target(env, args.task, rng, keep_clear_of=standing)))
+        if obstacle is not None and (event := obstacle.step(step)) is not None:
+            stats["obstacle"]["events"][event] = step
+            if obstacle.position is not None:
+                stats["obstacle"]["position_m"] = [float(v) for v in obstacle.position]
         joint_sequence += 1
         if ports:
             ports.joint_state.send_copy(joint_state_message(env, joint_sequence))
@@ -216,6 +226,8 @@ def summary(r):
         lines.append("  stages reached: " + ", ".join(f"{k} {'yes' if v else 'no'}" for k, v in r["stages_reached"].items()))
     if r["perturbation_m"] is not None:
         lines.append(f"  perturbation: target displaced {r['perturbation_m'] * 100:.1f} cm mid-episode")
+    if r.get("obstacle"):
+        lines.append(f"  obstacle: {r['obstacle']['events'] or 'not reached'}")
     if "dgvd_wake_latency_us" in r:
         w, c = r["dgvd_wake_latency_us"], r["dgvd_cycle_compute_us"]
         lines.append(f"  dgvd cycle: wake-up latency p50 {w['p50']:.0f} us, p99 {w['p99']:.0f} us, max {w['max']:.0f} us; "
@@ -234,6 +246,8 @@ def main():
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--max-steps", type=int, default=250)
     p.add_argument("--perturb", action="store_true", help="displace the target 5–15 cm mid-episode")
+    p.add_argument("--obstacle", action="store_true",
+                   help="an obstacle appears on the table beside the target mid-episode and is taken away later")
     p.add_argument("--noise-m", type=float, default=0.005, help="perception position noise (m)")
     p.add_argument("--namespace", default="dgv")
     p.add_argument("--no-ipc", action="store_true", help="expert only, publish nothing")

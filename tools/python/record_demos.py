@@ -40,6 +40,7 @@ def main():
     p.add_argument("--first-seed", type=int, default=0)
     p.add_argument("--out", required=True, help="directory for episode_<seed>.mcap files")
     p.add_argument("--no-perturb", action="store_true", help="no target displacement (tasks without one never get it)")
+    p.add_argument("--obstacle", action="store_true", help="an obstacle appears on the table mid-episode, then goes")
     p.add_argument("--model", help="DAgger: dgvd drives with this model, the expert labels")
     p.add_argument("--mix", type=float, default=0.5, help="DAgger: fraction of steps the expert executes")
     args = p.parse_args()
@@ -73,11 +74,14 @@ def main():
                "--task", args.task, "--layout", args.layout, "--seed", str(seed)]
         if not args.no_perturb and args.task in PERTURBED_TASKS:
             cmd.append("--perturb")
+        if args.obstacle:
+            cmd.append("--obstacle")
         run = subprocess.run(linked(cmd), capture_output=True, text=True, cwd=ROOT / "tools/python")
         result = next((json.loads(l) for l in run.stdout.splitlines() if l.startswith("{")), None)
         if result is not None:
             outcome.write_text(json.dumps({"seed": str(seed), "success": str(result["success"]).lower(), "steps": str(result["steps"]),
-                                           "perturbation_m": str(result["perturbation_m"])}))
+                                           "perturbation_m": str(result["perturbation_m"]),
+                                           "obstacle": json.dumps(result.get("obstacle"))}))
         time.sleep(0.2)
         recorder.send_signal(signal.SIGINT)
         recorder.wait(timeout=30)

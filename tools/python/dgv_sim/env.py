@@ -51,18 +51,78 @@ def robot_urdf(task, layout):
     return f"robots/{URDF_STEMS[task]}{'_parallel' if layout == 'parallel' else ''}.urdf"
 
 
-def make_env(task="TwoArmLift", layout="opposed", seed=0, horizon=400):
+# Tasks whose table leaves room for an obstacle beside the target (`make_env(obstacle=True)`).
+OBSTACLE_TASKS = ("TwoArmLift", "TwoArmHandover")
+# The obstacle: a box (half extents, m) parked on the floor away from the robots until it is
+# put on the table (dgv_sim.perturb.ObstacleEvents).
+OBSTACLE_HALF_M = (0.03, 0.03, 0.06)
+OBSTACLE_PARK = (1.6, 1.6)
+_OBSTACLE_ENVS = {}
+
+
+def _obstacle_env_class(task):
+    """`task`'s robosuite environment with one more free box, the obstacle."""
+    if task in _OBSTACLE_ENVS:
+        return _OBSTACLE_ENVS[task]
+    from robosuite.environments.base import REGISTERED_ENVS
+    from robosuite.models.objects import BoxObject
+
+    base = REGISTERED_ENVS[task]
+
+    def _load_model(self):
+        base._load_model(self)
+        self.obstacle = BoxObject(name="dgv_obstacle", size=list(OBSTACLE_HALF_M), rgba=[0.9, 0.5, 0.1, 1.0])
+        self.model.merge_objects([self.obstacle])
+
+    def _setup_references(self):
+        base._setup_references(self)
+        self.obstacle_body_id = self.sim.model.body_name2id(self.obstacle.root_body)
+
+    def _reset_internal(self):
+        base._reset_internal(self)
+        park_obstacle(self)
+
+    cls = type(f"{task}WithObstacle", (base,), dict(_load_model=_load_model, _setup_references=_setup_references,
+                                                   _reset_internal=_reset_internal))
+    _OBSTACLE_ENVS[task] = cls
+    return cls
+
+
+def park_obstacle(env):
+    """Puts the obstacle back on the floor, out of every arm's reach."""
+    set_obstacle_pose(env, [OBSTACLE_PARK[0], OBSTACLE_PARK[1], OBSTACLE_HALF_M[2]])
+
+
+def set_obstacle_pose(env, position):
+    qpos = np.concatenate([position, [1.0, 0.0, 0.0, 0.0]])
+    env.sim.data.set_joint_qpos(env.obstacle.joints[0], qpos)
+    env.sim.data.set_joint_qvel(env.obstacle.joints[0], np.zeros(6))
+    env.sim.forward()
+
+
+def obstacle_present(env):
+    """Whether the environment has an obstacle and it stands in the workspace (not parked)."""
+    if not hasattr(env, "obstacle_body_id"):
+        return False
+    xy = env.sim.data.body_xpos[env.obstacle_body_id][:2]
+    return bool(np.linalg.norm(xy - np.array(OBSTACLE_PARK)) > 0.5)
+
+
+def make_env(task="TwoArmLift", layout="opposed", seed=0, horizon=400, obstacle=False):
+    """robosuite's `task` as dgv drives it; with `obstacle`, plus a box that
+    `dgv_sim.perturb.ObstacleEvents` puts on the table and takes away mid-episode."""
     import robosuite as suite
 
     if task not in TASKS:
         raise ValueError(f"task {task!r}: allowed {', '.join(TASKS)}")
     if layout not in LAYOUTS:
         raise ValueError(f"layout {layout!r}: allowed {', '.join(LAYOUTS)}")
+    if obstacle and task not in OBSTACLE_TASKS:
+        raise ValueError(f"obstacle: {task} has no table to put one on (allowed: {', '.join(OBSTACLE_TASKS)})")
     kwargs = {}
     if task in ("TwoArmLift", "TwoArmHandover", "TwoArmPegInHole", "TwoArmTransport"):
         kwargs["env_configuration"] = layout
-    env = suite.make(
-        task,
+    common = dict(
         robots=["Panda", "Panda"],
         controller_configs=joint_position_controller(),
         has_renderer=False,
@@ -73,7 +133,7 @@ def make_env(task="TwoArmLift", layout="opposed", seed=0, horizon=400):
         seed=seed,
         **kwargs,
     )
-    return env
+    return _obstacle_env_class(task)(**common) if obstacle else suite.make(task, **common)
 
 
 def joint_positions(env):

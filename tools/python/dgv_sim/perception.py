@@ -8,6 +8,8 @@ import numpy as np
 
 import dgv_ipc
 
+from . import env as simenv
+
 AFF = {name: i for i, name in enumerate(dgv_ipc.AFFORDANCES)}
 INSTRUCTIONS = {
     "TwoArmLift": "lift the pot with both arms by its handles",
@@ -83,6 +85,12 @@ class PerceptionEmulator:
             objects.append(dict(id=3, class_id=5, pos=plate_pos, quat=_mat_quat_xyzw(plate_mat),
                                 half=np.array([0.17, 0.17, 0.01]), target=1, alpha=0.85,
                                 aff={"receptacle": 0.9, "support": 0.3}))
+        if simenv.obstacle_present(env):
+            # The appearing obstacle (dgv_sim.perturb.ObstacleEvents), where it stands now.
+            objects.append(dict(id=20, class_id=20, pos=np.array(sim.data.body_xpos[env.obstacle_body_id]),
+                                quat=_quat_xyzw(sim.data.body_xquat[env.obstacle_body_id]),
+                                half=np.array(simenv.OBSTACLE_HALF_M), target=0, alpha=0.05,
+                                aff={"obstacle": 0.95, "pushable": 0.3}))
         if not hasattr(env, "table_top_id"):
             return objects  # TwoArmPegInHole stands in an empty arena (TwoArmTransport: not modelled yet)
         table_pos = np.array(sim.data.site_xpos[env.table_top_id])

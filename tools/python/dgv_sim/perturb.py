@@ -26,9 +26,10 @@ def table_half_extent(env):
     return np.array(size[:2]) / 2 - TABLE_MARGIN_M
 
 
-def displace_target(env, task, rng, min_m=0.05, max_m=0.15):
+def displace_target(env, task, rng, min_m=0.05, max_m=0.15, keep_clear_of=None, clearance_m=0.2):
     """Moves the task target horizontally by a random 5–15 cm in a direction that keeps it on
-    the table; returns the displacement."""
+    the table (and, given `keep_clear_of`, an obstacle's xy, at least `clearance_m` from it);
+    returns the displacement."""
     joint = target_joint(env, task)
     qpos = np.array(env.sim.data.get_joint_qpos(joint))
     distance = rng.uniform(min_m, max_m)
@@ -36,7 +37,9 @@ def displace_target(env, task, rng, min_m=0.05, max_m=0.15):
     for _ in range(64):
         angle = rng.uniform(0, 2 * np.pi)
         delta = np.array([distance * np.cos(angle), distance * np.sin(angle), 0.0])
-        if np.all(np.abs(qpos[:2] + delta[:2] - centre) <= half):
+        moved = qpos[:2] + delta[:2]
+        clear = keep_clear_of is None or np.linalg.norm(moved - np.asarray(keep_clear_of)[:2]) >= clearance_m
+        if np.all(np.abs(moved - centre) <= half) and clear:
             break
         distance = max(min_m, 0.9 * distance)
     qpos[:3] += delta
@@ -44,3 +47,60 @@ def displace_target(env, task, rng, min_m=0.05, max_m=0.15):
     env.sim.data.set_joint_qvel(joint, np.zeros(6))
     env.sim.forward()
     return delta
+
+
+class ObstacleEvents:
+    """The paper's appearing and disappearing obstacle: a box put upright on the table at a
+    random step (10–30), beside the target rather than on it, and taken away again 40–80 steps
+    later. It is placed where the table leaves room: at least `TARGET_CLEARANCE_M` (horizontally)
+    from the target's centre and `HAND_CLEARANCE_M` from each hand, inside the usable table
+    top; if no such place is found in 200 draws it does not appear (reported)."""
+
+    TARGET_CLEARANCE_M = 0.2
+    HAND_CLEARANCE_M = 0.15
+
+    def __init__(self, env, task, rng):
+        from . import env as simenv
+
+        if task not in simenv.OBSTACLE_TASKS:
+            raise ValueError(f"--obstacle: {task} has no table to put one on (allowed: {', '.join(simenv.OBSTACLE_TASKS)})")
+        self.env, self.task, self.rng = env, task, rng
+        self.appear_step = int(rng.integers(10, 31))
+        self.vanish_step = self.appear_step + int(rng.integers(40, 81))
+        self.position = None
+        self.appeared = False
+
+    def place(self):
+        """Where the obstacle's centre goes now, or None when the table has no room."""
+        from . import env as simenv
+        from .expert import eef_pos
+
+        env = self.env
+        target = np.array(env.sim.data.get_joint_qpos(target_joint(env, self.task))[:2])
+        hands = [eef_pos(env, i)[:2] for i in range(2)]
+        centre, half = np.array(env.table_offset[:2]), table_half_extent(env) - np.array(simenv.OBSTACLE_HALF_M[:2])
+        top = env.sim.data.site_xpos[env.table_top_id][2]
+        for _ in range(200):
+            xy = centre + self.rng.uniform(-half, half)
+            if np.linalg.norm(xy - target) < self.TARGET_CLEARANCE_M:
+                continue
+            if min(np.linalg.norm(xy - h) for h in hands) < self.HAND_CLEARANCE_M:
+                continue
+            return np.array([xy[0], xy[1], top + simenv.OBSTACLE_HALF_M[2] + 0.001])
+        return None
+
+    def step(self, step):
+        """Applies this step's event: returns "appeared", "vanished", "no room" or None."""
+        from . import env as simenv
+
+        if step == self.appear_step:
+            self.position = self.place()
+            if self.position is None:
+                return "no room"
+            simenv.set_obstacle_pose(self.env, self.position)
+            self.appeared = True
+            return "appeared"
+        if step == self.vanish_step and self.appeared:
+            simenv.park_obstacle(self.env)
+            return "vanished"
+        return None
