@@ -268,10 +268,10 @@ impl Pipeline {
 
     /// Writes a stop into `out`. A hold brakes from the measured state to standstill as fast as
     /// the acceleration and jerk limits allow (zero increments when already at rest) and
-    /// latches where it comes to rest; the holds after it plan back to that point (checked like
-    /// a plan, against the last known objects) while the arms are within
-    /// [`HOLD_RETURN_MAX_RAD`](crate::hold::HOLD_RETURN_MAX_RAD) of it, and keep the grippers as
-    /// the last plan of the task commanded them. Other stops only brake. Without a measured
+    /// latches where it comes to rest (inside the position box); the holds after it plan back
+    /// to that point (checked like a plan, against the last known objects) while the arms are
+    /// within [`HOLD_RETURN_MAX_RAD`](crate::hold::HOLD_RETURN_MAX_RAD) of it, and keep the
+    /// grippers as the last plan of the task commanded them. Other stops only brake. Without a measured
     /// state, or if ruckig refuses the state, no motion is commanded at all.
     pub fn write_stop(
         &mut self,
@@ -303,10 +303,13 @@ impl Pipeline {
             write_hold(out, measured, self.samples_per_message, status, reason);
             out.gripper_command = gripper;
         }
-        match self.timing.brake(state, out) {
-            Ok(duration_s) => self.anchor.latch(self.timing.position_at(duration_s)),
-            Err(_) => self.anchor.latch(state.position_rad),
-        }
+        // Where the brake comes to rest, kept inside the position box like every target (a
+        // brake towards a limit may end beyond it).
+        let rest = match self.timing.brake(state, out) {
+            Ok(duration_s) => self.timing.position_at(duration_s),
+            Err(_) => state.position_rad,
+        };
+        self.anchor.latch(self.safety.inside_position_box(&rest));
     }
 
     /// Plans from `state` back to the hold's `anchor` into `out`; `false` (with `out` partly

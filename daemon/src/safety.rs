@@ -170,6 +170,15 @@ impl SafetyFilter {
         self.collision.clearance(&self.frames, objects)
     }
 
+    /// `q_rad` clamped into the box targets are kept in (the position limits less
+    /// [`POSITION_MARGIN_RAD`]).
+    pub fn inside_position_box(&self, q_rad: &[f64; JOINT_COUNT]) -> [f64; JOINT_COUNT] {
+        core::array::from_fn(|j| {
+            let (lo, hi) = position_box(&self.limits, j);
+            q_rad[j].clamp(lo, hi)
+        })
+    }
+
     /// Makes the arms' configuration `measured_rad` the reference [`check_path`](Self::check_path)
     /// compares against (as [`filter`](Self::filter) does), for paths planned without a
     /// proposal (a hold's return); returns its clearance.

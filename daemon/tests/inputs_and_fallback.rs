@@ -305,3 +305,40 @@ fn a_streak_of_holds_keeps_the_arms_where_it_began_while_a_load_drags_them() {
     sagged[1] += 0.003;
     assert!(max_deviation(&hold_at(&mut t, &mut p, 6, sagged), &moved) < 1e-9);
 }
+
+#[test]
+fn a_hold_that_began_beyond_the_position_box_keeps_the_arm_at_the_box() {
+    let (mut t, mut p) = tracker();
+    let limits = JointLimits::from_urdf_file(&Config::embedded_default().unwrap().robot.urdf).unwrap();
+    // Arm 0's base joint at rest 4 mrad inside its URDF limit, 6 mrad beyond the box targets
+    // are kept in (the limit less POSITION_MARGIN_RAD).
+    let mut beyond = state(0, 0).position_rad;
+    beyond[0] = limits.position_max_rad[0] - 0.004;
+    let mut out = ActionIncrements::zeroed();
+    let mut ends = Vec::new();
+    for k in 1..=3u64 {
+        let now = 1_000 * MS + k * 50 * MS;
+        let mut s = state(k, now);
+        s.position_rad = beyond;
+        t.offer_joint_state(&s, now).unwrap();
+        p.plan(
+            &CycleContext {
+                cycle_sequence: k,
+                t0_ns: now,
+                now_ns: now,
+            },
+            &t,
+            &mut out,
+        );
+        ends.push(commanded_end(&out));
+    }
+    assert_eq!(ends[0], beyond, "the first hold holds where the arm is");
+    let mut at_edge = beyond;
+    at_edge[0] = limits.position_max_rad[0] - dgv_daemon::safety::POSITION_MARGIN_RAD;
+    for end in &ends[1..] {
+        assert!(
+            max_deviation(end, &at_edge) < 1e-9,
+            "later holds keep it at the box: {end:?}"
+        );
+    }
+}
