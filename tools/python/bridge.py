@@ -125,6 +125,8 @@ SAFETY_REASONS = ("position_limit", "velocity_limit", "acceleration_limit", "jer
 
 def run_episode(args, ports, episode, seed):
     rng = np.random.default_rng(seed)
+    if (args.driver == "expert" or getattr(args, "label_with_expert", False)) and args.task not in EXPERTS:
+        raise ValueError(f"no scripted expert for {args.task} yet (experts: {', '.join(EXPERTS)}); --driver dgvd runs it")
     with_obstacle = getattr(args, "obstacle", False)
     env = simenv.make_env(args.task, args.layout, seed=seed, horizon=args.max_steps + 10, obstacle=with_obstacle)
     env.reset()
@@ -240,7 +242,7 @@ def summary(r):
 def main():
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--driver", choices=["dgvd", "expert"], default="dgvd")
-    p.add_argument("--task", choices=list(EXPERTS), default="TwoArmLift")
+    p.add_argument("--task", choices=simenv.TASKS, default="TwoArmLift")
     p.add_argument("--layout", choices=simenv.LAYOUTS, default="opposed")
     p.add_argument("--episodes", type=int, default=1)
     p.add_argument("--seed", type=int, default=0)

@@ -62,6 +62,9 @@ class ClosedLoopTest(unittest.TestCase):
     def test_dgvd_drives_the_gripperless_arms_of_peg_in_hole(self):
         self.closed_loop("TwoArmPegInHole")
 
+    def test_dgvd_drives_transport_with_its_ten_objects(self):
+        self.closed_loop("TwoArmTransport")
+
     def test_the_scripted_expert_lifts_the_pot_after_a_perturbation(self):
         out, episodes = bridge("--driver", "expert", "--no-ipc", "--perturb", "--seed", "3")
         self.assertEqual(out.returncode, 0, out.stderr[-2000:])

@@ -195,6 +195,7 @@ STAGES = {
     "TwoArmLift": ("arm0_grasped_handle", "arm1_grasped_handle", "both_grasped", "pot_raised_5cm"),
     "TwoArmHandover": ("arm0_grasped_hammer", "hammer_raised", "arm1_grasped_handle", "arm1_holds_alone"),
     "TwoArmPegInHole": ("peg_aligned", "peg_line_through_hole", "peg_in_hole"),
+    "TwoArmTransport": ("lid_off_start_bin", "payload_out_of_start_bin", "trash_in_trash_bin", "payload_in_target_bin"),
 }
 
 
@@ -213,6 +214,14 @@ def task_stages(env, task):
         raised = bool(hammer_z - table_z > env.height_threshold)
         return dict(arm0_grasped_hammer=arm0_any, hammer_raised=raised and arm0_any,
                     arm1_grasped_handle=arm1_handle, arm1_holds_alone=arm1_handle and not arm0_any and raised)
+    if task == "TwoArmTransport":
+        t, sim = env.transport, env.sim
+        start = np.array(sim.data.body_xpos[sim.model.body_name2id(t.objects["start_bin"].root_body)])
+        lid = np.array(sim.data.body_xpos[sim.model.body_name2id(t.lid.root_body)])
+        bin_top = start[2] + env.bin_size[2] / 2
+        return dict(lid_off_start_bin=bool(np.linalg.norm(lid[:2] - start[:2]) > env.bin_size[0] / 2),
+                    payload_out_of_start_bin=bool(t.payload_pos[2] > bin_top + 0.02),
+                    trash_in_trash_bin=bool(t.trash_in_trash_bin), payload_in_target_bin=bool(t.payload_in_target_bin))
     if task == "TwoArmPegInHole":
         # robosuite's own terms (`_compute_orientation`): t along the peg from its centre to
         # the hole's, d from the hole's centre to the peg's line, cos of peg axis to hole normal.

@@ -85,6 +85,8 @@ class PerceptionEmulator:
             objects.append(dict(id=3, class_id=5, pos=plate_pos, quat=_mat_quat_xyzw(plate_mat),
                                 half=np.array([0.17, 0.17, 0.01]), target=1, alpha=0.85,
                                 aff={"receptacle": 0.9, "support": 0.3}))
+        elif self.task == "TwoArmTransport":
+            objects += self._transport(env, sim)
         if simenv.obstacle_present(env):
             # The appearing obstacle (dgv_sim.perturb.ObstacleEvents), where it stands now.
             objects.append(dict(id=20, class_id=20, pos=np.array(sim.data.body_xpos[env.obstacle_body_id]),
@@ -92,12 +94,47 @@ class PerceptionEmulator:
                                 half=np.array(simenv.OBSTACLE_HALF_M), target=0, alpha=0.05,
                                 aff={"obstacle": 0.95, "pushable": 0.3}))
         if not hasattr(env, "table_top_id"):
-            return objects  # TwoArmPegInHole stands in an empty arena (TwoArmTransport: not modelled yet)
+            return objects  # TwoArmPegInHole's empty arena; TwoArmTransport's two tables are above
         table_pos = np.array(sim.data.site_xpos[env.table_top_id])
         table_size = getattr(env, "table_true_size", None) or env.table_full_size
         objects.append(dict(id=10, class_id=10, pos=table_pos - np.array([0, 0, 0.025]), quat=[0, 0, 0, 1],
                             half=np.array([table_size[0] / 2, table_size[1] / 2, 0.025]), target=0, alpha=0.05,
                             aff={"support": 1.0, "obstacle": 0.3}))
+        return objects
+
+    @staticmethod
+    def _transport(env, sim):
+        """TwoArmTransport: the hammer (payload) in the start bin under its lid on arm 0's table,
+        the trash cube in the target bin and the trash bin on arm 1's, and the two tables. What
+        a hand must reach into or grasp is a target (the bins too: a hand reaches into them)."""
+        t = env.transport
+        objects = []
+        hammer = dict(target=1, alpha=0.9, aff={"graspable": 0.95, "hand_over": 0.9, "liftable": 0.5})
+        for oid, geom in ((2, "payload_handle"), (3, "payload_head")):
+            g = sim.model.geom_name2id(geom)
+            objects.append(dict(id=oid, class_id=oid + 1, pos=np.array(sim.data.geom_xpos[g]),
+                                quat=_mat_quat_xyzw(sim.data.geom_xmat[g]), half=np.array(sim.model.geom_size[g]),
+                                **hammer))
+        bin_half = np.array(env.bin_size) / 2
+        lid = sim.model.body_name2id(t.lid.root_body)
+        objects.append(dict(id=4, class_id=6, pos=np.array(sim.data.body_xpos[lid]), quat=_quat_xyzw(sim.data.body_xquat[lid]),
+                            half=np.array([bin_half[0], bin_half[1], 0.005]), target=1, alpha=0.7,
+                            aff={"liftable": 0.8, "obstacle": 0.4}))
+        handle = t.lid_handle_geom_ids[0]
+        objects.append(dict(id=5, class_id=7, pos=np.array(sim.data.geom_xpos[handle]),
+                            quat=_mat_quat_xyzw(sim.data.geom_xmat[handle]), half=np.array(sim.model.geom_size[handle]),
+                            target=1, alpha=0.8, aff={"graspable": 0.95, "liftable": 0.6}))
+        objects.append(dict(id=6, class_id=8, pos=np.array(t.trash_pos), quat=_quat_xyzw(sim.data.body_xquat[t.trash_body_id]),
+                            half=np.array([0.02, 0.02, 0.02]), target=1, alpha=0.8, aff={"graspable": 0.9, "pushable": 0.5}))
+        for oid, name, alpha in ((7, "start_bin", 0.5), (8, "target_bin", 0.9), (9, "trash_bin", 0.8)):
+            body = sim.model.body_name2id(t.objects[name].root_body)
+            objects.append(dict(id=oid, class_id=9, pos=np.array(sim.data.body_xpos[body]),
+                                quat=_quat_xyzw(sim.data.body_xquat[body]), half=bin_half, target=1, alpha=alpha,
+                                aff={"receptacle": 0.95, "support": 0.5}))
+        size = env.table_full_size
+        for oid, offset in ((10, env.table_offsets[0]), (11, env.table_offsets[1])):
+            objects.append(dict(id=oid, class_id=10, pos=np.array(offset) - np.array([0, 0, size[2] / 2]), quat=[0, 0, 0, 1],
+                                half=np.array(size) / 2, target=0, alpha=0.05, aff={"support": 1.0, "obstacle": 0.3}))
         return objects
 
     def observe(self):

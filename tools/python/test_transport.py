@@ -1,0 +1,50 @@
+"""TwoArmTransport pieces (no scripted expert yet): the perception emulator reports the hammer
+(payload), the start bin's lid and its handle, the trash cube, the three bins and the two tables
+where the simulator has them, and the task stages start unreached."""
+import unittest
+
+import numpy as np
+
+from dgv_sim import env as simenv
+from dgv_sim.perception import PerceptionEmulator, PerceptionSettings
+from test_peg_in_hole import inside
+
+QUIET = PerceptionSettings(position_noise_m=0.0, dropout=0.0, latency_steps=0, false_detection_rate=0.0)
+
+
+def box_corners(sim, geom):
+    mat = np.array(sim.data.geom_xmat[geom]).reshape(3, 3)
+    size = sim.model.geom_size[geom]
+    return [sim.data.geom_xpos[geom] + mat @ (size * np.array([sx, sy, sz]))
+            for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]
+
+
+class TransportTest(unittest.TestCase):
+    def test_priors_carry_payload_lid_trash_bins_and_tables_where_the_simulator_has_them(self):
+        env = simenv.make_env("TwoArmTransport", "opposed", seed=3)
+        env.reset()
+        sim, t = env.sim, env.transport
+        msg = PerceptionEmulator(env, "TwoArmTransport", QUIET).observe()
+        objects = {o.id: o for o in msg.objects[: msg.object_count]}
+        self.assertEqual(sorted(objects), [2, 3, 4, 5, 6, 7, 8, 9, 10, 11])
+        np.testing.assert_allclose(list(objects[2].pose[:3]), sim.data.geom_xpos[sim.model.geom_name2id("payload_handle")])
+        np.testing.assert_allclose(list(objects[5].pose[:3]), t.lid_handle_pos)
+        np.testing.assert_allclose(list(objects[6].pose[:3]), t.trash_pos)
+        # Each bin's box holds every wall and the base of that bin; the lid's holds the lid plate.
+        for oid, name in ((7, "start_bin"), (8, "target_bin"), (9, "trash_bin")):
+            body = sim.model.body_name2id(t.objects[name].root_body)
+            geoms = [g for g in range(sim.model.ngeom)
+                     if sim.model.geom_type[g] == 6 and sim.model.geom_contype[g] != 0
+                     and (sim.model.geom_bodyid[g] == body or sim.model.body_parentid[sim.model.geom_bodyid[g]] == body)]
+            self.assertGreaterEqual(len(geoms), 5, f"{name}: base and four walls")
+            self.assertTrue(inside(objects[oid], [c for g in geoms for c in box_corners(sim, g)], tolerance=1e-3), name)
+        for oid in (10, 11):
+            self.assertEqual(objects[oid].target, 0, "tables are obstacles")
+            top = objects[oid].pose[2] + objects[oid].box_m[5]
+            self.assertAlmostEqual(top, env.table_offsets[0][2], places=9)
+        self.assertFalse(any(simenv.task_stages(env, "TwoArmTransport").values()))
+        env.close()
+
+
+if __name__ == "__main__":
+    unittest.main()
