@@ -224,7 +224,7 @@ impl SafetyFilter {
             let (lo, hi) = position_box(l, j);
             q.clamp(lo, hi)
         };
-        let start: [f64; JOINT_COUNT] = core::array::from_fn(|j| clamp(j, measured_rad[j]));
+        let start = self.inside_position_box(measured_rad);
 
         if increments_rad[..steps].iter().flatten().any(|d| !d.is_finite()) {
             self.out.interventions[SafetyReason::NonFiniteOutput as usize] += 1;

@@ -230,7 +230,7 @@ def main():
                     seed = 100000 + 1000 * g + i
                     job = dict(config=c, task=args.task, layout=args.layout, perturb=args.perturb, obstacle=args.obstacle,
                                group=g, index=i, seed=seed)
-                    if (c["name"], args.task, args.layout, args.perturb, args.obstacle, seed) not in done:
+                    if key(dict(job, config=c["name"])) not in done:
                         jobs.append(job)
         total = len(jobs)
         print(f"{total} episodes to run ({len(records)} already in {log})", file=sys.stderr, flush=True)

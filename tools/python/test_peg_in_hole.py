@@ -24,6 +24,14 @@ def box_frame(obj):
     return np.array(obj.pose[:3]), rot, np.array(obj.box_m[3:6])
 
 
+def box_corners(sim, geom):
+    """The eight corners of box geom `geom` where the simulator has it."""
+    mat = np.array(sim.data.geom_xmat[geom]).reshape(3, 3)
+    size = sim.model.geom_size[geom]
+    return [sim.data.geom_xpos[geom] + mat @ (size * np.array([sx, sy, sz]))
+            for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]
+
+
 def inside(obj, points, tolerance=1e-6):
     centre, rot, half = box_frame(obj)
     local = (np.asarray(points) - centre) @ rot
@@ -70,12 +78,7 @@ class PegInHoleTest(unittest.TestCase):
             collides = sim.model.geom_contype[g] != 0 or sim.model.geom_conaffinity[g] != 0
             if sim.model.geom_type[g] != 6 or not on_plate or not collides:
                 continue
-            gmat = np.array(sim.data.geom_xmat[g]).reshape(3, 3)
-            size = sim.model.geom_size[g]
-            for sx in (-1, 1):
-                for sy in (-1, 1):
-                    for sz in (-1, 1):
-                        corners.append(sim.data.geom_xpos[g] + gmat @ (size * np.array([sx, sy, sz])))
+            corners += box_corners(sim, g)
         self.assertEqual(len(corners), 4 * 8, "the plate's four bars")
         self.assertTrue(inside(plate, corners))
 

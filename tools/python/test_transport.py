@@ -7,16 +7,9 @@ import numpy as np
 
 from dgv_sim import env as simenv
 from dgv_sim.perception import PerceptionEmulator, PerceptionSettings
-from test_peg_in_hole import inside
+from test_peg_in_hole import box_corners, inside
 
 QUIET = PerceptionSettings(position_noise_m=0.0, dropout=0.0, latency_steps=0, false_detection_rate=0.0)
-
-
-def box_corners(sim, geom):
-    mat = np.array(sim.data.geom_xmat[geom]).reshape(3, 3)
-    size = sim.model.geom_size[geom]
-    return [sim.data.geom_xpos[geom] + mat @ (size * np.array([sx, sy, sz]))
-            for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]
 
 
 class TransportTest(unittest.TestCase):

@@ -199,6 +199,21 @@ STAGES = {
 }
 
 
+def peg_frame(env):
+    """TwoArmPegInHole: the peg's centre and rotation (its axis is the rotation's z)."""
+    data = env.sim.data
+    return np.array(data.body_xpos[env.peg_body_id]), np.array(data.body_xmat[env.peg_body_id]).reshape(3, 3)
+
+
+def plate_frame(env):
+    """TwoArmPegInHole: the centre of the hole and the plate's rotation (normal: z). The plate's
+    four bars span x -0.06…0.28, y ±0.17, z ±0.01 in its body frame; the 10 cm hole is centred at
+    x 0.11 (robosuite's own success check takes 0.1)."""
+    data = env.sim.data
+    mat = np.array(data.body_xmat[env.hole_body_id]).reshape(3, 3)
+    return np.array(data.body_xpos[env.hole_body_id]) + mat @ np.array([0.11, 0.0, 0.0]), mat
+
+
 def task_stages(env, task):
     """Which stages of the task hold now (robosuite's own grasp checks), for reporting how far
     a failed episode got. Tasks without stages give {}."""

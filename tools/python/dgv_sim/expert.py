@@ -15,34 +15,43 @@ def inside_joint_limits(env, q_target):
     """`q_target` (both arms) clipped into the joint ranges less a margin. IK alone would
     command a wrist past its range when a grasp turn asks for it; MuJoCo stops the joint there
     but a demonstration of such a target teaches a policy a command dgvd's safety filter clamps."""
+    lo, hi = joint_ranges(env, env.robots)
+    return np.clip(q_target, lo + LIMIT_MARGIN_RAD, hi - LIMIT_MARGIN_RAD)
+
+
+def joint_ranges(env, robots):
+    """Lower and upper limits (rad) of the arm joints of `robots`, in order."""
     model = env.sim.model
-    ids = [model.joint_name2id(n) for r in env.robots for n in r.robot_joints]
-    lo, hi = model.jnt_range[ids, 0] + LIMIT_MARGIN_RAD, model.jnt_range[ids, 1] - LIMIT_MARGIN_RAD
-    return np.clip(q_target, lo, hi)
+    ids = [model.joint_name2id(n) for r in robots for n in r.robot_joints]
+    return model.jnt_range[ids, 0], model.jnt_range[ids, 1]
 
 
-def ik_step(env, robot_index, target_pos, target_mat, weight_rot=0.5):
-    """Joint increments moving robot `robot_index`'s eef towards a pose."""
-    robot = env.robots[robot_index]
-    model, data = env.sim.model._model, env.sim.data._data
+def pose_step(model, data, robot, target_pos, target_mat, weight_rot):
+    """The damped least-squares joint step moving `robot`'s eef towards a pose, from the
+    kinematics in `data` (rotation error weighted by `weight_rot`), with the position error (m)
+    and the unweighted rotation error (rad)."""
     site = robot.eef_site_id["right"]
     jacp = np.zeros((3, model.nv))
     jacr = np.zeros((3, model.nv))
     mujoco.mj_jacSite(model, data, jacp, jacr, site)
     cols = robot._ref_joint_vel_indexes
     J = np.vstack([jacp[:, cols], weight_rot * jacr[:, cols]])
-    pos = data.site_xpos[site]
-    mat = data.site_xmat[site].reshape(3, 3)
-    err_pos = target_pos - pos
-    rot_err_mat = target_mat @ mat.T
+    err_pos = target_pos - data.site_xpos[site]
     quat = np.zeros(4)
-    mujoco.mju_mat2Quat(quat, rot_err_mat.flatten())
+    mujoco.mju_mat2Quat(quat, (target_mat @ data.site_xmat[site].reshape(3, 3).T).flatten())
     err_rot = np.zeros(3)
     mujoco.mju_quat2Vel(err_rot, quat, 1.0)
     err = np.concatenate([err_pos, weight_rot * err_rot])
     dq = J.T @ np.linalg.solve(J @ J.T + DAMPING**2 * np.eye(6), err)
+    return dq, float(np.linalg.norm(err_pos)), float(np.linalg.norm(err_rot))
+
+
+def ik_step(env, robot_index, target_pos, target_mat, weight_rot=0.5):
+    """Joint increments moving robot `robot_index`'s eef towards a pose."""
+    dq, err_pos, _ = pose_step(env.sim.model._model, env.sim.data._data, env.robots[robot_index], target_pos,
+                               target_mat, weight_rot)
     scale = max(1.0, np.abs(dq).max() / MAX_JOINT_STEP_RAD)
-    return dq / scale, float(np.linalg.norm(err_pos))
+    return dq / scale, err_pos
 
 
 def eef_pos(env, i):
@@ -326,28 +335,18 @@ def solve_ik(env, robot_index, target_pos, target_mat, q_start, iterations=300):
     data = mujoco.MjData(model)
     data.qpos[:] = env.sim.data.qpos
     robot = env.robots[robot_index]
-    site = robot.eef_site_id["right"]
-    qpos_idx, cols = robot._ref_joint_pos_indexes, robot._ref_joint_vel_indexes
-    ids = [model.jnt_qposadr.tolist().index(i) for i in qpos_idx]
-    lo, hi = model.jnt_range[ids, 0] + LIMIT_MARGIN_RAD, model.jnt_range[ids, 1] - LIMIT_MARGIN_RAD
+    lo, hi = joint_ranges(env, [robot])
+    lo, hi = lo + LIMIT_MARGIN_RAD, hi - LIMIT_MARGIN_RAD
     q = np.clip(np.array(q_start, dtype=float), lo, hi)
-    jacp, jacr = np.zeros((3, model.nv)), np.zeros((3, model.nv))
     for _ in range(iterations):
-        data.qpos[qpos_idx] = q
+        data.qpos[robot._ref_joint_pos_indexes] = q
         mujoco.mj_kinematics(model, data)
         mujoco.mj_comPos(model, data)
-        mujoco.mj_jacSite(model, data, jacp, jacr, site)
-        err_pos = target_pos - data.site_xpos[site]
-        quat = np.zeros(4)
-        mujoco.mju_mat2Quat(quat, (target_mat @ data.site_xmat[site].reshape(3, 3).T).flatten())
-        err_rot = np.zeros(3)
-        mujoco.mju_quat2Vel(err_rot, quat, 1.0)
-        if np.linalg.norm(err_pos) < 1e-4 and np.linalg.norm(err_rot) < 1e-3:
+        dq, err_pos, err_rot = pose_step(model, data, robot, target_pos, target_mat, 1.0)
+        if err_pos < 1e-4 and err_rot < 1e-3:
             break
-        J = np.vstack([jacp[:, cols], jacr[:, cols]])
-        dq = J.T @ np.linalg.solve(J @ J.T + DAMPING**2 * np.eye(6), np.concatenate([err_pos, err_rot]))
         q = np.clip(q + dq / max(1.0, np.abs(dq).max() / 0.2), lo, hi)
-    return q, float(np.linalg.norm(err_pos)), float(np.linalg.norm(err_rot))
+    return q, err_pos, err_rot
 
 
 class PegInHoleExpert:
@@ -375,14 +374,14 @@ class PegInHoleExpert:
         self.reset()
 
     def _peg(self):
-        data = self.env.sim.data
-        mat = np.array(data.body_xmat[self.env.peg_body_id]).reshape(3, 3)
-        return np.array(data.body_xpos[self.env.peg_body_id]), mat[:, 2]
+        """The peg's centre and axis."""
+        pos, mat = simenv.peg_frame(self.env)
+        return pos, mat[:, 2]
 
     def _hole(self):
-        data = self.env.sim.data
-        mat = np.array(data.body_xmat[self.env.hole_body_id]).reshape(3, 3)
-        return np.array(data.body_xpos[self.env.hole_body_id]) + mat @ np.array([0.11, 0.0, 0.0]), mat[:, 2]
+        """The hole's centre and the plate's normal."""
+        pos, mat = simenv.plate_frame(self.env)
+        return pos, mat[:, 2]
 
     def reset(self):
         env = self.env
@@ -424,9 +423,7 @@ class PegInHoleExpert:
 
     def _limit_penalty(self, robot_index, q):
         """How far `q` reaches into the 0.3 rad next to each joint limit (rad, summed)."""
-        model = self.env.sim.model
-        ids = [model.joint_name2id(n) for n in self.env.robots[robot_index].robot_joints]
-        lo, hi = model.jnt_range[ids, 0], model.jnt_range[ids, 1]
+        lo, hi = joint_ranges(self.env, [self.env.robots[robot_index]])
         return float(np.sum(np.maximum(0.0, 0.3 - (q - lo)) + np.maximum(0.0, 0.3 - (hi - q))))
 
     def _set(self, phase):

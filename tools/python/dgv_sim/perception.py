@@ -73,15 +73,13 @@ class PerceptionEmulator:
                                     quat=_mat_quat_xyzw(sim.data.geom_xmat[g]), half=np.array(sim.model.geom_size[g]), **extra))
         elif self.task == "TwoArmPegInHole":
             # The peg (a cylinder along its body z, fixed to arm 0's hand) and the plate with the
-            # hole (fixed to arm 1's hand; its four bars span x -0.06…0.28, y ±0.17, z ±0.01 in
-            # the plate's frame, the 10 cm hole centred at x 0.11).
-            peg_mat = np.array(sim.data.body_xmat[env.peg_body_id]).reshape(3, 3)
+            # hole (fixed to arm 1's hand; one box over its four bars, centred on the hole).
+            peg_pos, peg_mat = simenv.peg_frame(env)
             radius, half_length = env.peg.size
-            objects.append(dict(id=2, class_id=4, pos=np.array(sim.data.body_xpos[env.peg_body_id]),
+            objects.append(dict(id=2, class_id=4, pos=peg_pos,
                                 quat=_mat_quat_xyzw(peg_mat), half=np.array([radius, radius, half_length]),
                                 target=1, alpha=0.9, aff={"insertable": 0.95, "graspable": 0.2}))
-            plate_mat = np.array(sim.data.body_xmat[env.hole_body_id]).reshape(3, 3)
-            plate_pos = np.array(sim.data.body_xpos[env.hole_body_id]) + plate_mat @ np.array([0.11, 0.0, 0.0])
+            plate_pos, plate_mat = simenv.plate_frame(env)
             objects.append(dict(id=3, class_id=5, pos=plate_pos, quat=_mat_quat_xyzw(plate_mat),
                                 half=np.array([0.17, 0.17, 0.01]), target=1, alpha=0.85,
                                 aff={"receptacle": 0.9, "support": 0.3}))

@@ -3,15 +3,19 @@ joint (zero velocity, re-forwarded), before the arms have grasped it."""
 import numpy as np
 
 
-# Tasks with a target displacement (a free object on the table).
-PERTURBED_TASKS = ("TwoArmLift", "TwoArmHandover")
+# The free object on the table each task's target displacement moves.
+_TARGETS = {"TwoArmLift": lambda env: env.pot, "TwoArmHandover": lambda env: env.hammer}
+# Tasks with a target displacement.
+PERTURBED_TASKS = tuple(_TARGETS)
+# Horizontal distance (m) an appearing obstacle keeps from the target, and a displaced target
+# from a standing obstacle.
+OBSTACLE_TARGET_CLEARANCE_M = 0.2
 
 
 def target_joint(env, task):
-    if task == "TwoArmLift":
-        return env.pot.joints[0]
-    if task == "TwoArmHandover":
-        return env.hammer.joints[0]
+    """The free joint of `task`'s target object."""
+    if task in _TARGETS:
+        return _TARGETS[task](env).joints[0]
     raise ValueError(f"--perturb: no perturbation defined for {task} (target displacement needs a free object: "
                      "TwoArmLift's pot, TwoArmHandover's hammer; TwoArmPegInHole's peg and plate are fixed to the hands)")
 
@@ -26,7 +30,8 @@ def table_half_extent(env):
     return np.array(size[:2]) / 2 - TABLE_MARGIN_M
 
 
-def displace_target(env, task, rng, min_m=0.05, max_m=0.15, keep_clear_of=None, clearance_m=0.2):
+def displace_target(env, task, rng, min_m=0.05, max_m=0.15, keep_clear_of=None,
+                    clearance_m=OBSTACLE_TARGET_CLEARANCE_M):
     """Moves the task target horizontally by a random 5–15 cm in a direction that keeps it on
     the table (and, given `keep_clear_of`, an obstacle's xy, at least `clearance_m` from it);
     returns the displacement."""
@@ -56,7 +61,7 @@ class ObstacleEvents:
     from the target's centre and `HAND_CLEARANCE_M` from each hand, inside the usable table
     top; if no such place is found in 200 draws it does not appear (reported)."""
 
-    TARGET_CLEARANCE_M = 0.2
+    TARGET_CLEARANCE_M = OBSTACLE_TARGET_CLEARANCE_M
     HAND_CLEARANCE_M = 0.15
 
     def __init__(self, env, task, rng):
