@@ -271,45 +271,102 @@ impl Pipeline {
     /// latches where it comes to rest (inside the position box); the holds after it plan back
     /// to that point (checked like a plan, against the last known objects) while the arms are
     /// within [`HOLD_RETURN_MAX_RAD`](crate::hold::HOLD_RETURN_MAX_RAD) of it, and keep the
-    /// grippers as the last plan of the task commanded them. Other stops only brake. Without a measured
-    /// state, or if ruckig refuses the state, no motion is commanded at all.
+    /// grippers as the last plan of the task commanded them. Other stops only brake. A brake
+    /// that would enter or deepen a contact is replaced by the hold at the measured position;
+    /// its class is returned for the diagnostics. Without a
+    /// measured state, or if ruckig refuses the state, no motion is commanded at all.
     pub fn write_stop(
         &mut self,
         out: &mut ActionIncrements,
         measured: Option<&JointState>,
         status: PlannerStatus,
         reason: StatusReason,
-    ) {
+    ) -> Option<dgv_ipc::SafetyReason> {
         write_hold(out, measured, self.samples_per_message, status, reason);
         let Some(state) = measured else {
             self.anchor.release();
-            return;
+            return None;
         };
         if status != PlannerStatus::Hold {
             self.anchor.release();
-            // A refused brake writes nothing, so the hold above stands.
-            let _ = self.timing.brake(state, out);
-            return;
+            return self.brake_checked(state, status, reason, out).err();
         }
         if let Some(gripper) = self.anchor.gripper_command() {
             out.gripper_command = gripper;
         }
         if let Some(anchor) = self.anchor.return_target(&state.position_rad) {
             if self.return_to(state, &anchor, out) {
-                return;
+                return None;
             }
             // Refused: the hold written above stands until the brake replaces it.
-            let gripper = out.gripper_command;
-            write_hold(out, measured, self.samples_per_message, status, reason);
-            out.gripper_command = gripper;
+            self.rewrite_hold(out, state, status, reason);
         }
         // Where the brake comes to rest, kept inside the position box like every target (a
         // brake towards a limit may end beyond it).
-        let rest = match self.timing.brake(state, out) {
-            Ok(duration_s) => self.timing.position_at(duration_s),
-            Err(_) => state.position_rad,
+        let (rest, refused) = match self.brake_checked(state, status, reason, out) {
+            Ok(rest) => (rest, None),
+            Err(reason) => (state.position_rad, Some(reason)),
         };
         self.anchor.latch(self.safety.inside_position_box(&rest));
+        refused
+    }
+
+    /// The objects a stop's brake or a hold's return is checked against: the newest known
+    /// (planning uses the same priors).
+    fn refresh_boxes(&mut self, inputs: &InputTracker) {
+        if let Some(p) = inputs.priors() {
+            self.boxes.clear();
+            self.boxes.extend(p.objects().iter().map(ObjectBox::from_prior));
+        }
+    }
+
+    /// Brakes from `state` into `out` (which holds the measured position) and returns where
+    /// the brake comes to rest. A brake that would enter or deepen a contact is not sent: the
+    /// measured state can lag the plan the last brake was checked from, so the brake from it
+    /// may run on into a contact that one kept clear of. The hold in `out` then stands; it
+    /// stops the arms on their position controllers harder than the limits allow (a velocity
+    /// step), which is why a brake that only comes into a margin is still sent. The class is
+    /// returned for the diagnostics. A brake ruckig refuses writes nothing and the hold stands.
+    fn brake_checked(
+        &mut self,
+        state: &JointState,
+        status: PlannerStatus,
+        reason: StatusReason,
+        out: &mut ActionIncrements,
+    ) -> Result<[f64; JOINT_COUNT], dgv_ipc::SafetyReason> {
+        let Ok(duration_s) = self.timing.brake(state, out) else {
+            return Ok(state.position_rad);
+        };
+        let rest = self.timing.position_at(duration_s);
+        self.safety.set_reference(&state.position_rad, &self.boxes);
+        let n = commanded_path(out, self.path_check.stride_samples, &mut self.path_check.path);
+        let contact = CollisionMargins {
+            self_m: 0.0,
+            others_m: 0.0,
+        };
+        match self
+            .safety
+            .check_path_within(&self.path_check.path[..n], &self.boxes, contact)
+        {
+            None => Ok(rest),
+            Some(class) => {
+                self.rewrite_hold(out, state, status, reason);
+                Err(class)
+            }
+        }
+    }
+
+    /// Writes the hold at the measured `state` into `out` again, keeping its gripper commands.
+    fn rewrite_hold(
+        &self,
+        out: &mut ActionIncrements,
+        state: &JointState,
+        status: PlannerStatus,
+        reason: StatusReason,
+    ) {
+        let gripper = out.gripper_command;
+        write_hold(out, Some(state), self.samples_per_message, status, reason);
+        out.gripper_command = gripper;
     }
 
     /// Plans from `state` back to the hold's `anchor` into `out`; `false` (with `out` partly
@@ -387,7 +444,11 @@ impl Pipeline {
         reason: StatusReason,
     ) -> PlanReport {
         let (_, flags) = self.write_header(cycle, inputs, out);
-        self.write_stop(out, inputs.joint_state(), status, reason);
+        self.refresh_boxes(inputs);
+        let mut safety_interventions = [0; SAFETY_REASON_COUNT];
+        if let Some(class) = self.write_stop(out, inputs.joint_state(), status, reason) {
+            safety_interventions[class as usize] += 1;
+        }
         PlanReport {
             status,
             reason,
@@ -395,7 +456,7 @@ impl Pipeline {
             perturbed_node_count: 0,
             object_count: inputs.priors().map_or(0, |p| p.object_count),
             stage_compute_ns: [0; STAGE_COUNT],
-            safety_interventions: [0; SAFETY_REASON_COUNT],
+            safety_interventions,
         }
     }
 
@@ -418,12 +479,7 @@ impl Pipeline {
             self.task = current_task;
             self.anchor.clear();
         }
-        // The objects a hold's return is checked against: the newest known (planning
-        // refreshes them from the priors it uses).
-        if let Some(p) = inputs.priors() {
-            self.boxes.clear();
-            self.boxes.extend(p.objects().iter().map(ObjectBox::from_prior));
-        }
+        self.refresh_boxes(inputs);
 
         let mut report = PlanReport {
             status: PlannerStatus::Hold,
@@ -440,7 +496,9 @@ impl Pipeline {
         };
         if planner_status != PlannerStatus::Planning {
             let t_stop = monotonic_ns();
-            self.write_stop(out, inputs.joint_state(), planner_status, reason);
+            if let Some(class) = self.write_stop(out, inputs.joint_state(), planner_status, reason) {
+                report.safety_interventions[class as usize] += 1;
+            }
             report.stage_compute_ns[Stage::TimeParameterization as usize] += monotonic_ns() - t_stop;
         }
         report.status = planner_status;

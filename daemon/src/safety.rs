@@ -192,15 +192,26 @@ impl SafetyFilter {
     /// last [`filter`](Self::filter) call. Returns the class of the first configuration that
     /// comes closer than its margin and closer than the measured one; `None` when all keep it.
     pub fn check_path(&mut self, path: &[[f64; JOINT_COUNT]], objects: &[ObjectBox]) -> Option<SafetyReason> {
+        self.check_path_within(path, objects, self.margins)
+    }
+
+    /// [`check_path`](Self::check_path) against `margins` instead of the configured ones
+    /// (zero margins: only entering or deepening a contact counts).
+    pub fn check_path_within(
+        &mut self,
+        path: &[[f64; JOINT_COUNT]],
+        objects: &[ObjectBox],
+        margins: CollisionMargins,
+    ) -> Option<SafetyReason> {
         let now = self.out.clearance_now;
         // Only distances below the margin decide here: farther pairs may keep their cheap
         // bounding-sphere lower bound.
         let exact_within_m = self.collision.exact_within_m();
         self.collision
-            .set_exact_within_m(exact_within_m.min(self.margins.self_m.max(self.margins.others_m) + 0.01));
+            .set_exact_within_m(exact_within_m.min(margins.self_m.max(margins.others_m) + 0.01));
         let reason = path.iter().find_map(|q| {
             let clearance = self.clearance_at(q, objects);
-            collision_reason(&now, &clearance, self.margins)
+            collision_reason(&now, &clearance, margins)
         });
         self.collision.set_exact_within_m(exact_within_m);
         reason

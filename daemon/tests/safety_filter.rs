@@ -6,12 +6,14 @@
 #![allow(clippy::needless_range_loop)]
 
 use dgv_daemon::collision::{CollisionModel, ObjectBox};
+use dgv_daemon::config::Config;
+use dgv_daemon::inputs::{InputLimits, InputTracker};
 use dgv_daemon::kinematics::Kinematics;
-use dgv_daemon::pipeline::{parameterize_checked, PathCheck, PlanRefusal};
-use dgv_daemon::robot::JointLimits;
+use dgv_daemon::pipeline::{parameterize_checked, CycleContext, PathCheck, Pipeline, PlanRefusal};
+use dgv_daemon::robot::{JointLimits, RobotModel};
 use dgv_daemon::safety::{CollisionMargins, FilteredChunk, SafetyFilter, POSITION_MARGIN_RAD};
 use dgv_daemon::time_parameterization::{commanded_path, TimeParameterizer};
-use dgv_ipc::{ActionIncrements, JointState, SafetyReason};
+use dgv_ipc::{ActionIncrements, JointState, PerceptionPriors, PlannerStatus, SafetyReason, StatusReason};
 use nalgebra::{Isometry3, Vector3};
 
 const URDF: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/robots/dual_panda.urdf");
@@ -684,4 +686,118 @@ fn an_arm_measured_beyond_the_position_box_is_not_allowed_deeper_than_it_is() {
         out.steps, 0,
         "held: every target would come closer than the arm is"
     );
+}
+
+/// A stop (`status`, from the model-less pipeline on the default config) while arm 0, its hand
+/// `clearance_m` from a slab under it, moves its shoulder at `shoulder_rad_s` (positive: down,
+/// towards the slab): the message, the safety interventions counted, the commanded
+/// configurations' clearance to the slab and the measured one.
+fn stop_over_slab(
+    clearance_m: f64,
+    shoulder_rad_s: f64,
+    status: PlannerStatus,
+) -> (ActionIncrements, [u32; 8], Vec<f64>, f64) {
+    let (mut filter, _, fk) = setup();
+    let measured = arm0_reaching();
+    let slab = slab_under_arm0(&mut filter, &fk, &measured, clearance_m);
+    let config = Config::embedded_default().unwrap();
+    let limits = JointLimits::from_urdf_file(&config.robot.urdf).unwrap();
+    let mut inputs = InputTracker::new(InputLimits::new(&config, limits));
+    let robot = RobotModel::load(&config.robot.urdf, config.graph.max_objects).unwrap();
+    let mut pipeline = Pipeline::new(&config, robot, None);
+    let now = 1_000_000_000;
+    let mut velocity = [0.0; 14];
+    velocity[1] = shoulder_rad_s;
+    let mut s = state(measured, velocity);
+    s.sequence = 1;
+    s.timestamp_ns = now;
+    inputs.offer_joint_state(&s, now).unwrap();
+    let mut priors = PerceptionPriors::zeroed();
+    priors.sequence = 1;
+    priors.timestamp_ns = now;
+    priors.object_count = 1;
+    let centre = slab.pose.translation.vector;
+    let half = slab.half_extents;
+    priors.objects[0].id = 1;
+    priors.objects[0].pose = [centre.x, centre.y, centre.z, 0.0, 0.0, 0.0, 1.0];
+    priors.objects[0].box_m = [-half.x, -half.y, -half.z, half.x, half.y, half.z];
+    priors.objects[0].confidence = 0.9;
+    inputs.offer_priors(&priors, now).unwrap();
+    let cycle = CycleContext {
+        cycle_sequence: 1,
+        t0_ns: now,
+        now_ns: now,
+    };
+    let mut out = ActionIncrements::zeroed();
+    let report = match status {
+        // No task: the pipeline holds by itself.
+        PlannerStatus::Hold => pipeline.plan(&cycle, &inputs, &mut out),
+        _ => pipeline.stop(&cycle, &inputs, &mut out, status, StatusReason::JointStateStale),
+    };
+    assert_eq!(report.status, status);
+    let mut path = vec![[0.0; 14]; out.sample_count as usize];
+    let n = commanded_path(&out, 1, &mut path);
+    let clearances = path[..n]
+        .iter()
+        .map(|q| filter.set_reference(q, &[slab]).object_m)
+        .collect();
+    let at_measured = filter.set_reference(&measured, &[slab]).object_m;
+    (out, report.safety_interventions, clearances, at_measured)
+}
+
+#[test]
+fn a_stop_whose_brake_would_run_deeper_into_a_contact_holds_the_measured_position() {
+    for status in [PlannerStatus::Hold, PlannerStatus::Brake] {
+        let (out, interventions, clearances, at_measured) = stop_over_slab(-0.005, 0.34, status);
+        assert!(at_measured < -0.004, "{at_measured}");
+        let deepest = clearances.iter().copied().fold(f64::INFINITY, f64::min);
+        assert!(
+            deepest >= at_measured - 1e-6,
+            "{status:?}: commanded {deepest} m, measured {at_measured} m"
+        );
+        assert!(
+            out.position_increment_rad[..out.sample_count as usize]
+                .iter()
+                .all(|d| d.iter().all(|x| *x == 0.0)),
+            "{status:?}: the measured position is held"
+        );
+        assert_eq!(
+            interventions[SafetyReason::ObjectCollision as usize],
+            1,
+            "{status:?}: counted {interventions:?}"
+        );
+    }
+}
+
+#[test]
+fn a_stop_moving_out_of_a_contact_still_brakes() {
+    for status in [PlannerStatus::Hold, PlannerStatus::Brake] {
+        let (out, interventions, clearances, at_measured) = stop_over_slab(-0.005, -0.34, status);
+        let end = *clearances.last().unwrap();
+        assert!(
+            end > at_measured + 1e-4,
+            "{status:?}: braked out to {end} m from {at_measured} m"
+        );
+        assert!(
+            out.velocity_rad_s[0][1] < -0.3,
+            "{status:?}: the brake starts at the measured velocity"
+        );
+        assert_eq!(interventions, [0; 8], "{status:?}");
+    }
+}
+
+#[test]
+fn a_stop_whose_brake_only_comes_into_a_margin_still_brakes() {
+    // 8 mm above the slab, inside the 20 mm margin: the brake from 0.34 rad/s ends closer, but
+    // clear of it; holding the measured position instead would be a velocity step.
+    for status in [PlannerStatus::Hold, PlannerStatus::Brake] {
+        let (out, interventions, clearances, at_measured) = stop_over_slab(0.008, 0.34, status);
+        let end = *clearances.last().unwrap();
+        assert!(
+            end < at_measured - 1e-3 && end > 0.0,
+            "{status:?}: braked to {end} m from {at_measured} m"
+        );
+        assert!(out.velocity_rad_s[0][1] > 0.3, "{status:?}");
+        assert_eq!(interventions, [0; 8], "{status:?}");
+    }
 }
