@@ -211,12 +211,15 @@ def main():
     p.add_argument("--seeds", type=int, default=5, help="seed groups")
     p.add_argument("--episodes", type=int, default=50, help="episodes per seed group")
     p.add_argument("--workers", type=int, default=2)
-    p.add_argument("--max-steps", type=int, default=250)
+    p.add_argument("--max-steps", type=int, help="control steps per episode (default: the task's)")
     p.add_argument("--noise-m", type=float, default=0.005)
     p.add_argument("--report-only", action="store_true")
     p.add_argument("--record", type=pathlib.Path,
                    help="record every dgvd-driven episode (MCAP) here, for `dgv check-recording`")
     args = p.parse_args()
+    if args.task not in simenv.TASKS:
+        p.error(f"--task {args.task!r}: allowed {', '.join(simenv.TASKS)}")
+    args.max_steps = args.max_steps or simenv.DEFAULT_MAX_STEPS[args.task]
     args.out.mkdir(parents=True, exist_ok=True)
     log = args.out / "episodes.jsonl"
     records = [json.loads(l) for l in log.read_text().splitlines() if l.strip()] if log.exists() else []

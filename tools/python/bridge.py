@@ -20,11 +20,12 @@ import numpy as np
 
 import dgv_ipc
 from dgv_sim import env as simenv
-from dgv_sim.expert import HandoverExpert, LiftExpert, PegInHoleExpert
+from dgv_sim.expert import HandoverExpert, LiftExpert, PegInHoleExpert, TransportExpert
 from dgv_sim.perception import PerceptionEmulator, PerceptionSettings
 from dgv_sim.perturb import ObstacleEvents, displace_target, target_joint
 
-EXPERTS = {"TwoArmLift": LiftExpert, "TwoArmHandover": HandoverExpert, "TwoArmPegInHole": PegInHoleExpert}
+EXPERTS = {"TwoArmLift": LiftExpert, "TwoArmHandover": HandoverExpert, "TwoArmPegInHole": PegInHoleExpert,
+           "TwoArmTransport": TransportExpert}
 
 
 class Ports:
@@ -125,8 +126,6 @@ SAFETY_REASONS = ("position_limit", "velocity_limit", "acceleration_limit", "jer
 
 def run_episode(args, ports, episode, seed):
     rng = np.random.default_rng(seed)
-    if (args.driver == "expert" or getattr(args, "label_with_expert", False)) and args.task not in EXPERTS:
-        raise ValueError(f"no scripted expert for {args.task} yet (experts: {', '.join(EXPERTS)}); --driver dgvd runs it")
     with_obstacle = getattr(args, "obstacle", False)
     env = simenv.make_env(args.task, args.layout, seed=seed, horizon=args.max_steps + 10, obstacle=with_obstacle)
     env.reset()
@@ -246,7 +245,8 @@ def main():
     p.add_argument("--layout", choices=simenv.LAYOUTS, default="opposed")
     p.add_argument("--episodes", type=int, default=1)
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--max-steps", type=int, default=250)
+    p.add_argument("--max-steps", type=int, help="control steps per episode (default: the task's, "
+                   + ", ".join(f"{t} {n}" for t, n in simenv.DEFAULT_MAX_STEPS.items()) + ")")
     p.add_argument("--perturb", action="store_true", help="displace the target 5–15 cm mid-episode")
     p.add_argument("--obstacle", action="store_true",
                    help="an obstacle appears on the table beside the target mid-episode and is taken away later")
@@ -260,6 +260,7 @@ def main():
     p.add_argument("--json", help="append one JSON line per episode to this file")
     p.add_argument("--summary", action="store_true", help="print a readable summary per episode instead of JSON")
     args = p.parse_args()
+    args.max_steps = args.max_steps or simenv.DEFAULT_MAX_STEPS[args.task]
     if args.driver == "dgvd" and args.no_ipc:
         p.error("--driver dgvd needs shared memory")
     ports = None if args.no_ipc else Ports(args.namespace)

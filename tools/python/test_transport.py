@@ -1,11 +1,14 @@
-"""TwoArmTransport pieces (no scripted expert yet): the perception emulator reports the hammer
-(payload), the start bin's lid and its handle, the trash cube, the three bins and the two tables
-where the simulator has them, and the task stages start unreached."""
+"""TwoArmTransport pieces: the scripted expert does the whole task in robosuite's physics (lid
+off, trash into its bin, the hammer handed over and put into the target bin), the perception
+emulator reports the hammer (payload), the start bin's lid and its handle, the trash cube, the
+three bins and the two tables where the simulator has them, and the task stages start
+unreached."""
 import unittest
 
 import numpy as np
 
 from dgv_sim import env as simenv
+from dgv_sim.expert import TransportExpert
 from dgv_sim.perception import PerceptionEmulator, PerceptionSettings
 from test_peg_in_hole import box_corners, inside
 
@@ -13,6 +16,26 @@ QUIET = PerceptionSettings(position_noise_m=0.0, dropout=0.0, latency_steps=0, f
 
 
 class TransportTest(unittest.TestCase):
+    def test_scripted_expert_clears_the_lid_and_the_trash_and_hands_the_hammer_into_its_bin(self):
+        steps = simenv.DEFAULT_MAX_STEPS["TwoArmTransport"]
+        env = simenv.make_env("TwoArmTransport", "opposed", seed=2, horizon=steps + 10)
+        env.reset()
+        expert = TransportExpert(env)
+        first = {}
+        for step in range(steps):
+            simenv.step_joint_targets(env, *expert.act())
+            for stage, reached in simenv.task_stages(env, "TwoArmTransport").items():
+                if reached:
+                    first.setdefault(stage, step)
+            if env._check_success():
+                break
+        self.assertTrue(env._check_success(), f"not done in {steps} steps (phases {expert.phase}, stages {first})")
+        self.assertLess(first["lid_off_start_bin"], first["payload_out_of_start_bin"], "the lid comes off first")
+        self.assertLess(first["payload_out_of_start_bin"], first["payload_in_target_bin"])
+        self.assertIn("trash_in_trash_bin", first)
+        self.assertEqual(expert.phase[0], "retreat", "arm 0 let go: the hammer went from hand to hand")
+        env.close()
+
     def test_priors_carry_payload_lid_trash_bins_and_tables_where_the_simulator_has_them(self):
         env = simenv.make_env("TwoArmTransport", "opposed", seed=3)
         env.reset()

@@ -190,6 +190,11 @@ def step_joint_targets(env, q_target, gripper_command):
     return env.step(action)
 
 
+# Control steps an episode gets unless told otherwise (20 Hz): TwoArmTransport's four parts
+# (lid, trash, hammer hand-off, hammer into its bin) take the scripted expert 560–750 steps.
+DEFAULT_MAX_STEPS = {"TwoArmLift": 250, "TwoArmHandover": 250, "TwoArmPegInHole": 250, "TwoArmTransport": 900}
+
+
 # Stages of each task, in order, as `task_stages` reports them.
 STAGES = {
     "TwoArmLift": ("arm0_grasped_handle", "arm1_grasped_handle", "both_grasped", "pot_raised_5cm"),
