@@ -77,6 +77,23 @@ def fingers_along(mat, direction_xy):
     return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]]) @ mat
 
 
+def turned_about_z(mat, from_xy, to_xy):
+    """`mat` turned about world z by the angle from horizontal direction `from_xy` to `to_xy`."""
+    angle = np.arctan2(from_xy[0] * to_xy[1] - from_xy[1] * to_xy[0], from_xy[0] * to_xy[0] + from_xy[1] * to_xy[1])
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]]) @ mat
+
+
+def leaning_back(mat, towards, angle_rad):
+    """`mat` turned by `angle_rad` about the horizontal axis across `towards` (a horizontal unit
+    vector), the way that points the hand's approach axis (z, wrist to fingertips) back
+    against `towards`: a receiving hand leans back from the hand it takes a part from."""
+    axis = np.array([-towards[1], towards[0], 0.0])
+    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    turns = [np.eye(3) + np.sin(a) * k + (1 - np.cos(a)) * (k @ k) for a in (angle_rad, -angle_rad)]
+    return max((r @ mat for r in turns), key=lambda m: -(m[:, 2] @ towards))
+
+
 class LiftExpert:
     """TwoArmLift: each arm takes the pot handle on its side, both lift together."""
 
@@ -210,25 +227,6 @@ class HandoverExpert:
         mid = 0.5 * (self.rest[0] + self.rest[1]) - self.GRASP_OFFSET_M * self.towards_arm1
         return np.array([mid[0], mid[1], table_z + self.HANDOVER_HEIGHT_M])
 
-    def _turn_to_arm1(self, u):
-        """arm 0's grasp orientation turned about world z so the handle points at arm 1."""
-        t = self.towards_arm1
-        angle = np.arctan2(u[0] * t[1] - u[1] * t[0], u @ t[:2] if len(u) == 2 else u @ t)
-        c, s = np.cos(angle), np.sin(angle)
-        return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]]) @ self.mats[0]
-
-    def _leaning_back(self, mat):
-        """`mat` turned about the horizontal axis across `towards_arm1` so that the hand's
-        approach axis (z, wrist to fingertips) points towards arm 0: arm 1's wrist leans back."""
-        t = self.towards_arm1
-        axis = np.array([-t[1], t[0], 0.0])
-        k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
-        turns = []
-        for angle in (self.RECEIVE_LEAN_RAD, -self.RECEIVE_LEAN_RAD):
-            r = np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * (k @ k)
-            turns.append(r @ mat)
-        return max(turns, key=lambda m: -(m[:, 2] @ t))
-
     def _set(self, phase):
         self.phase, self.phase_steps = phase, 0
 
@@ -279,7 +277,8 @@ class HandoverExpert:
         if p in ("approach", "descend"):
             self.mats[0] = mats[0] = fingers_along(eef_mat(env, 0), across)
         if p in ("carry", "receive"):
-            self.mats[1] = mats[1] = self._leaning_back(fingers_along(self.rest_mat1, across))
+            self.mats[1] = mats[1] = leaning_back(fingers_along(self.rest_mat1, across), self.towards_arm1,
+                                                  self.RECEIVE_LEAN_RAD)
         q_target = q.copy()
         errors = []
         for i in range(2):
@@ -293,7 +292,7 @@ class HandoverExpert:
             self._set("grasp")
         elif p == "grasp" and self.phase_steps > 8:
             self._set("carry")
-            self.carry_mat = self._turn_to_arm1(u)
+            self.carry_mat = turned_about_z(self.mats[0], u, self.towards_arm1)
         elif p in ("carry", "receive") and not held and self.regrasps < 3:
             self.regrasps += 1
             self._set("approach")
@@ -556,19 +555,6 @@ class TransportExpert:
         mid = 0.5 * (self.rest[0] + self.rest[1]) - self.GRASP_OFFSET_M * self.towards_arm1
         return np.array([mid[0], mid[1], self.env.table_offsets[0][2] + self.HANDOVER_HEIGHT_M])
 
-    def _turn_to_arm1(self, u):
-        t = self.towards_arm1
-        angle = np.arctan2(u[0] * t[1] - u[1] * t[0], u @ t)
-        c, s = np.cos(angle), np.sin(angle)
-        return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]]) @ self.mats[0]
-
-    def _leaning_back(self, mat):
-        t = self.towards_arm1
-        axis = np.array([-t[1], t[0], 0.0])
-        k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
-        turns = [np.eye(3) + np.sin(a) * k + (1 - np.cos(a)) * (k @ k) for a in (self.RECEIVE_LEAN_RAD, -self.RECEIVE_LEAN_RAD)]
-        return max((r @ mat for r in turns), key=lambda m: -(m[:, 2] @ t))
-
     def _set(self, arm, phase):
         self.phase[arm], self.steps[arm] = phase, 0
         self.hold_from[arm] = None
@@ -615,7 +601,7 @@ class TransportExpert:
             return g0, self.mats[0], 0.0, ("hammer_grasp" if errors < 0.006 or n > 50 else None)
         if p == "hammer_grasp":
             if n > 8:
-                self.carry_mat = self._turn_to_arm1(u)
+                self.carry_mat = turned_about_z(self.mats[0], u, self.towards_arm1)
             return here, self.mats[0], 1.0, ("hammer_lift" if n > 8 else None)
         if p in ("hammer_lift", "carry", "present"):
             if not self._held(0) and self.retries[0] < self.MAX_RETRIES:
@@ -673,7 +659,7 @@ class TransportExpert:
             return goal, self.rest_mats[1], 0.0, ("receive_approach" if self.phase[0] == "present" else None)
         across = np.array([-u[1], u[0]])
         if p in ("receive_approach", "receive"):
-            self.mats[1] = self._leaning_back(fingers_along(self.rest_mats[1], across))
+            self.mats[1] = leaning_back(fingers_along(self.rest_mats[1], across), self.towards_arm1, self.RECEIVE_LEAN_RAD)
             if p == "receive_approach":
                 return g1 + up, self.mats[1], 0.0, ("receive" if errors < 0.01 or n > 80 else None)
             return g1 - np.array([0, 0, 0.004]), self.mats[1], 0.0, ("take" if errors < 0.006 or n > 40 else None)
