@@ -14,10 +14,11 @@
 # configs/models/dgv_handover on all of it; --ablations adds the ablation table's models on
 # that data (the four ablations and the full model, 20 epochs each → configs/models/ablation/).
 #
-# With --task peg-in-hole (configs/peg_in_hole.toml): the same steps for TwoArmPegInHole
-# (demonstrations without perturbation; no ablations).
+# With --task peg-in-hole (configs/peg_in_hole.toml) or --task transport (configs/transport.toml):
+# the same steps for TwoArmPegInHole or TwoArmTransport (demonstrations without perturbation; no
+# ablations).
 #
-#   bash tools/train-models.sh [--task lift|handover|peg-in-hole] [--ablations] [--epochs N]
+#   bash tools/train-models.sh [--task lift|handover|peg-in-hole|transport] [--ablations] [--epochs N]
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 cd "$root"
@@ -63,26 +64,35 @@ if [ "$task" = handover ]; then
   fi
   exit 0
 fi
-if [ "$task" = peg-in-hole ]; then
-  # TwoArmPegInHole (configs/peg_in_hole.toml): 200 demonstrations (no perturbation: the peg
-  # and the plate are fixed to the hands) → data/peg_in_hole; DGV round 0 and MLP-BC; a DAgger
-  # round with round 0 driving (seeds 1000..1049, 2000..2049); the DGV model on all of it.
-  $py tools/python/record_demos.py --task TwoArmPegInHole --episodes 200 --out data/peg_in_hole
-  cfg=(--config configs/peg_in_hole.toml)
-  round0=configs/models/dgv_peg_in_hole_round0.safetensors
-  target/release/dgv train data/peg_in_hole "${cfg[@]}" --epochs 40 --patience 8 --seed 1 --out "$round0"
-  target/release/dgv train data/peg_in_hole "${cfg[@]}" --variant mlp-bc --hidden 128 --epochs "$epochs" \
-    --patience 10 --seed 1 --out configs/models/dgv_peg_in_hole_mlp_bc.safetensors
+# A task without a target displacement (TwoArmPegInHole: the peg and the plate are fixed to the
+# hands; TwoArmTransport: its parts sit in bins): 200 demonstrations → data/<stem>; DGV round 0
+# and MLP-BC; a DAgger round with round 0 driving (seeds 1000..1049, 2000..2049); the DGV model
+# on all of it → configs/models/dgv_<stem>.
+unperturbed_task() {
+  local robosuite_task=$1 stem=$2
+  local cfg=(--config "configs/$3")
+  local round0="configs/models/dgv_${stem}_round0.safetensors"
+  $py tools/python/record_demos.py --task "$robosuite_task" --episodes 200 --out "data/$stem"
+  target/release/dgv train "data/$stem" "${cfg[@]}" --epochs 40 --patience 8 --seed 1 --out "$round0"
+  target/release/dgv train "data/$stem" "${cfg[@]}" --variant mlp-bc --hidden 128 --epochs "$epochs" \
+    --patience 10 --seed 1 --out "configs/models/dgv_${stem}_mlp_bc.safetensors"
   for part in a:1000 b:2000; do
-    $py tools/python/record_demos.py --task TwoArmPegInHole --model "$round0" --mix 0.5 --first-seed "${part#*:}" \
-      --episodes 50 --out "data/peg_in_hole_dagger_${part%%:*}" &
+    $py tools/python/record_demos.py --task "$robosuite_task" --model "$round0" --mix 0.5 --first-seed "${part#*:}" \
+      --episodes 50 --out "data/${stem}_dagger_${part%%:*}" &
   done
   wait
-  target/release/dgv train data/peg_in_hole data/peg_in_hole_dagger_a data/peg_in_hole_dagger_b "${cfg[@]}" \
-    --include-failures --epochs 40 --patience 8 --seed 1 --out configs/models/dgv_peg_in_hole.safetensors
+  target/release/dgv train "data/$stem" "data/${stem}_dagger_a" "data/${stem}_dagger_b" "${cfg[@]}" \
+    --include-failures --epochs 40 --patience 8 --seed 1 --out "configs/models/dgv_${stem}.safetensors"
+}
+if [ "$task" = peg-in-hole ]; then
+  unperturbed_task TwoArmPegInHole peg_in_hole peg_in_hole.toml
   exit 0
 fi
-[ "$task" = lift ] || { echo "--task: lift, handover or peg-in-hole" >&2; exit 2; }
+if [ "$task" = transport ]; then
+  unperturbed_task TwoArmTransport transport transport.toml
+  exit 0
+fi
+[ "$task" = lift ] || { echo "--task: lift, handover, peg-in-hole or transport" >&2; exit 2; }
 $py tools/python/record_demos.py --task TwoArmLift --episodes 200 --out data/lift
 round0=configs/models/dgv_lift_round0.safetensors
 target/release/dgv train data/lift --epochs "$epochs" --patience 10 --seed 1 --out "$round0"
