@@ -508,6 +508,7 @@ class TransportExpert:
         across[2] = 0.0
         self.towards_arm1 = across / (np.linalg.norm(across) + 1e-9)
         self.hold_from = [None, None]
+        self.errors = [1.0, 1.0]  # each arm's IK position error at the last step (m)
         start = self._bin("start_bin")
         self.lid_goal = start - self.LID_ASIDE_M * self._away_axis(start)
         self.carry_mat = None
@@ -562,6 +563,30 @@ class TransportExpert:
     def _held(self, arm):
         return simenv.gripper_widths(self.env)[arm] >= self.MIN_HELD_WIDTH_M
 
+    def _dropped(self, arm):
+        """Whether arm `arm`, carrying, holds nothing and may try again (the try is counted)."""
+        if self._held(arm) or self.retries[arm] >= self.MAX_RETRIES:
+            return False
+        self.retries[arm] += 1
+        return True
+
+    def _over_part(self, arm, part, across, errors, n, next_phase):
+        """Approach of a part in a bin: at carrying height until over it, then down to
+        `APPROACH_M` above it; `next_phase` once there."""
+        env = self.env
+        here, travel_z = eef_pos(env, arm), self._rim_z() + self.CLEAR_M
+        self.mats[arm] = fingers_along(eef_mat(env, arm), across)
+        if np.linalg.norm(here[:2] - part[:2]) < 0.03:
+            goal = part + np.array([0.0, 0.0, self.APPROACH_M])
+        else:
+            goal = np.array([part[0], part[1], travel_z])
+        return goal, self.mats[arm], 0.0, (next_phase if (errors < 0.01 and goal[2] < travel_z) or n > 120 else None)
+
+    def _down_onto(self, arm, goal, across, errors, n, max_steps, next_phase):
+        """Down onto a grasp point with the fingers open and across the part."""
+        self.mats[arm] = fingers_along(eef_mat(self.env, arm), across)
+        return goal, self.mats[arm], 0.0, (next_phase if errors < 0.006 or n > max_steps else None)
+
     # --- the two arms ---
     def _arm0(self, errors):
         """Target, orientation and gripper of arm 0, and the transition its last errors allow."""
@@ -576,13 +601,11 @@ class TransportExpert:
             self.mats[0] = fingers_along(eef_mat(env, 0), lid_across)
             return lid + up, self.mats[0], 0.0, ("lid_descend" if errors < 0.01 or n > 80 else None)
         if p == "lid_descend":
-            self.mats[0] = fingers_along(eef_mat(env, 0), lid_across)
-            return lid - np.array([0, 0, 0.005]), self.mats[0], 0.0, ("lid_grasp" if errors < 0.006 or n > 40 else None)
+            return self._down_onto(0, lid - np.array([0, 0, 0.005]), lid_across, errors, n, 40, "lid_grasp")
         if p == "lid_grasp":
             return here, self.mats[0], 1.0, ("lid_lift" if n > 8 else None)
         if p in ("lid_lift", "lid_aside"):
-            if not self._held(0) and self.retries[0] < self.MAX_RETRIES:
-                self.retries[0] += 1
+            if self._dropped(0):
                 return here, self.mats[0], 0.0, "lid_approach"
             if p == "lid_lift":
                 goal = np.array([here[0], here[1], travel_z]) if self.hold_from[0] is None else self.hold_from[0]
@@ -592,20 +615,17 @@ class TransportExpert:
             return goal, self.mats[0], 1.0, ("lid_release" if errors < 0.015 or n > 80 else None)
         if p == "lid_release":
             return here, self.mats[0], 0.0, ("hammer_approach" if n > 8 else None)
+        across = np.array([-u[1], u[0]])
         if p == "hammer_approach":
-            self.mats[0] = fingers_along(eef_mat(env, 0), np.array([-u[1], u[0]]))
-            goal = g0 + up if np.linalg.norm(here[:2] - g0[:2]) < 0.03 else np.array([g0[0], g0[1], travel_z])
-            return goal, self.mats[0], 0.0, ("hammer_descend" if (errors < 0.01 and goal[2] < travel_z) or n > 120 else None)
+            return self._over_part(0, g0, across, errors, n, "hammer_descend")
         if p == "hammer_descend":
-            self.mats[0] = fingers_along(eef_mat(env, 0), np.array([-u[1], u[0]]))
-            return g0, self.mats[0], 0.0, ("hammer_grasp" if errors < 0.006 or n > 50 else None)
+            return self._down_onto(0, g0, across, errors, n, 50, "hammer_grasp")
         if p == "hammer_grasp":
             if n > 8:
                 self.carry_mat = turned_about_z(self.mats[0], u, self.towards_arm1)
             return here, self.mats[0], 1.0, ("hammer_lift" if n > 8 else None)
         if p in ("hammer_lift", "carry", "present"):
-            if not self._held(0) and self.retries[0] < self.MAX_RETRIES:
-                self.retries[0] += 1
+            if self._dropped(0):
                 return here, self.mats[0], 0.0, "hammer_approach"
             if p == "hammer_lift":
                 return (np.array([g0[0], g0[1], travel_z]), self.mats[0], 1.0,
@@ -633,21 +653,17 @@ class TransportExpert:
         centre, u = self._handle()
         g1 = centre + self.GRASP_OFFSET_M * u
         if p == "trash_approach":
-            self.mats[1] = fingers_along(eef_mat(env, 1), trash_across)
-            goal = trash + up if np.linalg.norm(here[:2] - trash[:2]) < 0.03 else np.array([trash[0], trash[1], travel_z])
-            return goal, self.mats[1], 0.0, ("trash_descend" if (errors < 0.01 and goal[2] < travel_z) or n > 120 else None)
+            return self._over_part(1, trash, trash_across, errors, n, "trash_descend")
         if p == "trash_descend":
-            self.mats[1] = fingers_along(eef_mat(env, 1), trash_across)
-            return trash, self.mats[1], 0.0, ("trash_grasp" if errors < 0.006 or n > 50 else None)
+            return self._down_onto(1, trash, trash_across, errors, n, 50, "trash_grasp")
         if p == "trash_grasp":
             return here, self.mats[1], 1.0, ("trash_lift" if n > 8 else None)
         if p in ("trash_lift", "trash_over_bin"):
-            if not self._held(1) and self.retries[1] < self.MAX_RETRIES:
-                self.retries[1] += 1
+            if self._dropped(1):
                 return here, self.mats[1], 0.0, "trash_approach"
             if p == "trash_lift":
-                return (np.array([here[0], here[1], travel_z]) if self.hold_from[1] is None else self.hold_from[1],
-                        self.mats[1], 1.0, "trash_over_bin" if abs(here[2] - travel_z) < 0.015 or n > 60 else None)
+                return (np.array([here[0], here[1], travel_z]), self.mats[1], 1.0,
+                        "trash_over_bin" if abs(here[2] - travel_z) < 0.015 or n > 60 else None)
             b = self._bin("trash_bin")
             goal = np.array([b[0], b[1], self._rim_z() + self.RELEASE_ABOVE_RIM_M + 0.04])
             return goal, self.mats[1], 1.0, ("trash_release" if errors < 0.015 or n > 100 else None)
@@ -696,13 +712,10 @@ class TransportExpert:
         grip = np.zeros(2)
         for arm, plan in ((0, self._arm0), (1, self._arm1)):
             self.steps[arm] += 1
-            error = getattr(self, "_errors", [1.0, 1.0])[arm]
-            target, mat, grip[arm], nxt = plan(error)
-            dq, e = ik_step(env, arm, target, mat)
+            target, mat, grip[arm], nxt = plan(self.errors[arm])
+            dq, self.errors[arm] = ik_step(env, arm, target, mat)
             q_target[7 * arm : 7 * arm + 7] += dq
-            self._errors = getattr(self, "_errors", [1.0, 1.0])
-            self._errors[arm] = e
             if nxt is not None:
                 self._set(arm, nxt)
-                self._errors[arm] = 1.0
+                self.errors[arm] = 1.0
         return inside_joint_limits(env, q_target), grip
