@@ -174,6 +174,9 @@ pub struct PlanReport {
     pub stage_compute_ns: [u64; STAGE_COUNT],
     /// Safety-filter interventions of this cycle per [`dgv_ipc::SafetyReason`].
     pub safety_interventions: [u32; SAFETY_REASON_COUNT],
+    /// This cycle's stop would have braked into a contact and holds the measured position
+    /// instead (its collision class is in `safety_interventions`).
+    pub brake_replaced_by_hold: bool,
 }
 
 /// The stages, sized at start-up.
@@ -446,7 +449,8 @@ impl Pipeline {
         let (_, flags) = self.write_header(cycle, inputs, out);
         self.refresh_boxes(inputs);
         let mut safety_interventions = [0; SAFETY_REASON_COUNT];
-        if let Some(class) = self.write_stop(out, inputs.joint_state(), status, reason) {
+        let replaced = self.write_stop(out, inputs.joint_state(), status, reason);
+        if let Some(class) = replaced {
             safety_interventions[class as usize] += 1;
         }
         PlanReport {
@@ -457,6 +461,7 @@ impl Pipeline {
             object_count: inputs.priors().map_or(0, |p| p.object_count),
             stage_compute_ns: [0; STAGE_COUNT],
             safety_interventions,
+            brake_replaced_by_hold: replaced.is_some(),
         }
     }
 
@@ -489,6 +494,7 @@ impl Pipeline {
             object_count: inputs.priors().map_or(0, |p| p.object_count),
             stage_compute_ns: [0; STAGE_COUNT],
             safety_interventions: [0; SAFETY_REASON_COUNT],
+            brake_replaced_by_hold: false,
         };
         let (planner_status, reason) = match fallback(&status, inputs, self.planner.is_some()) {
             Some(stop) => stop,
@@ -498,6 +504,7 @@ impl Pipeline {
             let t_stop = monotonic_ns();
             if let Some(class) = self.write_stop(out, inputs.joint_state(), planner_status, reason) {
                 report.safety_interventions[class as usize] += 1;
+                report.brake_replaced_by_hold = true;
             }
             report.stage_compute_ns[Stage::TimeParameterization as usize] += monotonic_ns() - t_stop;
         }

@@ -312,6 +312,9 @@ impl Daemon {
             {
                 *total += n as u64;
             }
+            d.brakes_replaced_by_hold_total = d
+                .brakes_replaced_by_hold_total
+                .saturating_add(r.brake_replaced_by_hold as u32);
         }
         d.perturbed_node_count = perturbed;
         d.object_count = objects;

@@ -5,16 +5,26 @@
 // Joint-indexed loops over parallel limit arrays read better than zipped iterators here.
 #![allow(clippy::needless_range_loop)]
 
+use dgv_daemon::clock::monotonic_ns;
 use dgv_daemon::collision::{CollisionModel, ObjectBox};
 use dgv_daemon::config::Config;
 use dgv_daemon::inputs::{InputLimits, InputTracker};
 use dgv_daemon::kinematics::Kinematics;
-use dgv_daemon::pipeline::{parameterize_checked, CycleContext, PathCheck, Pipeline, PlanRefusal};
+use dgv_daemon::pipeline::{
+    parameterize_checked, CycleContext, PathCheck, Pipeline, PlanRefusal, PlanReport,
+};
 use dgv_daemon::robot::{JointLimits, RobotModel};
 use dgv_daemon::safety::{CollisionMargins, FilteredChunk, SafetyFilter, POSITION_MARGIN_RAD};
 use dgv_daemon::time_parameterization::{commanded_path, TimeParameterizer};
-use dgv_ipc::{ActionIncrements, JointState, PerceptionPriors, PlannerStatus, SafetyReason, StatusReason};
+use dgv_ipc::{
+    open_publisher, open_subscriber, ActionIncrements, Diagnostics, JointState, PerceptionPriors,
+    PlannerStatus, SafetyReason, ServiceNames, StatusReason,
+};
+use iceoryx2::prelude::*;
 use nalgebra::{Isometry3, Vector3};
+use std::io::Read;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
 
 const URDF: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/robots/dual_panda.urdf");
 const HOME: [f64; 7] = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785];
@@ -692,11 +702,26 @@ fn an_arm_measured_beyond_the_position_box_is_not_allowed_deeper_than_it_is() {
 /// `clearance_m` from a slab under it, moves its shoulder at `shoulder_rad_s` (positive: down,
 /// towards the slab): the message, the safety interventions counted, the commanded
 /// configurations' clearance to the slab and the measured one.
+/// Priors holding `slab` as an obstacle.
+fn slab_priors(slab: &ObjectBox, sequence: u64, timestamp_ns: u64) -> PerceptionPriors {
+    let mut priors = PerceptionPriors::zeroed();
+    priors.sequence = sequence;
+    priors.timestamp_ns = timestamp_ns;
+    priors.object_count = 1;
+    let centre = slab.pose.translation.vector;
+    let half = slab.half_extents;
+    priors.objects[0].id = 1;
+    priors.objects[0].pose = [centre.x, centre.y, centre.z, 0.0, 0.0, 0.0, 1.0];
+    priors.objects[0].box_m = [-half.x, -half.y, -half.z, half.x, half.y, half.z];
+    priors.objects[0].confidence = 0.9;
+    priors
+}
+
 fn stop_over_slab(
     clearance_m: f64,
     shoulder_rad_s: f64,
     status: PlannerStatus,
-) -> (ActionIncrements, [u32; 8], Vec<f64>, f64) {
+) -> (ActionIncrements, PlanReport, Vec<f64>, f64) {
     let (mut filter, _, fk) = setup();
     let measured = arm0_reaching();
     let slab = slab_under_arm0(&mut filter, &fk, &measured, clearance_m);
@@ -712,17 +737,7 @@ fn stop_over_slab(
     s.sequence = 1;
     s.timestamp_ns = now;
     inputs.offer_joint_state(&s, now).unwrap();
-    let mut priors = PerceptionPriors::zeroed();
-    priors.sequence = 1;
-    priors.timestamp_ns = now;
-    priors.object_count = 1;
-    let centre = slab.pose.translation.vector;
-    let half = slab.half_extents;
-    priors.objects[0].id = 1;
-    priors.objects[0].pose = [centre.x, centre.y, centre.z, 0.0, 0.0, 0.0, 1.0];
-    priors.objects[0].box_m = [-half.x, -half.y, -half.z, half.x, half.y, half.z];
-    priors.objects[0].confidence = 0.9;
-    inputs.offer_priors(&priors, now).unwrap();
+    inputs.offer_priors(&slab_priors(&slab, 1, now), now).unwrap();
     let cycle = CycleContext {
         cycle_sequence: 1,
         t0_ns: now,
@@ -742,13 +757,14 @@ fn stop_over_slab(
         .map(|q| filter.set_reference(q, &[slab]).object_m)
         .collect();
     let at_measured = filter.set_reference(&measured, &[slab]).object_m;
-    (out, report.safety_interventions, clearances, at_measured)
+    (out, report, clearances, at_measured)
 }
 
 #[test]
 fn a_stop_whose_brake_would_run_deeper_into_a_contact_holds_the_measured_position() {
     for status in [PlannerStatus::Hold, PlannerStatus::Brake] {
-        let (out, interventions, clearances, at_measured) = stop_over_slab(-0.005, 0.34, status);
+        let (out, report, clearances, at_measured) = stop_over_slab(-0.005, 0.34, status);
+        let interventions = report.safety_interventions;
         assert!(at_measured < -0.004, "{at_measured}");
         let deepest = clearances.iter().copied().fold(f64::INFINITY, f64::min);
         assert!(
@@ -766,13 +782,17 @@ fn a_stop_whose_brake_would_run_deeper_into_a_contact_holds_the_measured_positio
             1,
             "{status:?}: counted {interventions:?}"
         );
+        assert!(
+            report.brake_replaced_by_hold,
+            "{status:?}: reported as a replaced brake"
+        );
     }
 }
 
 #[test]
 fn a_stop_moving_out_of_a_contact_still_brakes() {
     for status in [PlannerStatus::Hold, PlannerStatus::Brake] {
-        let (out, interventions, clearances, at_measured) = stop_over_slab(-0.005, -0.34, status);
+        let (out, report, clearances, at_measured) = stop_over_slab(-0.005, -0.34, status);
         let end = *clearances.last().unwrap();
         assert!(
             end > at_measured + 1e-4,
@@ -782,7 +802,8 @@ fn a_stop_moving_out_of_a_contact_still_brakes() {
             out.velocity_rad_s[0][1] < -0.3,
             "{status:?}: the brake starts at the measured velocity"
         );
-        assert_eq!(interventions, [0; 8], "{status:?}");
+        assert_eq!(report.safety_interventions, [0; 8], "{status:?}");
+        assert!(!report.brake_replaced_by_hold, "{status:?}");
     }
 }
 
@@ -791,13 +812,112 @@ fn a_stop_whose_brake_only_comes_into_a_margin_still_brakes() {
     // 8 mm above the slab, inside the 20 mm margin: the brake from 0.34 rad/s ends closer, but
     // clear of it; holding the measured position instead would be a velocity step.
     for status in [PlannerStatus::Hold, PlannerStatus::Brake] {
-        let (out, interventions, clearances, at_measured) = stop_over_slab(0.008, 0.34, status);
+        let (out, report, clearances, at_measured) = stop_over_slab(0.008, 0.34, status);
         let end = *clearances.last().unwrap();
         assert!(
             end < at_measured - 1e-3 && end > 0.0,
             "{status:?}: braked to {end} m from {at_measured} m"
         );
         assert!(out.velocity_rad_s[0][1] > 0.3, "{status:?}");
-        assert_eq!(interventions, [0; 8], "{status:?}");
+        assert_eq!(report.safety_interventions, [0; 8], "{status:?}");
+        assert!(!report.brake_replaced_by_hold, "{status:?}");
     }
+}
+
+/// `dgvd` (a real process, no task: it holds) fed arm 0 5 mm into a slab with the shoulder at
+/// `shoulder_rad_s`, for 1 s over shared memory: its diagnostics and increments.
+fn dgvd_over_slab(shoulder_rad_s: f64, name: &str) -> (Vec<Diagnostics>, Vec<ActionIncrements>) {
+    let (mut filter, _, fk) = setup();
+    let measured = arm0_reaching();
+    let slab = slab_under_arm0(&mut filter, &fk, &measured, -0.005);
+    let namespace = format!("test{}_{name}", std::process::id());
+    let dir = std::env::temp_dir().join(format!("dgv-test-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let config = dir.join("dgvd.toml");
+    std::fs::write(
+        &config,
+        format!(
+            "[daemon]\nnamespace = \"{namespace}\"\nrate_hz = 50\n[robot]\nurdf = \"{URDF}\"\n\
+             [realtime]\nlock_memory = false\npriority = 0\n"
+        ),
+    )
+    .unwrap();
+    let mut dgvd = Command::new(env!("CARGO_BIN_EXE_dgvd"))
+        .arg("--config")
+        .arg(&config)
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("dgvd starts");
+    let names = ServiceNames::new(&namespace).unwrap();
+    let node = NodeBuilder::new().create::<ipc::Service>().unwrap();
+    let joint_pub = open_publisher::<_, JointState>(&node, &names.joint_state).unwrap();
+    let priors_pub = open_publisher::<_, PerceptionPriors>(&node, &names.perception_priors).unwrap();
+    let increments = open_subscriber::<_, ActionIncrements>(&node, &names.action_increments).unwrap();
+    let diagnostics = open_subscriber::<_, Diagnostics>(&node, &names.diagnostics).unwrap();
+    let mut velocity = [0.0; 14];
+    velocity[1] = shoulder_rad_s;
+    let (mut diag, mut received) = (Vec::new(), Vec::new());
+    let start = Instant::now();
+    let mut sequence = 0;
+    while start.elapsed() < Duration::from_millis(1000) {
+        sequence += 1;
+        let mut s = state(measured, velocity);
+        s.sequence = sequence;
+        s.timestamp_ns = monotonic_ns();
+        joint_pub.send_copy(s).unwrap();
+        priors_pub
+            .send_copy(slab_priors(&slab, sequence, monotonic_ns()))
+            .unwrap();
+        while let Some(s) = increments.receive().unwrap() {
+            received.push(*s.payload());
+        }
+        while let Some(s) = diagnostics.receive().unwrap() {
+            diag.push(*s.payload());
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    // SAFETY: plain syscall on our child's pid.
+    unsafe { libc::kill(dgvd.id() as i32, libc::SIGTERM) };
+    let status = dgvd.wait().unwrap();
+    let mut stderr = String::new();
+    dgvd.stderr.take().unwrap().read_to_string(&mut stderr).unwrap();
+    assert!(status.success(), "dgvd exit {status:?}: {stderr}");
+    assert!(diag.len() >= 10, "{} diagnostics: {stderr}", diag.len());
+    (diag, received)
+}
+
+#[test]
+fn dgvd_reports_each_brake_it_replaced_by_a_hold_in_its_diagnostics() {
+    let (diag, received) = dgvd_over_slab(0.34, "brake_into");
+    let last = diag.last().unwrap();
+    assert!(
+        last.brakes_replaced_by_hold_total >= 5,
+        "{} replaced brakes in {} cycles",
+        last.brakes_replaced_by_hold_total,
+        diag.len()
+    );
+    assert!(
+        last.safety_interventions_total[SafetyReason::ObjectCollision as usize]
+            >= last.brakes_replaced_by_hold_total as u64,
+        "each is an object-collision intervention too: {:?}",
+        last.safety_interventions_total
+    );
+    let with_state: Vec<_> = received.iter().filter(|m| m.joint_state_sequence > 0).collect();
+    assert!(!with_state.is_empty());
+    for m in with_state {
+        assert!(
+            m.position_increment_rad[..m.sample_count as usize]
+                .iter()
+                .all(|d| d.iter().all(|x| *x == 0.0)),
+            "cycle {}: the measured position is held",
+            m.cycle_sequence
+        );
+    }
+
+    let (diag, _) = dgvd_over_slab(-0.34, "brake_out");
+    let last = diag.last().unwrap();
+    assert_eq!(
+        last.brakes_replaced_by_hold_total, 0,
+        "moving out of the contact, it brakes"
+    );
 }

@@ -175,7 +175,7 @@ pub fn all() -> Vec<TypeLayout> {
             status,
             reason,
             input_flags,
-            reserved
+            brakes_replaced_by_hold_total
         }),
     ]
 }

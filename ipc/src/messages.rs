@@ -213,8 +213,11 @@ pub struct Diagnostics {
     pub reason: u32,
     /// [`InputFlags`](crate::InputFlags) bits.
     pub input_flags: u32,
-    /// Zero.
-    pub reserved: u32,
+    /// Stops (hold, brake, fault) whose brake from the measured state would have entered or
+    /// deepened a contact and that were sent as a hold at the measured position instead — a
+    /// velocity step for a moving arm. Each is also in `safety_interventions_total` under its
+    /// collision class. Saturates at `u32::MAX`.
+    pub brakes_replaced_by_hold_total: u32,
 }
 
 zeroed_constructor!(

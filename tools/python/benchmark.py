@@ -143,6 +143,8 @@ def report(out, records):
         steps = [r["steps"] for r in rs if r["success"]]
         interventions = sum(r.get("safety_interventions", 0) or 0 for r in rs)
         missed = sum(r.get("missed_increments", 0) for r in rs)
+        # Recorded since the counter exists (null for older episodes and for the expert).
+        replaced = [r["brakes_replaced_by_hold"] for r in rs if "brakes_replaced_by_hold" in r]
         stage_names = simenv.STAGES.get(task, ())
         with_stages = [r for r in rs if r.get("stages_reached")]
         stages_pct = {name: 100.0 * sum(bool(r["stages_reached"].get(name)) for r in with_stages) / len(with_stages)
@@ -152,7 +154,8 @@ def report(out, records):
                          episodes=len(rs), success_mean_pct=m, success_std_pct=s, per_group_pct=rates,
                          stages_reached_pct=stages_pct, episodes_with_stages=len(with_stages),
                          mean_steps_when_successful=(sum(steps) / len(steps)) if steps else None,
-                         safety_interventions=interventions, missed_increments=missed))
+                         safety_interventions=interventions, missed_increments=missed,
+                         brakes_replaced_by_hold=sum(replaced) if replaced else None))
     (out / "results.json").write_text(json.dumps(rows, indent=2))
     lines = ["| config | task | layout | perturbation | seeds × episodes | success % (mean ± std) | steps to success | "
              "safety interventions | missed increments |", "|---|---|---|---|---|---|---|---|---|"]

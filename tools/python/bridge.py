@@ -80,6 +80,7 @@ class Ports:
                 compute_us=d.cycle_compute_ns / 1e3,
                 misses=d.deadline_misses_total,
                 safety=[int(x) for x in d.safety_interventions_total],
+                brakes_replaced=int(d.brakes_replaced_by_hold_total),
                 rejected=int(sum(d.rejected_total)),
             )
             self.wake_latencies.append(self.last_diagnostics["wake_latency_us"])
@@ -147,6 +148,7 @@ def run_episode(args, ports, episode, seed):
         ports.send_task(dgv_ipc.TASK_START, task_id, perception.instruction())
         ports.drain_diagnostics()
         safety_before = (ports.last_diagnostics or {}).get("safety", [0] * 8)
+        brakes_before = (ports.last_diagnostics or {}).get("brakes_replaced", 0)
     stats = dict(episode=episode, seed=seed, task=args.task, layout=args.layout, driver=args.driver, success=False,
                  steps=0, perturbation_m=None, missed_increments=0, statuses={}, step_ms=[])
     if obstacle is not None:
@@ -206,6 +208,7 @@ def run_episode(args, ports, episode, seed):
         after = d.get("safety", [0] * 8)
         stats["safety_interventions"] = int(sum(after) - sum(safety_before))
         stats["safety_by_reason"] = {name: int(a - b) for name, a, b in zip(SAFETY_REASONS, after, safety_before) if a != b}
+        stats["brakes_replaced_by_hold"] = int(d.get("brakes_replaced", 0) - brakes_before)
         lat = sorted(ports.wake_latencies)
         comp = sorted(ports.computes)
         pct = lambda xs, p: float(xs[int(round((len(xs) - 1) * p))]) if xs else float("nan")
@@ -233,7 +236,8 @@ def summary(r):
         w, c = r["dgvd_wake_latency_us"], r["dgvd_cycle_compute_us"]
         lines.append(f"  dgvd cycle: wake-up latency p50 {w['p50']:.0f} us, p99 {w['p99']:.0f} us, max {w['max']:.0f} us; "
                      f"compute p50 {c['p50']:.0f} us, p99 {c['p99']:.0f} us; deadline misses {r['dgvd_deadline_misses_total']}")
-        lines.append(f"  safety interventions: {r['safety_interventions']} {r.get('safety_by_reason') or ''}; missed increments: {r['missed_increments']}; "
+        lines.append(f"  safety interventions: {r['safety_interventions']} {r.get('safety_by_reason') or ''} "
+                     f"(brakes replaced by a hold: {r.get('brakes_replaced_by_hold', 0)}); missed increments: {r['missed_increments']}; "
                      f"statuses {r['statuses'] or '(expert drove)'}")
     return "\n".join(lines)
 

@@ -161,7 +161,7 @@ class Diagnostics(_Message):
         ("status", U32),
         ("reason", U32),
         ("input_flags", U32),
-        ("reserved", U32),
+        ("brakes_replaced_by_hold_total", U32),
     ]
 
 

@@ -455,7 +455,7 @@ fn describe_diagnostics(m: &Diagnostics) -> String {
         .map(|r| format!("{r}={}", m.rejected_total[*r as usize]))
         .collect();
     format!(
-        "cycle={} {} wake_latency={:.1}us compute={:.1}us misses={} skipped={} stale_js={} stale_priors={} objects={} perturbed={} rejected=[{}]",
+        "cycle={} {} wake_latency={:.1}us compute={:.1}us misses={} skipped={} stale_js={} stale_priors={} objects={} perturbed={} brakes_held={} rejected=[{}]",
         m.cycle_sequence,
         status_text(m.status, m.reason),
         (m.actual_wakeup_ns as f64 - m.scheduled_wakeup_ns as f64) / 1e3,
@@ -466,6 +466,7 @@ fn describe_diagnostics(m: &Diagnostics) -> String {
         m.stale_priors_total,
         m.object_count,
         m.perturbed_node_count,
+        m.brakes_replaced_by_hold_total,
         rejected.join(" ")
     )
 }
