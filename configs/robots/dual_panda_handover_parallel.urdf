@@ -115,6 +115,22 @@
       <origin xyz="-0.0001 -0.0079 0.02635" rpy="0 1.495094436 1.570796327"/>
       <geometry><capsule radius="0.0508" length="0.136190051"/></geometry>
     </collision>
+    <collision name="fingers">
+      <origin xyz="-0.0001 0.03385 0.0667" rpy="0 1.563347675 -1.570796327"/>
+      <geometry><capsule radius="0.0218" length="0.05370148974"/></geometry>
+    </collision>
+    <collision name="fingers">
+      <origin xyz="-0.0003 0.02685 0.09365" rpy="0 1.568767932 1.570796327"/>
+      <geometry><capsule radius="0.0176" length="0.04930010142"/></geometry>
+    </collision>
+    <collision name="fingers">
+      <origin xyz="0.0001 -0.03385 0.0667" rpy="0 1.563347675 1.570796327"/>
+      <geometry><capsule radius="0.0218" length="0.05370148974"/></geometry>
+    </collision>
+    <collision name="fingers">
+      <origin xyz="0.0003 -0.02685 0.09365" rpy="0 1.568767932 -1.570796327"/>
+      <geometry><capsule radius="0.0176" length="0.04930010142"/></geometry>
+    </collision>
   </link>
   <joint name="arm0_hand_joint" type="fixed">
     <parent link="arm0_flange"/><child link="arm0_hand"/>
@@ -238,6 +254,22 @@
     <collision>
       <origin xyz="-0.0001 -0.0079 0.02635" rpy="0 1.495094436 1.570796327"/>
       <geometry><capsule radius="0.0508" length="0.136190051"/></geometry>
+    </collision>
+    <collision name="fingers">
+      <origin xyz="-0.0001 0.03385 0.0667" rpy="0 1.563347675 -1.570796327"/>
+      <geometry><capsule radius="0.0218" length="0.05370148974"/></geometry>
+    </collision>
+    <collision name="fingers">
+      <origin xyz="-0.0003 0.02685 0.09365" rpy="0 1.568767932 1.570796327"/>
+      <geometry><capsule radius="0.0176" length="0.04930010142"/></geometry>
+    </collision>
+    <collision name="fingers">
+      <origin xyz="0.0001 -0.03385 0.0667" rpy="0 1.563347675 1.570796327"/>
+      <geometry><capsule radius="0.0218" length="0.05370148974"/></geometry>
+    </collision>
+    <collision name="fingers">
+      <origin xyz="0.0003 -0.02685 0.09365" rpy="0 1.568767932 -1.570796327"/>
+      <geometry><capsule radius="0.0176" length="0.04930010142"/></geometry>
     </collision>
   </link>
   <joint name="arm1_hand_joint" type="fixed">

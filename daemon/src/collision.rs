@@ -3,7 +3,9 @@
 //!
 //! Links are capsules from the URDF's `<collision><capsule>`; a `<collision><box>` or
 //! `<cylinder>` is a shape fixed to its link (the mount an arm stands on), part of the robot
-//! like a link; objects are the priors' boxes.
+//! like a link; objects are the priors' boxes. A capsule named [`FINGERS`] (the gripper's
+//! fingers over their travel) counts for self and inter-arm collision only: the fingers are
+//! the part meant to touch what is grasped and the surface it rests on.
 //! Capsule pairs use the exact segment–segment distance minus the radii (negative: depth of
 //! penetration); capsule–box pairs use GJK with a persistent simplex, and EPA (persistent too)
 //! for the penetration depth. Everything is sized at start-up: [`CollisionModel::clearance`]
@@ -37,6 +39,10 @@ use crate::robot::RobotModelError;
 /// collision geometry, so the hand (behind the flange frame) is two links from link 6.
 pub const MIN_CHAIN_SEPARATION: usize = 3;
 
+/// Name of a `<collision>` capsule that is checked against the arms and their mounts but not
+/// against objects (the gripper's fingers).
+pub const FINGERS: &str = "fingers";
+
 /// A link capsule, in its link frame.
 #[derive(Debug, Clone)]
 struct LinkCapsule {
@@ -48,6 +54,8 @@ struct LinkCapsule {
     radius: f64,
     /// The hand and the links just before it, which may touch a grasped target.
     near_hand: bool,
+    /// Checked against objects (all but the [`FINGERS`]).
+    objects: bool,
 }
 
 /// The geometry of a [`FixedShape`].
@@ -396,6 +404,7 @@ impl CollisionModel {
                     b: origin * Point3::new(0.0, 0.0, half),
                     radius,
                     near_hand: name.ends_with("_hand") || name.ends_with("_link7"),
+                    objects: collision.name.as_deref() != Some(FINGERS),
                 });
             }
         }
@@ -480,9 +489,12 @@ impl CollisionModel {
         }
     }
 
-    /// The URDF `<collision name>` of part `part` when it is a named fixed shape.
+    /// The URDF `<collision name>` of part `part` when it is a named fixed shape or one of the
+    /// [`FINGERS`].
     pub fn part_name(&self, part: usize) -> Option<&str> {
-        let k = part.checked_sub(self.capsules.len())?;
+        let Some(k) = part.checked_sub(self.capsules.len()) else {
+            return (!self.capsules[part].objects).then_some(FINGERS);
+        };
         self.fixed_shapes[k].name.as_deref()
     }
 
@@ -495,7 +507,7 @@ impl CollisionModel {
     }
 
     /// Signed distance between capsule `capsule` and object `object` from the last
-    /// [`clearance`](Self::clearance) (m; infinity for objects not in that query; a lower
+    /// [`clearance`](Self::clearance) (m; infinity for objects not in that query and for the [`FINGERS`]; a lower
     /// bound beyond [`set_exact_within_m`](Self::set_exact_within_m)).
     pub fn link_object_m(&self, capsule: usize, object: usize) -> f64 {
         self.link_object_m[capsule * self.max_objects + object]
@@ -570,6 +582,9 @@ impl CollisionModel {
             let he = object.half_extents;
             let cuboid = Cuboid::new(Vector::new(he.x, he.y, he.z));
             for c in 0..self.capsules.len() {
+                if !self.capsules[c].objects {
+                    continue;
+                }
                 let d = self.boxes.bounded_distance_m(
                     &self.world[c],
                     &box_pose,

@@ -78,11 +78,12 @@ fn capsule_box_distances_equal_the_analytic_values() {
 }
 
 fn model() -> (Kinematics, CollisionModel) {
-    let robot = urdf_rs::read_file(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../configs/robots/dual_panda.urdf"
-    ))
-    .unwrap();
+    model_of("dual_panda.urdf")
+}
+
+fn model_of(urdf: &str) -> (Kinematics, CollisionModel) {
+    let path = format!("{}/../configs/robots/{urdf}", env!("CARGO_MANIFEST_DIR"));
+    let robot = urdf_rs::read_file(path).unwrap();
     let fk = Kinematics::from_urdf(&robot).unwrap();
     let model = CollisionModel::from_urdf(&robot, &fk, 8).unwrap();
     (fk, model)
@@ -106,9 +107,10 @@ fn the_home_pose_is_free_of_every_collision_class() {
     assert!(c.inter_arm_m > 0.3, "{c:?}");
     assert_eq!(c.object_m, f64::INFINITY);
     let (self_pairs, inter_pairs) = model.pair_counts();
-    // 9 × 9 capsule pairs, and each arm's 9 capsules against the other arm's 2 mount boxes.
+    // 13 × 13 capsule pairs (9 links' and 4 fingers' per arm), and each arm's 13 capsules
+    // against the other arm's 2 mount shapes.
     assert!(
-        self_pairs > 20 && inter_pairs == 81 + 2 * 9 * 2,
+        self_pairs > 20 && inter_pairs == 169 + 2 * 13 * 2,
         "{self_pairs} self, {inter_pairs} inter-arm pairs"
     );
 }
@@ -137,8 +139,8 @@ fn an_obstacle_at_the_hand_collides_but_a_target_there_may_be_grasped() {
     let mut frames = fk.frame_buffer();
     fk.compute(&both(HOME), &mut frames);
     let grasp = frames[fk.frame_index("arm0_grasp").unwrap()].translation.vector;
-    // A cube between the fingers big enough to reach the hand body (the fingers themselves
-    // are not in the collision model: they are what touches a grasped object).
+    // A cube between the fingers big enough to reach the hand body (the fingers are not
+    // checked against objects: they are what touches a grasped object).
     let mut object = cuboid([grasp.x, grasp.y, grasp.z], 0.0, [0.035, 0.035, 0.035]);
     let c = model.clearance(&frames, &[object]);
     assert!(c.object_m < 0.0, "obstacle in the hand: {c:?}");
@@ -226,4 +228,32 @@ fn a_hand_folded_down_beside_its_base_collides_with_the_pedestal_it_stands_on() 
     let mut bare = CollisionModel::from_urdf(&robot, &fk, 8).unwrap();
     assert_eq!(bare.part_count(), bare.capsule_count());
     assert!(bare.clearance(&frames, &[]).self_m > 0.02);
+}
+
+#[test]
+fn fingers_folded_onto_their_own_pedestal_are_a_self_collision_though_objects_may_touch_them() {
+    // Arm 0's measured state in a DGV TwoArmHandover episode (seed 103016, joint state 16277)
+    // in which MuJoCo found its right finger 1.3 mm inside its pedestal; the hand capsule alone
+    // keeps 7 mm from it.
+    let (fk, mut model) = model_of("dual_panda_handover.urdf");
+    let q = [
+        0.7503, 0.5014, -0.0826, -2.689, -0.2893, 2.1942, -0.8545, 0.1222, 0.5448, -0.1894, -2.6121, -0.3978,
+        3.4995, 0.4138,
+    ];
+    let mut frames = fk.frame_buffer();
+    fk.compute(&q, &mut frames);
+    let c = model.clearance(&frames, &[]);
+    assert!(c.self_m < 0.0, "{c:?}");
+    let (fingers, other) = c.self_pair;
+    assert_eq!(fk.frame_names()[model.part_frame(fingers)], "arm0_hand");
+    assert_eq!(model.part_name(fingers), Some("fingers"));
+    assert_eq!(fk.frame_names()[model.part_frame(other)], "arm0_link0");
+    assert_eq!(model.part_name(other), Some("pedestal"));
+
+    // An obstacle between the fingertips is measured from the hand capsule only.
+    let grasp = frames[fk.frame_index("arm0_grasp").unwrap()].translation.vector;
+    let between = cuboid([grasp.x, grasp.y, grasp.z], 0.0, [0.008, 0.008, 0.008]);
+    let c = model.clearance(&frames, &[between]);
+    assert!(c.object_m > 0.005, "{c:?}");
+    assert_eq!(model.part_name(c.object_pair.0), None, "the hand, not a finger");
 }

@@ -151,7 +151,7 @@ fn path(joint: usize, step: f64, steps: usize) -> Vec<[f64; 14]> {
 fn a_chunk_that_would_hit_the_other_arm_is_cut_before_the_contact() {
     let (mut filter, _, _) = setup();
     // Both arms stretched towards each other: joint 2 of each arm swings forward step by step.
-    let start = both([0.0, 0.3, 0.0, -0.3, 0.0, 1.6, 0.0]);
+    let start = both([0.0, 0.2, 0.0, -0.3, 0.0, 1.6, 0.0]);
     let chunk: Vec<[f64; 14]> = (0..30)
         .map(|_| core::array::from_fn(|j| if j % 7 == 1 { 0.05 } else { 0.0 }))
         .collect();
@@ -162,12 +162,12 @@ fn a_chunk_that_would_hit_the_other_arm_is_cut_before_the_contact() {
         "{:?}",
         out.interventions
     );
-    assert!(out.steps < chunk.len());
-    let last = if out.steps == 0 {
-        start
-    } else {
-        out.targets_rad[out.steps - 1]
-    };
+    assert!(
+        out.steps > 0 && out.steps < chunk.len(),
+        "cut inside the chunk: {}",
+        out.steps
+    );
+    let last = out.targets_rad[out.steps - 1];
     let (mut check, _, _) = setup();
     let at_last = check.filter(&last, &[], DT, &[]).clearance_now;
     assert!(at_last.inter_arm_m >= MARGIN_M, "{at_last:?}");

@@ -6,8 +6,11 @@ the modified-DH kinematics), and checks a capsule table against them.
 MuJoCo collides the convex hull of each mesh, so that hull is what is covered: each link gets
 one or two capsules, fitted to minimise their volume on points sampled every 10 mm on the
 hull's surface, then grown until they contain samples every SPACING_M plus GROW_M (more
-than the distance from any point of a face to its nearest sample). The hand capsule covers the hand body, not the fingers: the
-fingers are the part meant to touch what is grasped.
+than the distance from any point of a face to its nearest sample). The hand capsule covers the hand body; the
+"fingers" capsules, two per finger, cover a finger and its pad over the finger's whole travel
+(in the hand frame, as robosuite's panda_gripper.xml places them). dgvd checks the fingers
+against the arm itself, its mount and the other arm, not against objects: they are the part
+meant to touch what is grasped and the surface it rests on.
 
     .venv/bin/python tools/robot/fit_capsules.py          # prints a CAPSULES table
     .venv/bin/python tools/robot/fit_capsules.py --check  # exit 1 if a vertex is outside
@@ -54,16 +57,52 @@ def read_stl(path):
     return np.unique(facets["v"].reshape(-1, 3).astype(float), axis=0)
 
 
+# robosuite's panda_gripper.xml: both finger bodies sit FINGER_Z_M along the hand's z and slide
+# along its y, finger 1 over [0, FINGER_TRAVEL_M], finger 2 over [-FINGER_TRAVEL_M, 0] with its
+# mesh turned 180° about z; each carries a pad box (centre in the finger frame, half extents),
+# mirrored for finger 2.
+FINGER_Z_M = 0.0524
+FINGER_TRAVEL_M = 0.04
+FINGER_PAD = ((0.0, 0.0035, 0.041), (0.008, 0.004, 0.008))
+
+
+def box_surface(centre, half, spacing_m):
+    """Points on a box's surface at most `spacing_m` apart."""
+    n = [max(int(np.ceil(2 * h / spacing_m)), 1) for h in half]
+    axes = [np.linspace(-h, h, k + 1) for h, k in zip(half, n)]
+    grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+    on_face = (np.abs(np.abs(grid) - np.asarray(half)) < 1e-12).any(axis=1)
+    return grid[on_face] + np.asarray(centre)
+
+
+def finger_vertices(spacing_m):
+    """Points covering both fingers (hull of the finger mesh and the pad) over their travel,
+    in the hand frame: finger 1 (y > 0) first, then finger 2 (mirrored)."""
+    finger = np.concatenate([hull_samples(read_stl(mesh_dir() / "grippers" / "meshes" / "panda_gripper" / "finger.stl"),
+                                          spacing_m), box_surface(*FINGER_PAD, spacing_m)])
+    steps = np.linspace(0.0, FINGER_TRAVEL_M, int(np.ceil(FINGER_TRAVEL_M / spacing_m)) + 1)
+    one = np.concatenate([finger + [0.0, q, FINGER_Z_M] for q in steps])
+    return np.concatenate([one, one * [-1.0, -1.0, 1.0]])
+
+
 def link_vertices(name, spacing_m=SPACING_M):
     """Points on the convex hull of `name`'s collision mesh, in its URDF link frame: the
-    hull's vertices and samples on its faces at most SPACING_M apart."""
-    from scipy.spatial import ConvexHull
-
+    hull's vertices and samples on its faces at most SPACING_M apart ("fingers": both fingers
+    over their travel, in the hand frame)."""
     assets = mesh_dir()
+    if name == "fingers":
+        return finger_vertices(spacing_m)
     if name == "hand":
         vertices = read_stl(assets / "grippers" / "meshes" / "panda_gripper" / "hand.stl")
     else:
         vertices = read_stl(assets / "robots" / "panda" / "meshes" / f"{name}.stl")
+    return hull_samples(vertices, spacing_m)
+
+
+def hull_samples(vertices, spacing_m):
+    """The convex hull's vertices of `vertices` and samples on its faces at most `spacing_m` apart."""
+    from scipy.spatial import ConvexHull
+
     hull = ConvexHull(vertices)
     points = [vertices[hull.vertices]]
     for a, b, c in vertices[hull.simplices]:
@@ -127,6 +166,17 @@ def fit_two(points, rounds=8):
     return [(a, b, segment_distance(points[s], a, b).max()) for (a, b, _), s in zip(caps, [side, ~side])]
 
 
+def fit_fingers(points):
+    """Two capsules per finger, its lower and upper half (one capsule over a finger's travel
+    would be 31 mm thick where the finger is 20 mm): `points` as `finger_vertices` orders them."""
+    n = len(points) // 2
+    capsules = []
+    for finger in (points[:n], points[n:]):
+        z = np.median(finger[:, 2])
+        capsules += [fit_one(finger[finger[:, 2] <= z]), fit_one(finger[finger[:, 2] > z])]
+    return capsules
+
+
 def outside_m(points, capsules):
     """How far the furthest point lies outside the union of `capsules` shrunk by GROW_M
     (m; ≤ 0: covered)."""
@@ -163,7 +213,9 @@ def main():
     for name in urdf.CAPSULES:
         points = link_vertices(name, FIT_SPACING_M)
         capsules = [fit_one(points)]
-        if name in TWO_CAPSULES:
+        if name == "fingers":
+            capsules = fit_fingers(points)
+        elif name in TWO_CAPSULES:
             two = fit_two(points)
             if sum(capsule_volume(*c) for c in two) < capsule_volume(*capsules[0]):
                 capsules = two

@@ -1024,18 +1024,16 @@ fn check_recordings(files: &[PathBuf], config: Option<&std::path::Path>) -> Resu
     let mut safety_holds = 0u64;
     // Closest approach of the measured joint states, per kind: (m, pair).
     let mut measured: [(f64, String); 3] = core::array::from_fn(|_| (f64::INFINITY, String::new()));
-    // Names of the collision parts: a capsule by its link, a fixed shape as "<link> <name>"
-    // (its URDF collision name, else "fixed <k>").
+    // Names of the collision parts: a capsule by its link (the fingers as "<link> fingers"), a
+    // fixed shape as "<link> <name>" (its URDF collision name, else "fixed <k>").
     let capsule_count = robot.collision.capsule_count();
     let capsule_links: Vec<String> = (0..robot.collision.part_count())
         .map(|c| {
             let link = &robot.kinematics.frame_names()[robot.collision.part_frame(c)];
-            match c.checked_sub(capsule_count) {
-                Some(k) => match robot.collision.part_name(c) {
-                    Some(name) => format!("{link} {name}"),
-                    None => format!("{link} fixed {k}"),
-                },
-                None => link.clone(),
+            match (c.checked_sub(capsule_count), robot.collision.part_name(c)) {
+                (_, Some(name)) => format!("{link} {name}"),
+                (Some(k), None) => format!("{link} fixed {k}"),
+                (None, None) => link.clone(),
             }
         })
         .collect();
