@@ -216,6 +216,8 @@ def main():
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--max-steps", type=int, help="control steps per episode (default: the task's)")
     p.add_argument("--noise-m", type=float, default=0.005)
+    p.add_argument("--only-seeds", help="comma-separated episode seeds of the table to run (e.g. 103016,104007: "
+                                          "rerun single episodes of it)")
     p.add_argument("--report-only", action="store_true")
     p.add_argument("--record", type=pathlib.Path,
                    help="record every dgvd-driven episode (MCAP) here, for `dgv check-recording`")
@@ -223,6 +225,16 @@ def main():
     if args.task not in simenv.TASKS:
         p.error(f"--task {args.task!r}: allowed {', '.join(simenv.TASKS)}")
     args.max_steps = args.max_steps or simenv.DEFAULT_MAX_STEPS[args.task]
+    table_seeds = {100000 + 1000 * g + i for g in range(args.seeds) for i in range(args.episodes)}
+    only = None
+    if args.only_seeds:
+        try:
+            only = {int(x) for x in args.only_seeds.split(",")}
+        except ValueError:
+            p.error(f"--only-seeds {args.only_seeds!r}: comma-separated integers")
+        if not only <= table_seeds:
+            p.error(f"--only-seeds: {sorted(only - table_seeds)} not in this table (100000 + 1000·group + index, "
+                    f"group < --seeds {args.seeds}, index < --episodes {args.episodes})")
     args.out.mkdir(parents=True, exist_ok=True)
     log = args.out / "episodes.jsonl"
     records = [json.loads(l) for l in log.read_text().splitlines() if l.strip()] if log.exists() else []
@@ -236,7 +248,7 @@ def main():
                     seed = 100000 + 1000 * g + i
                     job = dict(config=c, task=args.task, layout=args.layout, perturb=args.perturb, obstacle=args.obstacle,
                                group=g, index=i, seed=seed)
-                    if key(dict(job, config=c["name"])) not in done:
+                    if key(dict(job, config=c["name"])) not in done and (only is None or seed in only):
                         jobs.append(job)
         total = len(jobs)
         print(f"{total} episodes to run ({len(records)} already in {log})", file=sys.stderr, flush=True)
