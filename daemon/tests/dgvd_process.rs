@@ -1,9 +1,8 @@
 //! `dgvd` as a real process: inputs from this test process over iceoryx2, increments and
 //! diagnostics back, SIGTERM → final hold → exit 0; bad configs → non-zero exit naming the key.
 
-use std::io::Read;
 use std::path::PathBuf;
-use std::process::{Child, Command, Stdio};
+use std::process::Command;
 use std::time::{Duration, Instant};
 
 use dgv_daemon::clock::monotonic_ns;
@@ -13,28 +12,14 @@ use dgv_ipc::{
 };
 use iceoryx2::prelude::*;
 
+mod common;
+use common::{spawn_dgvd, terminate, write_config};
+
 const RATE_HZ: f64 = 50.0;
 const PERIOD_NS: u64 = 20_000_000;
 
 fn repo() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
-}
-
-fn write_config(name: &str, body: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("dgv-test-{}-{name}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let path = dir.join("dgvd.toml");
-    std::fs::write(&path, body).unwrap();
-    path
-}
-
-fn spawn_dgvd(config: &PathBuf) -> Child {
-    Command::new(env!("CARGO_BIN_EXE_dgvd"))
-        .arg("--config")
-        .arg(config)
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("dgvd starts")
 }
 
 fn home_state(sequence: u64) -> JointState {
@@ -95,12 +80,7 @@ fn dgvd_publishes_increments_and_diagnostics_at_its_rate_and_holds_on_sigterm() 
     }
 
     // SIGTERM: the daemon finishes its cycle, publishes a final hold and exits 0.
-    // SAFETY: plain syscall on our child's pid.
-    unsafe { libc::kill(dgvd.id() as i32, libc::SIGTERM) };
-    let status = dgvd.wait().unwrap();
-    let mut stderr = String::new();
-    dgvd.stderr.take().unwrap().read_to_string(&mut stderr).unwrap();
-    assert!(status.success(), "dgvd exit {status:?}: {stderr}");
+    let stderr = terminate(&mut dgvd);
     while let Some(s) = increments.receive().unwrap() {
         received.push(*s.payload());
     }

@@ -22,9 +22,10 @@ use dgv_ipc::{
 };
 use iceoryx2::prelude::*;
 use nalgebra::{Isometry3, Vector3};
-use std::io::Read;
-use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
+
+mod common;
+use common::{spawn_dgvd, terminate, write_config};
 
 const URDF: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/robots/dual_panda.urdf");
 const HOME: [f64; 7] = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785];
@@ -698,10 +699,6 @@ fn an_arm_measured_beyond_the_position_box_is_not_allowed_deeper_than_it_is() {
     );
 }
 
-/// A stop (`status`, from the model-less pipeline on the default config) while arm 0, its hand
-/// `clearance_m` from a slab under it, moves its shoulder at `shoulder_rad_s` (positive: down,
-/// towards the slab): the message, the safety interventions counted, the commanded
-/// configurations' clearance to the slab and the measured one.
 /// Priors holding `slab` as an obstacle.
 fn slab_priors(slab: &ObjectBox, sequence: u64, timestamp_ns: u64) -> PerceptionPriors {
     let mut priors = PerceptionPriors::zeroed();
@@ -717,6 +714,10 @@ fn slab_priors(slab: &ObjectBox, sequence: u64, timestamp_ns: u64) -> Perception
     priors
 }
 
+/// A stop (`status`, from the model-less pipeline on the default config) while arm 0, its hand
+/// `clearance_m` from a slab under it, moves its shoulder at `shoulder_rad_s` (positive: down,
+/// towards the slab): the message, the safety interventions counted, the commanded
+/// configurations' clearance to the slab and the measured one.
 fn stop_over_slab(
     clearance_m: f64,
     shoulder_rad_s: f64,
@@ -831,23 +832,14 @@ fn dgvd_over_slab(shoulder_rad_s: f64, name: &str) -> (Vec<Diagnostics>, Vec<Act
     let measured = arm0_reaching();
     let slab = slab_under_arm0(&mut filter, &fk, &measured, -0.005);
     let namespace = format!("test{}_{name}", std::process::id());
-    let dir = std::env::temp_dir().join(format!("dgv-test-{}-{name}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let config = dir.join("dgvd.toml");
-    std::fs::write(
-        &config,
-        format!(
+    let config = write_config(
+        name,
+        &format!(
             "[daemon]\nnamespace = \"{namespace}\"\nrate_hz = 50\n[robot]\nurdf = \"{URDF}\"\n\
              [realtime]\nlock_memory = false\npriority = 0\n"
         ),
-    )
-    .unwrap();
-    let mut dgvd = Command::new(env!("CARGO_BIN_EXE_dgvd"))
-        .arg("--config")
-        .arg(&config)
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("dgvd starts");
+    );
+    let mut dgvd = spawn_dgvd(&config);
     let names = ServiceNames::new(&namespace).unwrap();
     let node = NodeBuilder::new().create::<ipc::Service>().unwrap();
     let joint_pub = open_publisher::<_, JointState>(&node, &names.joint_state).unwrap();
@@ -876,12 +868,7 @@ fn dgvd_over_slab(shoulder_rad_s: f64, name: &str) -> (Vec<Diagnostics>, Vec<Act
         }
         std::thread::sleep(Duration::from_millis(5));
     }
-    // SAFETY: plain syscall on our child's pid.
-    unsafe { libc::kill(dgvd.id() as i32, libc::SIGTERM) };
-    let status = dgvd.wait().unwrap();
-    let mut stderr = String::new();
-    dgvd.stderr.take().unwrap().read_to_string(&mut stderr).unwrap();
-    assert!(status.success(), "dgvd exit {status:?}: {stderr}");
+    let stderr = terminate(&mut dgvd);
     assert!(diag.len() >= 10, "{} diagnostics: {stderr}", diag.len());
     (diag, received)
 }

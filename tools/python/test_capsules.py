@@ -65,10 +65,10 @@ def outside_mount_m(points, cylinders, boxes):
     return worst
 
 
-def simulated_finger_points(width_m):
+def simulated_finger_points(widths_m):
     """The vertices of robosuite's finger collision geoms (meshes and pads) of both arms with
-    the gripper opened to `width_m`, in each arm's hand frame (robot*_right_hand), as MuJoCo
-    places them: {robot: N×3}."""
+    the gripper opened to each of `widths_m`, in each arm's hand frame (robot*_right_hand), as
+    MuJoCo places them: {(width, robot): N×3}."""
     import mujoco
     import numpy as np
     sys.path.insert(0, str(ROOT / "tools" / "python"))
@@ -78,25 +78,26 @@ def simulated_finger_points(width_m):
     env.reset()
     m, d = env.sim.model._model, env.sim.data._data
     out = {}
-    for r, robot in enumerate(env.robots):
-        d.qpos[robot._ref_gripper_joint_pos_indexes["right"]] = [width_m / 2, -width_m / 2]
-    mujoco.mj_forward(m, d)
-    for r in (0, 1):
-        hand = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f"robot{r}_right_hand")
-        rot, pos = d.xmat[hand].reshape(3, 3), d.xpos[hand]
-        points = []
-        for g in range(m.ngeom):
-            name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or ""
-            if not (name.startswith(f"gripper{r}_right_finger") and name.endswith("collision")):
-                continue
-            if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_MESH:
-                first, n = m.mesh_vertadr[m.geom_dataid[g]], m.mesh_vertnum[m.geom_dataid[g]]
-                local = m.mesh_vert[first : first + n]
-            else:  # a pad box
-                local = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]) * m.geom_size[g]
-            world = d.geom_xpos[g] + local @ d.geom_xmat[g].reshape(3, 3).T
-            points.append((world - pos) @ rot)
-        out[r] = np.concatenate(points)
+    for width in widths_m:
+        for robot in env.robots:
+            d.qpos[robot._ref_gripper_joint_pos_indexes["right"]] = [width / 2, -width / 2]
+        mujoco.mj_forward(m, d)
+        for r in (0, 1):
+            hand = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f"robot{r}_right_hand")
+            rot, pos = d.xmat[hand].reshape(3, 3), d.xpos[hand]
+            points = []
+            for g in range(m.ngeom):
+                name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or ""
+                if not (name.startswith(f"gripper{r}_right_finger") and name.endswith("collision")):
+                    continue
+                if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_MESH:
+                    first, n = m.mesh_vertadr[m.geom_dataid[g]], m.mesh_vertnum[m.geom_dataid[g]]
+                    local = m.mesh_vert[first : first + n]
+                else:  # a pad box
+                    local = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)]) * m.geom_size[g]
+                world = d.geom_xpos[g] + local @ d.geom_xmat[g].reshape(3, 3).T
+                points.append((world - pos) @ rot)
+            out[(width, r)] = np.concatenate(points)
     env.close()
     return out
 
@@ -105,12 +106,11 @@ class CapsuleCoverageTest(unittest.TestCase):
     def test_the_finger_capsules_contain_the_simulated_fingers_at_every_opening(self):
         # An independent check of how fit_capsules reads panda_gripper.xml (finger placement,
         # travel, mirrored finger 2): MuJoCo's own finger geoms, closed, half and fully open.
-        for width in (0.0, 0.04, 0.08):
-            for robot, points in simulated_finger_points(width).items():
-                with self.subTest(width=width, robot=robot):
-                    self.assertGreaterEqual(len(points), 40)
-                    self.assertLessEqual(fit_capsules.outside_m(points, make_dual_panda_urdf.CAPSULES["fingers"]),
-                                         fit_capsules.TOLERANCE_M)
+        for (width, robot), points in simulated_finger_points((0.0, 0.04, 0.08)).items():
+            with self.subTest(width=width, robot=robot):
+                self.assertGreaterEqual(len(points), 40)
+                self.assertLessEqual(fit_capsules.outside_m(points, make_dual_panda_urdf.CAPSULES["fingers"]),
+                                     fit_capsules.TOLERANCE_M)
 
 
     def test_every_links_capsules_contain_its_collision_hull(self):

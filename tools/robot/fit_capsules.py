@@ -212,13 +212,14 @@ def main():
     print("CAPSULES = {")
     for name in urdf.CAPSULES:
         points = link_vertices(name, FIT_SPACING_M)
-        capsules = [fit_one(points)]
         if name == "fingers":
             capsules = fit_fingers(points)
-        elif name in TWO_CAPSULES:
-            two = fit_two(points)
-            if sum(capsule_volume(*c) for c in two) < capsule_volume(*capsules[0]):
-                capsules = two
+        else:
+            capsules = [fit_one(points)]
+            if name in TWO_CAPSULES:
+                two = fit_two(points)
+                if sum(capsule_volume(*c) for c in two) < capsule_volume(*capsules[0]):
+                    capsules = two
         capsules = grow_to_cover(link_vertices(name), capsules)
         # Radii rounded up to 0.1 mm, so the printed table still covers the hull.
         rows = []
