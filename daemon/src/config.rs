@@ -124,6 +124,32 @@ pub struct InputsSection {
     pub priors_hold_after_ms: f64,
     /// Timestamps further in the future are rejected (ms).
     pub future_tolerance_ms: f64,
+    /// An [`dgv_ipc::ActionProposal`] older than this → hold `proposal_stale` (ms).
+    pub proposal_max_age_ms: f64,
+    /// A proposal computed from a joint state more than this older than the newest → hold
+    /// `proposal_outdated` (ms).
+    pub proposal_joint_state_max_age_ms: f64,
+}
+
+/// Where the ΔΠ chunk of a cycle comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PlannerSource {
+    /// dgvd's own GNN (`model.path`).
+    Model,
+    /// The newest [`dgv_ipc::ActionProposal`] on `<namespace>/action_proposal`.
+    Proposal,
+}
+
+/// `[planner]`
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlannerSection {
+    /// Where the chunk comes from.
+    pub source: PlannerSource,
+    /// A plan starts at the driver's commanded point unless that is further than this from the
+    /// measured position on some joint; then it starts at the measured position (rad).
+    pub commanded_max_deviation_rad: f64,
 }
 
 /// `[graph]`
@@ -207,6 +233,8 @@ pub struct Config {
     pub daemon: DaemonSection,
     /// `[inputs]`
     pub inputs: InputsSection,
+    /// `[planner]`
+    pub planner: PlannerSection,
     /// `[graph]`
     pub graph: GraphSection,
     /// `[model]`
@@ -325,6 +353,7 @@ impl Config {
         let user_model = user_sets("model", "path");
         let user_urdf = user_sets("robot", "urdf");
         merge(&mut table, user, "")?;
+        check_planner_source(&table)?;
         let mut config: Config = toml::Value::Table(table)
             .try_into()
             .map_err(|e: toml::de::Error| ConfigError::OutOfRange {
@@ -407,6 +436,27 @@ impl Config {
             0.0,
             10_000.0,
             "0..=10000 (ms)",
+        )?;
+        check_range(
+            "inputs.proposal_max_age_ms",
+            i.proposal_max_age_ms,
+            1.0,
+            10_000.0,
+            "1..=10000 (ms)",
+        )?;
+        check_range(
+            "inputs.proposal_joint_state_max_age_ms",
+            i.proposal_joint_state_max_age_ms,
+            0.0,
+            10_000.0,
+            "0..=10000 (ms)",
+        )?;
+        check_range(
+            "planner.commanded_max_deviation_rad",
+            self.planner.commanded_max_deviation_rad,
+            0.0,
+            1.0,
+            "0..=1 (rad; 0: always plan from the measured position)",
         )?;
         let g = &self.graph;
         check_range("graph.window", g.window, 1, 64, "1..=64 (steps)")?;
@@ -496,6 +546,24 @@ impl Config {
             )?;
         }
         Ok(())
+    }
+}
+
+/// `planner.source` is one of its names (serde's own message would not name the key).
+fn check_planner_source(table: &toml::Table) -> Result<(), ConfigError> {
+    let source = table
+        .get("planner")
+        .and_then(|p| p.get("source"))
+        .and_then(|s| s.as_str())
+        .unwrap_or_default();
+    if matches!(source, "model" | "proposal") {
+        Ok(())
+    } else {
+        Err(ConfigError::OutOfRange {
+            key: "planner.source".into(),
+            value: format!("\"{source}\""),
+            allowed: "\"model\" or \"proposal\"".into(),
+        })
     }
 }
 

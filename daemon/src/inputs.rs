@@ -3,7 +3,9 @@
 //! [`RejectReason`]; nothing here allocates after [`InputTracker::new`].
 
 use dgv_ipc::limits::{JOINT_COUNT, REJECT_REASON_COUNT};
-use dgv_ipc::{Arms, JointState, PerceptionPriors, RejectReason, TaskCommand, TaskCommandKind};
+use dgv_ipc::{
+    ActionProposal, Arms, JointState, PerceptionPriors, RejectReason, StatusReason, TaskCommand, TaskCommandKind,
+};
 
 use crate::config::Config;
 use crate::robot::JointLimits;
@@ -28,6 +30,13 @@ pub struct InputLimits {
     pub max_objects: usize,
     /// Joint limits from the URDF.
     pub joints: JointLimits,
+    /// The planning period T (ns): a proposal's steps must be this long.
+    pub period_ns: u64,
+    /// A proposal older than this makes the planner hold (ns).
+    pub proposal_max_age_ns: u64,
+    /// A proposal computed from a joint state more than this older than the newest makes the
+    /// planner hold (ns).
+    pub proposal_joint_state_max_age_ns: u64,
 }
 
 impl InputLimits {
@@ -41,8 +50,27 @@ impl InputLimits {
             future_tolerance_ns: ms(config.inputs.future_tolerance_ms),
             max_objects: config.graph.max_objects,
             joints,
+            period_ns: config.period_ns(),
+            proposal_max_age_ns: ms(config.inputs.proposal_max_age_ms),
+            proposal_joint_state_max_age_ns: ms(config.inputs.proposal_joint_state_max_age_ms),
         }
     }
+}
+
+/// Joint states remembered by sequence, so that a proposal computed from one can be placed in
+/// time (at 1 kHz: the last 256 ms).
+pub const JOINT_STATE_HISTORY: usize = 256;
+
+/// A step period within this of the planning period is the planning period (ns).
+pub const PROPOSAL_PERIOD_TOLERANCE_NS: u64 = 1_000;
+
+/// The proposal a cycle may execute, placed in time.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct UsableProposal<'a> {
+    /// The proposal.
+    pub proposal: &'a ActionProposal,
+    /// Its steps that have already elapsed since its joint state was measured (skipped).
+    pub elapsed_steps: usize,
 }
 
 /// Sequence/timestamp bookkeeping of one input stream.
@@ -128,6 +156,11 @@ pub struct InputTracker {
     priors_stream: Stream,
     task_stream: Stream,
     task: TaskState,
+    proposal: ActionProposal,
+    proposal_stream: Stream,
+    proposal_for_task: bool,
+    joint_history: [(u64, u64); JOINT_STATE_HISTORY],
+    joint_history_next: usize,
     /// Rejected messages per [`RejectReason`].
     pub rejected_total: [u64; REJECT_REASON_COUNT],
     /// Sequence numbers skipped upstream.
@@ -138,6 +171,8 @@ pub struct InputTracker {
     pub priors_received_total: u64,
     /// Accepted task commands.
     pub task_commands_received_total: u64,
+    /// Accepted proposals.
+    pub proposals_received_total: u64,
 }
 
 impl InputTracker {
@@ -152,11 +187,17 @@ impl InputTracker {
             priors_stream: Stream::default(),
             task_stream: Stream::default(),
             task: TaskState::IDLE,
+            proposal: ActionProposal::zeroed(),
+            proposal_stream: Stream::default(),
+            proposal_for_task: false,
+            joint_history: [(0, 0); JOINT_STATE_HISTORY],
+            joint_history_next: 0,
             rejected_total: [0; REJECT_REASON_COUNT],
             sequence_gaps_total: 0,
             joint_states_received_total: 0,
             priors_received_total: 0,
             task_commands_received_total: 0,
+            proposals_received_total: 0,
         }
     }
 
@@ -205,6 +246,8 @@ impl InputTracker {
             Ok(gap) => {
                 self.sequence_gaps_total = self.sequence_gaps_total.saturating_add(gap);
                 self.joint_stream.commit(state.sequence, state.timestamp_ns);
+                self.joint_history[self.joint_history_next] = (state.sequence, state.timestamp_ns);
+                self.joint_history_next = (self.joint_history_next + 1) % JOINT_STATE_HISTORY;
                 self.joint_state = *state;
                 self.joint_state_rejected = false;
                 self.joint_states_received_total += 1;
@@ -238,6 +281,81 @@ impl InputTracker {
         }
     }
 
+    /// A proposal's step period must be the planning period, and no step may move a joint
+    /// faster than its velocity limit (with [`VELOCITY_LIMIT_FACTOR`]).
+    fn check_proposal_steps(&self, proposal: &ActionProposal) -> Result<(), RejectReason> {
+        if proposal.step_period_ns.abs_diff(self.limits.period_ns) > PROPOSAL_PERIOD_TOLERANCE_NS {
+            return Err(RejectReason::ProposalOutOfRange);
+        }
+        let period_s = self.limits.period_ns as f64 * 1e-9;
+        let l = &self.limits.joints;
+        let too_fast = proposal.steps().iter().any(|step| {
+            (0..JOINT_COUNT).any(|j| step[j].abs() > l.velocity_max_rad_s[j] * VELOCITY_LIMIT_FACTOR * period_s)
+        });
+        if too_fast {
+            Err(RejectReason::ProposalOutOfRange)
+        } else {
+            Ok(())
+        }
+    }
+
+    /// Offers a received action proposal; the newest accepted one is kept.
+    pub fn offer_proposal(&mut self, proposal: &ActionProposal, now_ns: u64) -> Result<(), RejectReason> {
+        let verdict = proposal
+            .validate()
+            .and_then(|()| self.check_future(proposal.timestamp_ns, now_ns))
+            .and_then(|()| self.check_proposal_steps(proposal))
+            .and_then(|()| self.proposal_stream.check(proposal.sequence, proposal.timestamp_ns));
+        match verdict {
+            Ok(gap) => {
+                self.sequence_gaps_total = self.sequence_gaps_total.saturating_add(gap);
+                self.proposal_stream.commit(proposal.sequence, proposal.timestamp_ns);
+                self.proposal = *proposal;
+                self.proposal_for_task = true;
+                self.proposals_received_total += 1;
+                Ok(())
+            }
+            Err(reason) => Err(self.reject(reason)),
+        }
+    }
+
+    /// When the joint state `sequence` was measured, if it is among the last
+    /// [`JOINT_STATE_HISTORY`] accepted.
+    fn joint_state_time_ns(&self, sequence: u64) -> Option<u64> {
+        self.joint_history
+            .iter()
+            .find(|&&(seq, ts)| seq == sequence && ts != 0)
+            .map(|&(_, ts)| ts)
+    }
+
+    /// The newest proposal of the running task, placed in time against the newest joint state
+    /// at `now_ns`, or why none can be executed.
+    pub fn usable_proposal(&self, now_ns: u64) -> Result<UsableProposal<'_>, StatusReason> {
+        if !self.proposal_for_task {
+            return Err(StatusReason::ProposalMissing);
+        }
+        let p = &self.proposal;
+        if now_ns.saturating_sub(p.timestamp_ns) > self.limits.proposal_max_age_ns {
+            return Err(StatusReason::ProposalStale);
+        }
+        let newest = self.joint_stream.last_timestamp_ns;
+        let from = self
+            .joint_state_time_ns(p.joint_state_sequence)
+            .ok_or(StatusReason::ProposalOutdated)?;
+        let lag_ns = newest.saturating_sub(from);
+        if lag_ns > self.limits.proposal_joint_state_max_age_ns {
+            return Err(StatusReason::ProposalOutdated);
+        }
+        let elapsed_steps = ((lag_ns as f64) / self.limits.period_ns as f64).round() as usize;
+        if elapsed_steps >= p.steps().len() {
+            return Err(StatusReason::ProposalOutdated);
+        }
+        Ok(UsableProposal {
+            proposal: p,
+            elapsed_steps,
+        })
+    }
+
     /// Offers a received task command and applies it.
     pub fn offer_task_command(
         &mut self,
@@ -257,6 +375,10 @@ impl InputTracker {
                 self.sequence_gaps_total = self.sequence_gaps_total.saturating_add(gap);
                 self.task_stream.commit(command.sequence, command.timestamp_ns);
                 self.task_commands_received_total += 1;
+                // A proposal belongs to the task it was made for.
+                if kind != TaskCommandKind::Hold {
+                    self.proposal_for_task = false;
+                }
                 self.task = match kind {
                     TaskCommandKind::Start => TaskState {
                         active: true,

@@ -32,7 +32,7 @@ use dgv_ipc::{ActionIncrements, Arms, InputFlags, JointState, PlannerStatus, Sta
 
 use crate::clock::monotonic_ns;
 use crate::collision::ObjectBox;
-use crate::config::Config;
+use crate::config::{Config, PlannerSource};
 use crate::dgv::model::ACTION_DIMS;
 use crate::dgv::DgvPlanner;
 use crate::hold::{write_hold, HoldAnchor};
@@ -40,7 +40,7 @@ use crate::inputs::{InputStatus, InputTracker};
 use crate::robot::RobotModel;
 use crate::ruckig_shim::RuckigResult;
 use crate::safety::{CollisionMargins, SafetyFilter};
-use crate::time_parameterization::{commanded_path, TimeParameterizer};
+use crate::time_parameterization::{commanded_path, PlanStart, TimeParameterizer};
 
 /// Commanded paths are checked for collision at least this often (s).
 pub const PATH_CHECK_STRIDE_S: f64 = 0.01;
@@ -92,8 +92,9 @@ impl PathCheck {
     }
 }
 
-/// Time-parameterizes the chunk the safety filter just let through and checks what would be
-/// commanded: the message's samples, and the brake from where the next cycle takes over
+/// Time-parameterizes the chunk the safety filter just let through from `start` (see
+/// [`TimeParameterizer::along_chunk`]) and checks what would be commanded: the message's
+/// samples (its brake included), and the brake from where the next cycle takes over
 /// (`period_s` in), must keep the margins. Tries the chunk's first `max_steps` steps (each
 /// `period_s` long), then fewer. Returns the steps used, and the collision classes of the
 /// tries it dropped in `dropped` (one count per call, for the first).
@@ -102,7 +103,7 @@ pub fn parameterize_checked(
     safety: &mut SafetyFilter,
     timing: &mut TimeParameterizer,
     check: &mut PathCheck,
-    state: &JointState,
+    start: &PlanStart,
     max_steps: usize,
     period_s: f64,
     objects: &[ObjectBox],
@@ -111,11 +112,10 @@ pub fn parameterize_checked(
 ) -> Result<usize, PlanRefusal> {
     let mut refusal = None;
     for m in (1..=max_steps.min(safety.steps())).rev() {
-        let target = safety.target(m - 1);
-        timing
-            .to_target(state, &target, m as f64 * period_s, out)
+        let plan = timing
+            .along_chunk(start, safety.targets(), m, period_s, out)
             .map_err(PlanRefusal::Ruckig)?;
-        match check_commanded(safety, timing, check, period_s, objects, out).map_err(PlanRefusal::Ruckig)? {
+        match check_commanded(safety, timing, check, &plan.takeover, objects, out).map_err(PlanRefusal::Ruckig)? {
             None => return Ok(m),
             Some(reason) => {
                 if refusal.is_none() {
@@ -130,19 +130,19 @@ pub fn parameterize_checked(
     ))
 }
 
-/// Checks what the plan just written to `out` commands, and the brake from where the next cycle
-/// takes over (`period_s` in), against the clearance of the safety filter's last reference
+/// Checks what the plan just written to `out` commands, and the brake from `takeover` (where
+/// the next cycle takes over), against the clearance of the safety filter's last reference
 /// (see [`SafetyFilter::check_path`]): the first class that comes too close, or `None`.
 fn check_commanded(
     safety: &mut SafetyFilter,
     timing: &mut TimeParameterizer,
     check: &mut PathCheck,
-    period_s: f64,
+    takeover: &PlanStart,
     objects: &[ObjectBox],
     out: &ActionIncrements,
 ) -> Result<Option<dgv_ipc::SafetyReason>, RuckigResult> {
     let n = commanded_path(out, check.stride_samples, &mut check.path);
-    let b = timing.brake_path(period_s, check.stride_s, &mut check.path[n..])?;
+    let b = timing.brake_path_from(takeover, check.stride_s, &mut check.path[n..])?;
     Ok(safety.check_path(&check.path[..n + b], objects))
 }
 
@@ -189,6 +189,8 @@ pub struct Pipeline {
     safety: SafetyFilter,
     path_check: PathCheck,
     planner: Option<DgvPlanner>,
+    source: PlannerSource,
+    commanded_max_deviation_rad: f64,
     increments: Vec<[f64; JOINT_COUNT]>,
     boxes: Vec<ObjectBox>,
     task: Option<u64>,
@@ -196,6 +198,8 @@ pub struct Pipeline {
 }
 
 /// Why no plan can be made from `status`, in priority order; `None` when planning may run.
+/// `has_model`: a chunk source is configured (a model, or `planner.source = "proposal"`, whose
+/// own checks come later).
 pub fn fallback(
     status: &InputStatus,
     inputs: &InputTracker,
@@ -231,10 +235,15 @@ pub fn fallback(
 
 impl Pipeline {
     /// Sizes every stage from the config. `robot` feeds the safety filter (the planner has its
-    /// own copy); `planner` is `None` without a model: every cycle then holds.
+    /// own copy); `planner` is `None` without a model: every cycle then holds, unless
+    /// `planner.source = "proposal"` (then the planner is not used).
     pub fn new(config: &Config, robot: RobotModel, planner: Option<DgvPlanner>) -> Self {
         let samples = config.samples_per_message();
-        let horizon = planner.as_ref().map_or(1, |p| p.network().spec().horizon);
+        let source = config.planner.source;
+        let horizon = match source {
+            PlannerSource::Model => planner.as_ref().map_or(1, |p| p.network().spec().horizon),
+            PlannerSource::Proposal => dgv_ipc::limits::MAX_PROPOSAL_STEPS,
+        };
         let limits = robot.limits.clone();
         let mut collision = robot.collision;
         collision.set_exact_within_m(
@@ -249,8 +258,17 @@ impl Pipeline {
             sample_period_ns: config.sample_period_ns(),
             period_s: config.period_ns() as f64 * 1e-9,
             coverage_steps: (config.output.coverage_periods.ceil() as usize).max(1),
-            timing: TimeParameterizer::new(limits.clone(), config.sample_period_ns() as f64 * 1e-9, samples),
-            path_check: PathCheck::new(&limits, samples, config.sample_period_ns() as f64 * 1e-9),
+            // A chunk's plan and a brake may use the whole message; a hold writes `samples`.
+            timing: TimeParameterizer::new(
+                limits.clone(),
+                config.sample_period_ns() as f64 * 1e-9,
+                dgv_ipc::limits::MAX_INCREMENT_SAMPLES,
+            ),
+            path_check: PathCheck::new(
+                &limits,
+                dgv_ipc::limits::MAX_INCREMENT_SAMPLES,
+                config.sample_period_ns() as f64 * 1e-9,
+            ),
             safety: SafetyFilter::new(
                 limits,
                 CollisionMargins {
@@ -262,6 +280,8 @@ impl Pipeline {
                 horizon,
             ),
             planner,
+            source,
+            commanded_max_deviation_rad: config.planner.commanded_max_deviation_rad,
             increments: vec![[0.0; JOINT_COUNT]; horizon],
             boxes: Vec::with_capacity(config.graph.max_objects),
             task: None,
@@ -384,13 +404,14 @@ impl Pipeline {
         if self.timing.to_target(state, anchor, 0.0, out).is_err() {
             return false;
         }
+        let takeover = self.timing.state_at(self.period_s);
         self.safety.set_reference(&state.position_rad, &self.boxes);
         matches!(
             check_commanded(
                 &mut self.safety,
                 &mut self.timing,
                 &mut self.path_check,
-                self.period_s,
+                &takeover,
                 &self.boxes,
                 out,
             ),
@@ -496,9 +517,10 @@ impl Pipeline {
             safety_interventions: [0; SAFETY_REASON_COUNT],
             brake_replaced_by_hold: false,
         };
-        let (planner_status, reason) = match fallback(&status, inputs, self.planner.is_some()) {
+        let has_source = self.planner.is_some() || self.source == PlannerSource::Proposal;
+        let (planner_status, reason) = match fallback(&status, inputs, has_source) {
             Some(stop) => stop,
-            None => self.plan_motion(inputs, task.arms, out, &mut report),
+            None => self.plan_motion(cycle, inputs, task.arms, out, &mut report),
         };
         if planner_status != PlannerStatus::Planning {
             let t_stop = monotonic_ns();
@@ -513,57 +535,97 @@ impl Pipeline {
         report
     }
 
-    /// graph window → perturbation + local update → GNN → safety filter → ruckig.
+    /// graph window → perturbation + local update → GNN (or the newest proposal) → safety
+    /// filter → ruckig.
     fn plan_motion(
         &mut self,
+        cycle: &CycleContext,
         inputs: &InputTracker,
         arms: u32,
         out: &mut ActionIncrements,
         report: &mut PlanReport,
     ) -> (PlannerStatus, StatusReason) {
-        let (Some(planner), Some(state)) = (self.planner.as_mut(), inputs.joint_state()) else {
+        let Some(state) = inputs.joint_state() else {
             return (PlannerStatus::Hold, StatusReason::NoModel);
         };
         let priors = inputs.priors();
         let t0 = monotonic_ns();
-        planner.push(state, priors);
-        let t1 = monotonic_ns();
-        let step = planner.window().step(0);
-        report.perturbed_node_count = (step.perturbed_count() + step.vanished) as u32;
-        report.object_count = step.object_count as u32;
-        let chunk = planner.infer(state, true);
+        let steps = match self.source {
+            PlannerSource::Model => {
+                let Some(planner) = self.planner.as_mut() else {
+                    return (PlannerStatus::Hold, StatusReason::NoModel);
+                };
+                planner.push(state, priors);
+                let t1 = monotonic_ns();
+                let step = planner.window().step(0);
+                report.perturbed_node_count = (step.perturbed_count() + step.vanished) as u32;
+                report.object_count = step.object_count as u32;
+                let chunk = planner.infer(state, true);
+                let t2 = monotonic_ns();
+                for (k, increment) in self.increments.iter_mut().enumerate() {
+                    let step = &chunk.actions[k * ACTION_DIMS..k * ACTION_DIMS + JOINT_COUNT];
+                    for (inc, a) in increment.iter_mut().zip(step) {
+                        *inc = *a as f64;
+                    }
+                }
+                for arm in 0..ARM_COUNT {
+                    out.gripper_command[arm] = (chunk.actions[JOINT_COUNT + arm] as f64).clamp(0.0, 1.0);
+                }
+                let subgraph_ns = planner.network().last_gat_ns();
+                report.stage_compute_ns[Stage::GraphWindow as usize] = t1 - t0;
+                report.stage_compute_ns[Stage::SubgraphUpdate as usize] = subgraph_ns;
+                report.stage_compute_ns[Stage::Gnn as usize] = (t2 - t1).saturating_sub(subgraph_ns);
+                self.increments.len()
+            }
+            PlannerSource::Proposal => {
+                let usable = match inputs.usable_proposal(cycle.now_ns) {
+                    Ok(usable) => usable,
+                    Err(reason) => return (PlannerStatus::Hold, reason),
+                };
+                let remaining = &usable.proposal.steps()[usable.elapsed_steps..];
+                let n = remaining.len().min(self.increments.len());
+                self.increments[..n].copy_from_slice(&remaining[..n]);
+                out.gripper_command = usable.proposal.gripper_command;
+                report.stage_compute_ns[Stage::Gnn as usize] = monotonic_ns() - t0;
+                n
+            }
+        };
         let t2 = monotonic_ns();
-        // ΔΠ → joint increments per step (the arms the task does not use stay put).
-        for (k, increment) in self.increments.iter_mut().enumerate() {
-            let step = &chunk.actions[k * ACTION_DIMS..k * ACTION_DIMS + JOINT_COUNT];
-            for (j, (inc, a)) in increment.iter_mut().zip(step).enumerate() {
+        // The arms the task does not use stay put and keep their grippers.
+        for increment in &mut self.increments[..steps] {
+            for (j, inc) in increment.iter_mut().enumerate() {
                 let arm_bit = if j < JOINTS_PER_ARM {
                     Arms::LEFT
                 } else {
                     Arms::RIGHT
                 };
-                *inc = if arms & arm_bit != 0 { *a as f64 } else { 0.0 };
+                if arms & arm_bit == 0 {
+                    *inc = 0.0;
+                }
             }
         }
         for arm in 0..ARM_COUNT {
             let arm_bit = if arm == 0 { Arms::LEFT } else { Arms::RIGHT };
-            out.gripper_command[arm] = if arms & arm_bit != 0 {
-                (chunk.actions[JOINT_COUNT + arm] as f64).clamp(0.0, 1.0)
-            } else {
-                crate::hold::gripper_command_for_width(state.gripper_width_m[arm])
-            };
+            if arms & arm_bit == 0 {
+                out.gripper_command[arm] = crate::hold::gripper_command_for_width(state.gripper_width_m[arm]);
+            }
         }
-        let subgraph_ns = planner.network().last_gat_ns();
-        report.stage_compute_ns[Stage::GraphWindow as usize] = t1 - t0;
-        report.stage_compute_ns[Stage::SubgraphUpdate as usize] = subgraph_ns;
-        report.stage_compute_ns[Stage::Gnn as usize] = (t2 - t1).saturating_sub(subgraph_ns);
+        let (start, from_measured) = PlanStart::of(state, self.commanded_max_deviation_rad);
+        if from_measured {
+            out.input_flags |= InputFlags::PLAN_FROM_MEASURED;
+            report.input_flags |= InputFlags::PLAN_FROM_MEASURED;
+        }
         // `plan` refreshed the boxes from these priors; without priors there are no objects.
         if priors.is_none() {
             self.boxes.clear();
         }
-        let filtered = self
-            .safety
-            .filter(&state.position_rad, &self.increments, self.period_s, &self.boxes);
+        let filtered = self.safety.filter_from(
+            &start.position_rad,
+            &state.position_rad,
+            &self.increments[..steps],
+            self.period_s,
+            &self.boxes,
+        );
         report.safety_interventions = filtered.interventions;
         let steps = filtered.steps;
         let t3 = monotonic_ns();
@@ -575,7 +637,7 @@ impl Pipeline {
             &mut self.safety,
             &mut self.timing,
             &mut self.path_check,
-            state,
+            &start,
             self.coverage_steps,
             self.period_s,
             &self.boxes,

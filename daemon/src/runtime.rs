@@ -8,7 +8,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use dgv_ipc::limits::STAGE_COUNT;
 use dgv_ipc::{
-    open_publisher, open_subscriber, ActionIncrements, Diagnostics, InputFlags, JointState, OpenPortError,
+    open_publisher, open_subscriber, ActionIncrements, ActionProposal, Diagnostics, InputFlags, JointState, OpenPortError,
     PerceptionPriors, PlannerStatus, ServiceNames, Stage, StatusReason, TaskCommand,
 };
 use iceoryx2::port::publisher::Publisher;
@@ -70,9 +70,9 @@ pub fn build_pipeline(config: &Config) -> Result<(Pipeline, JointLimits), StartE
     let load = || RobotModel::load(&config.robot.urdf, config.graph.max_objects).map_err(StartError::Robot);
     let robot = load()?;
     let limits = robot.limits.clone();
-    let planner = match &config.model.path {
-        None => None,
-        Some(path) => {
+    let planner = match (&config.model.path, config.planner.source) {
+        (None, _) | (_, crate::config::PlannerSource::Proposal) => None,
+        (Some(path), crate::config::PlannerSource::Model) => {
             let weights = ModelWeights::load(path).map_err(StartError::Model)?;
             Some(DgvPlanner::from_config(config, weights, load()?).map_err(StartError::Config)?)
         }
@@ -106,6 +106,7 @@ pub struct Daemon {
     joint_state: Sub<JointState>,
     priors: Sub<PerceptionPriors>,
     task_command: Sub<TaskCommand>,
+    proposal: Sub<ActionProposal>,
     increments: Pub<ActionIncrements>,
     diagnostics_out: Pub<Diagnostics>,
     _node: Node<ipc::Service>,
@@ -137,6 +138,7 @@ impl Daemon {
             joint_state: open_subscriber(&node, &names.joint_state)?,
             priors: open_subscriber(&node, &names.perception_priors)?,
             task_command: open_subscriber(&node, &names.task_command)?,
+            proposal: open_subscriber(&node, &names.action_proposal)?,
             increments: open_publisher(&node, &names.action_increments)?,
             diagnostics_out: open_publisher(&node, &names.diagnostics)?,
             _node: node,
@@ -203,6 +205,10 @@ impl Daemon {
         }
         while let Ok(Some(sample)) = self.task_command.receive() {
             let _ = self.inputs.offer_task_command(sample.payload(), now_ns);
+        }
+        // After the task commands: a proposal belongs to the task started before it.
+        while let Ok(Some(sample)) = self.proposal.receive() {
+            let _ = self.inputs.offer_proposal(sample.payload(), now_ns);
         }
     }
 

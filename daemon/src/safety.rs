@@ -160,6 +160,11 @@ impl SafetyFilter {
         self.out.steps
     }
 
+    /// The valid targets of the last [`filter`](Self::filter) call (rad).
+    pub fn targets(&self) -> &[[f64; JOINT_COUNT]] {
+        &self.out.targets_rad[..self.out.steps]
+    }
+
     /// Target `k` of the last [`filter`](Self::filter) call (rad).
     pub fn target(&self, k: usize) -> [f64; JOINT_COUNT] {
         self.out.targets_rad[k]
@@ -226,6 +231,20 @@ impl SafetyFilter {
         step_period_s: f64,
         objects: &[ObjectBox],
     ) -> &FilteredChunk {
+        self.filter_from(measured_rad, measured_rad, increments_rad, step_period_s, objects)
+    }
+
+    /// [`filter`](Self::filter) for a chunk that starts at `start_rad` (the plan's start: the
+    /// driver's commanded position), with the clearance a step must keep measured at the arms'
+    /// measured configuration `measured_rad`.
+    pub fn filter_from(
+        &mut self,
+        start_rad: &[f64; JOINT_COUNT],
+        measured_rad: &[f64; JOINT_COUNT],
+        increments_rad: &[[f64; JOINT_COUNT]],
+        step_period_s: f64,
+        objects: &[ObjectBox],
+    ) -> &FilteredChunk {
         let steps = increments_rad.len().min(self.out.targets_rad.len());
         self.out.interventions = [0; SAFETY_REASON_COUNT];
         self.out.slowdown = 1.0;
@@ -235,7 +254,7 @@ impl SafetyFilter {
             let (lo, hi) = position_box(l, j);
             q.clamp(lo, hi)
         };
-        let start = self.inside_position_box(measured_rad);
+        let start = self.inside_position_box(start_rad);
 
         if increments_rad[..steps].iter().flatten().any(|d| !d.is_finite()) {
             self.out.interventions[SafetyReason::NonFiniteOutput as usize] += 1;

@@ -1,14 +1,82 @@
-//! Time parameterization: the jerk-limited trajectory (ruckig, 14 DoF) from the measured state
-//! to a target, sampled at the driver's rate into [`ActionIncrements`]. Also the brake: from
-//! the measured velocity to standstill as fast as the acceleration and jerk limits allow, and
-//! the configurations a plan will command ([`commanded_path`], [`TimeParameterizer::brake_path`])
-//! for the safety filter to check.
+//! Time parameterization: the jerk-limited trajectory (ruckig, 14 DoF) that executes a ΔΠ chunk
+//! from the plan's start ([`TimeParameterizer::along_chunk`]: through `Π(t0 + k·T)` at
+//! `t0 + k·T`, then a brake), or goes from a state to a target at rest, sampled at the driver's
+//! rate into [`ActionIncrements`]. Also the brake: from the measured velocity to standstill as
+//! fast as the acceleration and jerk limits allow, and the configurations a plan will command
+//! ([`commanded_path`], [`TimeParameterizer::brake_path`]) for the safety filter to check.
 
 use dgv_ipc::limits::JOINT_COUNT;
 use dgv_ipc::{ActionIncrements, JointState};
 
 use crate::robot::JointLimits;
 use crate::ruckig_shim::{ControlInterface, Ruckig, RuckigInput, RuckigResult, Synchronization};
+
+/// A point of a trajectory: where a plan starts, or where the next cycle takes over.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlanStart {
+    /// Joint positions (rad).
+    pub position_rad: [f64; JOINT_COUNT],
+    /// Joint velocities (rad/s).
+    pub velocity_rad_s: [f64; JOINT_COUNT],
+    /// Joint accelerations (rad/s²).
+    pub acceleration_rad_s2: [f64; JOINT_COUNT],
+}
+
+impl PlanStart {
+    /// The measured position and velocity, at zero acceleration.
+    pub fn measured(state: &JointState) -> Self {
+        Self {
+            position_rad: state.position_rad,
+            velocity_rad_s: state.velocity_rad_s,
+            acceleration_rad_s2: [0.0; JOINT_COUNT],
+        }
+    }
+
+    /// Where a plan from `state` starts (see [`ActionIncrements`]): the driver's commanded point
+    /// when every arm reports one within `max_deviation_rad` of the measured position on every
+    /// joint, else the measured state. The flag says the measured state was used.
+    ///
+    /// ```
+    /// use dgv_daemon::time_parameterization::PlanStart;
+    /// let mut state = dgv_ipc::JointState::zeroed();
+    /// state.position_rad = [0.5; 14];
+    /// state.commanded_position_rad = [0.503; 14];
+    /// state.commanded_valid = [1, 1];
+    /// assert_eq!(PlanStart::of(&state, 0.02), (PlanStart { position_rad: [0.503; 14], ..PlanStart::measured(&state) }, false));
+    /// assert_eq!(PlanStart::of(&state, 0.001), (PlanStart::measured(&state), true));
+    /// ```
+    pub fn of(state: &JointState, max_deviation_rad: f64) -> (Self, bool) {
+        let close = (0..JOINT_COUNT)
+            .all(|j| (state.commanded_position_rad[j] - state.position_rad[j]).abs() <= max_deviation_rad);
+        if state.has_commanded() && close {
+            (
+                Self {
+                    position_rad: state.commanded_position_rad,
+                    velocity_rad_s: state.commanded_velocity_rad_s,
+                    acceleration_rad_s2: state.commanded_acceleration_rad_s2,
+                },
+                false,
+            )
+        } else {
+            (Self::measured(state), true)
+        }
+    }
+}
+
+/// What [`TimeParameterizer::along_chunk`] wrote.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ChunkPlan {
+    /// The planned state one planning period in, where the next cycle takes over.
+    pub takeover: PlanStart,
+    /// Chunk steps that the limits did not let the plan reach in their period.
+    pub lagged_steps: usize,
+    /// The message ends before the brake reaches standstill (it did not fit).
+    pub brake_truncated: bool,
+}
+
+/// The velocity a chunk is passed through at is kept to this fraction of the limit (ruckig
+/// needs room to reach it exactly).
+pub const THROUGH_VELOCITY_FRACTION: f64 = 0.98;
 
 /// Samples ruckig trajectories into driver-rate increments. Sized at start-up.
 pub struct TimeParameterizer {
@@ -80,6 +148,114 @@ impl TimeParameterizer {
         self.plan_and_sample(&input, measured, out)
     }
 
+    /// Writes the trajectory that executes the first `steps` of `targets_rad` (the chunk's
+    /// absolute positions Π(t0 + k·T), k = 1 …) from `start`: it passes through each at its
+    /// time, with the chunk's own velocity there (central difference, within the limits; zero
+    /// after the chunk's last step), then brakes to standstill in the rest of the message
+    /// (as many samples as it holds). A step the limits do not allow in `period_s` is not
+    /// reached: the plan takes the state ruckig reaches at the step's time and goes on from
+    /// there (counted in `lagged_steps`).
+    pub fn along_chunk(
+        &mut self,
+        start: &PlanStart,
+        targets_rad: &[[f64; JOINT_COUNT]],
+        steps: usize,
+        period_s: f64,
+        out: &mut ActionIncrements,
+    ) -> Result<ChunkPlan, RuckigResult> {
+        let steps = steps.min(targets_rad.len());
+        let per_step = ((period_s / self.sample_period_s).round() as usize).max(1);
+        let capacity = self.samples.min(out.position_increment_rad.len());
+        out.start_position_rad = start.position_rad;
+        let mut previous = start.position_rad;
+        let mut written = 0;
+        let mut state = *start;
+        let mut plan = ChunkPlan {
+            takeover: *start,
+            lagged_steps: 0,
+            brake_truncated: false,
+        };
+        for k in 0..steps {
+            let before = if k == 0 {
+                start.position_rad
+            } else {
+                targets_rad[k - 1]
+            };
+            let mut input = self.input_from(&state.position_rad, &state.velocity_rad_s, &state.acceleration_rad_s2);
+            input.target_position = targets_rad[k];
+            if let Some(after) = targets_rad.get(k + 1) {
+                for j in 0..JOINT_COUNT {
+                    let v_max = self.limits.velocity_max_rad_s[j] * THROUGH_VELOCITY_FRACTION;
+                    input.target_velocity[j] = ((after[j] - before[j]) / (2.0 * period_s)).clamp(-v_max, v_max);
+                }
+            }
+            input.minimum_duration = period_s;
+            let (result, duration) = self.otg.calculate(&input);
+            if !result.is_ok() {
+                return Err(result);
+            }
+            if duration > period_s + 0.5 * self.sample_period_s {
+                plan.lagged_steps += 1;
+            }
+            for i in 1..=per_step {
+                if written == capacity {
+                    break;
+                }
+                let t = if i == per_step {
+                    period_s
+                } else {
+                    i as f64 * self.sample_period_s
+                };
+                let (p, v, _) = self.otg.at_time(t);
+                for j in 0..JOINT_COUNT {
+                    out.position_increment_rad[written][j] = p[j] - previous[j];
+                }
+                out.velocity_rad_s[written] = v;
+                previous = p;
+                written += 1;
+            }
+            let (p, v, a) = self.otg.at_time(period_s);
+            state = PlanStart {
+                position_rad: p,
+                velocity_rad_s: v,
+                acceleration_rad_s2: a,
+            };
+            if k == 0 {
+                plan.takeover = state;
+            }
+        }
+        // The brake, so that a driver that gets no further message comes to rest.
+        let input = self.brake_input(&state.position_rad, &state.velocity_rad_s, &state.acceleration_rad_s2);
+        let (result, duration) = self.otg.calculate(&input);
+        if !result.is_ok() {
+            return Err(result);
+        }
+        let mut t = 0.0;
+        while t < duration && written < capacity {
+            t += self.sample_period_s;
+            let (p, v, _) = self.otg.at_time(t.min(duration));
+            for j in 0..JOINT_COUNT {
+                out.position_increment_rad[written][j] = p[j] - previous[j];
+            }
+            out.velocity_rad_s[written] = if t >= duration { [0.0; JOINT_COUNT] } else { v };
+            previous = p;
+            written += 1;
+        }
+        plan.brake_truncated = t < duration;
+        out.sample_count = written as u32;
+        Ok(plan)
+    }
+
+    /// The planned state of the last trajectory (a plan, a brake or a brake path) at `time_s`.
+    pub fn state_at(&self, time_s: f64) -> PlanStart {
+        let (p, v, a) = self.otg.at_time(time_s);
+        PlanStart {
+            position_rad: p,
+            velocity_rad_s: v,
+            acceleration_rad_s2: a,
+        }
+    }
+
     /// Brakes from the measured velocity to standstill, each joint as fast as it can.
     pub fn brake(&mut self, measured: &JointState, out: &mut ActionIncrements) -> Result<f64, RuckigResult> {
         let input = self.brake_input(
@@ -99,11 +275,21 @@ impl TimeParameterizer {
         stride_s: f64,
         path: &mut [[f64; JOINT_COUNT]],
     ) -> Result<usize, RuckigResult> {
+        let from = self.state_at(from_s);
+        self.brake_path_from(&from, stride_s, path)
+    }
+
+    /// [`brake_path`](Self::brake_path) from the state `from`.
+    pub fn brake_path_from(
+        &mut self,
+        from: &PlanStart,
+        stride_s: f64,
+        path: &mut [[f64; JOINT_COUNT]],
+    ) -> Result<usize, RuckigResult> {
         if path.is_empty() {
             return Ok(0);
         }
-        let (p, v, a) = self.otg.at_time(from_s);
-        let input = self.brake_input(&p, &v, &a);
+        let input = self.brake_input(&from.position_rad, &from.velocity_rad_s, &from.acceleration_rad_s2);
         let (result, duration) = self.otg.calculate(&input);
         if !result.is_ok() {
             return Err(result);

@@ -15,7 +15,7 @@ use dgv_daemon::pipeline::{
 };
 use dgv_daemon::robot::{JointLimits, RobotModel};
 use dgv_daemon::safety::{CollisionMargins, FilteredChunk, SafetyFilter, POSITION_MARGIN_RAD};
-use dgv_daemon::time_parameterization::{commanded_path, TimeParameterizer};
+use dgv_daemon::time_parameterization::{commanded_path, PlanStart, TimeParameterizer};
 use dgv_ipc::{
     open_publisher, open_subscriber, ActionIncrements, Diagnostics, JointState, PerceptionPriors,
     PlannerStatus, SafetyReason, ServiceNames, StatusReason,
@@ -423,7 +423,7 @@ fn send(
         filter,
         timing,
         check,
-        state,
+        &PlanStart::measured(state),
         2,
         0.05,
         &[*obstacle],

@@ -84,6 +84,14 @@ wire_code! {
         SafetyHold = 9 => "safety_hold",
         /// A driver reported an arm as invalid.
         ArmInvalid = 10 => "arm_invalid",
+        /// `planner.source = "proposal"` and no proposal was accepted since the task started.
+        ProposalMissing = 11 => "proposal_missing",
+        /// The newest proposal is older than `inputs.proposal_max_age_ms`.
+        ProposalStale = 12 => "proposal_stale",
+        /// The newest proposal was computed from a joint state more than
+        /// `inputs.proposal_joint_state_max_age_ms` older than the newest one (or from one
+        /// dgvd no longer knows), or its steps have all elapsed.
+        ProposalOutdated = 13 => "proposal_outdated",
     }
 }
 
@@ -133,6 +141,10 @@ wire_code! {
         JointVelocityOutOfLimits = 12 => "joint_velocity_out_of_limits",
         /// A gripper width outside [0, 0.1] m.
         GripperOutOfRange = 13 => "gripper_out_of_range",
+        /// An [`ActionProposal`](crate::ActionProposal) with a horizon outside
+        /// 1..=`MAX_PROPOSAL_STEPS`, a step period other than the planning period, a gripper
+        /// command outside [0, 1] or a step faster than the joint's velocity limit.
+        ProposalOutOfRange = 14 => "proposal_out_of_range",
     }
 }
 
@@ -237,4 +249,7 @@ impl InputFlags {
     pub const NO_TASK: u32 = 1 << 3;
     /// The previous cycle overran its period (periods were skipped).
     pub const OVERRUN: u32 = 1 << 4;
+    /// The plan starts at the measured position: the driver reported no commanded point, or
+    /// one further than `inputs.commanded_max_deviation_rad` from the measured position.
+    pub const PLAN_FROM_MEASURED: u32 = 1 << 5;
 }

@@ -14,7 +14,7 @@ use core::mem::{align_of, offset_of, size_of};
 use iceoryx2::prelude::ZeroCopySend;
 
 use crate::messages::{
-    ActionIncrements, Diagnostics, JointState, ObjectPrior, PerceptionPriors, TaskCommand,
+    ActionIncrements, ActionProposal, Diagnostics, JointState, ObjectPrior, PerceptionPriors, TaskCommand,
 };
 
 /// A type that may appear as a field of a wire message.
@@ -107,7 +107,11 @@ pub fn all() -> Vec<TypeLayout> {
             position_rad,
             velocity_rad_s,
             gripper_width_m,
+            commanded_position_rad,
+            commanded_velocity_rad_s,
+            commanded_acceleration_rad_s2,
             arm_valid,
+            commanded_valid,
             reserved
         }),
         describe!(ObjectPrior {
@@ -153,6 +157,17 @@ pub fn all() -> Vec<TypeLayout> {
             gripper_command,
             position_increment_rad,
             velocity_rad_s
+        }),
+        describe!(ActionProposal {
+            sequence,
+            timestamp_ns,
+            joint_state_sequence,
+            source_id,
+            step_period_ns,
+            horizon,
+            reserved,
+            gripper_command,
+            position_increment_rad
         }),
         describe!(Diagnostics {
             cycle_sequence,

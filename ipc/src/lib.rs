@@ -11,6 +11,7 @@
 //! | `action_increments` | [`ActionIncrements`] | dgvd → drivers |
 //! | `diagnostics` | [`Diagnostics`] | dgvd → monitors |
 //! | `applied_actions` | [`ActionIncrements`] | executing driver → recorders |
+//! | `action_proposal` | [`ActionProposal`] | outside policy → dgvd |
 //!
 //! All types are `#[repr(C)]`, contain only fixed-size arrays of plain numbers (sized by the
 //! constants in [`limits`]), have no implicit padding, and carry an explicit versioned
@@ -43,7 +44,7 @@ pub use codes::{
     Affordance, Arms, InputFlags, PlannerStatus, RejectReason, SafetyReason, Stage, StatusReason,
     TaskCommandKind,
 };
-pub use messages::{ActionIncrements, Diagnostics, JointState, ObjectPrior, PerceptionPriors, TaskCommand};
+pub use messages::{ActionIncrements, ActionProposal, Diagnostics, JointState, ObjectPrior, PerceptionPriors, TaskCommand};
 pub use services::{
     count_dead_nodes, open_publisher, open_subscriber, remove_dead_nodes, DeadNodeCleanup, NamespaceError,
     OpenPortError, ServiceNames, Topic,

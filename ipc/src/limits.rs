@@ -14,6 +14,8 @@ pub const AFFORDANCE_COUNT: usize = 8;
 /// Most driver-rate samples in one [`ActionIncrements`](crate::ActionIncrements): two 10 Hz
 /// periods at 1 kHz, so one missed planning cycle is still covered.
 pub const MAX_INCREMENT_SAMPLES: usize = 200;
+/// Most ΔΠ steps one [`ActionProposal`](crate::ActionProposal) can carry (1.6 s at 20 Hz).
+pub const MAX_PROPOSAL_STEPS: usize = 32;
 /// Bytes of UTF-8 instruction text in a [`TaskCommand`](crate::TaskCommand).
 pub const INSTRUCTION_CAPACITY: usize = 256;
 /// Pipeline stages timed in [`Diagnostics`](crate::Diagnostics) (see [`Stage`](crate::Stage)).

@@ -5,7 +5,7 @@ use iceoryx2::prelude::ZeroCopySend;
 
 use crate::limits::{
     AFFORDANCE_COUNT, ARM_COUNT, INSTRUCTION_CAPACITY, JOINT_COUNT, MAX_INCREMENT_SAMPLES, MAX_OBJECTS,
-    REJECT_REASON_COUNT, SAFETY_REASON_COUNT, STAGE_COUNT,
+    MAX_PROPOSAL_STEPS, REJECT_REASON_COUNT, SAFETY_REASON_COUNT, STAGE_COUNT,
 };
 
 macro_rules! zeroed_constructor {
@@ -41,9 +41,14 @@ macro_rules! zeroed_constructor {
     )+};
 }
 
-/// Measured state of both arms, published by the arm drivers at their own rate.
+/// Measured state of both arms, published by the arm drivers at their own rate, with the
+/// trajectory point the driver was commanding when it measured (libfranka's `q_d`, `dq_d`,
+/// `ddq_d`).
 ///
-/// Joint `j` of arm `a` is at index `a * 7 + j`.
+/// Joint `j` of arm `a` is at index `a * 7 + j`. dgvd starts each plan at the commanded point
+/// of an arm whose `commanded_valid` is 1 (so one message continues the last in position,
+/// velocity and acceleration), else at the measured position and velocity; see
+/// [`ActionIncrements`] for what a plan means.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[type_name("dgv.v1.JointState")]
@@ -58,10 +63,20 @@ pub struct JointState {
     pub velocity_rad_s: [f64; JOINT_COUNT],
     /// Gripper opening per arm (m, 0 = closed).
     pub gripper_width_m: [f64; ARM_COUNT],
+    /// Position the driver was commanding at `timestamp_ns` (rad): the sample of the
+    /// [`ActionIncrements`] it executes, or where it holds.
+    pub commanded_position_rad: [f64; JOINT_COUNT],
+    /// Velocity the driver was commanding (rad/s).
+    pub commanded_velocity_rad_s: [f64; JOINT_COUNT],
+    /// Acceleration of the commanded trajectory (rad/s²).
+    pub commanded_acceleration_rad_s2: [f64; JOINT_COUNT],
     /// 1 when the arm's driver vouches for the values, 0 otherwise.
     pub arm_valid: [u8; ARM_COUNT],
+    /// 1 when the arm's `commanded_*` values are a trajectory point the driver tracks, 0 when
+    /// it has none (just started, or driven by something else).
+    pub commanded_valid: [u8; ARM_COUNT],
     /// Zero.
-    pub reserved: [u8; 6],
+    pub reserved: [u8; 4],
 }
 
 /// One object from the VLM (paper §4.1): geometry, manipulation semantics, alignment.
@@ -131,9 +146,32 @@ pub struct TaskCommand {
 
 /// The time-parameterized plan for the drivers, published once per planning cycle.
 ///
+/// # What an action is: ΔΠ
+///
+/// One definition serves the trainer, the runtime, the bridge and every proposer: an action
+/// chunk ΔΠ of horizon H is the change of the **planned joint position** over consecutive
+/// planning periods T (`1 / daemon.rate_hz`),
+///
+/// ```text
+/// ΔΠ_k = Π(t0 + k·T) − Π(t0 + (k−1)·T),   k = 1 … H,   Π(t0) = the plan's start,
+/// ```
+///
+/// so `Π(t0 + k·T) = Π(t0) + Σ_{i ≤ k} ΔΠ_i` (paper §4.2: s_{t+1} = s_t + ΔΠ_t). The start is
+/// the position the driver was **commanding** when it measured the joint state the plan is
+/// computed from ([`JointState::commanded_position_rad`]), or the measured position where the
+/// driver reports no commanded point or the two are further apart than
+/// `inputs.commanded_max_deviation_rad`. Starting at the commanded point makes one message
+/// continue the last in position, velocity and acceleration, which a 1 kHz driver needs from a
+/// 20 Hz re-plan (a jump of the tracking error every 50 ms is a velocity step).
+///
+/// dgvd executes ΔΠ by passing through `Π(t0 + k·T)` at `t0 + k·T` (ruckig, jerk-limited, with
+/// the chunk's own velocity there) for the first `output.coverage_periods` steps, then brakes
+/// to standstill; where the limits do not allow a step in T, the plan lags it and says so in
+/// the safety counters. This message is that trajectory sampled at the driver's rate.
+///
 /// Sample `k` (0-based) is due at `t0_ns + (k + 1) * sample_period_ns`; its commanded
 /// position is `start_position_rad + Σ_{i ≤ k} position_increment_rad[i]`. A driver that misses
-/// the next message keeps executing the remaining samples, then holds.
+/// the next message keeps executing the remaining samples, which end in the brake, then holds.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[type_name("dgv.v1.ActionIncrements")]
@@ -166,6 +204,39 @@ pub struct ActionIncrements {
     pub position_increment_rad: [[f64; JOINT_COUNT]; MAX_INCREMENT_SAMPLES],
     /// Per-sample joint velocities (rad/s).
     pub velocity_rad_s: [[f64; JOINT_COUNT]; MAX_INCREMENT_SAMPLES],
+}
+
+/// A ΔΠ chunk proposed by a policy outside dgvd (a scripted expert, a VLA server, ACT,
+/// teleoperation). With `planner.source = "proposal"` dgvd runs the newest one through the same
+/// path as its own GNN's output: safety filter → ruckig → [`ActionIncrements`].
+///
+/// Step `k` (0-based) is ΔΠ_{k+1} in the meaning of [`ActionIncrements`]: the change of the
+/// planned position over the period that starts `k · step_period_ns` after the joint state
+/// `joint_state_sequence` was measured, relative to that state's plan start. A proposal
+/// computed from an older joint state is re-aligned in time: dgvd skips the steps that have
+/// already elapsed.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("dgv.v1.ActionProposal")]
+pub struct ActionProposal {
+    /// Increases by one per message from one publisher.
+    pub sequence: u64,
+    /// When the proposal was computed (`CLOCK_MONOTONIC`, ns).
+    pub timestamp_ns: u64,
+    /// `sequence` of the [`JointState`] it was computed from.
+    pub joint_state_sequence: u64,
+    /// Caller-chosen id of the proposing policy, echoed nowhere but recorded.
+    pub source_id: u64,
+    /// Length of one step (ns); must equal dgvd's planning period.
+    pub step_period_ns: u64,
+    /// Valid steps at the front of `position_increment_rad`, 1..=[`MAX_PROPOSAL_STEPS`].
+    pub horizon: u32,
+    /// Zero.
+    pub reserved: u32,
+    /// Gripper command per arm in [0, 1]: 0 fully open, 1 fully closed.
+    pub gripper_command: [f64; ARM_COUNT],
+    /// ΔΠ: per-step joint position changes (rad).
+    pub position_increment_rad: [[f64; JOINT_COUNT]; MAX_PROPOSAL_STEPS],
 }
 
 /// Per-cycle health of the daemon. Counters ending in `_total` are cumulative since start.
@@ -226,6 +297,7 @@ zeroed_constructor!(
     PerceptionPriors,
     TaskCommand,
     ActionIncrements,
+    ActionProposal,
     Diagnostics
 );
 
@@ -265,6 +337,20 @@ impl TaskCommand {
         self.instruction[..bytes.len()].copy_from_slice(bytes);
         self.instruction_len = bytes.len() as u32;
         true
+    }
+}
+
+impl ActionProposal {
+    /// The valid steps (clamped to the array).
+    pub fn steps(&self) -> &[[f64; JOINT_COUNT]] {
+        &self.position_increment_rad[..(self.horizon as usize).min(MAX_PROPOSAL_STEPS)]
+    }
+}
+
+impl JointState {
+    /// Whether every arm reports a commanded trajectory point.
+    pub fn has_commanded(&self) -> bool {
+        self.commanded_valid.iter().all(|&v| v == 1)
     }
 }
 

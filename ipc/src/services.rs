@@ -26,7 +26,7 @@ pub mod qos {
     pub const SUBSCRIBER_BUFFER_SIZE: usize = 4;
 }
 
-/// The five topics of the contract.
+/// The topics of the contract.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Topic {
     /// [`JointState`](crate::JointState).
@@ -41,18 +41,23 @@ pub enum Topic {
     Diagnostics,
     /// [`ActionIncrements`](crate::ActionIncrements) that a driver actually executed (a
     /// demonstrator, a teleoperator, the simulator bridge): what recordings train on.
+    /// One sample per planning period: `start_position_rad` is the commanded position at the
+    /// period's start and `position_increment_rad[0]` the ΔΠ step executed over it.
     AppliedActions,
+    /// [`ActionProposal`](crate::ActionProposal): a ΔΠ chunk from a policy outside dgvd.
+    ActionProposal,
 }
 
 impl Topic {
     /// Every topic.
-    pub const ALL: [Topic; 6] = [
+    pub const ALL: [Topic; 7] = [
         Topic::JointState,
         Topic::PerceptionPriors,
         Topic::TaskCommand,
         Topic::ActionIncrements,
         Topic::Diagnostics,
         Topic::AppliedActions,
+        Topic::ActionProposal,
     ];
 
     /// The last element of the service name.
@@ -64,6 +69,7 @@ impl Topic {
             Topic::ActionIncrements => "action_increments",
             Topic::Diagnostics => "diagnostics",
             Topic::AppliedActions => "applied_actions",
+            Topic::ActionProposal => "action_proposal",
         }
     }
 
@@ -114,6 +120,8 @@ pub struct ServiceNames {
     pub diagnostics: ServiceName,
     /// `<namespace>/applied_actions`
     pub applied_actions: ServiceName,
+    /// `<namespace>/action_proposal`
+    pub action_proposal: ServiceName,
 }
 
 impl ServiceNames {
@@ -142,6 +150,7 @@ impl ServiceNames {
             action_increments: name(Topic::ActionIncrements)?,
             diagnostics: name(Topic::Diagnostics)?,
             applied_actions: name(Topic::AppliedActions)?,
+            action_proposal: name(Topic::ActionProposal)?,
         })
     }
 
@@ -154,6 +163,7 @@ impl ServiceNames {
             Topic::ActionIncrements => &self.action_increments,
             Topic::Diagnostics => &self.diagnostics,
             Topic::AppliedActions => &self.applied_actions,
+            Topic::ActionProposal => &self.action_proposal,
         }
     }
 }

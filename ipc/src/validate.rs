@@ -2,8 +2,8 @@
 //! the previous message. Stateful checks (limits, timestamps, sequences) live in the daemon.
 
 use crate::codes::{Arms, RejectReason, TaskCommandKind};
-use crate::limits::MAX_OBJECTS;
-use crate::messages::{JointState, ObjectPrior, PerceptionPriors, TaskCommand};
+use crate::limits::{MAX_OBJECTS, MAX_PROPOSAL_STEPS};
+use crate::messages::{ActionProposal, JointState, ObjectPrior, PerceptionPriors, TaskCommand};
 
 /// Largest plausible gripper opening (m); a Franka hand opens to 0.08.
 pub const MAX_GRIPPER_WIDTH_M: f64 = 0.1;
@@ -29,7 +29,10 @@ impl JointState {
     pub fn validate(&self) -> Result<(), RejectReason> {
         if !(all_finite(&self.position_rad)
             && all_finite(&self.velocity_rad_s)
-            && all_finite(&self.gripper_width_m))
+            && all_finite(&self.gripper_width_m)
+            && all_finite(&self.commanded_position_rad)
+            && all_finite(&self.commanded_velocity_rad_s)
+            && all_finite(&self.commanded_acceleration_rad_s2))
         {
             return Err(RejectReason::NonFinite);
         }
@@ -40,8 +43,25 @@ impl JointState {
         {
             return Err(RejectReason::GripperOutOfRange);
         }
-        if !self.arm_valid.iter().all(|&v| is_flag(v)) {
+        if !self.arm_valid.iter().chain(&self.commanded_valid).all(|&v| is_flag(v)) {
             return Err(RejectReason::ScoreOutOfRange);
+        }
+        Ok(())
+    }
+}
+
+impl ActionProposal {
+    /// Checks for non-finite numbers, a horizon outside 1..=[`MAX_PROPOSAL_STEPS`] and gripper
+    /// commands outside [0, 1]. The step period and the step sizes need the daemon's config and
+    /// the robot's limits: checked there.
+    pub fn validate(&self) -> Result<(), RejectReason> {
+        if !(all_finite(&self.gripper_command) && self.steps().iter().all(|s| all_finite(s))) {
+            return Err(RejectReason::NonFinite);
+        }
+        if !(1..=MAX_PROPOSAL_STEPS).contains(&(self.horizon as usize))
+            || !self.gripper_command.iter().all(|&g| is_unit_interval(g))
+        {
+            return Err(RejectReason::ProposalOutOfRange);
         }
         Ok(())
     }
@@ -213,6 +233,40 @@ mod tests {
         let mut bad = c;
         bad.instruction_len = 1000;
         assert_eq!(bad.validate(), Err(RejectReason::InvalidUtf8));
+    }
+
+    #[test]
+    fn proposals_with_a_bad_horizon_gripper_or_number_are_rejected() {
+        let mut p = ActionProposal::zeroed();
+        p.horizon = 4;
+        p.gripper_command = [0.0, 1.0];
+        assert_eq!(p.validate(), Ok(()));
+        for set in [
+            |p: &mut ActionProposal| p.horizon = 0,
+            |p: &mut ActionProposal| p.horizon = MAX_PROPOSAL_STEPS as u32 + 1,
+            |p: &mut ActionProposal| p.gripper_command[1] = 1.5,
+        ] {
+            let mut bad = p;
+            set(&mut bad);
+            assert_eq!(bad.validate(), Err(RejectReason::ProposalOutOfRange));
+        }
+        let mut bad = p;
+        bad.position_increment_rad[3][5] = f64::NAN;
+        assert_eq!(bad.validate(), Err(RejectReason::NonFinite));
+        // Past the horizon nothing is read.
+        let mut ignored = p;
+        ignored.position_increment_rad[4][5] = f64::NAN;
+        assert_eq!(ignored.validate(), Ok(()));
+    }
+
+    #[test]
+    fn a_commanded_flag_other_than_0_or_1_is_rejected() {
+        let mut s = JointState::zeroed();
+        s.commanded_valid = [1, 2];
+        assert_eq!(s.validate(), Err(RejectReason::ScoreOutOfRange));
+        let mut s = JointState::zeroed();
+        s.commanded_velocity_rad_s[2] = f64::NAN;
+        assert_eq!(s.validate(), Err(RejectReason::NonFinite));
     }
 
     #[test]

@@ -1,15 +1,19 @@
 #!/usr/bin/env python3
-"""The robosuite ↔ dgvd bridge: each 20 Hz control step it publishes JointState and the
-perception emulator's PerceptionPriors over iceoryx2, takes the ActionIncrements dgvd computed
-from that very joint state (matched by sequence number) and applies them through robosuite's
-absolute JOINT_POSITION controller. `--driver expert` lets the scripted expert act instead
-(same topics published), for demonstrations and as the upper reference.
+"""The robosuite ↔ dgvd bridge: each 20 Hz control step it publishes JointState (measured, and
+the point the simulated driver commands) and the perception emulator's PerceptionPriors over
+iceoryx2, takes the ActionIncrements dgvd computed from that very joint state (matched by
+sequence number) and executes them with the simulated arm driver (dgv_sim.driver: the 1 kHz
+trajectory tracked at every physics substep with computed torque). `--driver expert` lets the
+scripted expert plan instead: it publishes each step's ΔΠ chunk as an ActionProposal, and dgvd
+(started with `planner.source = "proposal"`) executes it through the same safety filter and
+ruckig as its own model's output — the demonstrations are what dgvd executed.
 
     .venv/bin/python tools/python/bridge.py --driver dgvd --episodes 1 --perturb
     .venv/bin/python tools/python/bridge.py --driver expert --episodes 5 --json results.jsonl
 
-Success is robosuite's own `_check_success()`. Missed or late increments are counted (the arm
-then holds its last target), never hidden.
+Success is robosuite's own `_check_success()`. Missed or late increments are counted (the
+driver then goes on through the last message, which ends in a brake), never hidden; the
+driver's tracking error (measured − commanded position) is reported per episode.
 """
 import argparse
 import json
@@ -20,12 +24,18 @@ import numpy as np
 
 import dgv_ipc
 from dgv_sim import env as simenv
+from dgv_sim.driver import TrajectoryDriver, chunk_towards, local_message
 from dgv_sim.expert import HandoverExpert, LiftExpert, PegInHoleExpert, TransportExpert
 from dgv_sim.perception import PerceptionEmulator, PerceptionSettings
 from dgv_sim.perturb import ObstacleEvents, displace_target, target_joint
 
 EXPERTS = {"TwoArmLift": LiftExpert, "TwoArmHandover": HandoverExpert, "TwoArmPegInHole": PegInHoleExpert,
            "TwoArmTransport": TransportExpert}
+# Steps of the ΔΠ chunk an expert proposes (0.4 s at 20 Hz; dgvd executes the first ones).
+PROPOSAL_HORIZON = 8
+# ActionProposal.source_id of the scripted experts.
+EXPERT_SOURCE_ID = 1
+PERIOD_S = 1.0 / simenv.CONTROL_FREQ
 
 
 class Ports:
@@ -38,6 +48,8 @@ class Ports:
         self.joint_state = dgv_ipc.publisher(self.node, namespace, dgv_ipc.JointState)
         self.priors = dgv_ipc.publisher(self.node, namespace, dgv_ipc.PerceptionPriors)
         self.task = dgv_ipc.publisher(self.node, namespace, dgv_ipc.TaskCommand)
+        self.proposal = dgv_ipc.publisher(self.node, namespace, dgv_ipc.ActionProposal)
+        self.proposal_sequence = 0
         self.increments = dgv_ipc.subscriber(self.node, namespace, dgv_ipc.ActionIncrements)
         self.diagnostics = dgv_ipc.subscriber(self.node, namespace, dgv_ipc.Diagnostics)
         self.applied = dgv_ipc.publisher(self.node, namespace, dgv_ipc.ActionIncrements, "applied_actions")
@@ -53,8 +65,21 @@ class Ports:
         msg.set_instruction(instruction)
         self.task.send_copy(msg)
 
-    def publish_applied(self, joint_sequence, q_measured, q_target, gripper, task_id):
-        """What was executed this control step: one sample, target − measured position."""
+    def send_proposal(self, joint_sequence, steps, gripper):
+        """A ΔΠ chunk computed from joint state `joint_sequence` (published before that state,
+        so dgvd never sees the state without it)."""
+        m = dgv_ipc.ActionProposal()
+        self.proposal_sequence += 1
+        m.sequence, m.timestamp_ns, m.joint_state_sequence = self.proposal_sequence, dgv_ipc.monotonic_ns(), joint_sequence
+        m.source_id, m.step_period_ns = EXPERT_SOURCE_ID, int(round(PERIOD_S * 1e9))
+        m.set_steps(steps)
+        for a in range(2):
+            m.gripper_command[a] = float(np.clip(gripper[a], 0.0, 1.0))
+        self.proposal.send_copy(m)
+
+    def publish_applied(self, joint_sequence, start, delta, gripper, task_id):
+        """What was executed this control step, the training label: one sample, the ΔΠ step
+        `delta` from the commanded position `start` at the period's start."""
         m = dgv_ipc.ActionIncrements()
         self.applied_sequence += 1
         m.cycle_sequence, m.joint_state_sequence, m.task_id = self.applied_sequence, joint_sequence, task_id
@@ -62,8 +87,8 @@ class Ports:
         m.sample_period_ns = int(1e9 / simenv.CONTROL_FREQ)
         m.sample_count, m.status = 1, 1  # planning
         for j in range(14):
-            m.start_position_rad[j] = float(q_measured[j])
-            m.position_increment_rad[0][j] = float(q_target[j] - q_measured[j])
+            m.start_position_rad[j] = float(start[j])
+            m.position_increment_rad[0][j] = float(delta[j])
         for a in range(2):
             m.gripper_command[a] = float(np.clip(gripper[a], 0.0, 1.0))
         self.applied.send_copy(m)
@@ -102,13 +127,16 @@ class Ports:
                     reason=dgv_ipc.STATUS_REASON.get(m.reason, m.reason),
                     start=np.array(m.start_position_rad[:]),
                     increments=np.array([m.position_increment_rad[k][:] for k in range(n)]) if n else np.zeros((0, 14)),
+                    velocities=np.array([m.velocity_rad_s[k][:] for k in range(n)]) if n else np.zeros((0, 14)),
                     period_ns=int(m.sample_period_ns),
+                    flags=int(m.input_flags),
                     gripper=np.array(m.gripper_command[:]),
                 )
         return None
 
 
-def joint_state_message(env, sequence):
+def joint_state_message(env, sequence, commanded=None):
+    """The measured state, and the driver's commanded point (p, v, a) when it has one."""
     msg = dgv_ipc.JointState()
     msg.sequence, msg.timestamp_ns = sequence, dgv_ipc.monotonic_ns()
     for i, v in enumerate(simenv.joint_positions(env)):
@@ -118,6 +146,13 @@ def joint_state_message(env, sequence):
     for i, v in enumerate(simenv.gripper_widths(env)):
         msg.gripper_width_m[i] = float(v)
     msg.arm_valid[0] = msg.arm_valid[1] = 1
+    if commanded is not None:
+        for field, values in zip(("commanded_position_rad", "commanded_velocity_rad_s", "commanded_acceleration_rad_s2"),
+                                 commanded):
+            target = getattr(msg, field)
+            for i, v in enumerate(values):
+                target[i] = float(v)
+        msg.commanded_valid[0] = msg.commanded_valid[1] = 1
     return msg
 
 
@@ -136,9 +171,9 @@ def run_episode(args, ports, episode, seed):
     obstacle = ObstacleEvents(env, args.task, np.random.default_rng([seed, 1])) if with_obstacle else None
     perception = PerceptionEmulator(env, args.task, PerceptionSettings(position_noise_m=args.noise_m), seed=seed)
     expert = EXPERTS[args.task](env) if args.driver == "expert" else None
-    # DAgger labelling: a shadow expert follows the states dgvd drives the arms into; its target
-    # is what gets published as the applied action (the training label). With `mix` > 0 the
-    # expert's own action is executed on that fraction of the steps (β-mixture).
+    # DAgger labelling: a shadow expert follows the states dgvd drives the arms into; its ΔΠ
+    # step is what gets published as the applied action (the training label). With `mix` > 0
+    # its chunk is executed instead on that fraction of the steps (β-mixture).
     labeller = EXPERTS[args.task](env) if getattr(args, "label_with_expert", False) else None
     mix = getattr(args, "mix", 0.0)
     perturb_at = int(rng.integers(15, 35)) if args.perturb else -1
@@ -150,11 +185,11 @@ def run_episode(args, ports, episode, seed):
         safety_before = (ports.last_diagnostics or {}).get("safety", [0] * 8)
         brakes_before = (ports.last_diagnostics or {}).get("brakes_replaced", 0)
     stats = dict(episode=episode, seed=seed, task=args.task, layout=args.layout, driver=args.driver, success=False,
-                 steps=0, perturbation_m=None, missed_increments=0, statuses={}, step_ms=[])
+                 steps=0, perturbation_m=None, missed_increments=0, statuses={}, step_ms=[], planned_from_measured=0)
     if obstacle is not None:
         stats["obstacle"] = dict(appear_step=obstacle.appear_step, vanish_step=obstacle.vanish_step, events={})
-    q_target = simenv.joint_positions(env)
-    q_start = q_target.copy()
+    driver = TrajectoryDriver(env)
+    q_start = simenv.joint_positions(env)
     gripper = np.zeros(2)
     joint_sequence = 1000 * episode
     stages = {}  # task stage → reached at some step
@@ -168,32 +203,50 @@ def run_episode(args, ports, episode, seed):
             if obstacle.position is not None:
                 stats["obstacle"]["position_m"] = [float(v) for v in obstacle.position]
         joint_sequence += 1
-        if ports:
-            ports.joint_state.send_copy(joint_state_message(env, joint_sequence))
-            ports.priors.send_copy(perception.observe())
+        start = driver.commanded
         label = None
-        if expert is not None:
+        if expert is not None and ports is None:
+            # --no-ipc: the expert's chunk executed without dgvd (developing an expert).
             q_target, gripper = expert.act()
+            steps = chunk_towards(q_target, start, PROPOSAL_HORIZON, PERIOD_S)
+            driver.accept(start[0], *local_message(start, steps, PERIOD_S), 0.001)
+            driver.step(gripper)
+            stats["steps"] = step + 1
+            stats["step_ms"].append((time.monotonic() - t_step) * 1e3)
+            for stage, now in simenv.task_stages(env, args.task).items():
+                stages[stage] = stages.get(stage, False) or bool(now)
+            if env._check_success():
+                stats["success"] = True
+                break
+            continue
+        if expert is not None:
+            q_target, expert_gripper = expert.act()
+            ports.send_proposal(joint_sequence, chunk_towards(q_target, start, PROPOSAL_HORIZON, PERIOD_S),
+                                expert_gripper)
+        elif labeller is not None:
+            q_target, label_gripper = labeller.act()
+            label = (chunk_towards(q_target, start, PROPOSAL_HORIZON, PERIOD_S), label_gripper)
+        ports.joint_state.send_copy(joint_state_message(env, joint_sequence, start))
+        ports.priors.send_copy(perception.observe())
+        inc = ports.wait_increments(joint_sequence, args.increment_timeout_s)
+        if label is not None and rng.random() < mix:
+            driver.accept(start[0], *local_message(start, label[0], PERIOD_S), 0.001)
+            gripper = label[1]
+            stats["expert_steps"] = stats.get("expert_steps", 0) + 1
+        elif inc is None:
+            stats["missed_increments"] += 1
         else:
-            if labeller is not None:
-                label = labeller.act()
-            inc = ports.wait_increments(joint_sequence, args.increment_timeout_s)
-            if label is not None and rng.random() < mix:
-                q_target, gripper = label
-                stats["expert_steps"] = stats.get("expert_steps", 0) + 1
-            elif inc is None:
-                stats["missed_increments"] += 1
-            else:
-                key = f"{inc['status']}/{inc['reason']}"
-                stats["statuses"][key] = stats["statuses"].get(key, 0) + 1
-                q_target = simenv.tracking_setpoint(inc["start"], inc["increments"])
-                gripper = inc["gripper"]
-        if ports:
-            label_q, label_g = label if label is not None else (q_target, gripper)
-            ports.publish_applied(joint_sequence, simenv.joint_positions(env), label_q, label_g, task_id)
-        simenv.step_joint_targets(env, q_target, gripper)
-        if ports:
-            ports.drain_diagnostics()
+            key = f"{inc['status']}/{inc['reason']}"
+            stats["statuses"][key] = stats["statuses"].get(key, 0) + 1
+            stats["planned_from_measured"] += bool(inc["flags"] & dgv_ipc.FLAG_PLAN_FROM_MEASURED)
+            driver.accept(inc["start"], inc["increments"], inc["velocities"], inc["period_ns"] * 1e-9)
+            gripper = inc["gripper"]
+        driver.step(gripper)
+        if label is not None:
+            ports.publish_applied(joint_sequence, start[0], label[0][0], label[1], task_id)
+        else:
+            ports.publish_applied(joint_sequence, start[0], driver.commanded[0] - start[0], gripper, task_id)
+        ports.drain_diagnostics()
         for stage, now in simenv.task_stages(env, args.task).items():
             stages[stage] = stages.get(stage, False) or bool(now)
         stats["steps"] = step + 1
@@ -201,6 +254,8 @@ def run_episode(args, ports, episode, seed):
         if env._check_success():
             stats["success"] = True
             break
+    stats["tracking_error_rad"] = driver.tracking_error()
+    stats["torque_saturated_substeps"] = driver.saturated_substeps
     if ports:
         ports.send_task(dgv_ipc.TASK_STOP, task_id, "")
         ports.drain_diagnostics()
@@ -232,6 +287,11 @@ def summary(r):
         lines.append(f"  perturbation: target displaced {r['perturbation_m'] * 100:.1f} cm mid-episode")
     if r.get("obstacle"):
         lines.append(f"  obstacle: {r['obstacle']['events'] or 'not reached'}")
+    if r.get("tracking_error_rad"):
+        t = r["tracking_error_rad"]
+        lines.append(f"  driver tracking error (measured − commanded): p50 {t['p50'] * 1e3:.2f} mrad, "
+                     f"p99 {t['p99'] * 1e3:.2f} mrad, max {t['max'] * 1e3:.2f} mrad; "
+                     f"torque-saturated substeps {r.get('torque_saturated_substeps', 0)}")
     if "dgvd_wake_latency_us" in r:
         w, c = r["dgvd_wake_latency_us"], r["dgvd_cycle_compute_us"]
         lines.append(f"  dgvd cycle: wake-up latency p50 {w['p50']:.0f} us, p99 {w['p99']:.0f} us, max {w['max']:.0f} us; "
@@ -256,7 +316,8 @@ def main():
                    help="an obstacle appears on the table beside the target mid-episode and is taken away later")
     p.add_argument("--noise-m", type=float, default=0.005, help="perception position noise (m)")
     p.add_argument("--namespace", default="dgv")
-    p.add_argument("--no-ipc", action="store_true", help="expert only, publish nothing")
+    p.add_argument("--no-ipc", action="store_true",
+                   help="expert only, without dgvd (its chunks executed directly, no safety filter): for developing an expert")
     p.add_argument("--increment-timeout-s", type=float, default=0.5)
     p.add_argument("--label-with-expert", action="store_true",
                    help="DAgger: publish a shadow expert's action as applied_actions (the training label)")

@@ -21,6 +21,7 @@ JOINT_COUNT = ARM_COUNT * JOINTS_PER_ARM
 MAX_OBJECTS = 64
 AFFORDANCE_COUNT = 8
 MAX_INCREMENT_SAMPLES = 200
+MAX_PROPOSAL_STEPS = 32
 INSTRUCTION_CAPACITY = 256
 STAGE_COUNT = 8
 REJECT_REASON_COUNT = 16
@@ -38,8 +39,10 @@ PLANNER_STATUS = {0: "hold", 1: "planning", 2: "brake", 3: "fault"}
 STATUS_REASON = {
     0: "none", 1: "no_task", 2: "no_model", 3: "joint_state_missing", 4: "joint_state_stale",
     5: "joint_state_rejected", 6: "operator_hold", 7: "shutdown", 8: "priors_stale",
-    9: "safety_hold", 10: "arm_invalid",
+    9: "safety_hold", 10: "arm_invalid", 11: "proposal_missing", 12: "proposal_stale", 13: "proposal_outdated",
 }
+# InputFlags bits (ipc/src/codes.rs).
+FLAG_PLAN_FROM_MEASURED = 1 << 5
 TASK_START, TASK_STOP, TASK_HOLD, TASK_RESET = 1, 2, 3, 4
 ARM_LEFT, ARM_RIGHT, ARM_BOTH = 1, 2, 3
 AFFORDANCES = ["graspable", "liftable", "pushable", "hand_over", "insertable", "receptacle", "support", "obstacle"]
@@ -57,7 +60,8 @@ class _Message(ctypes.Structure):
 
 
 class JointState(_Message):
-    """Measured state of both arms (joint j of arm a at index a*7+j)."""
+    """Measured state of both arms (joint j of arm a at index a*7+j), with the trajectory
+    point the driver was commanding (commanded_valid 1 per arm when it tracks one)."""
 
     _fields_ = [
         ("sequence", U64),
@@ -65,8 +69,12 @@ class JointState(_Message):
         ("position_rad", F64 * JOINT_COUNT),
         ("velocity_rad_s", F64 * JOINT_COUNT),
         ("gripper_width_m", F64 * ARM_COUNT),
+        ("commanded_position_rad", F64 * JOINT_COUNT),
+        ("commanded_velocity_rad_s", F64 * JOINT_COUNT),
+        ("commanded_acceleration_rad_s2", F64 * JOINT_COUNT),
         ("arm_valid", U8 * ARM_COUNT),
-        ("reserved", U8 * 6),
+        ("commanded_valid", U8 * ARM_COUNT),
+        ("reserved", U8 * 4),
     ]
 
 
@@ -119,7 +127,8 @@ class TaskCommand(_Message):
 
 class ActionIncrements(_Message):
     """Sample k is due at t0_ns + (k+1)*sample_period_ns; its position is
-    start_position_rad + sum of position_increment_rad[0..=k]."""
+    start_position_rad + sum of position_increment_rad[0..=k]. The plan passes through the ΔΠ
+    chunk's positions at each planning period, then brakes (ipc/src/messages.rs)."""
 
     _fields_ = [
         ("cycle_sequence", U64),
@@ -137,6 +146,33 @@ class ActionIncrements(_Message):
         ("position_increment_rad", (F64 * JOINT_COUNT) * MAX_INCREMENT_SAMPLES),
         ("velocity_rad_s", (F64 * JOINT_COUNT) * MAX_INCREMENT_SAMPLES),
     ]
+
+
+class ActionProposal(_Message):
+    """A ΔΠ chunk from a policy outside dgvd: step k is the change of the planned joint
+    position over the k-th planning period after joint state `joint_state_sequence`, relative
+    to that state's plan start (its commanded position)."""
+
+    _fields_ = [
+        ("sequence", U64),
+        ("timestamp_ns", U64),
+        ("joint_state_sequence", U64),
+        ("source_id", U64),
+        ("step_period_ns", U64),
+        ("horizon", U32),
+        ("reserved", U32),
+        ("gripper_command", F64 * ARM_COUNT),
+        ("position_increment_rad", (F64 * JOINT_COUNT) * MAX_PROPOSAL_STEPS),
+    ]
+
+    def set_steps(self, steps) -> None:
+        """Writes the ΔΠ steps (an H × 14 array-like, H ≤ MAX_PROPOSAL_STEPS) and the horizon."""
+        if len(steps) > MAX_PROPOSAL_STEPS:
+            raise ValueError(f"{len(steps)} steps; at most {MAX_PROPOSAL_STEPS} fit")
+        for k, step in enumerate(steps):
+            for j in range(JOINT_COUNT):
+                self.position_increment_rad[k][j] = float(step[j])
+        self.horizon = len(steps)
 
 
 class Diagnostics(_Message):
@@ -165,7 +201,7 @@ class Diagnostics(_Message):
     ]
 
 
-MESSAGES = [JointState, ObjectPrior, PerceptionPriors, TaskCommand, ActionIncrements, Diagnostics]
+MESSAGES = [JointState, ObjectPrior, PerceptionPriors, TaskCommand, ActionIncrements, ActionProposal, Diagnostics]
 TOPICS = {
     "joint_state": JointState,
     "perception_priors": PerceptionPriors,
@@ -173,6 +209,7 @@ TOPICS = {
     "action_increments": ActionIncrements,
     "diagnostics": Diagnostics,
     "applied_actions": ActionIncrements,
+    "action_proposal": ActionProposal,
 }
 
 

@@ -2,15 +2,18 @@
 //! Missing fields take safe defaults; `sequence` and `timestamp_ns` are filled by the
 //! publisher when absent.
 
-use dgv_ipc::limits::{AFFORDANCE_COUNT, ARM_COUNT, JOINT_COUNT, MAX_OBJECTS};
-use dgv_ipc::{Arms, JointState, ObjectPrior, PerceptionPriors, TaskCommand, TaskCommandKind};
+use dgv_ipc::limits::{AFFORDANCE_COUNT, ARM_COUNT, JOINT_COUNT, MAX_OBJECTS, MAX_PROPOSAL_STEPS};
+use dgv_ipc::{ActionProposal, Arms, JointState, ObjectPrior, PerceptionPriors, TaskCommand, TaskCommandKind};
 use serde::Deserialize;
 
 fn default_valid() -> [u8; ARM_COUNT] {
     [1; ARM_COUNT]
 }
 
-/// `{"position_rad": [14 numbers], "velocity_rad_s": [...], "gripper_width_m": [a, b], "arm_valid": [1, 1]}`
+/// `{"position_rad": [14 numbers], "velocity_rad_s": [...], "gripper_width_m": [a, b], "arm_valid": [1, 1]}`,
+/// optionally with the driver's commanded point (`commanded_position_rad`,
+/// `commanded_velocity_rad_s`, `commanded_acceleration_rad_s2`; `commanded_valid` defaults to
+/// 1 when a commanded position is given, else 0).
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct JointStateLine {
@@ -23,6 +26,52 @@ pub struct JointStateLine {
     gripper_width_m: [f64; ARM_COUNT],
     #[serde(default = "default_valid")]
     arm_valid: [u8; ARM_COUNT],
+    #[serde(default)]
+    commanded_position_rad: Option<[f64; JOINT_COUNT]>,
+    #[serde(default)]
+    commanded_velocity_rad_s: [f64; JOINT_COUNT],
+    #[serde(default)]
+    commanded_acceleration_rad_s2: [f64; JOINT_COUNT],
+    #[serde(default)]
+    commanded_valid: Option<[u8; ARM_COUNT]>,
+}
+
+/// `{"joint_state_sequence": 17, "source_id": 3, "gripper_command": [0, 1], "steps": [[14 numbers], ...]}`:
+/// an [`ActionProposal`] (ΔΠ per step, rad). `step_period_ns` defaults to the publisher's
+/// `--period-ms`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ProposalLine {
+    sequence: Option<u64>,
+    timestamp_ns: Option<u64>,
+    joint_state_sequence: u64,
+    #[serde(default)]
+    source_id: u64,
+    step_period_ns: Option<u64>,
+    #[serde(default)]
+    gripper_command: [f64; ARM_COUNT],
+    steps: Vec<[f64; JOINT_COUNT]>,
+}
+
+impl ProposalLine {
+    /// The wire message; more than [`MAX_PROPOSAL_STEPS`] steps is an error.
+    pub fn to_wire(&self, next_sequence: u64, now_ns: u64, period_ns: u64) -> Result<ActionProposal, String> {
+        if self.steps.len() > MAX_PROPOSAL_STEPS {
+            return Err(format!(
+                "{} steps: the message holds at most {MAX_PROPOSAL_STEPS}",
+                self.steps.len()
+            ));
+        }
+        let mut m = ActionProposal::zeroed();
+        (m.sequence, m.timestamp_ns) = stamp(self.sequence, self.timestamp_ns, next_sequence, now_ns);
+        m.joint_state_sequence = self.joint_state_sequence;
+        m.source_id = self.source_id;
+        m.step_period_ns = self.step_period_ns.unwrap_or(period_ns);
+        m.gripper_command = self.gripper_command;
+        m.horizon = self.steps.len() as u32;
+        m.position_increment_rad[..self.steps.len()].copy_from_slice(&self.steps);
+        Ok(m)
+    }
 }
 
 fn identity_pose() -> [f64; 7] {
@@ -92,6 +141,13 @@ impl JointStateLine {
         m.velocity_rad_s = self.velocity_rad_s;
         m.gripper_width_m = self.gripper_width_m;
         m.arm_valid = self.arm_valid;
+        if let Some(commanded) = self.commanded_position_rad {
+            m.commanded_position_rad = commanded;
+        }
+        m.commanded_velocity_rad_s = self.commanded_velocity_rad_s;
+        m.commanded_acceleration_rad_s2 = self.commanded_acceleration_rad_s2;
+        let given = self.commanded_position_rad.is_some() as u8;
+        m.commanded_valid = self.commanded_valid.unwrap_or([given; ARM_COUNT]);
         m
     }
 }

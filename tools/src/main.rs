@@ -25,7 +25,8 @@ use dgv_daemon::config::Config;
 use dgv_daemon::robot::RobotModel;
 use dgv_ipc::limits::{JOINTS_PER_ARM, JOINT_COUNT};
 use dgv_ipc::{
-    open_publisher, open_subscriber, ActionIncrements, Affordance, Diagnostics, JointState, PerceptionPriors,
+    open_publisher, open_subscriber, ActionIncrements, ActionProposal, Affordance, Diagnostics, JointState,
+    PerceptionPriors,
     PlannerStatus, RejectReason, ServiceNames, Stage, StatusReason, TaskCommand, TaskCommandKind, Topic,
 };
 use iceoryx2::prelude::*;
@@ -251,7 +252,7 @@ struct TrainArgs {
 /// Arguments of `dgv pub`.
 #[derive(clap::Args, Debug)]
 struct PubArgs {
-    /// joint_state, perception_priors or task_command.
+    /// joint_state, perception_priors, task_command or action_proposal.
     topic: String,
     /// JSON-lines file, `-` for stdin.
     #[arg(long)]
@@ -283,6 +284,9 @@ struct PubArgs {
     /// Keep the publisher alive this long after the last message (ms).
     #[arg(long, default_value_t = 500)]
     linger_ms: u64,
+    /// action_proposal: step period (ms); must be dgvd's planning period.
+    #[arg(long, default_value_t = 50.0)]
+    period_ms: f64,
 }
 
 type Error = Box<dyn std::error::Error>;
@@ -448,6 +452,26 @@ fn describe_increments(m: &ActionIncrements) -> String {
     )
 }
 
+fn describe_proposal(m: &ActionProposal) -> String {
+    let mut total = [0.0; JOINT_COUNT];
+    for step in m.steps() {
+        for (t, d) in total.iter_mut().zip(step) {
+            *t += d;
+        }
+    }
+    format!(
+        "seq={} age={:.1}ms source={} js_seq={} horizon={}x{:.1}ms total_increment_rad={:?} gripper={:?}",
+        m.sequence,
+        age_ms(m.timestamp_ns),
+        m.source_id,
+        m.joint_state_sequence,
+        m.horizon,
+        m.step_period_ns as f64 / 1e6,
+        round3(&total),
+        round3(&m.gripper_command)
+    )
+}
+
 fn describe_diagnostics(m: &Diagnostics) -> String {
     let rejected: Vec<String> = RejectReason::ALL
         .iter()
@@ -514,6 +538,7 @@ fn echo(names: &ServiceNames, name: &str, count: Option<u64>, timeout_s: Option<
         Topic::ActionIncrements => echo_topic(service, describe_increments, count, timeout_s),
         Topic::Diagnostics => echo_topic(service, describe_diagnostics, count, timeout_s),
         Topic::AppliedActions => echo_topic(service, describe_increments, count, timeout_s),
+        Topic::ActionProposal => echo_topic(service, describe_proposal, count, timeout_s),
     }
 }
 
@@ -688,10 +713,69 @@ fn publish(names: &ServiceNames, args: &PubArgs) -> Result<(), Error> {
                     None => Ok(None),
                 })?
             }
+            Topic::ActionProposal => {
+                let period_ns = (args.period_ms * 1e6).round() as u64;
+                match &mut lines {
+                    Some(l) => publish_all::<ActionProposal>(service, rate, linger_ms, |seq, now| {
+                        next_line::<json::ProposalLine>(l.as_mut(), &mut line_no)?
+                            .map(|p| p.to_wire(seq, now, period_ns).map_err(Into::into))
+                            .transpose()
+                    })?,
+                    None => publish_generated_proposals(names, service, rate, linger_ms, period_ns, count)?,
+                }
+            }
             other => return Err(format!("`{other}` is published by dgvd, not by clients").into()),
         };
     eprintln!("dgv pub: sent {sent} message(s) on `{}`", service.as_str());
     Ok(())
+}
+
+/// `dgv pub action_proposal --generate`: for the newest joint state on `joint_state`, a
+/// proposal that swings arm 0's first joint by ±0.1 rad at 0.25 Hz (ΔΠ of 8 steps), so a dgvd
+/// with `planner.source = "proposal"` visibly moves. Nothing is sent until a joint state arrives.
+fn publish_generated_proposals(
+    names: &ServiceNames,
+    service: &iceoryx2::service::service_name::ServiceName,
+    rate: f64,
+    linger_ms: u64,
+    period_ns: u64,
+    count: Option<u64>,
+) -> Result<u64, Error> {
+    let node = node()?;
+    let states = open_subscriber::<_, JointState>(&node, &names.joint_state)?;
+    let mut newest: Option<JointState> = None;
+    let started = monotonic_ns();
+    let period_s = period_ns as f64 * 1e-9;
+    publish_all::<ActionProposal>(service, rate, linger_ms, |seq, now| {
+        if count.is_some_and(|c| seq > c) {
+            return Ok(None);
+        }
+        while newest.is_none() {
+            while let Some(s) = states.receive().map_err(|e| format!("receive: {e:?}"))? {
+                newest = Some(*s.payload());
+            }
+            if newest.is_none() {
+                std::thread::sleep(Duration::from_millis(5));
+            }
+        }
+        while let Some(s) = states.receive().map_err(|e| format!("receive: {e:?}"))? {
+            newest = Some(*s.payload());
+        }
+        let state = newest.expect("a joint state arrived");
+        let mut m = ActionProposal::zeroed();
+        m.sequence = seq;
+        m.timestamp_ns = now;
+        m.joint_state_sequence = state.sequence;
+        m.step_period_ns = period_ns;
+        m.horizon = 8;
+        let t = (now - started) as f64 * 1e-9;
+        let omega = 2.0 * std::f64::consts::PI * 0.25;
+        for k in 0..8 {
+            let (t0, t1) = (t + k as f64 * period_s, t + (k + 1) as f64 * period_s);
+            m.position_increment_rad[k][0] = 0.1 * ((omega * t1).sin() - (omega * t0).sin());
+        }
+        Ok(Some(m))
+    })
 }
 
 fn percentile(sorted: &[f64], p: f64) -> f64 {
@@ -793,9 +877,10 @@ fn record(
         open_subscriber(&node, &names.action_increments)?;
     let dg: Subscriber<ipc::Service, Diagnostics, ()> = open_subscriber(&node, &names.diagnostics)?;
     let ap: Subscriber<ipc::Service, ActionIncrements, ()> = open_subscriber(&node, &names.applied_actions)?;
+    let pp: Subscriber<ipc::Service, ActionProposal, ()> = open_subscriber(&node, &names.action_proposal)?;
     let mut recorder = recording::Recorder::create(out)?;
     let start = monotonic_ns();
-    let mut counts = [0u64; 6];
+    let mut counts = [0u64; 7];
     macro_rules! drain {
         ($sub:expr, $topic:expr, $i:expr) => {
             while let Some(sample) = $sub.receive().map_err(|e| format!("receive: {e:?}"))? {
@@ -813,6 +898,7 @@ fn record(
         drain!(ai, Topic::ActionIncrements, 3);
         drain!(dg, Topic::Diagnostics, 4);
         drain!(ap, Topic::AppliedActions, 5);
+        drain!(pp, Topic::ActionProposal, 6);
         std::thread::sleep(Duration::from_micros(200));
     }
     let mut metadata = std::collections::BTreeMap::new();
@@ -833,7 +919,7 @@ fn record(
     }
     recorder.finish(metadata)?;
     let total: u64 = counts.iter().sum();
-    eprintln!("dgv record: {total} messages (joint_state {}, priors {}, task {}, increments {}, diagnostics {}, applied {}) → {}", counts[0], counts[1], counts[2], counts[3], counts[4], counts[5], out.display());
+    eprintln!("dgv record: {total} messages (joint_state {}, priors {}, task {}, increments {}, diagnostics {}, applied {}, proposals {}) → {}", counts[0], counts[1], counts[2], counts[3], counts[4], counts[5], counts[6], out.display());
     Ok(())
 }
 
@@ -844,6 +930,7 @@ fn replay(names: &ServiceNames, file: &std::path::Path, topics: &[String], speed
     let js = open_publisher::<_, JointState>(&node, &names.joint_state)?;
     let pr = open_publisher::<_, PerceptionPriors>(&node, &names.perception_priors)?;
     let tc = open_publisher::<_, TaskCommand>(&node, &names.task_command)?;
+    let pp = open_publisher::<_, ActionProposal>(&node, &names.action_proposal)?;
     std::thread::sleep(Duration::from_millis(50));
     let Some(first) = rec.messages.first().map(|m| m.log_time_ns) else {
         return Err("the recording holds no messages".into());
@@ -873,6 +960,12 @@ fn replay(names: &ServiceNames, file: &std::path::Path, topics: &[String], speed
                 .send_copy(TaskCommand {
                     timestamp_ns: now,
                     ..m.decode().ok_or("bad task_command")?
+                })
+                .map(|_| ()),
+            Topic::ActionProposal => pp
+                .send_copy(ActionProposal {
+                    timestamp_ns: now,
+                    ..m.decode().ok_or("bad action_proposal")?
                 })
                 .map(|_| ()),
             other => return Err(format!("`{other}` is published by dgvd or a driver, not replayed").into()),

@@ -28,7 +28,7 @@ use std::fs::File;
 use std::io::BufWriter;
 use std::path::Path;
 
-use dgv_ipc::{ActionIncrements, Diagnostics, JointState, PerceptionPriors, TaskCommand, Topic};
+use dgv_ipc::{ActionIncrements, ActionProposal, Diagnostics, JointState, PerceptionPriors, TaskCommand, Topic};
 
 /// Message encoding of every channel: the contract's `repr(C)` bytes.
 pub const MESSAGE_ENCODING: &str = "dgv-repr-c";
@@ -78,6 +78,12 @@ wire_message!(
 );
 wire_message!(Diagnostics, "dgv.v1.Diagnostics", [Diagnostics], |m| m
     .actual_wakeup_ns);
+wire_message!(
+    ActionProposal,
+    "dgv.v1.ActionProposal",
+    [ActionProposal],
+    |m| m.timestamp_ns
+);
 
 /// Type carried by a topic.
 pub fn type_name_of(topic: Topic) -> &'static str {
@@ -87,6 +93,7 @@ pub fn type_name_of(topic: Topic) -> &'static str {
         Topic::TaskCommand => TaskCommand::type_name(),
         Topic::ActionIncrements | Topic::AppliedActions => ActionIncrements::type_name(),
         Topic::Diagnostics => Diagnostics::type_name(),
+        Topic::ActionProposal => ActionProposal::type_name(),
     }
 }
 

@@ -90,10 +90,14 @@ fn main() -> ExitCode {
         config.daemon.namespace,
         config.samples_per_message(),
         config.output.sample_rate_hz,
-        config.model.path.as_ref().map_or_else(
-            || "hold (no model.path configured)".to_owned(),
-            |p| format!("DGV model {}", p.display())
-        ),
+        match (config.planner.source, config.model.path.as_ref()) {
+            (dgv_daemon::config::PlannerSource::Proposal, _) => format!(
+                "proposals on `{}/action_proposal`",
+                config.daemon.namespace
+            ),
+            (_, None) => "hold (no model.path configured)".to_owned(),
+            (_, Some(p)) => format!("DGV model {}", p.display()),
+        },
     );
     let summary = daemon.run(stop, args.cycles);
     let pool = dgv_daemon::rt_pool::stats();

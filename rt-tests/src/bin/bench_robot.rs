@@ -15,7 +15,7 @@ use dgv_daemon::kinematics::Kinematics;
 use dgv_daemon::pipeline::{parameterize_checked, PathCheck};
 use dgv_daemon::ruckig_shim::{Ruckig, RuckigInput};
 use dgv_daemon::safety::{CollisionMargins, SafetyFilter};
-use dgv_daemon::time_parameterization::TimeParameterizer;
+use dgv_daemon::time_parameterization::{PlanStart, TimeParameterizer};
 use dgv_ipc::{ActionIncrements, JointState};
 use dgv_rt_tests::{latency_header, LatencySummary};
 use nalgebra::{Isometry3, Vector3};
@@ -261,7 +261,7 @@ fn main() {
             &mut filter,
             &mut timing,
             &mut check,
-            state,
+            &PlanStart::measured(state),
             2,
             period_s,
             &objects,

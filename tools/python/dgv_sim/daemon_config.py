@@ -1,6 +1,6 @@
-"""The dgvd config the Python tools start the daemon with: namespace, model, robot URDF, and
-the model's ablation switches (dgvd refuses a config whose `[model]` switches differ from the
-model's metadata)."""
+"""The dgvd config the Python tools start the daemon with: namespace, model (or proposals),
+robot URDF, and the model's ablation switches (dgvd refuses a config whose `[model]` switches
+differ from the model's metadata)."""
 import json
 import struct
 
@@ -17,7 +17,12 @@ def model_switches(model):
 
 
 def dgvd_config(namespace, model, urdf):
-    """TOML text merged over dgvd's embedded default: `urdf` is an absolute path."""
+    """TOML text merged over dgvd's embedded default: `urdf` is an absolute path. Without a
+    `model` dgvd executes the proposals on `<namespace>/action_proposal` (the scripted experts,
+    any outside policy) through its safety filter and ruckig."""
+    if model is None:
+        return (f'[daemon]\nnamespace = "{namespace}"\n[planner]\nsource = "proposal"\n'
+                f'[robot]\nurdf = "{urdf}"\n')
     switches = "".join(f"{k} = {v}\n" for k, v in model_switches(model).items())
     return (f'[daemon]\nnamespace = "{namespace}"\n[model]\npath = "{model}"\n{switches}'
             f'[robot]\nurdf = "{urdf}"\n')
