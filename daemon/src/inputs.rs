@@ -320,12 +320,14 @@ impl InputTracker {
     }
 
     /// When the joint state `sequence` was measured, if it is among the last
-    /// [`JOINT_STATE_HISTORY`] accepted.
+    /// [`JOINT_STATE_HISTORY`] accepted (the newest such, as a restarted publisher counts from
+    /// 1 again).
     fn joint_state_time_ns(&self, sequence: u64) -> Option<u64> {
         self.joint_history
             .iter()
-            .find(|&&(seq, ts)| seq == sequence && ts != 0)
+            .filter(|&&(seq, ts)| seq == sequence && ts != 0)
             .map(|&(_, ts)| ts)
+            .max()
     }
 
     /// The newest proposal of the running task, placed in time against the newest joint state

@@ -258,12 +258,9 @@ impl Pipeline {
             sample_period_ns: config.sample_period_ns(),
             period_s: config.period_ns() as f64 * 1e-9,
             coverage_steps: (config.output.coverage_periods.ceil() as usize).max(1),
-            // A chunk's plan and a brake may use the whole message; a hold writes `samples`.
-            timing: TimeParameterizer::new(
-                limits.clone(),
-                config.sample_period_ns() as f64 * 1e-9,
-                dgv_ipc::limits::MAX_INCREMENT_SAMPLES,
-            ),
+            // A chunk's plan (its periods, then the brake) may use the whole message.
+            timing: TimeParameterizer::new(limits.clone(), config.sample_period_ns() as f64 * 1e-9, samples)
+                .with_chunk_samples(dgv_ipc::limits::MAX_INCREMENT_SAMPLES),
             path_check: PathCheck::new(
                 &limits,
                 dgv_ipc::limits::MAX_INCREMENT_SAMPLES,

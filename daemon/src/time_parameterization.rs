@@ -84,17 +84,27 @@ pub struct TimeParameterizer {
     limits: JointLimits,
     sample_period_s: f64,
     samples: usize,
+    chunk_samples: usize,
 }
 
 impl TimeParameterizer {
-    /// `samples` samples per message, `sample_period_s` apart.
+    /// `samples` samples per message, `sample_period_s` apart (a chunk's plan too, unless
+    /// [`with_chunk_samples`](Self::with_chunk_samples) gives it more).
     pub fn new(limits: JointLimits, sample_period_s: f64, samples: usize) -> Self {
         Self {
             otg: Ruckig::<JOINT_COUNT>::new(sample_period_s),
             limits,
             sample_period_s,
             samples,
+            chunk_samples: samples,
         }
+    }
+
+    /// Lets [`along_chunk`](Self::along_chunk) write up to `samples` samples (its periods and
+    /// the brake after them).
+    pub fn with_chunk_samples(mut self, samples: usize) -> Self {
+        self.chunk_samples = samples;
+        self
     }
 
     /// Input from the state (`position`, `velocity`, `acceleration`) with the joint limits.
@@ -165,7 +175,7 @@ impl TimeParameterizer {
     ) -> Result<ChunkPlan, RuckigResult> {
         let steps = steps.min(targets_rad.len());
         let per_step = ((period_s / self.sample_period_s).round() as usize).max(1);
-        let capacity = self.samples.min(out.position_increment_rad.len());
+        let capacity = self.chunk_samples.min(out.position_increment_rad.len());
         out.start_position_rad = start.position_rad;
         let mut previous = start.position_rad;
         let mut written = 0;

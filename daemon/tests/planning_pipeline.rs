@@ -111,7 +111,10 @@ fn with_a_model_the_pipeline_plans_within_the_limits_and_reports_every_stage() {
             report.reason
         );
         assert_eq!(PlannerStatus::from_u32(out.status), Some(PlannerStatus::Planning));
-        assert_eq!(out.sample_count, 100);
+        // Two periods through the chunk, then the brake to standstill.
+        let n = out.sample_count as usize;
+        assert!((100..=200).contains(&n), "{n} samples");
+        assert!(out.velocity_rad_s[n - 1].iter().all(|v| *v == 0.0));
         perturbed_seen += report.perturbed_node_count;
         assert!(report.stage_compute_ns[dgv_ipc::Stage::Gnn as usize] > 0);
         assert!(report.stage_compute_ns[dgv_ipc::Stage::TimeParameterization as usize] > 0);

@@ -8,7 +8,7 @@ use dgv_daemon::dgv::model::{Architecture, ModelSpec};
 use dgv_daemon::inputs::{InputLimits, InputTracker};
 use dgv_daemon::pipeline::CycleContext;
 use dgv_daemon::runtime::build_pipeline;
-use dgv_ipc::{ActionIncrements, JointState, PerceptionPriors, TaskCommand, Topic};
+use dgv_ipc::{ActionIncrements, ActionProposal, JointState, PerceptionPriors, PlannerStatus, TaskCommand, Topic};
 use dgv_tools::recording::Recording;
 
 const FIXTURE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/fixtures/lift_expert_seed3.mcap");
@@ -91,4 +91,72 @@ fn replaying_a_recorded_episode_twice_gives_byte_identical_increments() {
     for (k, (a, b)) in first.iter().zip(&second).enumerate() {
         assert!(a == b, "cycle {k} differs");
     }
+}
+
+#[test]
+fn a_recorded_proposal_replayed_through_the_proposal_path_reproduces_the_recorded_increments() {
+    // The fixture was recorded with the scripted expert proposing and dgvd executing: it holds
+    // the proposals, the joint states with the driver's commanded point, and dgvd's plans.
+    let recording = Recording::open(Path::new(FIXTURE)).unwrap();
+    let config = Config::from_toml_str("[planner]\nsource = \"proposal\"\n", None).unwrap();
+    let (mut pipeline, limits) = build_pipeline(&config).unwrap();
+    let mut inputs = InputTracker::new(InputLimits::new(&config, limits));
+    let mut out = Box::new(ActionIncrements::zeroed());
+    let (mut compared, mut recorded_plans) = (0, 0);
+    for m in &recording.messages {
+        let now = m.log_time_ns;
+        match m.topic {
+            Topic::JointState => {
+                let _ = inputs.offer_joint_state(&m.decode::<JointState>().unwrap(), now);
+            }
+            Topic::PerceptionPriors => {
+                let _ = inputs.offer_priors(&m.decode::<PerceptionPriors>().unwrap(), now);
+            }
+            Topic::TaskCommand => {
+                let _ = inputs.offer_task_command(&m.decode::<TaskCommand>().unwrap(), now);
+            }
+            Topic::ActionProposal => {
+                let _ = inputs.offer_proposal(&m.decode::<ActionProposal>().unwrap(), now);
+            }
+            Topic::ActionIncrements => {
+                let recorded: ActionIncrements = m.decode().unwrap();
+                if recorded.status != PlannerStatus::Planning.as_u32() {
+                    continue;
+                }
+                recorded_plans += 1;
+                // dgvd planned from these inputs only if the recorder saw them in its order.
+                let same_inputs = inputs.joint_state().map(|s| s.sequence) == Some(recorded.joint_state_sequence)
+                    && inputs.priors().map(|p| p.sequence) == Some(recorded.priors_sequence);
+                if !same_inputs {
+                    continue;
+                }
+                let cycle = CycleContext {
+                    cycle_sequence: recorded.cycle_sequence,
+                    t0_ns: recorded.t0_ns,
+                    now_ns: recorded.t0_ns,
+                };
+                *out = ActionIncrements::zeroed();
+                let report = pipeline.plan(&cycle, &inputs, &mut out);
+                assert_eq!(report.status, PlannerStatus::Planning, "cycle {}", recorded.cycle_sequence);
+                assert_eq!(out.start_position_rad, recorded.start_position_rad);
+                assert_eq!(out.sample_count, recorded.sample_count);
+                assert_eq!(out.gripper_command, recorded.gripper_command);
+                let n = out.sample_count as usize;
+                assert_eq!(
+                    out.position_increment_rad[..n],
+                    recorded.position_increment_rad[..n],
+                    "cycle {}",
+                    recorded.cycle_sequence
+                );
+                assert_eq!(out.velocity_rad_s[..n], recorded.velocity_rad_s[..n]);
+                compared += 1;
+            }
+            _ => {}
+        }
+    }
+    assert!(recorded_plans >= 80, "{recorded_plans} recorded plans");
+    assert!(
+        compared * 2 >= recorded_plans,
+        "only {compared} of {recorded_plans} plans had their inputs in recorded order"
+    );
 }

@@ -1,8 +1,11 @@
 #!/usr/bin/env python3
 """Scripted demonstrations recorded through the live topics: for each episode, `dgv record`
-captures everything the bridge publishes (joint states, priors, task commands, the applied
-actions) while the scripted expert drives robosuite, and the episode's outcome (seed,
-success, perturbation) goes into the MCAP metadata. Resumable: finished episodes are skipped.
+captures everything on the namespace (joint states, priors, task commands, the expert's
+proposals, the plans dgvd executed from them, the applied actions) while the scripted expert
+drives robosuite through dgvd (`planner.source = "proposal"`), and the episode's outcome (seed,
+success, perturbation) goes into the MCAP metadata. The applied actions, the training labels,
+are the ΔΠ steps the driver executed from dgvd's plans. Resumable: finished episodes are
+skipped.
 
     .venv/bin/python tools/python/record_demos.py --task TwoArmLift --episodes 200 --out data/lift
 
@@ -47,14 +50,13 @@ def main():
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     namespace = f"demos{os.getpid()}"
-    dgvd = None
-    if args.model:
-        config = out / ".dgvd.toml"
-        config.write_text(dgvd_config(namespace, pathlib.Path(args.model).resolve(),
-                                      ROOT / "configs" / simenv.robot_urdf(args.task, args.layout)))
-        dgvd = subprocess.Popen(linked([str(DGV.parent / "dgvd"), "--config", str(config)]), stderr=subprocess.DEVNULL,
-                                env=dict(os.environ, DGV_CONFIG_DIR=str(ROOT / "configs")))
-        time.sleep(0.5)
+    # Both ways dgvd drives: with the model (DAgger) or with the expert's proposals.
+    config = out / ".dgvd.toml"
+    config.write_text(dgvd_config(namespace, pathlib.Path(args.model).resolve() if args.model else None,
+                                  ROOT / "configs" / simenv.robot_urdf(args.task, args.layout)))
+    dgvd = subprocess.Popen(linked([str(DGV.parent / "dgvd"), "--config", str(config)]), stderr=subprocess.DEVNULL,
+                            env=dict(os.environ, DGV_CONFIG_DIR=str(ROOT / "configs")))
+    time.sleep(0.5)
     driver = "dagger" if args.model else "expert"
     done = successes = 0
     for seed in range(args.first_seed, args.first_seed + args.episodes):
@@ -94,9 +96,8 @@ def main():
         done += 1
         successes += result["success"]
         print(f"[{done}/{args.episodes}] seed {seed}: {'success' if result['success'] else 'failure'} in {result['steps']} steps", flush=True)
-    if dgvd is not None:
-        dgvd.send_signal(signal.SIGTERM)
-        dgvd.wait(timeout=10)
+    dgvd.send_signal(signal.SIGTERM)
+    dgvd.wait(timeout=10)
     print(f"{done} episodes in {out} ({successes} new successes this run)")
 
 

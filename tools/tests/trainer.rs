@@ -210,7 +210,7 @@ fn analytic_gradients_match_finite_differences_on_a_tiny_model() {
     for v in [
         &mut e.proprio as &mut dyn TruncateRange,
         &mut e.measured_rad,
-        &mut e.target_rad,
+        &mut e.step_rad,
         &mut e.gripper,
     ] {
         v.keep(from, to);
@@ -314,7 +314,7 @@ fn one_episode_overfits_below_the_nll_bound() {
     let e = episode(&s);
     // The same episode trains and validates: the validation NLL is the training fit.
     let episodes = vec![e.clone(), e];
-    let o = options(temp("overfit.safetensors"), s, 60, 5);
+    let o = options(temp("overfit.safetensors"), s, 150, 5);
     let report = train(&o, &episodes).unwrap();
     let first = report.epochs[0].validation_nll;
     println!(

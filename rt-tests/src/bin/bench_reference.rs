@@ -67,7 +67,7 @@ fn main() {
             window.steps = episode.steps[from..=t].to_vec();
             window.proprio = episode.proprio[from..=t].to_vec();
             window.measured_rad = episode.measured_rad[from..=t].to_vec();
-            window.target_rad = episode.target_rad[from..=t].to_vec();
+            window.step_rad = episode.step_rad[from..=t].to_vec();
             window.gripper = episode.gripper[from..=t].to_vec();
             let t1 = monotonic_ns();
             let batch = Batch::new(&[&window], &spec, &norm, DType::F32, &Device::Cpu).expect("batch");

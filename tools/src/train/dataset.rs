@@ -4,20 +4,14 @@
 //!
 //! One training sample per applied action (one per control step): the joint state it was
 //! computed from (matched by sequence), the newest priors received before it, and the action
-//! chunk label. The label of step `t`, position `k` of the chunk, is the motion the
-//! demonstrator *intended* at step `t+k`, `target(t+k) − q(t+k)` (its joint target minus the
-//! measured position), then its gripper command; past the end of the episode the arm stays
-//! (zero increment, last gripper command). The pipeline accumulates a chunk's increments from
-//! the measured position and ruckig makes the path feasible.
-//!
-//! Why intent and not the measured motion `q(t+k+1) − q(t+k)`: the measured motion of a
-//! position-controlled arm is dominated by its current velocity (which is in the joint
-//! features), so a model fitted to it scores well open loop by continuing the motion, and
-//! closed loop it does not steer toward the goal (measured here on held-out episodes: R² 0.93
-//! open loop, while closed loop the arms wandered away from the handles). The
-//! demonstrator's intended step is goal-directed. The simulation bridge executes a plan the
-//! way the demonstrations were executed: the trajectory's position at the end of the
-//! message becomes the PD controller's setpoint (`dgv_sim.env.tracking_setpoint`).
+//! chunk label. The label of step `t`, position `k` of the chunk, is ΔΠ in the one meaning of
+//! [`dgv_ipc::ActionIncrements`]: the change of the planned joint position over period `t+k`,
+//! as the applied action of that step records it (the commanded position at the period's end
+//! minus at its start: what dgvd's plan commanded and the driver executed; for DAgger data the
+//! shadow expert's planned step from the same start), then its gripper command; past the end
+//! of the episode the arm stays (zero increment, last gripper command). The runtime sums a
+//! chunk from the plan's start and passes through it period by period, so a chunk the trainer
+//! fits is the motion the runtime executes.
 
 use std::fmt;
 use std::path::{Path, PathBuf};
@@ -42,8 +36,8 @@ pub struct Episode {
     pub proprio: Vec<[f32; PROPRIO_DIMS]>,
     /// Measured joint positions (rad) of every sample.
     pub measured_rad: Vec<[f64; JOINT_COUNT]>,
-    /// Applied joint targets (rad) of every sample.
-    pub target_rad: Vec<[f64; JOINT_COUNT]>,
+    /// The ΔΠ step (rad) applied over the period of every sample.
+    pub step_rad: Vec<[f64; JOINT_COUNT]>,
     /// Applied gripper commands in [0, 1] of every sample.
     pub gripper: Vec<[f64; ARM_COUNT]>,
     /// The joint states themselves (for replay through the runtime).
@@ -108,7 +102,7 @@ impl Episode {
             steps: Vec::new(),
             proprio: Vec::new(),
             measured_rad: Vec::new(),
-            target_rad: Vec::new(),
+            step_rad: Vec::new(),
             gripper: Vec::new(),
             joint_states: Vec::new(),
             priors_index: Vec::new(),
@@ -143,11 +137,7 @@ impl Episode {
                     episode.steps.push(stage.window().step(0).clone());
                     episode.proprio.push(proprioception(state));
                     episode.measured_rad.push(state.position_rad);
-                    let mut target = state.position_rad;
-                    for (t, inc) in target.iter_mut().zip(&applied.position_increment_rad[0]) {
-                        *t += inc;
-                    }
-                    episode.target_rad.push(target);
+                    episode.step_rad.push(applied.position_increment_rad[0]);
                     episode.gripper.push(applied.gripper_command);
                     episode.joint_states.push(*state);
                     episode.priors_index.push(priors);
@@ -173,7 +163,7 @@ impl Episode {
             let s = (t + k).min(last);
             for (j, value) in row[..JOINT_COUNT].iter_mut().enumerate() {
                 *value = if t + k <= last {
-                    (self.target_rad[s][j] - self.measured_rad[s][j]) as f32
+                    self.step_rad[s][j] as f32
                 } else {
                     0.0
                 };
