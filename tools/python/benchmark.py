@@ -16,6 +16,8 @@ Episode seeds are 100000 + 1000·group + index: never the demonstration seeds (0
 """
 import argparse
 import json
+
+import numpy as np
 import multiprocessing as mp
 import os
 import pathlib
@@ -36,9 +38,10 @@ from dgv_sim.lifetime import die_with_parent, linked  # noqa: E402
 
 
 def parse_config(text):
-    """`NAME=MODEL_PATH` (dgvd drives with that model) or `expert` (the scripted expert)."""
-    if text == "expert":
-        return dict(name="expert", driver="expert", model=None)
+    """`NAME=MODEL_PATH` (dgvd drives with that model) or `expert` (the scripted expert proposes,
+    dgvd executes: the row is named `expert-via-dgvd`)."""
+    if text in ("expert", "expert-via-dgvd"):
+        return dict(name="expert-via-dgvd", driver="expert", model=None)
     name, _, model = text.partition("=")
     if not model:
         raise SystemExit(f"--config {text!r}: expected NAME=MODEL_PATH or expert")
@@ -83,16 +86,17 @@ def worker(jobs, results, worker_id, common):
     try:
         for job in iter(jobs.get, None):
             c = job["config"]
-            if c["driver"] == "dgvd" and c["model"] not in daemons:
+            # One task and layout per run, so one daemon per model (model None: the expert's
+            # proposals).
+            if c["model"] not in daemons:
                 namespace = f"bench{os.getpid()}_{len(daemons)}"
-                # One task and layout per run, so one daemon per model.
                 daemons[c["model"]] = start_dgvd(c["model"], namespace, simenv.robot_urdf(job["task"], job["layout"]))
                 ports[c["model"]] = bridge.Ports(namespace)
             args = types.SimpleNamespace(task=job["task"], layout=job["layout"], max_steps=common["max_steps"],
                                          noise_m=common["noise_m"], perturb=job["perturb"], obstacle=job["obstacle"],
                                          driver=c["driver"],
                                          increment_timeout_s=0.5)
-            p = ports.get(c["model"]) if c["driver"] == "dgvd" else None
+            p = ports[c["model"]]
             recorder = None
             if common["record"] and p is not None:
                 # Every topic of the episode, for `dgv check-recording` (safety invariants).
@@ -149,7 +153,12 @@ def report(out, records):
         with_stages = [r for r in rs if r.get("stages_reached")]
         stages_pct = {name: 100.0 * sum(bool(r["stages_reached"].get(name)) for r in with_stages) / len(with_stages)
                       for name in stage_names} if with_stages else {}
+        tracked = [r["tracking_error_rad"] for r in rs if r.get("tracking_error_rad")]
+        tracking = dict(p50=float(np.median([t["p50"] for t in tracked])), p99=float(np.median([t["p99"] for t in tracked])),
+                        max=float(max(t["max"] for t in tracked)),
+                        worst_episode_p99=float(max(t["p99"] for t in tracked))) if tracked else None
         rows.append(dict(config=config, task=task, layout=layout, perturbation=perturb, obstacle=obstacle,
+                         tracking_error_rad=tracking,
                          seed_groups=len(rates),
                          episodes=len(rs), success_mean_pct=m, success_std_pct=s, per_group_pct=rates,
                          stages_reached_pct=stages_pct, episodes_with_stages=len(with_stages),
@@ -158,13 +167,19 @@ def report(out, records):
                          brakes_replaced_by_hold=sum(replaced) if replaced else None))
     (out / "results.json").write_text(json.dumps(rows, indent=2))
     lines = ["| config | task | layout | perturbation | seeds × episodes | success % (mean ± std) | steps to success | "
-             "safety interventions | missed increments |", "|---|---|---|---|---|---|---|---|---|"]
+             "safety interventions | missed increments | tracking error p50 / p99 / max (mrad) |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         per = r["episodes"] // max(r["seed_groups"], 1)
         steps = f"{r['mean_steps_when_successful']:.0f}" if r["mean_steps_when_successful"] else "–"
+        t = r["tracking_error_rad"]
+        tracking = f"{t['p50'] * 1e3:.2f} / {t['p99'] * 1e3:.2f} / {t['max'] * 1e3:.1f}" if t else "–"
         lines.append(f"| {r['config']} | {r['task']} | {r['layout']} | {perturbation_label(r)} | "
                      f"{r['seed_groups']} × {per} | {r['success_mean_pct']:.1f} ± {r['success_std_pct']:.1f} | {steps} | "
-                     f"{r['safety_interventions']} | {r['missed_increments']} |")
+                     f"{r['safety_interventions']} | {r['missed_increments']} | {tracking} |")
+    lines += ["", "Tracking error: measured − commanded position of the simulated driver, the largest joint per "
+              "physics substep; p50 and p99 are the medians over episodes of each episode's percentile, max the "
+              "largest of any episode."]
     staged = [r for r in rows if r["stages_reached_pct"]]
     if staged:
         lines += ["", "Stages reached at some step (% of episodes; robosuite's grasp checks):", ""]

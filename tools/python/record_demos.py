@@ -25,6 +25,7 @@ import signal
 import subprocess
 import sys
 import time
+import types
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 DGV = ROOT / "target" / "release" / "dgv"
@@ -58,6 +59,9 @@ def main():
                             env=dict(os.environ, DGV_CONFIG_DIR=str(ROOT / "configs")))
     time.sleep(0.5)
     driver = "dagger" if args.model else "expert"
+    import bridge  # robosuite loads here, once for the whole run
+
+    ports = bridge.Ports(namespace)
     done = successes = 0
     for seed in range(args.first_seed, args.first_seed + args.episodes):
         path = out / f"episode_{seed:05d}.mcap"
@@ -71,15 +75,15 @@ def main():
                                             "--meta", f"driver={driver}"]),
                                     stderr=subprocess.DEVNULL)
         time.sleep(0.3)
-        drive = ["--driver", "dgvd", "--label-with-expert", "--mix", str(args.mix)] if args.model else ["--driver", "expert"]
-        cmd = [sys.executable, str(ROOT / "tools/python/bridge.py"), *drive, "--namespace", namespace,
-               "--task", args.task, "--layout", args.layout, "--seed", str(seed)]
-        if not args.no_perturb and args.task in PERTURBED_TASKS:
-            cmd.append("--perturb")
-        if args.obstacle:
-            cmd.append("--obstacle")
-        run = subprocess.run(linked(cmd), capture_output=True, text=True, cwd=ROOT / "tools/python")
-        result = next((json.loads(l) for l in run.stdout.splitlines() if l.startswith("{")), None)
+        episode = types.SimpleNamespace(
+            driver="dgvd" if args.model else "expert", label_with_expert=bool(args.model), mix=args.mix,
+            task=args.task, layout=args.layout, max_steps=simenv.DEFAULT_MAX_STEPS[args.task],
+            perturb=not args.no_perturb and args.task in PERTURBED_TASKS, obstacle=args.obstacle, noise_m=0.005,
+            increment_timeout_s=0.5)
+        try:
+            result, failure = bridge.run_episode(episode, ports, 0, seed), None
+        except Exception as e:  # noqa: BLE001 — reported per episode, the run goes on
+            result, failure = None, repr(e)
         if result is not None:
             outcome.write_text(json.dumps({"seed": str(seed), "success": str(result["success"]).lower(), "steps": str(result["steps"]),
                                            "perturbation_m": str(result["perturbation_m"]),
@@ -88,7 +92,7 @@ def main():
         recorder.send_signal(signal.SIGINT)
         recorder.wait(timeout=30)
         if result is None:
-            print(f"seed {seed}: bridge failed: {run.stderr[-500:]}", file=sys.stderr)
+            print(f"seed {seed}: bridge failed: {failure}", file=sys.stderr)
             partial.unlink(missing_ok=True)
             continue
         partial.rename(path)

@@ -35,6 +35,28 @@ class PythonClientTest(unittest.TestCase):
             self.assertEqual(dgvd.returncode, 0, stderr)
             self.assertIn("final hold published", stderr)
 
+    def test_an_outside_policy_drives_the_arms_through_dgvd_with_proposals(self):
+        namespace = f"pypolicy{os.getpid()}"
+        with tempfile.TemporaryDirectory() as tmp:
+            config = pathlib.Path(tmp) / "dgvd.toml"
+            config.write_text(
+                f'[daemon]\nnamespace = "{namespace}"\n[planner]\nsource = "proposal"\n'
+                f'[robot]\nurdf = "{ROOT / "configs/robots/dual_panda.urdf"}"\n'
+                "[realtime]\nlock_memory = false\npriority = 0\n"
+            )
+            dgvd = subprocess.Popen([DGVD, "--config", str(config)], stderr=subprocess.PIPE, text=True)
+            try:
+                out = subprocess.run(
+                    [sys.executable, str(ROOT / "tools/python/example_policy.py"), "--namespace", namespace, "--seconds", "2"],
+                    capture_output=True, text=True, timeout=60,
+                )
+            finally:
+                dgvd.send_signal(signal.SIGTERM)
+                _, stderr = dgvd.communicate(timeout=10)
+            self.assertEqual(out.returncode, 0, out.stdout + out.stderr)
+            self.assertIn("planning/none", out.stdout)
+            self.assertEqual(dgvd.returncode, 0, stderr)
+
 
 if __name__ == "__main__":
     unittest.main()

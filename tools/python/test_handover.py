@@ -6,6 +6,7 @@ import unittest
 import numpy as np
 
 from dgv_sim import env as simenv
+from dgv_sim.driver import TrajectoryDriver, expert_step
 from dgv_sim.expert import HandoverExpert
 from dgv_sim.perception import PerceptionEmulator, PerceptionSettings
 from dgv_sim.perturb import displace_target, table_half_extent
@@ -16,8 +17,9 @@ class HandoverTest(unittest.TestCase):
         env = simenv.make_env("TwoArmHandover", "opposed", seed=101, horizon=310)
         env.reset()
         expert = HandoverExpert(env)
+        driver = TrajectoryDriver(env)
         for step in range(300):
-            simenv.step_joint_targets(env, *expert.act())
+            expert_step(driver, expert)
             if env._check_success():
                 break
         self.assertTrue(env._check_success(), f"no handover in 300 steps (last phase {expert.phase})")

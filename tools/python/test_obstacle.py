@@ -7,6 +7,7 @@ import unittest
 import numpy as np
 
 from dgv_sim import env as simenv
+from dgv_sim.driver import TrajectoryDriver, expert_step
 from dgv_sim.expert import LiftExpert, eef_pos
 from dgv_sim.perception import PerceptionEmulator, PerceptionSettings
 from dgv_sim.perturb import ObstacleEvents, displace_target, target_joint
@@ -66,9 +67,10 @@ class ObstacleTest(unittest.TestCase):
         env.reset()
         events = ObstacleEvents(env, "TwoArmLift", np.random.default_rng(6))
         expert = LiftExpert(env)
+        driver = TrajectoryDriver(env)
         for step in range(250):
             events.step(step)
-            simenv.step_joint_targets(env, *expert.act())
+            expert_step(driver, expert)
             if env._check_success():
                 break
         self.assertTrue(events.appeared)

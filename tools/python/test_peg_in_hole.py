@@ -9,6 +9,7 @@ import numpy as np
 
 import bridge
 from dgv_sim import env as simenv
+from dgv_sim.driver import TrajectoryDriver, expert_step
 from dgv_sim.expert import PegInHoleExpert
 from dgv_sim.perception import PerceptionEmulator, PerceptionSettings
 
@@ -46,8 +47,9 @@ class PegInHoleTest(unittest.TestCase):
                 env.reset()
                 self.assertFalse(simenv.has_grippers(env))
                 expert = PegInHoleExpert(env)
+                driver = TrajectoryDriver(env)
                 for _ in range(250):
-                    simenv.step_joint_targets(env, *expert.act())
+                    expert_step(driver, expert)
                     if env._check_success():
                         break
                 self.assertTrue(env._check_success(), f"not inserted in 250 steps (phase {expert.phase})")

@@ -8,6 +8,7 @@ import unittest
 import numpy as np
 
 from dgv_sim import env as simenv
+from dgv_sim.driver import TrajectoryDriver, expert_step
 from dgv_sim.expert import TransportExpert
 from dgv_sim.perception import PerceptionEmulator, PerceptionSettings
 from test_peg_in_hole import box_corners, inside
@@ -21,9 +22,10 @@ class TransportTest(unittest.TestCase):
         env = simenv.make_env("TwoArmTransport", "opposed", seed=2, horizon=steps + 10)
         env.reset()
         expert = TransportExpert(env)
+        driver = TrajectoryDriver(env)
         first = {}
         for step in range(steps):
-            simenv.step_joint_targets(env, *expert.act())
+            expert_step(driver, expert)
             for stage, reached in simenv.task_stages(env, "TwoArmTransport").items():
                 if reached:
                     first.setdefault(stage, step)

@@ -3,9 +3,12 @@ joint trajectory, and the ΔΠ chunks the scripted experts propose.
 
 `TrajectoryDriver` takes each message as the trajectory it is (samples at the driver's rate,
 position and velocity) and, at every MuJoCo substep (robosuite steps its physics at 500 Hz),
-commands the trajectory's point at that instant with computed torque,
-τ = M(q)(q̈_d + kp·(q_d − q) + kd·(q̇_d − q̇)) + bias(q, q̇) + damping·q̇, on the arm actuators
-(robosuite's own controller still runs the grippers). A missed message is not a hold: the
+commands the trajectory's point at that instant the way a Panda joint impedance controller
+with model feed-forward does: τ = M(q)·q̈_d + bias(q, q̇) − passive(q, q̇) + K·(q_d − q) +
+D·(q̇_d − q̇), with stiff joint impedance gains (K 2400 … 200 Nm/rad, D 100 … 20 Nm·s/rad), on
+the arm actuators (robosuite's own controller still runs the grippers). In free motion the
+feed-forward carries the arm along the trajectory; in contact the arm yields like a real Panda
+instead of saturating its motors against what it touches. A missed message is not a hold: the
 driver goes on through the last message's samples (which end in dgvd's brake), then holds the
 last point, as a real driver does. It reports the point it commands (`commanded`, the
 `JointState.commanded_*` fields) and the tracking error, measured minus commanded position.
@@ -24,24 +27,26 @@ from . import env as simenv
 VELOCITY_MAX_RAD_S = np.tile([2.175, 2.175, 2.175, 2.175, 2.61, 2.61, 2.61], 2)
 ACCELERATION_MAX_RAD_S2 = np.tile([15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0], 2)
 
-# Computed-torque gains (1/s², 1/s): a 50 rad/s critically damped error response.
-KP = 2500.0
-KD = 100.0
+# Joint impedance per joint, both arms: four times the stiffness of libfranka's joint impedance
+# example (600 … 50 Nm/rad), twice its damping. With those gains a grasped pot's weight bent
+# the arms by up to 10 mrad; with these, the experts' episodes track within 2.5–3.6 mrad (p99)
+# and an arm pressed against something still yields.
+STIFFNESS_NM_RAD = np.tile([2400.0, 2400.0, 2400.0, 2400.0, 1000.0, 600.0, 200.0], 2)
+DAMPING_NMS_RAD = np.tile([100.0, 100.0, 100.0, 40.0, 40.0, 40.0, 20.0], 2)
 
 
 class TrajectoryDriver:
     """Tracks dgvd's 1 kHz trajectories on both arms of a robosuite env (see the module doc)."""
 
-    def __init__(self, env, kp=KP, kd=KD):
+    def __init__(self, env, stiffness=STIFFNESS_NM_RAD, damping=DAMPING_NMS_RAD):
         self.env = env
-        self.kp, self.kd = kp, kd
+        self.stiffness, self.impedance_damping = np.asarray(stiffness), np.asarray(damping)
         self.qpos_idx = np.concatenate([r._ref_joint_pos_indexes for r in env.robots])
         self.qvel_idx = np.concatenate([r._ref_joint_vel_indexes for r in env.robots])
         self.actuators = np.concatenate([r._ref_arm_joint_actuator_indexes for r in env.robots])
         model = env.sim.model
         self.ctrl_low = model.actuator_ctrlrange[self.actuators, 0].copy()
         self.ctrl_high = model.actuator_ctrlrange[self.actuators, 1].copy()
-        self.damping = model.dof_damping[self.qvel_idx].copy()
         self._full_m = np.zeros((model.nv, model.nv))
         self.substep_s = float(model.opt.timestep)
         q = simenv.joint_positions(env)
@@ -101,8 +106,10 @@ class TrajectoryDriver:
         self.errors_rad.append(float(np.abs(q - p_d).max()))
         mujoco.mj_fullM(sim.model._model, self._full_m, sim.data.qM)
         m = self._full_m[np.ix_(self.qvel_idx, self.qvel_idx)]
-        acc = a_d + self.kp * (p_d - q) + self.kd * (v_d - qd)
-        tau = m @ acc + sim.data.qfrc_bias[self.qvel_idx] + self.damping * qd
+        # qfrc_passive: MuJoCo's joint damping and what else the model applies passively (the
+        # wrists carry ~1 Nm of it), which a driver with a good model compensates.
+        tau = (m @ a_d + sim.data.qfrc_bias[self.qvel_idx] - sim.data.qfrc_passive[self.qvel_idx]
+               + self.stiffness * (p_d - q) + self.impedance_damping * (v_d - qd))
         clipped = np.clip(tau, self.ctrl_low, self.ctrl_high)
         self.saturated_substeps += int(np.any(clipped != tau))
         sim.data.ctrl[self.actuators] = clipped

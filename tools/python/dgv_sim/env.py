@@ -1,5 +1,7 @@
-"""robosuite environments as dgv drives them: two Pandas, absolute JOINT_POSITION control
-(kp 150) so an action is a joint target, headless, 20 Hz."""
+"""robosuite environments as dgv drives them: two Pandas, headless, 20 Hz. robosuite's
+absolute JOINT_POSITION controller (kp 150) is configured, but the arms are driven by
+`dgv_sim.driver.TrajectoryDriver`, which replaces its torques at every substep; the
+controller's gripper part still runs the grippers."""
 import numpy as np
 
 TASKS = ("TwoArmLift", "TwoArmHandover", "TwoArmPegInHole", "TwoArmTransport")
@@ -163,26 +165,10 @@ def gripper_widths(env):
     return np.array(widths)
 
 
-def tracking_setpoint(start, increments):
-    """The driver's job in simulation: the PD setpoint for the next control step from dgvd's
-    time-parameterized trajectory (`increments`: the message's samples from `start`, rad).
-    robosuite's JOINT_POSITION controller commands q̈ = kp (q_des − q) − kd q̇, so a moving arm
-    lags its setpoint by (kd/kp) q̇ ≈ 0.16 s · q̇; the setpoint is therefore the trajectory's
-    position at the end of the message (its coverage, 2 planning periods = 0.1 s ahead).
-
-    Measured alternatives (TwoArmLift, trained models, seeds 1000+): the position after one
-    period is held back by the Panda's acceleration limits that ruckig enforces (~0.03 rad
-    offsets where the demonstrations commanded ~0.15: the arms crawl), half the end-of-message
-    displacement still crawls (~0.05), velocity feed-forward p + (kd/kp)·v overshoots (~0.5);
-    the end of the message gives offsets of the demonstrations' size."""
-    if len(increments) == 0:
-        return np.array(start)
-    return start + increments.sum(axis=0)
-
-
 def step_joint_targets(env, q_target, gripper_command):
-    """Applies 14 joint targets (rad) and 2 gripper commands in [0, 1] (1 = closed; ignored
-    where the arms carry no gripper)."""
+    """One env step with 14 joint targets (rad) for robosuite's controller and 2 gripper
+    commands in [0, 1] (1 = closed; ignored where the arms carry no gripper). The driver calls
+    it with its own point and then overrides the arm torques."""
     if not has_grippers(env):
         return env.step(np.asarray(q_target, dtype=float))
     g = [2.0 * float(np.clip(c, 0.0, 1.0)) - 1.0 for c in gripper_command]

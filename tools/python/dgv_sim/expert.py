@@ -99,6 +99,9 @@ class LiftExpert:
 
     APPROACH_HEIGHT = 0.08
     LIFT_HEIGHT = 0.25
+    # A handle moved this far (m, horizontally) while the hands descend: they go back up to
+    # line up above it.
+    REALIGN_M = 0.02
 
     def __init__(self, env):
         self.env = env
@@ -110,6 +113,7 @@ class LiftExpert:
         self.grasp_mats = [eef_mat(self.env, 0), eef_mat(self.env, 1)]
         self.lift_base = None
         self.regrasps = 0
+        self.descend_from = None
 
     def handles(self):
         return [np.array(self.env._handle0_xpos), np.array(self.env._handle1_xpos)]
@@ -155,6 +159,12 @@ class LiftExpert:
         # Phase transitions (privileged checks).
         if self.phase == "approach" and (max(errors) < 0.01 or self.phase_steps > 80):
             self._set("descend")
+            self.descend_from = handles
+        elif self.phase == "descend" and max(np.linalg.norm(h[:2] - h0[:2])
+                                             for h, h0 in zip(handles, self.descend_from)) > self.REALIGN_M:
+            # The pot moved under the descending hands (a displacement): going on down would
+            # put a finger on its rim, so line up above the handles again.
+            self._set("approach")
         elif self.phase == "descend" and (max(errors) < 0.008 or self.phase_steps > 40):
             self._set("grasp")
         elif self.phase == "grasp" and self.phase_steps > 8:
