@@ -4,7 +4,8 @@
 
 use dgv_ipc::limits::{JOINT_COUNT, REJECT_REASON_COUNT};
 use dgv_ipc::{
-    ActionProposal, Arms, JointState, PerceptionPriors, RejectReason, StatusReason, TaskCommand, TaskCommandKind,
+    ActionProposal, Arms, JointState, PerceptionPriors, RejectReason, StatusReason, TaskCommand,
+    TaskCommandKind,
 };
 
 use crate::config::Config;
@@ -290,7 +291,8 @@ impl InputTracker {
         let period_s = self.limits.period_ns as f64 * 1e-9;
         let l = &self.limits.joints;
         let too_fast = proposal.steps().iter().any(|step| {
-            (0..JOINT_COUNT).any(|j| step[j].abs() > l.velocity_max_rad_s[j] * VELOCITY_LIMIT_FACTOR * period_s)
+            (0..JOINT_COUNT)
+                .any(|j| step[j].abs() > l.velocity_max_rad_s[j] * VELOCITY_LIMIT_FACTOR * period_s)
         });
         if too_fast {
             Err(RejectReason::ProposalOutOfRange)
@@ -305,11 +307,15 @@ impl InputTracker {
             .validate()
             .and_then(|()| self.check_future(proposal.timestamp_ns, now_ns))
             .and_then(|()| self.check_proposal_steps(proposal))
-            .and_then(|()| self.proposal_stream.check(proposal.sequence, proposal.timestamp_ns));
+            .and_then(|()| {
+                self.proposal_stream
+                    .check(proposal.sequence, proposal.timestamp_ns)
+            });
         match verdict {
             Ok(gap) => {
                 self.sequence_gaps_total = self.sequence_gaps_total.saturating_add(gap);
-                self.proposal_stream.commit(proposal.sequence, proposal.timestamp_ns);
+                self.proposal_stream
+                    .commit(proposal.sequence, proposal.timestamp_ns);
                 self.proposal = *proposal;
                 self.proposal_for_task = true;
                 self.proposals_received_total += 1;

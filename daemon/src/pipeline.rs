@@ -115,7 +115,9 @@ pub fn parameterize_checked(
         let plan = timing
             .along_chunk(start, safety.targets(), m, period_s, out)
             .map_err(PlanRefusal::Ruckig)?;
-        match check_commanded(safety, timing, check, &plan.takeover, objects, out).map_err(PlanRefusal::Ruckig)? {
+        match check_commanded(safety, timing, check, &plan.takeover, objects, out)
+            .map_err(PlanRefusal::Ruckig)?
+        {
             None => return Ok(m),
             Some(reason) => {
                 if refusal.is_none() {

@@ -8,8 +8,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 use dgv_ipc::limits::STAGE_COUNT;
 use dgv_ipc::{
-    open_publisher, open_subscriber, ActionIncrements, ActionProposal, Diagnostics, InputFlags, JointState, OpenPortError,
-    PerceptionPriors, PlannerStatus, ServiceNames, Stage, StatusReason, TaskCommand,
+    open_publisher, open_subscriber, ActionIncrements, ActionProposal, Diagnostics, InputFlags, JointState,
+    OpenPortError, PerceptionPriors, PlannerStatus, ServiceNames, Stage, StatusReason, TaskCommand,
 };
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;

@@ -191,12 +191,17 @@ impl TimeParameterizer {
             } else {
                 targets_rad[k - 1]
             };
-            let mut input = self.input_from(&state.position_rad, &state.velocity_rad_s, &state.acceleration_rad_s2);
+            let mut input = self.input_from(
+                &state.position_rad,
+                &state.velocity_rad_s,
+                &state.acceleration_rad_s2,
+            );
             input.target_position = targets_rad[k];
             if let Some(after) = targets_rad.get(k + 1) {
                 for j in 0..JOINT_COUNT {
                     let v_max = self.limits.velocity_max_rad_s[j] * THROUGH_VELOCITY_FRACTION;
-                    input.target_velocity[j] = ((after[j] - before[j]) / (2.0 * period_s)).clamp(-v_max, v_max);
+                    input.target_velocity[j] =
+                        ((after[j] - before[j]) / (2.0 * period_s)).clamp(-v_max, v_max);
                 }
             }
             input.minimum_duration = period_s;
@@ -235,7 +240,11 @@ impl TimeParameterizer {
             }
         }
         // The brake, so that a driver that gets no further message comes to rest.
-        let input = self.brake_input(&state.position_rad, &state.velocity_rad_s, &state.acceleration_rad_s2);
+        let input = self.brake_input(
+            &state.position_rad,
+            &state.velocity_rad_s,
+            &state.acceleration_rad_s2,
+        );
         let (result, duration) = self.otg.calculate(&input);
         if !result.is_ok() {
             return Err(result);
@@ -299,7 +308,11 @@ impl TimeParameterizer {
         if path.is_empty() {
             return Ok(0);
         }
-        let input = self.brake_input(&from.position_rad, &from.velocity_rad_s, &from.acceleration_rad_s2);
+        let input = self.brake_input(
+            &from.position_rad,
+            &from.velocity_rad_s,
+            &from.acceleration_rad_s2,
+        );
         let (result, duration) = self.otg.calculate(&input);
         if !result.is_ok() {
             return Err(result);

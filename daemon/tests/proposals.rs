@@ -91,7 +91,13 @@ fn dgvd_executes_proposals_holds_when_they_go_stale_and_rejects_bad_ones() {
     let diagnostics = open_subscriber::<_, Diagnostics>(&node, &names.diagnostics).unwrap();
     std::thread::sleep(Duration::from_millis(300));
     tasks
-        .send_copy(TaskCommand::new(TaskCommandKind::Start, Arms::BOTH, 5, 1, monotonic_ns()))
+        .send_copy(TaskCommand::new(
+            TaskCommandKind::Start,
+            Arms::BOTH,
+            5,
+            1,
+            monotonic_ns(),
+        ))
         .unwrap();
 
     let mut commanded = [0.0; JOINT_COUNT];
@@ -133,7 +139,9 @@ fn dgvd_executes_proposals_holds_when_they_go_stale_and_rejects_bad_ones() {
         match phase {
             0 => {
                 proposal_sequence += 1;
-                proposals.send_copy(proposal(proposal_sequence, sequence)).unwrap();
+                proposals
+                    .send_copy(proposal(proposal_sequence, sequence))
+                    .unwrap();
             }
             2 => {
                 proposal_sequence += 1;
@@ -145,7 +153,9 @@ fn dgvd_executes_proposals_holds_when_they_go_stale_and_rejects_bad_ones() {
             }
             _ => {}
         }
-        joints.send_copy(joint_state(sequence, &commanded, &velocity)).unwrap();
+        joints
+            .send_copy(joint_state(sequence, &commanded, &velocity))
+            .unwrap();
         std::thread::sleep(Duration::from_millis(5));
         while let Some(s) = increments.receive().unwrap() {
             let m = *s.payload();
@@ -172,7 +182,10 @@ fn dgvd_executes_proposals_holds_when_they_go_stale_and_rejects_bad_ones() {
             .map(|m| (m.status, m.reason, m.joint_state_sequence))
             .collect::<Vec<_>>(),
     );
-    eprintln!("rejected {:?} received {}", last_diagnostics.rejected_total, last_diagnostics.joint_states_received_total);
+    eprintln!(
+        "rejected {:?} received {}",
+        last_diagnostics.rejected_total, last_diagnostics.joint_states_received_total
+    );
     for m in &planning {
         // Each plan starts at the commanded point the driver reported.
         assert_eq!(m.input_flags & dgv_ipc::InputFlags::PLAN_FROM_MEASURED, 0);
@@ -183,13 +196,19 @@ fn dgvd_executes_proposals_holds_when_they_go_stale_and_rejects_bad_ones() {
         assert!(m.velocity_rad_s[n - 1].iter().all(|v| *v == 0.0));
         let moved = after_one_period(m);
         for j in (0..JOINT_COUNT).filter(|&j| j != 7) {
-            assert!((moved[j] - m.start_position_rad[j]).abs() < 1e-9, "joint {j} moved");
+            assert!(
+                (moved[j] - m.start_position_rad[j]).abs() < 1e-9,
+                "joint {j} moved"
+            );
         }
     }
     // Once up to speed, one period of the plan is the proposed ΔΠ step.
     let steady = planning[planning.len() - 3];
     let step = after_one_period(steady)[7] - steady.start_position_rad[7];
-    assert!((step - STEP_RAD).abs() < 2e-4, "one period moved {step} rad, proposed {STEP_RAD}");
+    assert!(
+        (step - STEP_RAD).abs() < 2e-4,
+        "one period moved {step} rad, proposed {STEP_RAD}"
+    );
 
     let reasons = |phase: usize| -> Vec<StatusReason> {
         phase_messages[phase]
@@ -204,7 +223,8 @@ fn dgvd_executes_proposals_holds_when_they_go_stale_and_rejects_bad_ones() {
     );
     let late = &reasons(2)[reasons(2).len() / 2..];
     assert!(
-        late.iter().all(|r| *r == StatusReason::ProposalStale || *r == StatusReason::ProposalOutdated),
+        late.iter()
+            .all(|r| *r == StatusReason::ProposalStale || *r == StatusReason::ProposalOutdated),
         "proposals from an unknown joint state: {late:?}"
     );
     assert!(late.contains(&StatusReason::ProposalOutdated), "{late:?}");

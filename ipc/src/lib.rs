@@ -44,7 +44,9 @@ pub use codes::{
     Affordance, Arms, InputFlags, PlannerStatus, RejectReason, SafetyReason, Stage, StatusReason,
     TaskCommandKind,
 };
-pub use messages::{ActionIncrements, ActionProposal, Diagnostics, JointState, ObjectPrior, PerceptionPriors, TaskCommand};
+pub use messages::{
+    ActionIncrements, ActionProposal, Diagnostics, JointState, ObjectPrior, PerceptionPriors, TaskCommand,
+};
 pub use services::{
     count_dead_nodes, open_publisher, open_subscriber, remove_dead_nodes, DeadNodeCleanup, NamespaceError,
     OpenPortError, ServiceNames, Topic,

@@ -43,7 +43,12 @@ impl JointState {
         {
             return Err(RejectReason::GripperOutOfRange);
         }
-        if !self.arm_valid.iter().chain(&self.commanded_valid).all(|&v| is_flag(v)) {
+        if !self
+            .arm_valid
+            .iter()
+            .chain(&self.commanded_valid)
+            .all(|&v| is_flag(v))
+        {
             return Err(RejectReason::ScoreOutOfRange);
         }
         Ok(())

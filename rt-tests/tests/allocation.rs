@@ -8,8 +8,8 @@ use dgv_daemon::robot::JointLimits;
 use dgv_daemon::rt_pool::{self, RtPoolAllocator};
 use dgv_daemon::runtime::Daemon;
 use dgv_ipc::{
-    open_publisher, ActionIncrements, Arms, JointState, PerceptionPriors, ServiceNames, TaskCommand,
-    TaskCommandKind,
+    open_publisher, ActionIncrements, ActionProposal, Arms, JointState, PerceptionPriors, ServiceNames,
+    TaskCommand, TaskCommandKind,
 };
 use dgv_rt_tests::{count_allocations, CountingAllocator};
 use iceoryx2::prelude::*;
@@ -315,6 +315,59 @@ fn the_planning_pipeline_with_a_model_allocates_nothing_over_10000_cycles() {
     });
     assert_eq!(count.allocations, 0, "{count:?}");
     assert!(planned as u64 > CYCLES / 2, "the planning path ran: {planned}");
+}
+
+#[test]
+fn the_proposal_path_allocates_nothing_over_10000_cycles() {
+    let config = Config::from_toml_str("[planner]\nsource = \"proposal\"\n", None).unwrap();
+    let (mut pipeline, limits) = dgv_daemon::runtime::build_pipeline(&config).unwrap();
+    let mut inputs = InputTracker::new(InputLimits::new(&config, limits));
+    let mut out = Box::new(ActionIncrements::zeroed());
+    let t0 = 10 * PERIOD_NS;
+    let messages: Vec<_> = (1..=CYCLES)
+        .map(|k| {
+            let t = t0 + k * PERIOD_NS;
+            // The driver tracks the joint state's own position as its commanded point; every
+            // 100th cycle the policy's proposal refers to a joint state dgvd never saw.
+            let mut js = joint_state(k, t);
+            js.commanded_position_rad = js.position_rad;
+            js.commanded_valid = [1, 1];
+            let mut p = ActionProposal::zeroed();
+            p.sequence = k;
+            p.timestamp_ns = t;
+            p.joint_state_sequence = if k % 100 == 0 { k + 1_000_000 } else { k };
+            p.step_period_ns = PERIOD_NS;
+            p.horizon = 16;
+            p.gripper_command = [0.5, 0.5];
+            for (i, step) in p.position_increment_rad[..16].iter_mut().enumerate() {
+                step[(k as usize + i) % 14] = 0.004;
+            }
+            (js, priors(k, t), p)
+        })
+        .collect();
+    inputs.offer_task_command(&task(1, 0), 0).unwrap();
+    let (planned, count) = count_allocations(|| {
+        let mut planned = 0;
+        for (k, (js, pr, p)) in messages.iter().enumerate() {
+            let now = js.timestamp_ns + 1_000;
+            let _ = inputs.offer_proposal(p, now);
+            let _ = inputs.offer_joint_state(js, now);
+            let _ = inputs.offer_priors(pr, now);
+            let r = pipeline.plan(
+                &CycleContext {
+                    cycle_sequence: k as u64 + 1,
+                    t0_ns: now,
+                    now_ns: now,
+                },
+                &inputs,
+                &mut out,
+            );
+            planned += (r.status == dgv_ipc::PlannerStatus::Planning) as u32;
+        }
+        planned
+    });
+    assert_eq!(count.allocations, 0, "{count:?}");
+    assert!(planned as u64 > CYCLES / 2, "the proposal path ran: {planned}");
 }
 
 /// A real `Daemon` in its own namespace with live publishers of every input: runs the

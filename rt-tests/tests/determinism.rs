@@ -8,7 +8,9 @@ use dgv_daemon::dgv::model::{Architecture, ModelSpec};
 use dgv_daemon::inputs::{InputLimits, InputTracker};
 use dgv_daemon::pipeline::CycleContext;
 use dgv_daemon::runtime::build_pipeline;
-use dgv_ipc::{ActionIncrements, ActionProposal, JointState, PerceptionPriors, PlannerStatus, TaskCommand, Topic};
+use dgv_ipc::{
+    ActionIncrements, ActionProposal, JointState, PerceptionPriors, PlannerStatus, TaskCommand, Topic,
+};
 use dgv_tools::recording::Recording;
 
 const FIXTURE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/fixtures/lift_expert_seed3.mcap");
@@ -125,7 +127,8 @@ fn a_recorded_proposal_replayed_through_the_proposal_path_reproduces_the_recorde
                 }
                 recorded_plans += 1;
                 // dgvd planned from these inputs only if the recorder saw them in its order.
-                let same_inputs = inputs.joint_state().map(|s| s.sequence) == Some(recorded.joint_state_sequence)
+                let same_inputs = inputs.joint_state().map(|s| s.sequence)
+                    == Some(recorded.joint_state_sequence)
                     && inputs.priors().map(|p| p.sequence) == Some(recorded.priors_sequence);
                 if !same_inputs {
                     continue;
@@ -137,7 +140,12 @@ fn a_recorded_proposal_replayed_through_the_proposal_path_reproduces_the_recorde
                 };
                 *out = ActionIncrements::zeroed();
                 let report = pipeline.plan(&cycle, &inputs, &mut out);
-                assert_eq!(report.status, PlannerStatus::Planning, "cycle {}", recorded.cycle_sequence);
+                assert_eq!(
+                    report.status,
+                    PlannerStatus::Planning,
+                    "cycle {}",
+                    recorded.cycle_sequence
+                );
                 assert_eq!(out.start_position_rad, recorded.start_position_rad);
                 assert_eq!(out.sample_count, recorded.sample_count);
                 assert_eq!(out.gripper_command, recorded.gripper_command);

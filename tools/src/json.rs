@@ -3,7 +3,9 @@
 //! publisher when absent.
 
 use dgv_ipc::limits::{AFFORDANCE_COUNT, ARM_COUNT, JOINT_COUNT, MAX_OBJECTS, MAX_PROPOSAL_STEPS};
-use dgv_ipc::{ActionProposal, Arms, JointState, ObjectPrior, PerceptionPriors, TaskCommand, TaskCommandKind};
+use dgv_ipc::{
+    ActionProposal, Arms, JointState, ObjectPrior, PerceptionPriors, TaskCommand, TaskCommandKind,
+};
 use serde::Deserialize;
 
 fn default_valid() -> [u8; ARM_COUNT] {

@@ -26,8 +26,8 @@ use dgv_daemon::robot::RobotModel;
 use dgv_ipc::limits::{JOINTS_PER_ARM, JOINT_COUNT};
 use dgv_ipc::{
     open_publisher, open_subscriber, ActionIncrements, ActionProposal, Affordance, Diagnostics, JointState,
-    PerceptionPriors,
-    PlannerStatus, RejectReason, ServiceNames, Stage, StatusReason, TaskCommand, TaskCommandKind, Topic,
+    PerceptionPriors, PlannerStatus, RejectReason, ServiceNames, Stage, StatusReason, TaskCommand,
+    TaskCommandKind, Topic,
 };
 use iceoryx2::prelude::*;
 

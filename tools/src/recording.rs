@@ -28,7 +28,9 @@ use std::fs::File;
 use std::io::BufWriter;
 use std::path::Path;
 
-use dgv_ipc::{ActionIncrements, ActionProposal, Diagnostics, JointState, PerceptionPriors, TaskCommand, Topic};
+use dgv_ipc::{
+    ActionIncrements, ActionProposal, Diagnostics, JointState, PerceptionPriors, TaskCommand, Topic,
+};
 
 /// Message encoding of every channel: the contract's `repr(C)` bytes.
 pub const MESSAGE_ENCODING: &str = "dgv-repr-c";
@@ -78,12 +80,8 @@ wire_message!(
 );
 wire_message!(Diagnostics, "dgv.v1.Diagnostics", [Diagnostics], |m| m
     .actual_wakeup_ns);
-wire_message!(
-    ActionProposal,
-    "dgv.v1.ActionProposal",
-    [ActionProposal],
-    |m| m.timestamp_ns
-);
+wire_message!(ActionProposal, "dgv.v1.ActionProposal", [ActionProposal], |m| m
+    .timestamp_ns);
 
 /// Type carried by a topic.
 pub fn type_name_of(topic: Topic) -> &'static str {

@@ -91,10 +91,8 @@ fn main() -> ExitCode {
         config.samples_per_message(),
         config.output.sample_rate_hz,
         match (config.planner.source, config.model.path.as_ref()) {
-            (dgv_daemon::config::PlannerSource::Proposal, _) => format!(
-                "proposals on `{}/action_proposal`",
-                config.daemon.namespace
-            ),
+            (dgv_daemon::config::PlannerSource::Proposal, _) =>
+                format!("proposals on `{}/action_proposal`", config.daemon.namespace),
             (_, None) => "hold (no model.path configured)".to_owned(),
             (_, Some(p)) => format!("DGV model {}", p.display()),
         },
