@@ -7,7 +7,8 @@
 #   bash tools/demo.sh [seed]
 #
 # With a trained model shipped in configs/models/dgv_lift.safetensors, dgvd drives the arms.
-# Until then the scripted expert drives and dgvd runs alongside on the same inputs (holding).
+# Without one the scripted expert proposes ΔΠ chunks and dgvd executes them
+# (planner.source = "proposal").
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 cd "$root"
@@ -23,7 +24,8 @@ if [ -f "$model" ]; then
   printf '[model]\npath = "%s"\n' "$model" >> "$config"
   driver=dgvd
 else
-  echo "demo: no trained model in configs/models/ yet: the scripted expert drives, dgvd runs in the loop and holds"
+  echo "demo: no trained model in configs/models/: the scripted expert proposes, dgvd executes"
+  printf '[planner]\nsource = "proposal"\n' >> "$config"
   driver=expert
 fi
 DGV_CONFIG_DIR="$root/configs" target/release/dgvd --config "$config" &

@@ -85,10 +85,12 @@ fn main() -> ExitCode {
         }
     };
     eprintln!(
-        "dgvd: running at {} Hz, namespace `{}`, {} samples per message at {} Hz, planner: {}",
+        "dgvd: running at {} Hz, namespace `{}`, {} samples per hold (a plan: its periods and the brake, \
+         up to {}) at {} Hz, planner: {}",
         config.daemon.rate_hz,
         config.daemon.namespace,
         config.samples_per_message(),
+        dgv_ipc::limits::MAX_INCREMENT_SAMPLES,
         config.output.sample_rate_hz,
         match (config.planner.source, config.model.path.as_ref()) {
             (dgv_daemon::config::PlannerSource::Proposal, _) =>
