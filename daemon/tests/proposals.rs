@@ -105,7 +105,7 @@ fn dgvd_executes_proposals_holds_when_they_go_stale_and_rejects_bad_ones() {
         commanded[j] = HOME[j % 7];
     }
     let mut velocity = [0.0; JOINT_COUNT];
-    let (mut sequence, mut proposal_sequence) = (0u64, 0u64);
+    let (mut sequence, mut proposal_sequence, mut bad_sent) = (0u64, 0u64, 0u32);
     let mut last_message: Option<ActionIncrements> = None;
     let mut phase_messages: [Vec<ActionIncrements>; 3] = Default::default();
     let mut last_diagnostics = Diagnostics::zeroed();
@@ -146,8 +146,9 @@ fn dgvd_executes_proposals_holds_when_they_go_stale_and_rejects_bad_ones() {
             2 => {
                 proposal_sequence += 1;
                 let mut p = proposal(proposal_sequence, sequence + 1_000_000);
-                if proposal_sequence % 10 == 0 {
+                if proposal_sequence % 10 == 0 || bad_sent < 3 {
                     p.horizon = 0;
+                    bad_sent += 1;
                 }
                 proposals.send_copy(p).unwrap();
             }
@@ -165,6 +166,16 @@ fn dgvd_executes_proposals_holds_when_they_go_stale_and_rejects_bad_ones() {
         while let Some(s) = diagnostics.receive().unwrap() {
             last_diagnostics = *s.payload();
         }
+    }
+    // Diagnostics report the rejections of the cycles after them: wait for a few more.
+    let settle = Instant::now();
+    while settle.elapsed() < Duration::from_millis(1000)
+        && last_diagnostics.rejected_total[RejectReason::ProposalOutOfRange as usize] == 0
+    {
+        while let Some(s) = diagnostics.receive().unwrap() {
+            last_diagnostics = *s.payload();
+        }
+        std::thread::sleep(Duration::from_millis(10));
     }
     let stderr = terminate(&mut dgvd);
 
