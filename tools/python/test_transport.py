@@ -10,7 +10,7 @@ import numpy as np
 from dgv_sim import env as simenv
 from dgv_sim.driver import TrajectoryDriver, expert_step
 from dgv_sim.expert import TransportExpert
-from dgv_sim.perception import PerceptionEmulator, PerceptionSettings
+from dgv_sim.perception import BIN_PART_IDS, PerceptionEmulator, PerceptionSettings, bin_parts
 from test_peg_in_hole import box_corners, inside
 
 QUIET = PerceptionSettings(position_noise_m=0.0, dropout=0.0, latency_steps=0, false_detection_rate=0.0)
@@ -44,18 +44,19 @@ class TransportTest(unittest.TestCase):
         sim, t = env.sim, env.transport
         msg = PerceptionEmulator(env, "TwoArmTransport", QUIET).observe()
         objects = {o.id: o for o in msg.objects[: msg.object_count]}
-        self.assertEqual(sorted(objects), [2, 3, 4, 5, 6, 7, 8, 9, 10, 11])
+        parts = {b: [oid for oid in objects if BIN_PART_IDS + 5 * b <= oid < BIN_PART_IDS + 5 * b + 5] for b in range(3)}
+        self.assertEqual(sorted(o for o in objects if o < BIN_PART_IDS), [2, 3, 4, 5, 6, 10, 11])
         np.testing.assert_allclose(list(objects[2].pose[:3]), sim.data.geom_xpos[sim.model.geom_name2id("payload_handle")])
         np.testing.assert_allclose(list(objects[5].pose[:3]), t.lid_handle_pos)
         np.testing.assert_allclose(list(objects[6].pose[:3]), t.trash_pos)
-        # Each bin's box holds every wall and the base of that bin; the lid's holds the lid plate.
-        for oid, name in ((7, "start_bin"), (8, "target_bin"), (9, "trash_bin")):
-            body = sim.model.body_name2id(t.objects[name].root_body)
-            geoms = [g for g in range(sim.model.ngeom)
-                     if sim.model.geom_type[g] == 6 and sim.model.geom_contype[g] != 0
-                     and (sim.model.geom_bodyid[g] == body or sim.model.body_parentid[sim.model.geom_bodyid[g]] == body)]
-            self.assertGreaterEqual(len(geoms), 5, f"{name}: base and four walls")
-            self.assertTrue(inside(objects[oid], [c for g in geoms for c in box_corners(sim, g)], tolerance=1e-3), name)
+        # A bin is its base and four walls: each of its colliding boxes is one reported part.
+        for b, name in enumerate(("start_bin", "target_bin", "trash_bin")):
+            geoms = bin_parts(sim, sim.model.body_name2id(t.objects[name].root_body))
+            self.assertEqual(len(geoms), 5, f"{name}: base and four walls")
+            self.assertEqual(len(parts[b]), 5, name)
+            for g in geoms:
+                self.assertTrue(any(inside(objects[oid], box_corners(sim, g), tolerance=1e-3) for oid in parts[b]),
+                                f"{name}: geom {g}")
         for oid in (10, 11):
             self.assertEqual(objects[oid].target, 0, "tables are obstacles")
             top = objects[oid].pose[2] + objects[oid].box_m[5]

@@ -4,6 +4,7 @@ affordances, target flag and alignment α derived from the task instruction."""
 from dataclasses import dataclass
 from collections import deque
 
+import mujoco
 import numpy as np
 
 import dgv_ipc
@@ -11,6 +12,9 @@ import dgv_ipc
 from . import env as simenv
 
 AFF = {name: i for i, name in enumerate(dgv_ipc.AFFORDANCES)}
+# TwoArmTransport: the object ids of the bins' floors and walls (five per bin, bin b from
+# BIN_PART_IDS + 5·b).
+BIN_PART_IDS = 30
 INSTRUCTIONS = {
     "TwoArmLift": "lift the pot with both arms by its handles",
     "TwoArmHandover": "hand the hammer over from one arm to the other",
@@ -38,6 +42,15 @@ def _mat_quat_xyzw(xmat):
     wxyz = np.zeros(4)
     mujoco.mju_mat2Quat(wxyz, np.asarray(xmat, dtype=np.float64).flatten())
     return _quat_xyzw(wxyz)
+
+
+def bin_parts(sim, body):
+    """The colliding boxes of a TwoArmTransport bin (its floor and walls): geoms of the bin's
+    body or of a body directly under it."""
+    model = sim.model
+    return [g for g in range(model.ngeom)
+            if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_BOX and model.geom_contype[g] != 0
+            and (model.geom_bodyid[g] == body or model.body_parentid[model.geom_bodyid[g]] == body)]
 
 
 class PerceptionEmulator:
@@ -113,7 +126,7 @@ class PerceptionEmulator:
             objects.append(dict(id=oid, class_id=oid + 1, pos=np.array(sim.data.geom_xpos[g]),
                                 quat=_mat_quat_xyzw(sim.data.geom_xmat[g]), half=np.array(sim.model.geom_size[g]),
                                 **hammer))
-        bin_half = np.array(env.bin_size) / 2
+        bin_half = np.array(env.bin_size) / 2  # the lid covers the bin
         lid = sim.model.body_name2id(t.lid.root_body)
         objects.append(dict(id=4, class_id=6, pos=np.array(sim.data.body_xpos[lid]), quat=_quat_xyzw(sim.data.body_xquat[lid]),
                             half=np.array([bin_half[0], bin_half[1], 0.005]), target=1, alpha=0.7,
@@ -124,11 +137,15 @@ class PerceptionEmulator:
                             target=1, alpha=0.8, aff={"graspable": 0.95, "liftable": 0.6}))
         objects.append(dict(id=6, class_id=8, pos=np.array(t.trash_pos), quat=_quat_xyzw(sim.data.body_xquat[t.trash_body_id]),
                             half=np.array([0.02, 0.02, 0.02]), target=1, alpha=0.8, aff={"graspable": 0.9, "pushable": 0.5}))
-        for oid, name, alpha in ((7, "start_bin", 0.5), (8, "target_bin", 0.9), (9, "trash_bin", 0.8)):
+        # A bin is its floor and four walls (the colliding boxes MuJoCo has), not one solid box:
+        # a hand reaches into it, and dgvd keeps the arm's other links clear of the walls only.
+        for b, (name, alpha) in enumerate((("start_bin", 0.5), ("target_bin", 0.9), ("trash_bin", 0.8))):
             body = sim.model.body_name2id(t.objects[name].root_body)
-            objects.append(dict(id=oid, class_id=9, pos=np.array(sim.data.body_xpos[body]),
-                                quat=_quat_xyzw(sim.data.body_xquat[body]), half=bin_half, target=1, alpha=alpha,
-                                aff={"receptacle": 0.95, "support": 0.5}))
+            parts = bin_parts(sim, body)
+            for w, g in enumerate(parts):
+                objects.append(dict(id=BIN_PART_IDS + 5 * b + w, class_id=9, pos=np.array(sim.data.geom_xpos[g]),
+                                    quat=_mat_quat_xyzw(sim.data.geom_xmat[g]), half=np.array(sim.model.geom_size[g]),
+                                    target=1, alpha=alpha, aff={"receptacle": 0.95, "support": 0.5}))
         size = env.table_full_size
         for oid, offset in ((10, env.table_offsets[0]), (11, env.table_offsets[1])):
             objects.append(dict(id=oid, class_id=10, pos=np.array(offset) - np.array([0, 0, size[2] / 2]), quat=[0, 0, 0, 1],
