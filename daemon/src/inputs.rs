@@ -162,6 +162,7 @@ pub struct InputTracker {
     proposal_for_task: bool,
     joint_history: [(u64, u64); JOINT_STATE_HISTORY],
     joint_history_next: usize,
+    joint_run_start_ns: u64,
     /// Rejected messages per [`RejectReason`].
     pub rejected_total: [u64; REJECT_REASON_COUNT],
     /// Sequence numbers skipped upstream.
@@ -193,6 +194,7 @@ impl InputTracker {
             proposal_for_task: false,
             joint_history: [(0, 0); JOINT_STATE_HISTORY],
             joint_history_next: 0,
+            joint_run_start_ns: 0,
             rejected_total: [0; REJECT_REASON_COUNT],
             sequence_gaps_total: 0,
             joint_states_received_total: 0,
@@ -246,6 +248,10 @@ impl InputTracker {
         match verdict {
             Ok(gap) => {
                 self.sequence_gaps_total = self.sequence_gaps_total.saturating_add(gap);
+                // A restarted driver counts from 1 again: its earlier states are another run.
+                if state.sequence < self.joint_stream.last_sequence {
+                    self.joint_run_start_ns = state.timestamp_ns;
+                }
                 self.joint_stream.commit(state.sequence, state.timestamp_ns);
                 self.joint_history[self.joint_history_next] = (state.sequence, state.timestamp_ns);
                 self.joint_history_next = (self.joint_history_next + 1) % JOINT_STATE_HISTORY;
@@ -325,15 +331,37 @@ impl InputTracker {
         }
     }
 
-    /// When the joint state `sequence` was measured, if it is among the last
-    /// [`JOINT_STATE_HISTORY`] accepted (the newest such, as a restarted publisher counts from
-    /// 1 again).
+    /// When the joint state `sequence` was measured: its own timestamp if it is among the last
+    /// [`JOINT_STATE_HISTORY`] accepted, else interpolated between the accepted states around
+    /// it (dgvd's subscriber keeps only the newest few of a fast driver's states per cycle, so
+    /// a proposal may name one it never received). At or past the newest: the newest's time.
+    /// `None` when it is older than every remembered state of the driver's current run.
     fn joint_state_time_ns(&self, sequence: u64) -> Option<u64> {
-        self.joint_history
-            .iter()
-            .filter(|&&(seq, ts)| seq == sequence && ts != 0)
-            .map(|&(_, ts)| ts)
-            .max()
+        let newest = (
+            self.joint_stream.last_sequence,
+            self.joint_stream.last_timestamp_ns,
+        );
+        if sequence >= newest.0 {
+            return Some(newest.1);
+        }
+        let (mut below, mut above): (Option<(u64, u64)>, Option<(u64, u64)>) = (None, None);
+        for &(seq, ts) in &self.joint_history {
+            if ts == 0 || ts < self.joint_run_start_ns || seq > newest.0 {
+                continue;
+            }
+            if seq == sequence {
+                return Some(ts);
+            }
+            if seq < sequence && below.is_none_or(|b| seq > b.0) {
+                below = Some((seq, ts));
+            }
+            if seq > sequence && above.is_none_or(|a| seq < a.0) {
+                above = Some((seq, ts));
+            }
+        }
+        let ((s0, t0), (s1, t1)) = (below?, above?);
+        let w = (sequence - s0) as f64 / (s1 - s0) as f64;
+        Some(t0 + (w * t1.saturating_sub(t0) as f64) as u64)
     }
 
     /// The newest proposal of the running task, placed in time against the newest joint state

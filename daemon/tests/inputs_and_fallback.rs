@@ -342,3 +342,55 @@ fn a_hold_that_began_beyond_the_position_box_keeps_the_arm_at_the_box() {
         );
     }
 }
+
+fn proposal_from(joint_state_sequence: u64, sequence: u64, timestamp_ns: u64) -> dgv_ipc::ActionProposal {
+    let mut p = dgv_ipc::ActionProposal::zeroed();
+    p.sequence = sequence;
+    p.timestamp_ns = timestamp_ns;
+    p.joint_state_sequence = joint_state_sequence;
+    p.step_period_ns = 50 * MS;
+    p.horizon = 8;
+    p
+}
+
+#[test]
+fn a_proposal_from_a_joint_state_dgvd_never_received_is_placed_in_time_between_its_neighbours() {
+    let (mut inputs, _) = tracker();
+    let t0 = 1_000 * MS;
+    inputs
+        .offer_task_command(&command(TaskCommandKind::Start, 1, t0), t0)
+        .unwrap();
+    // A 1 kHz driver; dgvd received only every 10th state (its subscriber keeps the newest).
+    for k in (10..=300u64).step_by(10) {
+        inputs
+            .offer_joint_state(&state(k, t0 + k * MS), t0 + k * MS)
+            .unwrap();
+    }
+    let now = t0 + 300 * MS;
+    // Computed from state 155 (never received): 145 ms before the newest → 3 steps elapsed.
+    inputs.offer_proposal(&proposal_from(155, 1, now), now).unwrap();
+    let usable = inputs.usable_proposal(now).unwrap();
+    assert_eq!(usable.elapsed_steps, 3);
+    // From a state older than any dgvd remembers of this run: outdated.
+    inputs
+        .offer_proposal(&proposal_from(3, 2, now + 1), now + 1)
+        .unwrap();
+    assert_eq!(
+        inputs.usable_proposal(now + 1).unwrap_err(),
+        dgv_ipc::StatusReason::ProposalOutdated
+    );
+    // A restarted driver counts from 1 again; its state 5 is not the old run's.
+    for k in 1..=5u64 {
+        let t = now + 10 * MS + k * MS;
+        inputs.offer_joint_state(&state(k, t), t).unwrap();
+    }
+    let later = now + 20 * MS;
+    inputs.offer_proposal(&proposal_from(5, 3, later), later).unwrap();
+    assert_eq!(inputs.usable_proposal(later).unwrap().elapsed_steps, 0);
+    // Too old a proposal holds as stale.
+    let much_later = later + 300 * MS;
+    assert_eq!(
+        inputs.usable_proposal(much_later).unwrap_err(),
+        dgv_ipc::StatusReason::ProposalStale
+    );
+}

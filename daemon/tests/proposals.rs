@@ -111,8 +111,8 @@ fn dgvd_executes_proposals_holds_when_they_go_stale_and_rejects_bad_ones() {
     let mut last_diagnostics = Diagnostics::zeroed();
     let start = Instant::now();
     // Phase 0 (0–1.5 s): a fresh proposal from every joint state. Phase 1 (1.5–2.2 s): the
-    // policy stops. Phase 2 (2.2–2.9 s): it proposes from a joint state dgvd never saw, and
-    // once a proposal with horizon 0.
+    // policy stops. Phase 2 (2.2–2.9 s): it proposes from a joint state dgvd no longer knows,
+    // and now and then a proposal with horizon 0.
     while start.elapsed() < Duration::from_millis(2900) {
         let phase = match start.elapsed().as_millis() {
             0..1500 => 0,
@@ -145,7 +145,8 @@ fn dgvd_executes_proposals_holds_when_they_go_stale_and_rejects_bad_ones() {
             }
             2 => {
                 proposal_sequence += 1;
-                let mut p = proposal(proposal_sequence, sequence + 1_000_000);
+                // From joint state 1, older than every state dgvd still remembers.
+                let mut p = proposal(proposal_sequence, 1);
                 if proposal_sequence % 10 == 0 || bad_sent < 3 {
                     p.horizon = 0;
                     bad_sent += 1;

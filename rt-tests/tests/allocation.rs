@@ -328,7 +328,7 @@ fn the_proposal_path_allocates_nothing_over_10000_cycles() {
         .map(|k| {
             let t = t0 + k * PERIOD_NS;
             // The driver tracks the joint state's own position as its commanded point; every
-            // 100th cycle the policy's proposal refers to a joint state dgvd never saw.
+            // 100th cycle the policy's proposal refers to a joint state dgvd has not received.
             let mut js = joint_state(k, t);
             js.commanded_position_rad = js.position_rad;
             js.commanded_valid = [1, 1];
