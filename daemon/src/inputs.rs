@@ -344,7 +344,9 @@ impl InputTracker {
         if sequence >= newest.0 {
             return Some(newest.1);
         }
-        let (mut below, mut above): (Option<(u64, u64)>, Option<(u64, u64)>) = (None, None);
+        // (sequence, timestamp) of the nearest remembered states before and after it.
+        let mut below: Option<(u64, u64)> = None;
+        let mut above: Option<(u64, u64)> = None;
         for &(seq, ts) in &self.joint_history {
             if ts == 0 || ts < self.joint_run_start_ns || seq > newest.0 {
                 continue;
