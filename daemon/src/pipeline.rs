@@ -112,12 +112,10 @@ pub fn parameterize_checked(
 ) -> Result<usize, PlanRefusal> {
     let mut refusal = None;
     for m in (1..=max_steps.min(safety.steps())).rev() {
-        let plan = timing
+        let takeover = timing
             .along_chunk(start, safety.targets(), m, period_s, out)
             .map_err(PlanRefusal::Ruckig)?;
-        match check_commanded(safety, timing, check, &plan.takeover, objects, out)
-            .map_err(PlanRefusal::Ruckig)?
-        {
+        match check_commanded(safety, timing, check, &takeover, objects, out).map_err(PlanRefusal::Ruckig)? {
             None => return Ok(m),
             Some(reason) => {
                 if refusal.is_none() {

@@ -63,17 +63,6 @@ impl PlanStart {
     }
 }
 
-/// What [`TimeParameterizer::along_chunk`] wrote.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ChunkPlan {
-    /// The planned state one planning period in, where the next cycle takes over.
-    pub takeover: PlanStart,
-    /// Chunk steps that the limits did not let the plan reach in their period.
-    pub lagged_steps: usize,
-    /// The message ends before the brake reaches standstill (it did not fit).
-    pub brake_truncated: bool,
-}
-
 /// The velocity a chunk is passed through at is kept to this fraction of the limit (ruckig
 /// needs room to reach it exactly).
 pub const THROUGH_VELOCITY_FRACTION: f64 = 0.98;
@@ -107,33 +96,23 @@ impl TimeParameterizer {
         self
     }
 
-    /// Input from the state (`position`, `velocity`, `acceleration`) with the joint limits.
-    fn input_from(
-        &self,
-        position: &[f64; JOINT_COUNT],
-        velocity: &[f64; JOINT_COUNT],
-        acceleration: &[f64; JOINT_COUNT],
-    ) -> RuckigInput<JOINT_COUNT> {
+    /// Input from the state `from` with the joint limits.
+    fn input_from(&self, from: &PlanStart) -> RuckigInput<JOINT_COUNT> {
         let l = &self.limits;
         let mut input = RuckigInput::at_rest(
-            position,
+            &from.position_rad,
             &l.velocity_max_rad_s,
             &l.acceleration_max_rad_s2,
             &l.jerk_max_rad_s3,
         );
-        input.current_velocity = *velocity;
-        input.current_acceleration = *acceleration;
+        input.current_velocity = from.velocity_rad_s;
+        input.current_acceleration = from.acceleration_rad_s2;
         input
     }
 
-    /// Input braking from that state to standstill, each joint as fast as it can.
-    fn brake_input(
-        &self,
-        position: &[f64; JOINT_COUNT],
-        velocity: &[f64; JOINT_COUNT],
-        acceleration: &[f64; JOINT_COUNT],
-    ) -> RuckigInput<JOINT_COUNT> {
-        let mut input = self.input_from(position, velocity, acceleration);
+    /// Input braking from `from` to standstill, each joint as fast as it can.
+    fn brake_input(&self, from: &PlanStart) -> RuckigInput<JOINT_COUNT> {
+        let mut input = self.input_from(from);
         input.control_interface = ControlInterface::Velocity as i32;
         input.synchronization = Synchronization::None as i32;
         input
@@ -148,11 +127,7 @@ impl TimeParameterizer {
         min_duration_s: f64,
         out: &mut ActionIncrements,
     ) -> Result<f64, RuckigResult> {
-        let mut input = self.input_from(
-            &measured.position_rad,
-            &measured.velocity_rad_s,
-            &[0.0; JOINT_COUNT],
-        );
+        let mut input = self.input_from(&PlanStart::measured(measured));
         input.target_position = *target_rad;
         input.minimum_duration = min_duration_s;
         self.plan_and_sample(&input, measured, out)
@@ -164,7 +139,7 @@ impl TimeParameterizer {
     /// after the chunk's last step), then brakes to standstill in the rest of the message
     /// (as many samples as it holds). A step the limits do not allow in `period_s` is not
     /// reached: the plan takes the state ruckig reaches at the step's time and goes on from
-    /// there (counted in `lagged_steps`).
+    /// there. Returns the planned state one period in, where the next cycle takes over.
     pub fn along_chunk(
         &mut self,
         start: &PlanStart,
@@ -172,7 +147,7 @@ impl TimeParameterizer {
         steps: usize,
         period_s: f64,
         out: &mut ActionIncrements,
-    ) -> Result<ChunkPlan, RuckigResult> {
+    ) -> Result<PlanStart, RuckigResult> {
         let steps = steps.min(targets_rad.len());
         let per_step = ((period_s / self.sample_period_s).round() as usize).max(1);
         let capacity = self.chunk_samples.min(out.position_increment_rad.len());
@@ -180,22 +155,14 @@ impl TimeParameterizer {
         let mut previous = start.position_rad;
         let mut written = 0;
         let mut state = *start;
-        let mut plan = ChunkPlan {
-            takeover: *start,
-            lagged_steps: 0,
-            brake_truncated: false,
-        };
+        let mut takeover = *start;
         for k in 0..steps {
             let before = if k == 0 {
                 start.position_rad
             } else {
                 targets_rad[k - 1]
             };
-            let mut input = self.input_from(
-                &state.position_rad,
-                &state.velocity_rad_s,
-                &state.acceleration_rad_s2,
-            );
+            let mut input = self.input_from(&state);
             input.target_position = targets_rad[k];
             if let Some(after) = targets_rad.get(k + 1) {
                 for j in 0..JOINT_COUNT {
@@ -205,47 +172,27 @@ impl TimeParameterizer {
                 }
             }
             input.minimum_duration = period_s;
-            let (result, duration) = self.otg.calculate(&input);
+            let (result, _) = self.otg.calculate(&input);
             if !result.is_ok() {
                 return Err(result);
             }
-            if duration > period_s + 0.5 * self.sample_period_s {
-                plan.lagged_steps += 1;
-            }
-            for i in 1..=per_step {
-                if written == capacity {
-                    break;
-                }
+            for i in 1..=per_step.min(capacity - written) {
                 let t = if i == per_step {
                     period_s
                 } else {
                     i as f64 * self.sample_period_s
                 };
                 let (p, v, _) = self.otg.at_time(t);
-                for j in 0..JOINT_COUNT {
-                    out.position_increment_rad[written][j] = p[j] - previous[j];
-                }
-                out.velocity_rad_s[written] = v;
-                previous = p;
+                write_sample(out, written, &mut previous, &p, &v);
                 written += 1;
             }
-            let (p, v, a) = self.otg.at_time(period_s);
-            state = PlanStart {
-                position_rad: p,
-                velocity_rad_s: v,
-                acceleration_rad_s2: a,
-            };
+            state = self.state_at(period_s);
             if k == 0 {
-                plan.takeover = state;
+                takeover = state;
             }
         }
         // The brake, so that a driver that gets no further message comes to rest.
-        let input = self.brake_input(
-            &state.position_rad,
-            &state.velocity_rad_s,
-            &state.acceleration_rad_s2,
-        );
-        let (result, duration) = self.otg.calculate(&input);
+        let (result, duration) = self.otg.calculate(&self.brake_input(&state));
         if !result.is_ok() {
             return Err(result);
         }
@@ -253,16 +200,12 @@ impl TimeParameterizer {
         while t < duration && written < capacity {
             t += self.sample_period_s;
             let (p, v, _) = self.otg.at_time(t.min(duration));
-            for j in 0..JOINT_COUNT {
-                out.position_increment_rad[written][j] = p[j] - previous[j];
-            }
-            out.velocity_rad_s[written] = if t >= duration { [0.0; JOINT_COUNT] } else { v };
-            previous = p;
+            let v = if t >= duration { [0.0; JOINT_COUNT] } else { v };
+            write_sample(out, written, &mut previous, &p, &v);
             written += 1;
         }
-        plan.brake_truncated = t < duration;
         out.sample_count = written as u32;
-        Ok(plan)
+        Ok(takeover)
     }
 
     /// The planned state of the last trajectory (a plan, a brake or a brake path) at `time_s`.
@@ -277,11 +220,7 @@ impl TimeParameterizer {
 
     /// Brakes from the measured velocity to standstill, each joint as fast as it can.
     pub fn brake(&mut self, measured: &JointState, out: &mut ActionIncrements) -> Result<f64, RuckigResult> {
-        let input = self.brake_input(
-            &measured.position_rad,
-            &measured.velocity_rad_s,
-            &[0.0; JOINT_COUNT],
-        );
+        let input = self.brake_input(&PlanStart::measured(measured));
         self.plan_and_sample(&input, measured, out)
     }
 
@@ -308,12 +247,7 @@ impl TimeParameterizer {
         if path.is_empty() {
             return Ok(0);
         }
-        let input = self.brake_input(
-            &from.position_rad,
-            &from.velocity_rad_s,
-            &from.acceleration_rad_s2,
-        );
-        let (result, duration) = self.otg.calculate(&input);
+        let (result, duration) = self.otg.calculate(&self.brake_input(from));
         if !result.is_ok() {
             return Err(result);
         }
@@ -350,15 +284,27 @@ impl TimeParameterizer {
         let n = self.samples.min(out.position_increment_rad.len());
         for k in 0..n {
             let (p, v, _) = self.otg.at_time((k + 1) as f64 * self.sample_period_s);
-            for j in 0..JOINT_COUNT {
-                out.position_increment_rad[k][j] = p[j] - previous[j];
-            }
-            out.velocity_rad_s[k] = v;
-            previous = p;
+            write_sample(out, k, &mut previous, &p, &v);
         }
         out.sample_count = n as u32;
         Ok(duration)
     }
+}
+
+/// Writes sample `k` of `out` (position `p`, velocity `v`) as the increment from `previous`,
+/// which becomes `p`.
+fn write_sample(
+    out: &mut ActionIncrements,
+    k: usize,
+    previous: &mut [f64; JOINT_COUNT],
+    p: &[f64; JOINT_COUNT],
+    v: &[f64; JOINT_COUNT],
+) {
+    for j in 0..JOINT_COUNT {
+        out.position_increment_rad[k][j] = p[j] - previous[j];
+    }
+    out.velocity_rad_s[k] = *v;
+    *previous = *p;
 }
 
 /// The absolute configurations `out` commands, every `stride`-th sample and the last one,

@@ -26,7 +26,6 @@ import subprocess
 import sys
 import tempfile
 import time
-import types
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 # DGV_BIN_DIR: run dgvd and dgv from a copy (a long run is then not disturbed by a rebuild).
@@ -92,10 +91,8 @@ def worker(jobs, results, worker_id, common):
                 namespace = f"bench{os.getpid()}_{len(daemons)}"
                 daemons[c["model"]] = start_dgvd(c["model"], namespace, simenv.robot_urdf(job["task"], job["layout"]))
                 ports[c["model"]] = bridge.Ports(namespace)
-            args = types.SimpleNamespace(task=job["task"], layout=job["layout"], max_steps=common["max_steps"],
-                                         noise_m=common["noise_m"], perturb=job["perturb"], obstacle=job["obstacle"],
-                                         driver=c["driver"],
-                                         increment_timeout_s=0.5)
+            args = bridge.episode_args(job["task"], job["layout"], c["driver"], perturb=job["perturb"],
+                                       obstacle=job["obstacle"], max_steps=common["max_steps"], noise_m=common["noise_m"])
             p = ports[c["model"]]
             recorder = None
             if common["record"] and p is not None:

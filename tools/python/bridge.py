@@ -19,12 +19,13 @@ import argparse
 import json
 import sys
 import time
+import types
 
 import numpy as np
 
 import dgv_ipc
 from dgv_sim import env as simenv
-from dgv_sim.driver import TrajectoryDriver, chunk_towards, local_message
+from dgv_sim.driver import TrajectoryDriver, chunk_towards, expert_step, local_message
 from dgv_sim.expert import HandoverExpert, LiftExpert, PegInHoleExpert, TransportExpert
 from dgv_sim.perception import PerceptionEmulator, PerceptionSettings
 from dgv_sim.perturb import ObstacleEvents, displace_target, target_joint
@@ -160,6 +161,15 @@ SAFETY_REASONS = ("position_limit", "velocity_limit", "acceleration_limit", "jer
                   "inter_arm_collision", "object_collision", "non_finite_output")
 
 
+def episode_args(task, layout, driver, perturb=False, obstacle=False, max_steps=None, noise_m=0.005,
+                 label_with_expert=False, mix=0.0, increment_timeout_s=0.5):
+    """The settings `run_episode` reads (what this script's command line gives it), for tools
+    that run episodes in their own process (benchmark.py, record_demos.py)."""
+    return types.SimpleNamespace(task=task, layout=layout, driver=driver, perturb=perturb, obstacle=obstacle,
+                                 max_steps=max_steps or simenv.DEFAULT_MAX_STEPS[task], noise_m=noise_m,
+                                 label_with_expert=label_with_expert, mix=mix, increment_timeout_s=increment_timeout_s)
+
+
 def run_episode(args, ports, episode, seed):
     rng = np.random.default_rng(seed)
     with_obstacle = getattr(args, "obstacle", False)
@@ -205,48 +215,38 @@ def run_episode(args, ports, episode, seed):
         joint_sequence += 1
         start = driver.commanded
         label = None
-        if expert is not None and ports is None:
+        if ports is None:
             # --no-ipc: the expert's chunk executed without dgvd (developing an expert).
-            q_target, gripper = expert.act()
-            steps = chunk_towards(q_target, start, PROPOSAL_HORIZON, PERIOD_S)
-            driver.accept(start[0], *local_message(start, steps, PERIOD_S), 0.001)
+            expert_step(driver, expert, PROPOSAL_HORIZON, PERIOD_S)
+        else:
+            if expert is not None:
+                q_target, expert_gripper = expert.act()
+                ports.send_proposal(joint_sequence, chunk_towards(q_target, start, PROPOSAL_HORIZON, PERIOD_S),
+                                    expert_gripper)
+            elif labeller is not None:
+                q_target, label_gripper = labeller.act()
+                label = (chunk_towards(q_target, start, PROPOSAL_HORIZON, PERIOD_S), label_gripper)
+            ports.joint_state.send_copy(joint_state_message(env, joint_sequence, start))
+            ports.priors.send_copy(perception.observe())
+            inc = ports.wait_increments(joint_sequence, args.increment_timeout_s)
+            if label is not None and rng.random() < mix:
+                driver.accept(start[0], *local_message(start, label[0], PERIOD_S), 0.001)
+                gripper = label[1]
+                stats["expert_steps"] = stats.get("expert_steps", 0) + 1
+            elif inc is None:
+                stats["missed_increments"] += 1
+            else:
+                key = f"{inc['status']}/{inc['reason']}"
+                stats["statuses"][key] = stats["statuses"].get(key, 0) + 1
+                stats["planned_from_measured"] += bool(inc["flags"] & dgv_ipc.FLAG_PLAN_FROM_MEASURED)
+                driver.accept(inc["start"], inc["increments"], inc["velocities"], inc["period_ns"] * 1e-9)
+                gripper = inc["gripper"]
             driver.step(gripper)
-            stats["steps"] = step + 1
-            stats["step_ms"].append((time.monotonic() - t_step) * 1e3)
-            for stage, now in simenv.task_stages(env, args.task).items():
-                stages[stage] = stages.get(stage, False) or bool(now)
-            if env._check_success():
-                stats["success"] = True
-                break
-            continue
-        if expert is not None:
-            q_target, expert_gripper = expert.act()
-            ports.send_proposal(joint_sequence, chunk_towards(q_target, start, PROPOSAL_HORIZON, PERIOD_S),
-                                expert_gripper)
-        elif labeller is not None:
-            q_target, label_gripper = labeller.act()
-            label = (chunk_towards(q_target, start, PROPOSAL_HORIZON, PERIOD_S), label_gripper)
-        ports.joint_state.send_copy(joint_state_message(env, joint_sequence, start))
-        ports.priors.send_copy(perception.observe())
-        inc = ports.wait_increments(joint_sequence, args.increment_timeout_s)
-        if label is not None and rng.random() < mix:
-            driver.accept(start[0], *local_message(start, label[0], PERIOD_S), 0.001)
-            gripper = label[1]
-            stats["expert_steps"] = stats.get("expert_steps", 0) + 1
-        elif inc is None:
-            stats["missed_increments"] += 1
-        else:
-            key = f"{inc['status']}/{inc['reason']}"
-            stats["statuses"][key] = stats["statuses"].get(key, 0) + 1
-            stats["planned_from_measured"] += bool(inc["flags"] & dgv_ipc.FLAG_PLAN_FROM_MEASURED)
-            driver.accept(inc["start"], inc["increments"], inc["velocities"], inc["period_ns"] * 1e-9)
-            gripper = inc["gripper"]
-        driver.step(gripper)
-        if label is not None:
-            ports.publish_applied(joint_sequence, start[0], label[0][0], label[1], task_id)
-        else:
-            ports.publish_applied(joint_sequence, start[0], driver.commanded[0] - start[0], gripper, task_id)
-        ports.drain_diagnostics()
+            if label is not None:
+                ports.publish_applied(joint_sequence, start[0], label[0][0], label[1], task_id)
+            else:
+                ports.publish_applied(joint_sequence, start[0], driver.commanded[0] - start[0], gripper, task_id)
+            ports.drain_diagnostics()
         for stage, now in simenv.task_stages(env, args.task).items():
             stages[stage] = stages.get(stage, False) or bool(now)
         stats["steps"] = step + 1

@@ -25,7 +25,6 @@ import signal
 import subprocess
 import sys
 import time
-import types
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 DGV = ROOT / "target" / "release" / "dgv"
@@ -75,11 +74,9 @@ def main():
                                             "--meta", f"driver={driver}"]),
                                     stderr=subprocess.DEVNULL)
         time.sleep(0.3)
-        episode = types.SimpleNamespace(
-            driver="dgvd" if args.model else "expert", label_with_expert=bool(args.model), mix=args.mix,
-            task=args.task, layout=args.layout, max_steps=simenv.DEFAULT_MAX_STEPS[args.task],
-            perturb=not args.no_perturb and args.task in PERTURBED_TASKS, obstacle=args.obstacle, noise_m=0.005,
-            increment_timeout_s=0.5)
+        episode = bridge.episode_args(args.task, args.layout, "dgvd" if args.model else "expert",
+                                      perturb=not args.no_perturb and args.task in PERTURBED_TASKS,
+                                      obstacle=args.obstacle, label_with_expert=bool(args.model), mix=args.mix)
         try:
             result, failure = bridge.run_episode(episode, ports, 0, seed), None
         except Exception as e:  # noqa: BLE001 — reported per episode, the run goes on
