@@ -188,9 +188,14 @@ class HandoverExpert:
 
     APPROACH_HEIGHT = 0.08
     GRASP_OFFSET_M = 0.055  # each grasp's distance from the handle centre, along the handle
+    # ... at most: robosuite draws handles 0.10–0.25 m long, and a finger pad needs this much
+    # handle between its centre and the handle's end.
+    HANDLE_END_CLEARANCE_M = 0.012
     HANDOVER_HEIGHT_M = 0.22  # handle above the table top
     RETREAT_M = 0.12
-    MIN_HELD_WIDTH_M = 0.03  # the handle is 0.04 m thick
+    # Fingers that closed this much narrower than the handle (robosuite draws it 0.03–0.04 m
+    # thick) caught an edge or nothing.
+    HELD_WIDTH_SLACK_M = 0.008
     # Arm 1 takes the handle with its hand leaning back towards itself by this much (about
     # the horizontal axis across the handle): top-down grasps 0.11 m apart would put the two
     # wrists side by side, inside dgvd's inter-arm margin.
@@ -202,6 +207,8 @@ class HandoverExpert:
     def __init__(self, env):
         self.env = env
         self.head_geom = env.sim.model.geom_name2id("hammer_head")
+        self.grasp_offset_m = min(self.GRASP_OFFSET_M, env.hammer.handle_length / 2 - self.HANDLE_END_CLEARANCE_M)
+        self.min_held_width_m = 2 * env.hammer.handle_radius - self.HELD_WIDTH_SLACK_M
         self.reset()
 
     def reset(self):
@@ -218,23 +225,33 @@ class HandoverExpert:
         self.carry_mat = None
 
     def handle_frame(self):
-        """Handle centre and the horizontal unit vector along the handle, signed to point from
-        arm 0's end of the handle to arm 1's."""
+        """Handle centre, the unit vector along the handle and its horizontal part (unit),
+        both signed to point from arm 0's end of the handle to arm 1's."""
         centre = np.array(self.env._handle_xpos)
         head = np.array(self.env.sim.data.geom_xpos[self.head_geom])
-        u = head - centre
-        u[2] = 0.0
+        axis = head - centre
+        axis /= np.linalg.norm(axis) + 1e-9
+        u = np.array([axis[0], axis[1], 0.0])
         u /= np.linalg.norm(u) + 1e-9
-        return centre, (u if u @ self.towards_arm1 > 0 else -u)
+        sign = 1.0 if u @ self.towards_arm1 > 0 else -1.0
+        return centre, sign * axis, sign * u
 
     def grasp_points(self):
-        centre, u = self.handle_frame()
-        return centre - self.GRASP_OFFSET_M * u, centre + self.GRASP_OFFSET_M * u, u
+        """Both grasp points, on the handle's axis (a carried hammer hangs tilted in arm 0's
+        hand), and the handle's horizontal direction."""
+        centre, axis, u = self.handle_frame()
+        return centre - self.grasp_offset_m * axis, centre + self.grasp_offset_m * axis, u
+
+    def holds(self, arm):
+        """Arm `arm`'s fingers closed on the handle (not past it) with its hand at the handle."""
+        centre = np.array(self.env._handle_xpos)
+        near = np.linalg.norm(eef_pos(self.env, arm) - centre) < self.env.hammer.handle_length / 2 + 0.03
+        return near and simenv.gripper_widths(self.env)[arm] >= self.min_held_width_m
 
     def handover_point(self):
         """Where arm 0 brings its grasp point: the handle centred between the arms."""
         table_z = self.env.sim.data.site_xpos[self.env.table_top_id][2]
-        mid = 0.5 * (self.rest[0] + self.rest[1]) - self.GRASP_OFFSET_M * self.towards_arm1
+        mid = 0.5 * (self.rest[0] + self.rest[1]) - self.grasp_offset_m * self.towards_arm1
         return np.array([mid[0], mid[1], table_z + self.HANDOVER_HEIGHT_M])
 
     def _set(self, phase):
@@ -295,7 +312,7 @@ class HandoverExpert:
             dq, e = ik_step(env, i, targets[i], mats[i])
             q_target[7 * i : 7 * i + 7] += dq
             errors.append(e)
-        held = np.linalg.norm(eef_pos(env, 0) - g0) < 0.05
+        held = self.holds(0)
         if p == "approach" and (errors[0] < 0.01 or self.phase_steps > 80):
             self._set("descend")
         elif p == "descend" and (errors[0] < 0.008 or self.phase_steps > 40):
@@ -313,7 +330,7 @@ class HandoverExpert:
         elif p == "take" and self.phase_steps > 14:
             # Fingers that closed well below the handle's width caught an edge or nothing:
             # open and take it again rather than let arm 0 drop the hammer.
-            missed = simenv.gripper_widths(env)[1] < self.MIN_HELD_WIDTH_M
+            missed = not self.holds(1)
             self._set("carry" if missed and self.regrasps < 3 else "release")
             self.regrasps += int(missed)
         elif p == "release" and self.phase_steps > 8:
