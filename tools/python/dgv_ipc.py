@@ -247,3 +247,34 @@ def publisher(node, namespace: str, message_type, topic=None):
 def subscriber(node, namespace: str, message_type, topic=None):
     """A subscriber of ``message_type`` on ``<namespace>/<topic>``, with the contract's QoS."""
     return _service(node, namespace, message_type, topic).subscriber_builder().create()
+
+
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+
+
+def recorded_messages(path, topics=None, warn=True):
+    """`(topic, log_time_ns, data)` of each message of a recording (`dgv record`), in file
+    order, optionally only of `topics`. A file that lost its end (a killed recorder) is read up
+    to its last complete chunk — never a torn record — and says so on stderr."""
+    import sys
+
+    from mcap.reader import NonSeekingReader
+
+    with open(path, "rb") as f:
+        f.seek(0, 2)
+        size = f.tell()
+        f.seek(max(0, size - len(MCAP_MAGIC)))
+        complete = size >= 2 * len(MCAP_MAGIC) and f.read() == MCAP_MAGIC
+        f.seek(0)
+        salvaged = 0
+        try:
+            for _, channel, message in NonSeekingReader(f, validate_crcs=True).iter_messages(
+                    topics=topics, log_time_order=False):
+                salvaged += 1
+                yield channel.topic, message.log_time, message.data
+        except Exception as e:  # the mcap reader's errors for a file that ends mid-record
+            if complete:
+                raise
+            if warn:
+                print(f"{path}: the recording was truncated ({size} bytes, no end): salvaged {salvaged} "
+                      f"messages, up to its last complete chunk ({type(e).__name__})", file=sys.stderr)

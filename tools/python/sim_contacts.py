@@ -75,12 +75,9 @@ class ContactProbe:
 
 
 def joint_states(path):
-    """The JointState messages of one recording."""
-    from mcap.reader import make_reader
-
-    with open(path, "rb") as f:
-        for _, _, message in make_reader(f).iter_messages(topics=["joint_state"]):
-            yield dgv_ipc.JointState.from_buffer_copy(message.data)
+    """The JointState messages of one recording (a truncated one up to its last complete chunk)."""
+    for _, _, data in dgv_ipc.recorded_messages(path, topics=["joint_state"]):
+        yield dgv_ipc.JointState.from_buffer_copy(data)
 
 
 def main():

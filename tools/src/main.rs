@@ -70,8 +70,12 @@ enum Command {
     /// Record every topic into one MCAP file (until SIGINT/SIGTERM or --duration-s).
     Record {
         /// Output file (.mcap).
-        #[arg(long)]
-        out: PathBuf,
+        #[arg(long, required_unless_present = "recover")]
+        out: Option<PathBuf>,
+        /// Rewrite a recording that lost its end (killed recorder) as a complete file: every
+        /// message up to its last complete chunk, with a summary and index. Records nothing.
+        #[arg(long, num_args = 2, value_names = ["IN", "OUT"], conflicts_with_all = ["out", "duration_s", "meta", "meta_file"])]
+        recover: Vec<PathBuf>,
         /// Stop after this many seconds.
         #[arg(long)]
         duration_s: Option<f64>,
@@ -79,7 +83,7 @@ enum Command {
         #[arg(long)]
         meta: Vec<String>,
         /// A JSON object of episode metadata, read when recording stops (the bridge writes
-        /// the outcome there).
+        /// the outcome there). The `--meta` pairs are written at the start, these at the end.
         #[arg(long)]
         meta_file: Option<PathBuf>,
     },
@@ -878,7 +882,14 @@ fn record(
     let dg: Subscriber<ipc::Service, Diagnostics, ()> = open_subscriber(&node, &names.diagnostics)?;
     let ap: Subscriber<ipc::Service, ActionIncrements, ()> = open_subscriber(&node, &names.applied_actions)?;
     let pp: Subscriber<ipc::Service, ActionProposal, ()> = open_subscriber(&node, &names.action_proposal)?;
-    let mut recorder = recording::Recorder::create(out)?;
+    let mut metadata = std::collections::BTreeMap::new();
+    for kv in meta {
+        let (k, v) = kv
+            .split_once('=')
+            .ok_or_else(|| format!("--meta `{kv}`: expected key=value"))?;
+        metadata.insert(k.to_owned(), v.to_owned());
+    }
+    let mut recorder = recording::Recorder::create(out, &metadata)?;
     let start = monotonic_ns();
     let mut counts = [0u64; 7];
     macro_rules! drain {
@@ -902,12 +913,6 @@ fn record(
         std::thread::sleep(Duration::from_micros(200));
     }
     let mut metadata = std::collections::BTreeMap::new();
-    for kv in meta {
-        let (k, v) = kv
-            .split_once('=')
-            .ok_or_else(|| format!("--meta `{kv}`: expected key=value"))?;
-        metadata.insert(k.to_owned(), v.to_owned());
-    }
     if let Some(path) = meta_file {
         if let Ok(text) = std::fs::read_to_string(path) {
             let map: std::collections::BTreeMap<String, serde_json::Value> =
@@ -923,8 +928,27 @@ fn record(
     Ok(())
 }
 
+fn recover_recording(input: &std::path::Path, output: &std::path::Path) -> Result<(), Error> {
+    let rec = recording::Recording::open(input)?;
+    rec.write_complete(output)?;
+    match rec.truncated {
+        Some(t) => eprintln!(
+            "dgv record --recover: {}: {t}; written complete → {}",
+            input.display(),
+            output.display()
+        ),
+        None => eprintln!(
+            "dgv record --recover: {} was complete ({} messages); rewritten → {}",
+            input.display(),
+            rec.messages.len(),
+            output.display()
+        ),
+    }
+    Ok(())
+}
+
 fn replay(names: &ServiceNames, file: &std::path::Path, topics: &[String], speed: f64) -> Result<(), Error> {
-    let rec = recording::Recording::open(file)?;
+    let rec = recording::Recording::open_reporting(file)?;
     let wanted: Vec<Topic> = topics.iter().map(|t| topic(t)).collect::<Result<_, _>>()?;
     let node = node()?;
     let js = open_publisher::<_, JointState>(&node, &names.joint_state)?;
@@ -1000,7 +1024,7 @@ fn describe_cycle(d: &Diagnostics) -> String {
 
 fn cycle_report(files: &[PathBuf], slowest: usize) -> Result<(), Error> {
     for file in files {
-        let rec = recording::Recording::open(file)?;
+        let rec = recording::Recording::open_reporting(file)?;
         let mut cycles: Vec<Diagnostics> = Vec::new();
         for m in rec.messages.iter().filter(|m| m.topic == Topic::Diagnostics) {
             cycles.push(m.decode().ok_or("bad diagnostics")?);
@@ -1132,7 +1156,7 @@ fn check_recordings(files: &[PathBuf], config: Option<&std::path::Path>) -> Resu
         .collect();
     let capsule_link = |c: usize| capsule_links[c].clone();
     for file in files {
-        let rec = recording::Recording::open(file)?;
+        let rec = recording::Recording::open_reporting(file)?;
         // The priors each message was planned with (by sequence number), as the pipeline
         // saw them: every object, targets included (the collision model lets the hand touch
         // those).
@@ -1356,10 +1380,15 @@ fn run(cli: Cli) -> Result<(), Error> {
         Command::CycleReport { files, slowest } => cycle_report(&files, slowest),
         Command::Record {
             out,
+            recover,
             duration_s,
             meta,
             meta_file,
-        } => record(&names()?, &out, duration_s, &meta, meta_file.as_deref()),
+        } => match (&recover[..], out) {
+            ([input, output], _) => recover_recording(input, output),
+            (_, Some(out)) => record(&names()?, &out, duration_s, &meta, meta_file.as_deref()),
+            _ => Err("dgv record: --out or --recover IN OUT".into()),
+        },
         Command::Replay { file, topics, speed } => replay(&names()?, &file, &topics, speed),
     }
 }

@@ -8,16 +8,27 @@
 //! `log_time` is when the recorder received the message (`CLOCK_MONOTONIC`, ns),
 //! `publish_time` the message's own timestamp.
 //!
+//! **Crash safety.** The recorder closes a chunk at least every [`FLUSH_INTERVAL_NS`] of log
+//! time and every [`CHUNK_SIZE_BYTES`], and hands each closed chunk to the disk (`fdatasync`),
+//! so a recorder that is killed loses at most the chunk in progress. The `episode` metadata
+//! known at the start is written first; the outcome, when there is one, in a second `episode`
+//! record at the end (a reader merges them in order). A file without its end (no footer
+//! magic) is read up to its last complete record: [`Recording::truncated`] says how much was
+//! salvaged, and a torn record is never read. [`Recording::write_complete`] rewrites it whole.
+//!
 //! ```
 //! use dgv_tools::recording::{Recorder, Recording};
 //! let path = std::env::temp_dir().join("dgv-doc-recording.mcap");
-//! let mut r = Recorder::create(&path).unwrap();
+//! let task = [("task".to_string(), "TwoArmLift".to_string())].into();
+//! let mut r = Recorder::create(&path, &task).unwrap();
 //! let mut js = dgv_ipc::JointState::zeroed();
 //! js.sequence = 7;
 //! r.write(dgv_ipc::Topic::JointState, &js, 1_000).unwrap();
-//! r.finish([("task".to_string(), "TwoArmLift".to_string())].into()).unwrap();
+//! r.finish([("success".to_string(), "true".to_string())].into()).unwrap();
 //! let rec = Recording::open(&path).unwrap();
 //! assert_eq!(rec.metadata["task"], "TwoArmLift");
+//! assert_eq!(rec.metadata["success"], "true");
+//! assert!(rec.truncated.is_none());
 //! let back: dgv_ipc::JointState = rec.messages[0].decode().unwrap();
 //! assert_eq!(back.sequence, 7);
 //! ```
@@ -25,7 +36,7 @@
 use std::collections::BTreeMap;
 use std::fmt;
 use std::fs::File;
-use std::io::BufWriter;
+use std::io::{BufWriter, Seek, SeekFrom, Write};
 use std::path::Path;
 
 use dgv_ipc::{
@@ -36,6 +47,10 @@ use dgv_ipc::{
 pub const MESSAGE_ENCODING: &str = "dgv-repr-c";
 /// Name of the episode metadata record.
 pub const EPISODE_METADATA: &str = "episode";
+/// The recorder closes and syncs a chunk at least this often (log time, ns).
+pub const FLUSH_INTERVAL_NS: u64 = 1_000_000_000;
+/// ... and when its uncompressed size passes this (bytes).
+pub const CHUNK_SIZE_BYTES: u64 = 1 << 20;
 
 /// A contract type that can be stored as its raw bytes.
 pub trait WireMessage: Copy + 'static {
@@ -136,11 +151,31 @@ impl From<mcap::McapError> for RecordingError {
     }
 }
 
+/// The file under the MCAP writer: a flush (the writer's, after each closed chunk) also
+/// hands the data to the disk.
+struct SyncedFile(File);
+
+impl Write for SyncedFile {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        self.0.write(buf)
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.0.sync_data()
+    }
+}
+
+impl Seek for SyncedFile {
+    fn seek(&mut self, pos: SeekFrom) -> std::io::Result<u64> {
+        self.0.seek(pos)
+    }
+}
+
 /// Writes one episode.
 pub struct Recorder {
-    writer: mcap::Writer<BufWriter<File>>,
+    writer: mcap::Writer<BufWriter<SyncedFile>>,
     channels: BTreeMap<&'static str, u16>,
     sequence: u32,
+    last_flush_ns: Option<u64>,
 }
 
 fn layout_json(type_name: &str) -> Vec<u8> {
@@ -168,9 +203,11 @@ fn layout_json(type_name: &str) -> Vec<u8> {
 }
 
 impl Recorder {
-    /// Creates `path` with one channel per topic.
-    pub fn create(path: &Path) -> Result<Self, RecordingError> {
-        let mut writer = mcap::Writer::new(BufWriter::new(File::create(path)?))?;
+    /// Creates `path` with one channel per topic and the episode metadata known at the start
+    /// (written at once).
+    pub fn create(path: &Path, metadata: &BTreeMap<String, String>) -> Result<Self, RecordingError> {
+        let options = mcap::WriteOptions::new().chunk_size(Some(CHUNK_SIZE_BYTES));
+        let mut writer = options.create(BufWriter::new(SyncedFile(File::create(path)?)))?;
         let mut channels = BTreeMap::new();
         for topic in Topic::ALL {
             let type_name = type_name_of(topic);
@@ -181,10 +218,18 @@ impl Recorder {
                 writer.add_channel(schema, topic.suffix(), MESSAGE_ENCODING, &metadata)?,
             );
         }
+        if !metadata.is_empty() {
+            writer.write_metadata(&mcap::records::Metadata {
+                name: EPISODE_METADATA.into(),
+                metadata: metadata.clone(),
+            })?;
+        }
+        writer.flush()?;
         Ok(Self {
             writer,
             channels,
             sequence: 0,
+            last_flush_ns: None,
         })
     }
 
@@ -201,25 +246,71 @@ impl Recorder {
                 T::type_name()
             )));
         }
+        self.write_bytes(topic, bytes_of(message), log_time_ns, message.timestamp_ns())
+    }
+
+    /// Appends a recorded message as it was.
+    pub fn write_recorded(&mut self, message: &RecordedMessage) -> Result<(), RecordingError> {
+        if message.data.len() != size_of_topic(message.topic) {
+            return Err(RecordingError::Contract(format!(
+                "a {}-byte message on `{}`",
+                message.data.len(),
+                message.topic
+            )));
+        }
+        self.write_bytes(
+            message.topic,
+            &message.data,
+            message.log_time_ns,
+            message.publish_time_ns,
+        )
+    }
+
+    fn write_bytes(
+        &mut self,
+        topic: Topic,
+        data: &[u8],
+        log_time_ns: u64,
+        publish_time_ns: u64,
+    ) -> Result<(), RecordingError> {
         self.sequence += 1;
         let header = mcap::records::MessageHeader {
             channel_id: self.channels[topic.suffix()],
             sequence: self.sequence,
             log_time: log_time_ns,
-            publish_time: message.timestamp_ns(),
+            publish_time: publish_time_ns,
         };
-        self.writer.write_to_known_channel(&header, bytes_of(message))?;
+        self.writer.write_to_known_channel(&header, data)?;
+        let last = *self.last_flush_ns.get_or_insert(log_time_ns);
+        if log_time_ns.saturating_sub(last) >= FLUSH_INTERVAL_NS {
+            self.writer.flush()?;
+            self.last_flush_ns = Some(log_time_ns);
+        }
         Ok(())
     }
 
-    /// Writes the episode metadata and closes the file.
+    /// Writes the episode's outcome metadata (when there is any) and closes the file.
     pub fn finish(mut self, metadata: BTreeMap<String, String>) -> Result<(), RecordingError> {
-        self.writer.write_metadata(&mcap::records::Metadata {
-            name: EPISODE_METADATA.into(),
-            metadata,
-        })?;
+        if !metadata.is_empty() {
+            self.writer.write_metadata(&mcap::records::Metadata {
+                name: EPISODE_METADATA.into(),
+                metadata,
+            })?;
+        }
         self.writer.finish()?;
+        self.writer.into_inner().flush()?;
         Ok(())
+    }
+}
+
+fn size_of_topic(topic: Topic) -> usize {
+    match topic {
+        Topic::JointState => size_of::<JointState>(),
+        Topic::PerceptionPriors => size_of::<PerceptionPriors>(),
+        Topic::TaskCommand => size_of::<TaskCommand>(),
+        Topic::ActionIncrements | Topic::AppliedActions => size_of::<ActionIncrements>(),
+        Topic::Diagnostics => size_of::<Diagnostics>(),
+        Topic::ActionProposal => size_of::<ActionProposal>(),
     }
 }
 
@@ -248,22 +339,72 @@ impl RecordedMessage {
     }
 }
 
+/// What was read of a file that lost its end (its recorder was killed, the disk filled).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Truncation {
+    /// Size of the file (bytes).
+    pub file_bytes: u64,
+    /// Messages salvaged (every complete chunk's).
+    pub salvaged_messages: usize,
+    /// Log time span of the salvaged messages (ns).
+    pub salvaged_span_ns: u64,
+}
+
+impl fmt::Display for Truncation {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "the recording was truncated ({} bytes, no end): salvaged {} messages over {:.1} s, up to its last complete chunk",
+            self.file_bytes,
+            self.salvaged_messages,
+            self.salvaged_span_ns as f64 * 1e-9
+        )
+    }
+}
+
 /// A whole recording in memory.
 #[derive(Debug, Clone)]
 pub struct Recording {
     /// Messages in log order.
     pub messages: Vec<RecordedMessage>,
-    /// The `episode` metadata.
+    /// The `episode` metadata (the records merged in file order).
     pub metadata: BTreeMap<String, String>,
+    /// `Some` when the file had lost its end and was read up to its last complete record.
+    pub truncated: Option<Truncation>,
 }
 
 impl Recording {
-    /// Reads and checks `path`.
+    /// Reads and checks `path`; a file without its end is salvaged (see [`Recording::truncated`]).
     pub fn open(path: &Path) -> Result<Self, RecordingError> {
-        let bytes = std::fs::read(path)?;
+        Self::from_bytes(&std::fs::read(path)?)
+    }
+
+    /// [`open`](Self::open) that prints the truncation, if any, on stderr (the command-line tools).
+    pub fn open_reporting(path: &Path) -> Result<Self, RecordingError> {
+        let recording = Self::open(path)?;
+        if let Some(t) = recording.truncated {
+            eprintln!("{}: {t}", path.display());
+        }
+        Ok(recording)
+    }
+
+    /// Reads and checks a recording's bytes.
+    pub fn from_bytes(bytes: &[u8]) -> Result<Self, RecordingError> {
+        // A complete file ends in the magic; any other error in it is an error. One without
+        // its end is read until its first incomplete record.
+        let complete = bytes.len() >= 2 * mcap::MAGIC.len() && bytes.ends_with(mcap::MAGIC);
+        let options = if complete {
+            enumset::EnumSet::empty()
+        } else {
+            enumset::EnumSet::only(mcap::read::Options::IgnoreEndMagic)
+        };
         let mut messages = Vec::new();
-        for message in mcap::MessageStream::new(&bytes)? {
-            let message = message?;
+        for message in mcap::MessageStream::new_with_options(bytes, options)? {
+            let message = match message {
+                Ok(m) => m,
+                Err(_) if !complete => break,
+                Err(e) => return Err(e.into()),
+            };
             let channel = &message.channel;
             let topic = Topic::from_suffix(&channel.topic)
                 .ok_or_else(|| RecordingError::Contract(format!("unknown topic `{}`", channel.topic)))?;
@@ -289,14 +430,39 @@ impl Recording {
         }
         messages.sort_by_key(|m| m.log_time_ns);
         let mut metadata = BTreeMap::new();
-        for record in mcap::read::LinearReader::new(&bytes)? {
-            if let mcap::records::Record::Metadata(m) = record? {
-                if m.name == EPISODE_METADATA {
-                    metadata = m.metadata;
+        for record in mcap::read::LinearReader::new_with_options(bytes, options)? {
+            match record {
+                Ok(mcap::records::Record::Metadata(m)) if m.name == EPISODE_METADATA => {
+                    metadata.extend(m.metadata);
                 }
+                Ok(_) => {}
+                Err(_) if !complete => break,
+                Err(e) => return Err(e.into()),
             }
         }
-        Ok(Self { messages, metadata })
+        let truncated = (!complete).then(|| Truncation {
+            file_bytes: bytes.len() as u64,
+            salvaged_messages: messages.len(),
+            salvaged_span_ns: match (messages.first(), messages.last()) {
+                (Some(a), Some(b)) => b.log_time_ns - a.log_time_ns,
+                _ => 0,
+            },
+        });
+        Ok(Self {
+            messages,
+            metadata,
+            truncated,
+        })
+    }
+
+    /// Writes this recording to `path` as a complete file (summary and index included), the
+    /// messages and metadata as they are: `dgv record --recover`.
+    pub fn write_complete(&self, path: &Path) -> Result<(), RecordingError> {
+        let mut recorder = Recorder::create(path, &self.metadata)?;
+        for m in &self.messages {
+            recorder.write_recorded(m)?;
+        }
+        recorder.finish(BTreeMap::new())
     }
 
     /// Messages of one topic decoded as `T`.

@@ -10,7 +10,7 @@ const HOME: [f64; 7] = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785];
 
 fn recording(name: &str, message: ActionIncrements) -> std::path::PathBuf {
     let path = std::env::temp_dir().join(format!("dgv-check-{}-{name}.mcap", std::process::id()));
-    let mut r = Recorder::create(&path).unwrap();
+    let mut r = Recorder::create(&path, &Default::default()).unwrap();
     r.write(Topic::ActionIncrements, &message, 1).unwrap();
     r.finish(Default::default()).unwrap();
     path
@@ -90,7 +90,7 @@ fn a_hold_in_a_measured_configuration_already_in_contact_passes_and_is_counted_a
 fn cycle_report_names_the_cycle_that_missed_and_its_slowest_stage() {
     use dgv_ipc::{Diagnostics, Stage};
     let path = std::env::temp_dir().join(format!("dgv-cycles-{}.mcap", std::process::id()));
-    let mut r = Recorder::create(&path).unwrap();
+    let mut r = Recorder::create(&path, &Default::default()).unwrap();
     for cycle in 1..=3u64 {
         let mut d = Diagnostics::zeroed();
         d.cycle_sequence = cycle;
@@ -147,7 +147,7 @@ fn a_safety_hold_is_attributed_to_the_pair_it_was_close_to_and_measured_states_g
     hold.reason = StatusReason::SafetyHold as u32;
     hold.priors_sequence = 1;
     let path = std::env::temp_dir().join(format!("dgv-check-{}-hold.mcap", std::process::id()));
-    let mut r = Recorder::create(&path).unwrap();
+    let mut r = Recorder::create(&path, &Default::default()).unwrap();
     r.write(Topic::PerceptionPriors, &priors, 1).unwrap();
     r.write(Topic::JointState, &state, 2).unwrap();
     r.write(Topic::ActionIncrements, &hold, 3).unwrap();

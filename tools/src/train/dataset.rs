@@ -92,7 +92,8 @@ impl Episode {
         max_objects: usize,
         settings: GraphSettings,
     ) -> Result<Self, DatasetError> {
-        let recording = Recording::open(path).map_err(|e| DatasetError::Recording(path.into(), e))?;
+        let recording =
+            Recording::open_reporting(path).map_err(|e| DatasetError::Recording(path.into(), e))?;
         let success = recording.metadata.get("success").is_some_and(|s| s == "true");
         let mut joint_states: Vec<JointState> = Vec::new();
         let mut priors_messages: Vec<PerceptionPriors> = Vec::new();
