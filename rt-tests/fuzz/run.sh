@@ -14,7 +14,7 @@ cd "$root"
 seconds=${1:-20}
 shift || true
 targets=("$@")
-[ ${#targets[@]} -gt 0 ] || targets=(inputs config model)
+[ ${#targets[@]} -gt 0 ] || targets=(inputs config model recording)
 command -v cargo-fuzz >/dev/null || cargo install cargo-fuzz --version 0.13.2 --locked
 export CARGO_TARGET_DIR="$root/target/fuzz"
 cargo fuzz build -s none --fuzz-dir rt-tests/fuzz 2>&1 | grep -v "^\s*Compiling" | tail -n 3

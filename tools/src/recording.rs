@@ -362,6 +362,108 @@ impl fmt::Display for Truncation {
     }
 }
 
+/// The largest chunk a reader decompresses (bytes, uncompressed).
+pub const MAX_CHUNK_BYTES: u64 = 256 << 20;
+
+/// What [`Recording::from_bytes`] has read so far.
+#[derive(Default)]
+struct Reader {
+    schemas: BTreeMap<u16, String>,
+    channels: BTreeMap<u16, Topic>,
+    messages: Vec<RecordedMessage>,
+    metadata: BTreeMap<String, String>,
+}
+
+impl Reader {
+    /// One record outside or inside a chunk: a channel must belong to the contract.
+    fn take(&mut self, record: mcap::records::Record<'_>) -> Result<(), RecordingError> {
+        use mcap::records::Record;
+        match record {
+            Record::Schema { header, .. } => {
+                self.schemas.insert(header.id, header.name);
+            }
+            Record::Channel(channel) => {
+                let topic = Topic::from_suffix(&channel.topic)
+                    .ok_or_else(|| RecordingError::Contract(format!("unknown topic `{}`", channel.topic)))?;
+                if channel.message_encoding != MESSAGE_ENCODING {
+                    return Err(RecordingError::Contract(format!(
+                        "topic `{topic}` has encoding `{}`",
+                        channel.message_encoding
+                    )));
+                }
+                let schema = self.schemas.get(&channel.schema_id).map_or("", String::as_str);
+                if schema != type_name_of(topic) {
+                    return Err(RecordingError::Contract(format!(
+                        "topic `{topic}` has schema `{schema}`, this build reads `{}`",
+                        type_name_of(topic)
+                    )));
+                }
+                self.channels.insert(channel.id, topic);
+            }
+            Record::Message { header, data } => {
+                let topic = *self.channels.get(&header.channel_id).ok_or_else(|| {
+                    RecordingError::Contract(format!("a message on undeclared channel {}", header.channel_id))
+                })?;
+                self.messages.push(RecordedMessage {
+                    topic,
+                    log_time_ns: header.log_time,
+                    publish_time_ns: header.publish_time,
+                    data: data.into_owned(),
+                });
+            }
+            Record::Metadata(m) if m.name == EPISODE_METADATA => self.metadata.extend(m.metadata),
+            _ => {}
+        }
+        Ok(())
+    }
+}
+
+/// The records of one chunk, decompressed here with the declared size as a bound (the mcap
+/// crate's chunk reader reserves whatever length a damaged record inside declares).
+fn chunk_records(
+    header: &mcap::records::ChunkHeader,
+    data: &[u8],
+    reader: &mut Reader,
+) -> Result<(), RecordingError> {
+    let size = header.uncompressed_size as usize;
+    let owned;
+    let plain: &[u8] = match header.compression.as_str() {
+        "" => data,
+        "zstd" => {
+            owned = zstd::bulk::decompress(data, size)
+                .map_err(|e| RecordingError::Mcap(format!("chunk: {e}")))?;
+            &owned
+        }
+        other => {
+            return Err(RecordingError::Mcap(format!(
+                "chunk compression `{other}` is not supported"
+            )))
+        }
+    };
+    if plain.len() != size {
+        return Err(RecordingError::Mcap(format!(
+            "a chunk declares {size} bytes and holds {}",
+            plain.len()
+        )));
+    }
+    let mut rest = plain;
+    while !rest.is_empty() {
+        let (op, length) = match rest {
+            [op, l0, l1, l2, l3, l4, l5, l6, l7, ..] => {
+                (*op, u64::from_le_bytes([*l0, *l1, *l2, *l3, *l4, *l5, *l6, *l7]))
+            }
+            _ => return Err(RecordingError::Mcap("a chunk ends inside a record header".into())),
+        };
+        let body = rest[9..]
+            .get(..usize::try_from(length).unwrap_or(usize::MAX).min(rest.len()))
+            .filter(|b| b.len() as u64 == length)
+            .ok_or_else(|| RecordingError::Mcap(format!("a record in a chunk declares {length} bytes")))?;
+        reader.take(mcap::parse_record(op, body)?)?;
+        rest = &rest[9 + body.len()..];
+    }
+    Ok(())
+}
+
 /// A whole recording in memory.
 #[derive(Debug, Clone)]
 pub struct Recording {
@@ -390,56 +492,51 @@ impl Recording {
 
     /// Reads and checks a recording's bytes.
     pub fn from_bytes(bytes: &[u8]) -> Result<Self, RecordingError> {
-        // A complete file ends in the magic; any other error in it is an error. One without
-        // its end is read until its first incomplete record.
+        // A complete file ends in the magic; any error in it is an error. One without its end
+        // is read up to its first incomplete record; a chunk counts whole or not at all.
         let complete = bytes.len() >= 2 * mcap::MAGIC.len() && bytes.ends_with(mcap::MAGIC);
         let options = if complete {
             enumset::EnumSet::empty()
         } else {
             enumset::EnumSet::only(mcap::read::Options::IgnoreEndMagic)
         };
-        let mut messages = Vec::new();
-        for message in mcap::MessageStream::new_with_options(bytes, options)? {
-            let message = match message {
-                Ok(m) => m,
+        let mut reader = Reader::default();
+        'file: for record in mcap::read::LinearReader::new_with_options(bytes, options)? {
+            let record = match record {
+                Ok(r) => r,
                 Err(_) if !complete => break,
                 Err(e) => return Err(e.into()),
             };
-            let channel = &message.channel;
-            let topic = Topic::from_suffix(&channel.topic)
-                .ok_or_else(|| RecordingError::Contract(format!("unknown topic `{}`", channel.topic)))?;
-            if channel.message_encoding != MESSAGE_ENCODING {
-                return Err(RecordingError::Contract(format!(
-                    "topic `{topic}` has encoding `{}`",
-                    channel.message_encoding
-                )));
-            }
-            let schema = channel.schema.as_ref().map(|s| s.name.as_str()).unwrap_or("");
-            if schema != type_name_of(topic) {
-                return Err(RecordingError::Contract(format!(
-                    "topic `{topic}` has schema `{schema}`, this build reads `{}`",
-                    type_name_of(topic)
-                )));
-            }
-            messages.push(RecordedMessage {
-                topic,
-                log_time_ns: message.log_time,
-                publish_time_ns: message.publish_time,
-                data: message.data.into_owned(),
-            });
-        }
-        messages.sort_by_key(|m| m.log_time_ns);
-        let mut metadata = BTreeMap::new();
-        for record in mcap::read::LinearReader::new_with_options(bytes, options)? {
-            match record {
-                Ok(mcap::records::Record::Metadata(m)) if m.name == EPISODE_METADATA => {
-                    metadata.extend(m.metadata);
+            let mcap::records::Record::Chunk { header, data } = record else {
+                reader.take(record)?;
+                continue;
+            };
+            // The mcap crate reserves the declared size before it decompresses.
+            if header.uncompressed_size > MAX_CHUNK_BYTES {
+                if complete {
+                    return Err(RecordingError::Mcap(format!(
+                        "a chunk declares {} bytes, more than {MAX_CHUNK_BYTES}",
+                        header.uncompressed_size
+                    )));
                 }
-                Ok(_) => {}
-                Err(_) if !complete => break,
-                Err(e) => return Err(e.into()),
+                break;
+            }
+            let before = reader.messages.len();
+            match chunk_records(&header, &data, &mut reader) {
+                Ok(()) => {}
+                Err(_) if !complete => {
+                    reader.messages.truncate(before);
+                    break 'file;
+                }
+                Err(e) => return Err(e),
             }
         }
+        let Reader {
+            mut messages,
+            metadata,
+            ..
+        } = reader;
+        messages.sort_by_key(|m| m.log_time_ns);
         let truncated = (!complete).then(|| Truncation {
             file_bytes: bytes.len() as u64,
             salvaged_messages: messages.len(),
