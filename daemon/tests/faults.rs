@@ -367,3 +367,88 @@ fn under_cpu_overload_misses_are_counted_and_periods_skipped_never_run_late_in_a
     );
     assert!(skipped >= misses, "every miss skips at least one period");
 }
+
+/// Diagnostics cycles received over `d`.
+fn diagnostics_cycles(
+    sub: &iceoryx2::port::subscriber::Subscriber<ipc::Service, dgv_ipc::Diagnostics, ()>,
+    d: Duration,
+) -> Vec<u64> {
+    let end = Instant::now() + d;
+    let mut cycles = Vec::new();
+    while Instant::now() < end {
+        while let Some(s) = sub.receive().unwrap() {
+            cycles.push(s.payload().cycle_sequence);
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    cycles
+}
+
+#[test]
+fn a_second_dgvd_on_a_live_namespace_exits_non_zero_naming_it_and_the_first_keeps_running() {
+    let _serial = serial();
+    let ns = format!("fault{}_master", std::process::id());
+    let cfg = config("master", &ns, "");
+    let mut first = dgvd(&cfg);
+    let names = ServiceNames::new(&ns).unwrap();
+    let node = NodeBuilder::new().create::<ipc::Service>().unwrap();
+    std::thread::sleep(Duration::from_millis(400));
+    let diagnostics = open_subscriber::<_, dgv_ipc::Diagnostics>(&node, &names.diagnostics).unwrap();
+    let before = diagnostics_cycles(&diagnostics, Duration::from_millis(300));
+    assert!(!before.is_empty(), "the first dgvd publishes diagnostics");
+
+    let second = Command::new(env!("CARGO_BIN_EXE_dgvd"))
+        .arg("--config")
+        .arg(&cfg)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&second.stderr);
+    assert_eq!(second.status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains(&format!("namespace `{ns}` already has a planner")),
+        "{stderr}"
+    );
+    assert!(
+        stderr.contains(&format!("pid {}", first.id())),
+        "names the holder: {stderr}"
+    );
+
+    let after = diagnostics_cycles(&diagnostics, Duration::from_millis(400));
+    assert!(
+        after.len() >= 10 && after.first() > before.last(),
+        "the first dgvd's cycles go on: {} after, last before {:?}",
+        after.len(),
+        before.last()
+    );
+    assert!(first.try_wait().unwrap().is_none(), "the first dgvd still runs");
+    kill9(&mut first);
+}
+
+#[test]
+fn after_a_sigkill_a_new_dgvd_takes_the_namespace_within_two_seconds() {
+    let _serial = serial();
+    let ns = format!("fault{}_takeover", std::process::id());
+    let cfg = config("takeover", &ns, "");
+    let mut first = dgvd(&cfg);
+    std::thread::sleep(Duration::from_millis(500));
+    assert!(first.try_wait().unwrap().is_none());
+    kill9(&mut first); // SIGKILL: no cleanup
+    let killed_at = Instant::now();
+    let mut second = dgvd(&cfg);
+    let names = ServiceNames::new(&ns).unwrap();
+    let node = NodeBuilder::new().create::<ipc::Service>().unwrap();
+    let diagnostics = open_subscriber::<_, dgv_ipc::Diagnostics>(&node, &names.diagnostics).unwrap();
+    let mut answered = None;
+    while killed_at.elapsed() < Duration::from_secs(2) {
+        if !diagnostics_cycles(&diagnostics, Duration::from_millis(50)).is_empty() {
+            answered = Some(killed_at.elapsed());
+            break;
+        }
+        assert!(second.try_wait().unwrap().is_none(), "the new dgvd exited");
+    }
+    assert!(
+        answered.is_some(),
+        "no diagnostics from the new dgvd within 2 s of the SIGKILL"
+    );
+    kill9(&mut second);
+}

@@ -60,6 +60,14 @@ fn main() -> ExitCode {
             }
         };
     }
+    // One planner per namespace: held until dgvd exits, dropped by the kernel if it dies.
+    let _master = match dgv_daemon::master_lock::MasterLock::acquire(&config.daemon.namespace) {
+        Ok(lock) => lock,
+        Err(e) => {
+            eprintln!("dgvd: {e}");
+            return ExitCode::from(1);
+        }
+    };
     let stop = termination_flag();
     for warning in Daemon::apply_realtime(&config) {
         eprintln!("dgvd: warning: {warning}");
