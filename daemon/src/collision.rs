@@ -32,7 +32,7 @@ use parry3d_f64::query::gjk::{self, CsoPoint, GJKResult, VoronoiSimplex};
 use parry3d_f64::shape::{Ball, Capsule, Cuboid, Cylinder, Segment, SupportMap};
 
 use crate::kinematics::Kinematics;
-use crate::robot::RobotModelError;
+use crate::robot_description::RobotModelError;
 
 /// Links this close or closer along a chain are never checked against each other: their
 /// capsules overlap at the shared joint by construction. Counted over the links that have

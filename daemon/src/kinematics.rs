@@ -18,7 +18,7 @@ use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
 
 use dgv_ipc::limits::{ARM_COUNT, JOINTS_PER_ARM, JOINT_COUNT};
 
-use crate::robot::RobotModelError;
+use crate::robot_description::RobotModelError;
 
 /// One joint on a chain, producing the pose of its child link.
 #[derive(Debug, Clone)]
@@ -86,7 +86,7 @@ impl Kinematics {
                     urdf_rs::JointType::Fixed => None,
                     urdf_rs::JointType::Revolute | urdf_rs::JointType::Continuous => {
                         let index = (0..JOINT_COUNT)
-                            .find(|&i| crate::robot::joint_name(i) == joint.name)
+                            .find(|&i| crate::robot_description::joint_name(i) == joint.name)
                             .filter(|i| i / JOINTS_PER_ARM == arm)
                             .ok_or_else(|| RobotModelError::BadLimit {
                                 joint: joint.name.clone(),

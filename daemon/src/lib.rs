@@ -15,6 +15,7 @@ pub mod kinematics;
 pub mod master_lock;
 pub mod pipeline;
 pub mod robot;
+pub mod robot_description;
 pub mod rt;
 pub mod rt_pool;
 pub mod ruckig_shim;
