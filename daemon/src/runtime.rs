@@ -38,6 +38,13 @@ pub enum StartError {
     Node(String),
     /// A service could not be opened.
     Port(OpenPortError),
+    /// Another process already publishes `action_increments` on the namespace.
+    SecondPlanner {
+        /// The `action_increments` service.
+        service: String,
+        /// Publishers on it, this dgvd's included.
+        publishers: usize,
+    },
 }
 
 impl fmt::Display for StartError {
@@ -48,6 +55,11 @@ impl fmt::Display for StartError {
             StartError::Config(e) => write!(f, "{e}"),
             StartError::Node(e) => write!(f, "cannot create the iceoryx2 node: {e}"),
             StartError::Port(e) => write!(f, "{e}"),
+            StartError::SecondPlanner { service, publishers } => write!(
+                f,
+                "`{service}` already has another publisher ({publishers} with this dgvd): the arm drivers \
+                 would take increments from two planners; stop the other one"
+            ),
         }
     }
 }
@@ -59,7 +71,7 @@ impl StartError {
     pub fn exit_code(&self) -> u8 {
         match self {
             StartError::Robot(_) | StartError::Model(_) | StartError::Config(_) => 2,
-            StartError::Node(_) | StartError::Port(_) => 1,
+            StartError::Node(_) | StartError::Port(_) | StartError::SecondPlanner { .. } => 1,
         }
     }
 }
@@ -134,12 +146,22 @@ impl Daemon {
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<ipc::Service>()
             .map_err(|e| StartError::Node(format!("{e:?}")))?;
+        let increments = open_publisher(&node, &names.action_increments)?;
+        // The namespace lock keeps a second dgvd out; this also catches any other process
+        // that publishes increments to the drivers.
+        let publishers = dgv_ipc::publisher_count::<_, ActionIncrements>(&node, &names.action_increments)?;
+        if publishers > 1 {
+            return Err(StartError::SecondPlanner {
+                service: names.action_increments.as_str().to_owned(),
+                publishers,
+            });
+        }
         Ok(Self {
             joint_state: open_subscriber(&node, &names.joint_state)?,
             priors: open_subscriber(&node, &names.perception_priors)?,
             task_command: open_subscriber(&node, &names.task_command)?,
             proposal: open_subscriber(&node, &names.action_proposal)?,
-            increments: open_publisher(&node, &names.action_increments)?,
+            increments,
             diagnostics_out: open_publisher(&node, &names.diagnostics)?,
             _node: node,
             inputs: InputTracker::new(InputLimits::new(config, joints.clone())),

@@ -452,3 +452,53 @@ fn after_a_sigkill_a_new_dgvd_takes_the_namespace_within_two_seconds() {
     );
     kill9(&mut second);
 }
+
+#[test]
+fn dgvd_refuses_a_namespace_whose_increments_another_process_already_publishes() {
+    let _serial = serial();
+    let ns = format!("fault{}_rogue", std::process::id());
+    let names = ServiceNames::new(&ns).unwrap();
+    let node = NodeBuilder::new().create::<ipc::Service>().unwrap();
+    let rogue = open_publisher::<_, ActionIncrements>(&node, &names.action_increments).unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_dgvd"))
+        .arg("--config")
+        .arg(config("rogue", &ns, ""))
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("already has another publisher"), "{stderr}");
+    assert_eq!(
+        dgv_ipc::publisher_count::<_, ActionIncrements>(&node, &names.action_increments).unwrap(),
+        1,
+        "the refused dgvd left no publisher behind"
+    );
+    drop(rogue);
+}
+
+#[test]
+fn a_driver_side_echo_warns_when_increments_have_two_publishers() {
+    let _serial = serial();
+    let ns = format!("fault{}_twopub", std::process::id());
+    let mut daemon = dgvd(&config("twopub", &ns, ""));
+    std::thread::sleep(Duration::from_millis(400));
+    let names = ServiceNames::new(&ns).unwrap();
+    let node = NodeBuilder::new().create::<ipc::Service>().unwrap();
+    let dgv = PathBuf::from(env!("CARGO_BIN_EXE_dgvd")).with_file_name("dgv");
+    let echo = |extra_publisher: bool| {
+        let _rogue = extra_publisher
+            .then(|| open_publisher::<_, ActionIncrements>(&node, &names.action_increments).unwrap());
+        let out = Command::new(&dgv)
+            .args(["-n", &ns, "echo", "action_increments", "--count", "1"])
+            .output()
+            .unwrap();
+        String::from_utf8_lossy(&out.stderr).into_owned()
+    };
+    assert!(!echo(false).contains("publishers"), "one planner: no warning");
+    let warned = echo(true);
+    assert!(
+        warned.contains("has 2 publishers: more than one planner"),
+        "{warned}"
+    );
+    kill9(&mut daemon);
+}

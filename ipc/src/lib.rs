@@ -48,8 +48,8 @@ pub use messages::{
     ActionIncrements, ActionProposal, Diagnostics, JointState, ObjectPrior, PerceptionPriors, TaskCommand,
 };
 pub use services::{
-    count_dead_nodes, open_publisher, open_subscriber, remove_dead_nodes, DeadNodeCleanup, NamespaceError,
-    OpenPortError, ServiceNames, Topic,
+    count_dead_nodes, open_publisher, open_subscriber, publisher_count, remove_dead_nodes, DeadNodeCleanup,
+    NamespaceError, OpenPortError, ServiceNames, Topic,
 };
 
 /// Version of the wire contract; part of every iceoryx2 type name (`dgv.v1.…`).

@@ -240,6 +240,18 @@ pub fn open_publisher<S: iceoryx2::service::Service, T: fmt::Debug + ZeroCopySen
         })
 }
 
+/// Publishers now on the service `name` for `T` (opening or creating it): a driver checks that
+/// `action_increments` has at most one, its dgvd.
+pub fn publisher_count<S: iceoryx2::service::Service, T: fmt::Debug + ZeroCopySend>(
+    node: &Node<S>,
+    name: &ServiceName,
+) -> Result<usize, OpenPortError> {
+    use iceoryx2::service::port_factory::PortFactory;
+    Ok(open_service::<S, T>(node, name)?
+        .dynamic_config()
+        .number_of_publishers())
+}
+
 /// Opens (creating when needed) the service `name` for `T` and a subscriber on it.
 pub fn open_subscriber<S: iceoryx2::service::Service, T: fmt::Debug + ZeroCopySend>(
     node: &Node<S>,

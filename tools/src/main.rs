@@ -507,6 +507,13 @@ fn echo_topic<T: std::fmt::Debug + ZeroCopySend + 'static>(
 ) -> Result<(), Error> {
     let node = node()?;
     let sub = open_subscriber::<_, T>(&node, name)?;
+    let publishers = dgv_ipc::publisher_count::<_, T>(&node, name)?;
+    if name.as_str().ends_with("/action_increments") && publishers > 1 {
+        eprintln!(
+            "dgv echo: warning: `{}` has {publishers} publishers: more than one planner commands these arms",
+            name.as_str()
+        );
+    }
     let mut seen = 0;
     let mut last = monotonic_ns();
     loop {
