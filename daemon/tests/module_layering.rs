@@ -1,4 +1,4 @@
-//! The daemon's modules form layers: no file reaches (through `crate::…` paths) a module that
+//! The daemon's and the dgv tool's modules form layers: no file reaches (through `crate::…` paths) a module that
 //! reaches back to it. A circle makes a reader hold two files in mind to understand either.
 
 use std::collections::{BTreeMap, BTreeSet};
@@ -92,4 +92,11 @@ fn the_circle_finder_finds_a_circle() {
         ("c".to_string(), BTreeSet::from(["a".to_string()])),
     ]);
     assert_eq!(find_circle(&graph).map(|c| c.len()), Some(4));
+}
+
+#[test]
+fn the_dgv_tool_modules_have_no_import_circle() {
+    let graph = module_graph(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../tools/src"));
+    assert!(graph.contains_key("commands") && graph.contains_key("recording"));
+    assert_eq!(find_circle(&graph), None, "{graph:#?}");
 }

@@ -1,0 +1,164 @@
+//! `dgv train`: Train a DGV model on recorded episodes.
+
+use super::Error;
+
+use std::path::PathBuf;
+
+use dgv_daemon::config::Config;
+
+/// Arguments of `dgv train`.
+#[derive(clap::Args, Debug)]
+pub struct Args {
+    /// Episode files (.mcap) or directories of them (from `record_demos.py` / `dgv record`).
+    #[arg(required = true)]
+    data: Vec<PathBuf>,
+    /// Output model file (safetensors); curves go to <out>.csv / <out>.png, a summary to <out>.json.
+    #[arg(long)]
+    out: PathBuf,
+    /// Config the model will run under (window, graph settings, URDF); the embedded default when absent.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// full, no-stg, no-dsg, no-joc, no-da (the paper's ablations) or mlp-bc (the baseline).
+    #[arg(long, default_value = "full")]
+    variant: String,
+    /// Hidden width D.
+    #[arg(long, default_value_t = 32)]
+    hidden: usize,
+    /// Spatial GCN layers L.
+    #[arg(long, default_value_t = 2)]
+    layers: usize,
+    /// GMM modes M (the no-da variant uses 1).
+    #[arg(long, default_value_t = 5)]
+    modes: usize,
+    /// Action chunk length H (steps).
+    #[arg(long, default_value_t = 4)]
+    horizon: usize,
+    /// Hidden width of the decoder and refinement MLPs.
+    #[arg(long, default_value_t = 128)]
+    decoder_hidden: usize,
+    /// Most epochs.
+    #[arg(long, default_value_t = 60)]
+    epochs: usize,
+    /// Early stopping: epochs without a better validation NLL.
+    #[arg(long, default_value_t = 8)]
+    patience: usize,
+    /// AdamW learning rate.
+    #[arg(long, default_value_t = 1e-3)]
+    learning_rate: f64,
+    /// Episodes per optimizer step.
+    #[arg(long, default_value_t = 4)]
+    batch_episodes: usize,
+    /// Fraction of episodes held out for validation.
+    #[arg(long, default_value_t = 0.1)]
+    validation_fraction: f64,
+    /// Weight of the refinement L2 term.
+    #[arg(long, default_value_t = 1.0)]
+    refine_weight: f64,
+    /// Weight of the L2 penalty on successive increments.
+    #[arg(long, default_value_t = 0.1)]
+    smoothness_weight: f64,
+    /// Global gradient-norm clip.
+    #[arg(long, default_value_t = 5.0)]
+    clip_norm: f64,
+    /// Also train on failed episodes.
+    #[arg(long)]
+    include_failures: bool,
+    /// Seed of initialization, split and batch order.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+}
+pub fn exec(args: &Args) -> Result<(), Error> {
+    train(args)
+}
+
+fn train(args: &Args) -> Result<(), Error> {
+    use dgv_daemon::dgv::model::{Architecture, ModelSpec};
+    use dgv_tools::train::{self as t, net::LossWeights, TrainOptions, Variant};
+    let config = match &args.config {
+        Some(path) => Config::from_file(path)?,
+        None => Config::embedded_default()?,
+    };
+    let variant = Variant::parse(&args.variant).ok_or_else(|| {
+        format!(
+            "--variant `{}` is unknown: allowed full, no-stg, no-dsg, no-joc, no-da, mlp-bc",
+            args.variant
+        )
+    })?;
+    for (name, value, lo, hi) in [
+        ("--hidden", args.hidden, 1, 1024),
+        ("--layers", args.layers, 1, 8),
+        ("--modes", args.modes, 1, 64),
+        ("--horizon", args.horizon, 1, 64),
+        ("--decoder-hidden", args.decoder_hidden, 1, 4096),
+        ("--epochs", args.epochs, 1, 100_000),
+        ("--patience", args.patience, 1, 100_000),
+        ("--batch-episodes", args.batch_episodes, 1, 100_000),
+    ] {
+        if !(lo..=hi).contains(&value) {
+            return Err(format!("{name} = {value} is out of range: allowed {lo}..={hi}").into());
+        }
+    }
+    let spec = variant.apply(ModelSpec {
+        architecture: Architecture::Dgv,
+        hidden: args.hidden,
+        layers: args.layers,
+        window: config.graph.window,
+        modes: args.modes,
+        horizon: args.horizon,
+        decoder_hidden: args.decoder_hidden,
+        temporal: true,
+        local_update: true,
+        joint_object_edges: true,
+    });
+    let options = TrainOptions {
+        data: args.data.clone(),
+        out: args.out.clone(),
+        config,
+        spec,
+        epochs: args.epochs,
+        patience: args.patience,
+        learning_rate: args.learning_rate,
+        batch_episodes: args.batch_episodes,
+        validation_fraction: args.validation_fraction,
+        seed: args.seed,
+        include_failures: args.include_failures,
+        loss_weights: LossWeights {
+            refine: args.refine_weight,
+            smoothness: args.smoothness_weight,
+        },
+        clip_norm: args.clip_norm,
+        progress: !args.quiet,
+    };
+    let t_load = std::time::Instant::now();
+    let episodes = t::load_episodes(
+        &options.data,
+        &options.config,
+        &options.spec,
+        options.include_failures,
+    )?;
+    let samples: usize = episodes.iter().map(|e| e.len()).sum();
+    eprintln!(
+        "dgv train: {} episodes, {samples} samples, graphs built in {:.1} s; {spec:?}",
+        episodes.len(),
+        t_load.elapsed().as_secs_f64()
+    );
+    let report = t::train(&options, &episodes)?;
+    let mean_epoch = report.epochs.iter().map(|r| r.seconds).sum::<f64>() / report.epochs.len() as f64;
+    println!(
+        "trained {}: {} epochs ({:.1} s/epoch, {:.0} s in all), best epoch {} with validation NLL {:.4}; \
+         {} train / {} validation episodes, {} train samples",
+        args.out.display(),
+        report.epochs.len(),
+        mean_epoch,
+        report.wall_seconds,
+        report.best_epoch,
+        report.best_validation_nll,
+        report.train_episodes,
+        report.validation_episodes,
+        report.train_samples
+    );
+    Ok(())
+}
