@@ -203,19 +203,10 @@ class HandoverExpert:
     # Arm 0's grasp point above the handle's centre line (m): keeps its hand 0.02 m (dgvd's
     # object margin) clear of the table it picks the hammer from.
     GRASP_HEIGHT_M = 0.006
-    # Arm 0's hand is 0.2 m wide along its fingers' closing axis: across a handle that lies
-    # near arm 0's base, the hand's end would meet its own pedestal. The fingers then close at
-    # a slant across the handle, turning the hand's width away from the base.
-    HAND_HALF_WIDTH_M = 0.1
-    PEDESTAL_RADIUS_M = 0.2  # from the base axis (the URDF's pedestal, offset included)
-    PEDESTAL_CLEARANCE_M = 0.012
-    MAX_SLANT_RAD = 0.8
 
     def __init__(self, env):
         self.env = env
         self.head_geom = env.sim.model.geom_name2id("hammer_head")
-        base = env.sim.data.body_xpos[env.sim.model.body_name2id(env.robots[0].robot_model.root_body)]
-        self.base0_xy = np.array(base[:2])
         self.grasp_offset_m = min(self.GRASP_OFFSET_M, env.hammer.handle_length / 2 - self.HANDLE_END_CLEARANCE_M)
         self.min_held_width_m = 2 * env.hammer.handle_radius - self.HELD_WIDTH_SLACK_M
         self.reset()
@@ -256,26 +247,6 @@ class HandoverExpert:
         centre = np.array(self.env._handle_xpos)
         near = np.linalg.norm(eef_pos(self.env, arm) - centre) < self.env.hammer.handle_length / 2 + 0.03
         return near and simenv.gripper_widths(self.env)[arm] >= self.min_held_width_m
-
-    def arm0_fingers(self, g0, across):
-        """The horizontal direction arm 0's fingers close along at grasp point `g0`: across
-        the handle, slanted (as little as it takes, at most `MAX_SLANT_RAD`) so that the
-        hand's ends keep `PEDESTAL_CLEARANCE_M` from arm 0's pedestal."""
-        radial = g0[:2] - self.base0_xy
-        reach = np.linalg.norm(radial)
-        radial = radial / (reach + 1e-9)
-        a = across / (np.linalg.norm(across) + 1e-9)
-        # The hand reaches HAND_HALF_WIDTH_M·|cos φ| towards the base, φ between fingers and radial.
-        room = (reach - self.PEDESTAL_RADIUS_M - self.PEDESTAL_CLEARANCE_M) / self.HAND_HALF_WIDTH_M
-        if room >= abs(a @ radial):
-            return across
-        phi_needed = np.arccos(np.clip(room, 0.0, 1.0))
-        phi = np.arccos(np.clip(abs(a @ radial), 0.0, 1.0))
-        # Turn away from the radial direction: the sign that increases φ.
-        sign = 1.0 if (a @ radial) * (a[0] * radial[1] - a[1] * radial[0]) < 0 else -1.0
-        slant = sign * min(phi_needed - phi, self.MAX_SLANT_RAD)
-        c, s = np.cos(slant), np.sin(slant)
-        return np.array([c * a[0] - s * a[1], s * a[0] + c * a[1]])
 
     def handover_point(self):
         """Where arm 0 brings its grasp point: the handle centred between the arms."""
@@ -331,7 +302,7 @@ class HandoverExpert:
             grip = [0.0, 1.0]
         across = np.array([-u[1], u[0]])
         if p in ("approach", "descend"):
-            self.mats[0] = mats[0] = fingers_along(eef_mat(env, 0), self.arm0_fingers(g0, across))
+            self.mats[0] = mats[0] = fingers_along(eef_mat(env, 0), across)
         if p in ("carry", "receive"):
             self.mats[1] = mats[1] = leaning_back(fingers_along(self.rest_mat1, across), self.towards_arm1,
                                                   self.RECEIVE_LEAN_RAD)
