@@ -10,7 +10,7 @@ from dgv_sim import env as simenv
 from dgv_sim.driver import TrajectoryDriver, expert_step
 from dgv_sim.expert import LiftExpert, eef_pos
 from dgv_sim.perception import PerceptionEmulator, PerceptionSettings
-from dgv_sim.perturb import ObstacleEvents, displace_target, target_joint
+from dgv_sim.perturb import ObstacleEvents, _lands_on_robot, displace_target, target_joint
 
 QUIET = PerceptionSettings(position_noise_m=0.0, dropout=0.0, latency_steps=0, false_detection_rate=0.0)
 
@@ -60,6 +60,28 @@ class ObstacleTest(unittest.TestCase):
             displace_target(env, "TwoArmLift", rng, keep_clear_of=events.position)
             pot = np.array(env.sim.data.get_joint_qpos(target_joint(env, "TwoArmLift"))[:2])
             self.assertGreaterEqual(np.linalg.norm(pot - events.position[:2]), 0.2 - 1e-9)
+        env.close()
+
+    def test_a_displaced_target_is_never_put_down_inside_a_hand(self):
+        # Seed 102001's hands 30 steps in come down beside the handles, where the benchmark's
+        # displacement happens: about half of the raw 5–15 cm moves land the pot on a hand.
+        env = simenv.make_env("TwoArmLift", "opposed", seed=102001)
+        env.reset()
+        driver, expert = TrajectoryDriver(env), LiftExpert(env)
+        for _ in range(30):
+            expert_step(driver, expert)
+        joint = target_joint(env, "TwoArmLift")
+        start = np.array(env.sim.data.get_joint_qpos(joint))
+        raw = [np.random.default_rng(k) for k in range(30)]
+        raw_hits = sum(_lands_on_robot(env, joint, start, np.array([d * np.cos(a), d * np.sin(a), 0.0]))
+                       for d, a in ((r.uniform(0.05, 0.15), r.uniform(0, 2 * np.pi)) for r in raw))
+        self.assertGreater(raw_hits, 5, "the state puts hands beside the pot")
+        state = (env.sim.data.qpos.copy(), env.sim.data.qvel.copy())
+        for k in range(20):
+            env.sim.data.qpos[:], env.sim.data.qvel[:] = state
+            env.sim.forward()
+            delta = displace_target(env, "TwoArmLift", np.random.default_rng(k))
+            self.assertFalse(_lands_on_robot(env, joint, start, delta), f"draw {k}: {delta}")
         env.close()
 
     def test_the_scripted_expert_lifts_the_pot_with_the_obstacle(self):

@@ -33,25 +33,57 @@ def table_half_extent(env):
 def displace_target(env, task, rng, min_m=0.05, max_m=0.15, keep_clear_of=None,
                     clearance_m=OBSTACLE_TARGET_CLEARANCE_M):
     """Moves the task target horizontally by a random 5–15 cm in a direction that keeps it on
-    the table (and, given `keep_clear_of`, an obstacle's xy, at least `clearance_m` from it);
-    returns the displacement."""
+    the table, off the arms (it never lands on a hand) and, given `keep_clear_of`, an
+    obstacle's xy at least `clearance_m` from it; returns the displacement (zero when no draw
+    in 256 finds such a place)."""
     joint = target_joint(env, task)
-    qpos = np.array(env.sim.data.get_joint_qpos(joint))
+    start = np.array(env.sim.data.get_joint_qpos(joint))
     distance = rng.uniform(min_m, max_m)
     centre, half = np.array(env.table_offset[:2]), table_half_extent(env)
-    for _ in range(64):
+    for attempt in range(256):
+        if attempt >= 64:  # the shrinking distance found no room: fresh distances
+            distance = rng.uniform(min_m, max_m)
         angle = rng.uniform(0, 2 * np.pi)
         delta = np.array([distance * np.cos(angle), distance * np.sin(angle), 0.0])
-        moved = qpos[:2] + delta[:2]
+        moved = start[:2] + delta[:2]
         clear = keep_clear_of is None or np.linalg.norm(moved - np.asarray(keep_clear_of)[:2]) >= clearance_m
-        if np.all(np.abs(moved - centre) <= half) and clear:
+        # A target put down inside a hand is not a displacement a person makes: the contact
+        # impulse knocks the arm off its trajectory (up to 23 mrad of tracking error).
+        if np.all(np.abs(moved - centre) <= half) and clear and not _lands_on_robot(env, joint, start, delta):
             break
         distance = max(min_m, 0.9 * distance)
+    else:
+        delta = np.zeros(3)  # nowhere to put it: not displaced (the episode reports 0 m)
+    _place(env, joint, start, delta)
+    return delta
+
+
+def _place(env, joint, start, delta):
+    qpos = start.copy()
     qpos[:3] += delta
     env.sim.data.set_joint_qpos(joint, qpos)
     env.sim.data.set_joint_qvel(joint, np.zeros(6))
     env.sim.forward()
-    return delta
+
+
+def _lands_on_robot(env, joint, start, delta):
+    """Whether the target moved by `delta` from `start` touches anything but the table and
+    the floor (an arm, a gripper); the target is put back either way."""
+    model, data = env.sim.model._model, env.sim.data._data
+    body = model.jnt_bodyid[model.joint(env.sim.model.joint_name2id(joint)).id]
+    root = model.body_rootid[body]
+    _place(env, joint, start, delta)
+    touching = False
+    for c in data.contact[: data.ncon]:
+        roots = {model.body_rootid[model.geom_bodyid[c.geom1]], model.body_rootid[model.geom_bodyid[c.geom2]]}
+        if root in roots:
+            other = (roots - {root}).pop() if len(roots) > 1 else root
+            name = model.body(other).name
+            if other != 0 and "table" not in name:
+                touching = True
+                break
+    _place(env, joint, start, np.zeros(3))
+    return touching
 
 
 class ObstacleEvents:
