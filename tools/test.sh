@@ -10,6 +10,7 @@ cargo fmt --all -- --check
 cargo clippy --release --workspace --all-targets -- -D warnings
 cargo build --release --workspace
 cargo test --release --workspace
+bash tools/package/test-deb.sh
 bash rt-tests/fuzz/run.sh 20
 (cd tools/python && "$root/.venv/bin/python" -m unittest discover -s . -p 'test_*.py' -v)
 echo "all tests passed"

@@ -1,0 +1,77 @@
+#!/usr/bin/env bash
+# Builds the Debian package of dgv with dpkg-deb (Debian's own packager) from the release
+# binaries: target/debian/dgv_<version>_<arch>.deb.
+#   bash tools/package/build-deb.sh            # builds dgvd and dgv first
+# Contents: /usr/bin/{dgvd,dgv}; /etc/dgv/dgvd.toml (the embedded default, robot path made
+# absolute; a conffile, kept across upgrades); the URDFs and the shipped model under
+# /usr/share/dgv; the systemd unit in /lib/systemd/system (and a tmpfiles.d entry for
+# /tmp/iceoryx2); a postinst that creates the `dgv` system user and group. The service is not enabled or started by the package: an operator
+# decides when a planner may move the arms (`systemctl enable --now dgvd`).
+set -euo pipefail
+root=$(cd "$(dirname "$0")/../.." && pwd)
+cd "$root"
+cargo build --release --quiet -p dgv-daemon -p dgv-tools
+version=$(sed -n 's/^version = "\(.*\)"/\1/p' Cargo.toml | head -1)
+arch=$(dpkg --print-architecture)
+stage="$root/target/debian/stage"
+rm -rf "$stage"
+install -d "$stage/DEBIAN" "$stage/usr/bin" "$stage/etc/dgv" "$stage/usr/share/dgv/robots" \
+  "$stage/usr/share/dgv/models" "$stage/lib/systemd/system" "$stage/usr/share/doc/dgv"
+install -m 755 target/release/dgvd target/release/dgv "$stage/usr/bin/"
+strip --strip-debug "$stage/usr/bin/dgvd" "$stage/usr/bin/dgv"
+sed 's|^urdf = "robots/|urdf = "/usr/share/dgv/robots/|' configs/dual_panda.toml > "$stage/etc/dgv/dgvd.toml"
+grep -q '^urdf = "/usr/share/dgv/robots/dual_panda.urdf"' "$stage/etc/dgv/dgvd.toml"
+install -m 644 configs/robots/*.urdf "$stage/usr/share/dgv/robots/"
+install -m 644 configs/models/dgv_lift.safetensors "$stage/usr/share/dgv/models/"
+install -m 644 configs/systemd/dgvd.service "$stage/lib/systemd/system/"
+install -m 644 README.md "$stage/usr/share/doc/dgv/README.md"
+# iceoryx2's registry directory, which the unit's ReadWritePaths names, after every boot.
+install -d "$stage/usr/lib/tmpfiles.d"
+echo 'd /tmp/iceoryx2 1777 root root -' > "$stage/usr/lib/tmpfiles.d/dgv.conf"
+echo /etc/dgv/dgvd.toml > "$stage/DEBIAN/conffiles"
+size_kb=$(du -sk --exclude=DEBIAN "$stage" | cut -f1)
+cat > "$stage/DEBIAN/control" <<CONTROL
+Package: dgv
+Version: $version
+Architecture: $arch
+Maintainer: dgv developers <dgv@localhost>
+Depends: libc6, libstdc++6, libgcc-s1, adduser
+Installed-Size: $size_kb
+Section: misc
+Priority: optional
+Description: DGV real-time dual-arm task planner (dgvd) and its tools (dgv)
+ dgvd reads joint states, perception priors and task commands from shared memory
+ (iceoryx2), plans with the DGV graph network, filters for safety and publishes
+ time-parameterized action increments for the arm drivers.
+CONTROL
+cat > "$stage/DEBIAN/postinst" <<'POSTINST'
+#!/bin/sh
+set -e
+if [ "$1" = configure ]; then
+  if ! getent group dgv >/dev/null; then addgroup --quiet --system dgv >/dev/null; fi
+  if ! getent passwd dgv >/dev/null; then
+    adduser --quiet --system --ingroup dgv --no-create-home --home /nonexistent --shell /usr/sbin/nologin dgv >/dev/null
+  fi
+  if command -v systemd-tmpfiles >/dev/null; then systemd-tmpfiles --create dgv.conf || true; fi
+  [ -d /tmp/iceoryx2 ] || install -d -m 1777 /tmp/iceoryx2
+  if [ -d /run/systemd/system ]; then systemctl daemon-reload || true; fi
+fi
+POSTINST
+cat > "$stage/DEBIAN/postrm" <<'POSTRM'
+#!/bin/sh
+set -e
+if [ -d /run/systemd/system ]; then systemctl daemon-reload || true; fi
+if [ "$1" = purge ]; then
+  if getent passwd dgv >/dev/null; then deluser --quiet --system dgv >/dev/null || true; fi
+  if getent group dgv >/dev/null; then delgroup --quiet --system dgv >/dev/null || true; fi
+fi
+POSTRM
+cat > "$stage/DEBIAN/prerm" <<'PRERM'
+#!/bin/sh
+set -e
+if [ -d /run/systemd/system ] && systemctl is-active --quiet dgvd; then systemctl stop dgvd || true; fi
+PRERM
+chmod 755 "$stage/DEBIAN/postinst" "$stage/DEBIAN/postrm" "$stage/DEBIAN/prerm"
+out="$root/target/debian/dgv_${version}_${arch}.deb"
+dpkg-deb --root-owner-group --build "$stage" "$out" >/dev/null
+echo "$out"
