@@ -447,21 +447,56 @@ fn chunk_records(
         )));
     }
     let mut rest = plain;
-    while !rest.is_empty() {
-        let (op, length) = match rest {
-            [op, l0, l1, l2, l3, l4, l5, l6, l7, ..] => {
-                (*op, u64::from_le_bytes([*l0, *l1, *l2, *l3, *l4, *l5, *l6, *l7]))
-            }
-            _ => return Err(RecordingError::Mcap("a chunk ends inside a record header".into())),
-        };
-        let body = rest[9..]
-            .get(..usize::try_from(length).unwrap_or(usize::MAX).min(rest.len()))
-            .filter(|b| b.len() as u64 == length)
-            .ok_or_else(|| RecordingError::Mcap(format!("a record in a chunk declares {length} bytes")))?;
-        reader.take(mcap::parse_record(op, body)?)?;
-        rest = &rest[9 + body.len()..];
+    while let Some((op, body)) = next_record(&mut rest)? {
+        if let Some(record) = parse_needed(op, body)? {
+            reader.take(record)?;
+        }
     }
     Ok(())
+}
+
+/// The next `(opcode, body)` of a record sequence, advancing `rest`; `None` at its end. A
+/// record whose declared length runs past the data is an error.
+fn next_record<'a>(rest: &mut &'a [u8]) -> Result<Option<(u8, &'a [u8])>, RecordingError> {
+    if rest.is_empty() {
+        return Ok(None);
+    }
+    let (op, length) = match *rest {
+        [op, l0, l1, l2, l3, l4, l5, l6, l7, ..] => {
+            (*op, u64::from_le_bytes([*l0, *l1, *l2, *l3, *l4, *l5, *l6, *l7]))
+        }
+        _ => {
+            return Err(RecordingError::Mcap(
+                "the data ends inside a record header".into(),
+            ))
+        }
+    };
+    let body = rest[9..]
+        .get(..usize::try_from(length).unwrap_or(usize::MAX).min(rest.len()))
+        .filter(|b| b.len() as u64 == length)
+        .ok_or_else(|| RecordingError::Mcap(format!("a record declares {length} bytes past the data")))?;
+    *rest = &rest[9 + body.len()..];
+    Ok(Some((op, body)))
+}
+
+/// Opcodes of the records a recording is read from (MCAP spec).
+const OP_FOOTER: u8 = 0x02;
+const OP_SCHEMA: u8 = 0x03;
+const OP_CHANNEL: u8 = 0x04;
+const OP_MESSAGE: u8 = 0x05;
+const OP_CHUNK: u8 = 0x06;
+const OP_METADATA: u8 = 0x0C;
+
+/// The record, when it is one a recording is read from; every other kind (indexes,
+/// attachments, statistics, …) is skipped unparsed: the mcap crate's parsers of some of them
+/// panic on damaged lengths.
+fn parse_needed(op: u8, body: &[u8]) -> Result<Option<mcap::records::Record<'_>>, RecordingError> {
+    match op {
+        OP_SCHEMA | OP_CHANNEL | OP_MESSAGE | OP_CHUNK | OP_METADATA => {
+            Ok(Some(mcap::parse_record(op, body)?))
+        }
+        _ => Ok(None),
+    }
 }
 
 /// A whole recording in memory.
@@ -495,23 +530,32 @@ impl Recording {
         // A complete file ends in the magic; any error in it is an error. One without its end
         // is read up to its first incomplete record; a chunk counts whole or not at all.
         let complete = bytes.len() >= 2 * mcap::MAGIC.len() && bytes.ends_with(mcap::MAGIC);
-        let options = if complete {
-            enumset::EnumSet::empty()
-        } else {
-            enumset::EnumSet::only(mcap::read::Options::IgnoreEndMagic)
-        };
+        if !bytes.starts_with(mcap::MAGIC) {
+            return Err(RecordingError::Mcap("no MCAP magic at the start".into()));
+        }
         let mut reader = Reader::default();
-        'file: for record in mcap::read::LinearReader::new_with_options(bytes, options)? {
-            let record = match record {
-                Ok(r) => r,
+        let mut rest = &bytes[mcap::MAGIC.len()..];
+        loop {
+            let (op, body) = match next_record(&mut rest) {
+                Ok(Some(record)) => record,
+                Ok(None) => break,
                 Err(_) if !complete => break,
-                Err(e) => return Err(e.into()),
+                Err(e) => return Err(e),
+            };
+            if op == OP_FOOTER {
+                break;
+            }
+            let record = match parse_needed(op, body) {
+                Ok(Some(r)) => r,
+                Ok(None) => continue,
+                Err(_) if !complete => break,
+                Err(e) => return Err(e),
             };
             let mcap::records::Record::Chunk { header, data } = record else {
                 reader.take(record)?;
                 continue;
             };
-            // The mcap crate reserves the declared size before it decompresses.
+            // The chunk is decompressed into a buffer of its declared size.
             if header.uncompressed_size > MAX_CHUNK_BYTES {
                 if complete {
                     return Err(RecordingError::Mcap(format!(
@@ -526,7 +570,7 @@ impl Recording {
                 Ok(()) => {}
                 Err(_) if !complete => {
                     reader.messages.truncate(before);
-                    break 'file;
+                    break;
                 }
                 Err(e) => return Err(e),
             }

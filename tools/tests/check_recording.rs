@@ -162,3 +162,57 @@ fn a_safety_hold_is_attributed_to_the_pair_it_was_close_to_and_measured_states_g
     );
     assert!(report.contains("arm0_hand – object 7"), "{report}");
 }
+
+/// A message planned from a commanded start (elbow −2.95 rad, folded into the upper arm) that
+/// folds 0.03 rad further on a smooth profile, and the joint state it was planned from.
+fn folding_from_commanded(measured_elbow_rad: f64) -> (dgv_ipc::JointState, ActionIncrements) {
+    let mut m = folded(200, 0.0);
+    m.joint_state_sequence = 5;
+    let (v_max, period_s) = (0.3, 0.2);
+    let mut previous = 0.0;
+    for k in 0..200usize {
+        let t = (k + 1) as f64 * 1e-3;
+        // Position of v(t) = v_max (1 − cos 2πt/T) / 2, integrated.
+        let x = v_max / 2.0
+            * (t - period_s / (2.0 * std::f64::consts::PI)
+                * (2.0 * std::f64::consts::PI * t / period_s).sin());
+        m.position_increment_rad[k][3] = -(x - previous);
+        m.velocity_rad_s[k][3] = -v_max / 2.0 * (1.0 - (2.0 * std::f64::consts::PI * t / period_s).cos());
+        previous = x;
+    }
+    let mut js = dgv_ipc::JointState::zeroed();
+    js.sequence = 5;
+    js.position_rad = m.start_position_rad;
+    js.position_rad[3] = measured_elbow_rad;
+    (js, m)
+}
+
+fn recording_with_state(
+    name: &str,
+    state: Option<dgv_ipc::JointState>,
+    message: ActionIncrements,
+) -> std::path::PathBuf {
+    let path = std::env::temp_dir().join(format!("dgv-check-{}-{name}.mcap", std::process::id()));
+    let mut r = Recorder::create(&path, &Default::default()).unwrap();
+    if let Some(js) = state {
+        r.write(Topic::JointState, &js, 1).unwrap();
+    }
+    r.write(Topic::ActionIncrements, &message, 2).unwrap();
+    r.finish(Default::default()).unwrap();
+    path
+}
+
+#[test]
+fn a_plan_from_the_commanded_point_is_judged_against_the_measured_state_it_was_planned_from() {
+    // The arm is measured folded deeper (−3.0 rad) than the plan ever goes: no deepening.
+    let (js, m) = folding_from_commanded(-3.0);
+    let (ok, report) = check(&recording_with_state("commanded-deeper-measured", Some(js), m));
+    assert!(ok, "{report}");
+    // Without the joint state the message's own start is the reference: the fold deepens it.
+    let (ok, report) = check(&recording_with_state("commanded-no-state", None, m));
+    assert!(!ok, "{report}");
+    assert!(
+        !report.contains("entering or deepening a collision 0 "),
+        "{report}"
+    );
+}

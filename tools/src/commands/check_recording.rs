@@ -131,6 +131,10 @@ fn check_recordings(files: &[PathBuf], config: Option<&std::path::Path>) -> Resu
         // saw them: every object, targets included (the collision model lets the hand touch
         // those).
         let mut priors: std::collections::VecDeque<(u64, Vec<ObjectBox>, Vec<u32>)> = Default::default();
+        // The newest joint states by sequence: a message planned from the driver's commanded
+        // point is judged, as dgvd's filter judges it, against the arms' measured state.
+        let mut states: std::collections::VecDeque<(u64, [f64; dgv_ipc::limits::JOINT_COUNT])> =
+            Default::default();
         for m in &rec.messages {
             match m.topic {
                 Topic::PerceptionPriors => {
@@ -146,6 +150,10 @@ fn check_recordings(files: &[PathBuf], config: Option<&std::path::Path>) -> Resu
                 }
                 Topic::JointState => {
                     let js: JointState = m.decode().ok_or("bad joint state")?;
+                    if states.len() == 256 {
+                        states.pop_front();
+                    }
+                    states.push_back((js.sequence, js.position_rad));
                     let (boxes, ids) = priors
                         .back()
                         .map_or((&[][..], &[][..]), |(_, b, i)| (&b[..], &i[..]));
@@ -194,7 +202,12 @@ fn check_recordings(files: &[PathBuf], config: Option<&std::path::Path>) -> Resu
                         .rev()
                         .find(|(s, _, _)| *s <= a.priors_sequence)
                         .map_or((&no_objects, &no_ids), |(_, b, i)| (b, i));
-                    robot.kinematics.compute(&a.start_position_rad, &mut frames);
+                    let measured_start = states
+                        .iter()
+                        .rev()
+                        .find(|(sequence, _)| *sequence == a.joint_state_sequence)
+                        .map_or(a.start_position_rad, |(_, q)| *q);
+                    robot.kinematics.compute(&measured_start, &mut frames);
                     let at_start = robot.collision.clearance(&frames, boxes);
                     if a.reason == StatusReason::SafetyHold as u32 {
                         let near = 2.0
@@ -228,7 +241,7 @@ fn check_recordings(files: &[PathBuf], config: Option<&std::path::Path>) -> Resu
                                     deepened = true;
                                     if details < 10 {
                                         details += 1;
-                                        eprintln!("{}: cycle {} sample {k}: {kind} clearance {d:.4} m, {d_start:.4} m at the start", file.display(), a.cycle_sequence);
+                                        eprintln!("{}: cycle {} sample {k}: {kind} clearance {d:.4} m, {d_start:.4} m at the measured start", file.display(), a.cycle_sequence);
                                     }
                                 }
                             }
