@@ -44,6 +44,19 @@ fn dgvd(config: &PathBuf) -> Child {
         .unwrap()
 }
 
+/// A dgvd run until it exits by itself: its exit code and stderr.
+fn dgvd_to_exit(config: &PathBuf) -> (Option<i32>, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_dgvd"))
+        .arg("--config")
+        .arg(config)
+        .output()
+        .unwrap();
+    (
+        out.status.code(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
 /// A joint-state publisher in its own process (the `dgv` tool's generator).
 fn driver(namespace: &str) -> Child {
     let dgv = PathBuf::from(env!("CARGO_BIN_EXE_dgvd")).with_file_name("dgv");
@@ -67,24 +80,34 @@ fn kill9(child: &mut Child) {
     let _ = child.wait();
 }
 
-fn statuses_for(
-    sub: &iceoryx2::port::subscriber::Subscriber<ipc::Service, ActionIncrements, ()>,
+/// What `project` makes of every message `sub` receives over `d`.
+fn received_for<T: std::fmt::Debug + iceoryx2::prelude::ZeroCopySend, R>(
+    sub: &iceoryx2::port::subscriber::Subscriber<ipc::Service, T, ()>,
     d: Duration,
-) -> Vec<(u64, PlannerStatus, StatusReason)> {
+    project: impl Fn(&T) -> R,
+) -> Vec<R> {
     let end = Instant::now() + d;
     let mut seen = Vec::new();
     while Instant::now() < end {
         while let Some(s) = sub.receive().unwrap() {
-            let m = s.payload();
-            seen.push((
-                monotonic_ns(),
-                PlannerStatus::from_u32(m.status).unwrap(),
-                StatusReason::from_u32(m.reason).unwrap(),
-            ));
+            seen.push(project(s.payload()));
         }
         std::thread::sleep(Duration::from_millis(1));
     }
     seen
+}
+
+fn statuses_for(
+    sub: &iceoryx2::port::subscriber::Subscriber<ipc::Service, ActionIncrements, ()>,
+    d: Duration,
+) -> Vec<(u64, PlannerStatus, StatusReason)> {
+    received_for(sub, d, |m: &ActionIncrements| {
+        (
+            monotonic_ns(),
+            PlannerStatus::from_u32(m.status).unwrap(),
+            StatusReason::from_u32(m.reason).unwrap(),
+        )
+    })
 }
 
 #[test]
@@ -373,15 +396,7 @@ fn diagnostics_cycles(
     sub: &iceoryx2::port::subscriber::Subscriber<ipc::Service, dgv_ipc::Diagnostics, ()>,
     d: Duration,
 ) -> Vec<u64> {
-    let end = Instant::now() + d;
-    let mut cycles = Vec::new();
-    while Instant::now() < end {
-        while let Some(s) = sub.receive().unwrap() {
-            cycles.push(s.payload().cycle_sequence);
-        }
-        std::thread::sleep(Duration::from_millis(2));
-    }
-    cycles
+    received_for(sub, d, |m: &dgv_ipc::Diagnostics| m.cycle_sequence)
 }
 
 #[test]
@@ -397,13 +412,8 @@ fn a_second_dgvd_on_a_live_namespace_exits_non_zero_naming_it_and_the_first_keep
     let before = diagnostics_cycles(&diagnostics, Duration::from_millis(300));
     assert!(!before.is_empty(), "the first dgvd publishes diagnostics");
 
-    let second = Command::new(env!("CARGO_BIN_EXE_dgvd"))
-        .arg("--config")
-        .arg(&cfg)
-        .output()
-        .unwrap();
-    let stderr = String::from_utf8_lossy(&second.stderr);
-    assert_eq!(second.status.code(), Some(1), "{stderr}");
+    let (code, stderr) = dgvd_to_exit(&cfg);
+    assert_eq!(code, Some(1), "{stderr}");
     assert!(
         stderr.contains(&format!("namespace `{ns}` already has a planner")),
         "{stderr}"
@@ -460,13 +470,8 @@ fn dgvd_refuses_a_namespace_whose_increments_another_process_already_publishes()
     let names = ServiceNames::new(&ns).unwrap();
     let node = NodeBuilder::new().create::<ipc::Service>().unwrap();
     let rogue = open_publisher::<_, ActionIncrements>(&node, &names.action_increments).unwrap();
-    let out = Command::new(env!("CARGO_BIN_EXE_dgvd"))
-        .arg("--config")
-        .arg(config("rogue", &ns, ""))
-        .output()
-        .unwrap();
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    let (code, stderr) = dgvd_to_exit(&config("rogue", &ns, ""));
+    assert_eq!(code, Some(1), "{stderr}");
     assert!(stderr.contains("already has another publisher"), "{stderr}");
     assert_eq!(
         dgv_ipc::publisher_count::<_, ActionIncrements>(&node, &names.action_increments).unwrap(),

@@ -425,6 +425,13 @@ fn chunk_records(
     data: &[u8],
     reader: &mut Reader,
 ) -> Result<(), RecordingError> {
+    // The chunk is decompressed into a buffer of its declared size.
+    if header.uncompressed_size > MAX_CHUNK_BYTES {
+        return Err(RecordingError::Mcap(format!(
+            "a chunk declares {} bytes, more than {MAX_CHUNK_BYTES}",
+            header.uncompressed_size
+        )));
+    }
     let size = header.uncompressed_size as usize;
     let owned;
     let plain: &[u8] = match header.compression.as_str() {
@@ -555,16 +562,6 @@ impl Recording {
                 reader.take(record)?;
                 continue;
             };
-            // The chunk is decompressed into a buffer of its declared size.
-            if header.uncompressed_size > MAX_CHUNK_BYTES {
-                if complete {
-                    return Err(RecordingError::Mcap(format!(
-                        "a chunk declares {} bytes, more than {MAX_CHUNK_BYTES}",
-                        header.uncompressed_size
-                    )));
-                }
-                break;
-            }
             let before = reader.messages.len();
             match chunk_records(&header, &data, &mut reader) {
                 Ok(()) => {}

@@ -107,14 +107,7 @@ fn recover_rewrites_a_truncated_file_complete_with_the_same_messages() {
     assert!(!salvaged.messages.is_empty());
 
     let out = temp("recover-out");
-    let run = Command::new(env!("CARGO_BIN_EXE_dgv"))
-        .args(["record", "--recover"])
-        .arg(&cut)
-        .arg(&out)
-        .output()
-        .unwrap();
-    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
-    let stderr = String::from_utf8_lossy(&run.stderr);
+    let stderr = recover(&cut, &out);
     assert!(
         stderr.contains("truncated") && stderr.contains("salvaged"),
         "{stderr}"
@@ -155,13 +148,11 @@ fn dgv(args: &[&str]) -> Killed {
     )
 }
 
-#[test]
-fn a_recorder_killed_with_sigkill_loses_at_most_its_last_second() {
-    let namespace = format!("crash{}", std::process::id());
-    let path = temp("killed");
-    let _publisher = dgv(&[
+/// `dgv pub joint_state --generate --rate 100` on `namespace`, publishing (after 0.5 s).
+fn joint_states_at_100_hz(namespace: &str) -> Killed {
+    let publisher = dgv(&[
         "-n",
-        &namespace,
+        namespace,
         "pub",
         "joint_state",
         "--generate",
@@ -169,6 +160,27 @@ fn a_recorder_killed_with_sigkill_loses_at_most_its_last_second() {
         "100",
     ]);
     std::thread::sleep(Duration::from_millis(500));
+    publisher
+}
+
+/// `dgv record --recover input output`, which must succeed; its stderr.
+fn recover(input: &Path, output: &Path) -> String {
+    let run = Command::new(env!("CARGO_BIN_EXE_dgv"))
+        .args(["record", "--recover"])
+        .arg(input)
+        .arg(output)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&run.stderr).into_owned();
+    assert!(run.status.success(), "{stderr}");
+    stderr
+}
+
+#[test]
+fn a_recorder_killed_with_sigkill_loses_at_most_its_last_second() {
+    let namespace = format!("crash{}", std::process::id());
+    let path = temp("killed");
+    let _publisher = joint_states_at_100_hz(&namespace);
     let mut recorder = dgv(&[
         "-n",
         &namespace,
@@ -207,13 +219,7 @@ fn a_recorder_killed_with_sigkill_loses_at_most_its_last_second() {
     let stderr = String::from_utf8_lossy(&report.stderr);
     assert!(stderr.contains("truncated"), "{stderr}");
     let out = temp("killed-recovered");
-    let run = Command::new(env!("CARGO_BIN_EXE_dgv"))
-        .args(["record", "--recover"])
-        .arg(&path)
-        .arg(&out)
-        .output()
-        .unwrap();
-    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    recover(&path, &out);
     let recovered = Recording::open(&out).unwrap();
     assert!(recovered.truncated.is_none());
     assert_eq!(recovered.messages.len(), rec.messages.len());
@@ -226,16 +232,7 @@ fn a_recorder_killed_with_sigkill_loses_at_most_its_last_second() {
 fn sigint_still_finishes_the_file() {
     let namespace = format!("crashint{}", std::process::id());
     let path = temp("sigint");
-    let _publisher = dgv(&[
-        "-n",
-        &namespace,
-        "pub",
-        "joint_state",
-        "--generate",
-        "--rate",
-        "100",
-    ]);
-    std::thread::sleep(Duration::from_millis(500));
+    let _publisher = joint_states_at_100_hz(&namespace);
     let recorder = dgv(&["-n", &namespace, "record", "--out", path.to_str().unwrap()]);
     std::thread::sleep(Duration::from_millis(1_500));
     let pid = recorder.0.id().to_string();
