@@ -5,7 +5,10 @@
 //! `<cylinder>` is a shape fixed to its link (the mount an arm stands on), part of the robot
 //! like a link; objects are the priors' boxes. A capsule named [`FINGERS`] (the gripper's
 //! fingers over their travel) counts for self and inter-arm collision only: the fingers are
-//! the part meant to touch what is grasped and the surface it rests on.
+//! the part meant to touch what is grasped and the surface it rests on. An object a hand
+//! holds (`ObjectPrior::held_by`) is not counted against the links next to that hand (the
+//! links [`MIN_CHAIN_SEPARATION`] keeps apart from it), and [`CollisionModel::carry`] fixes it
+//! in the hand's frame, so the configurations a plan passes through carry it along.
 //! Capsule pairs use the exact segment–segment distance minus the radii (negative: depth of
 //! penetration); capsule–box pairs use GJK with a persistent simplex, and EPA (persistent too)
 //! for the penetration depth. Everything is sized at start-up: [`CollisionModel::clearance`]
@@ -99,6 +102,20 @@ pub struct ObjectBox {
     pub half_extents: Vector3<f64>,
     /// A task target: the hand may touch it (grasping), the rest of the arm may not.
     pub target: bool,
+    /// The arm whose hand holds the object rigidly, if any.
+    pub held_by: Option<usize>,
+    /// Where a held object sits in its hand's frame, once [`CollisionModel::carry`] has seen
+    /// it: each query then places it by the hand's pose instead of `pose`.
+    pub carried: Option<Carried>,
+}
+
+/// A held object's pose in its hand's frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Carried {
+    /// FK frame of the hand.
+    pub frame: usize,
+    /// The box centre's pose in that frame.
+    pub in_hand: Isometry3<f64>,
 }
 
 impl ObjectBox {
@@ -115,6 +132,8 @@ impl ObjectBox {
             pose: origin * Isometry3::translation(centre_local.x, centre_local.y, centre_local.z),
             half_extents,
             target: prior.target == 1,
+            held_by: (prior.held_by as usize).checked_sub(1),
+            carried: None,
         }
     }
 }
@@ -173,6 +192,8 @@ impl CapsuleBoxQuery {
                     0.01 + 0.2 * (t * 0.05).sin().abs(),
                 ),
                 target: false,
+                held_by: None,
+                carried: None,
             };
             let radius = 0.02 + 0.1 * (t * 0.29).sin().abs();
             let half = 0.3 * (t * 0.07).cos().abs();
@@ -292,6 +313,8 @@ pub struct CollisionModel {
     /// Capsule × object signed distances of the last query (row-major by capsule).
     link_object_m: Vec<f64>,
     max_objects: usize,
+    /// Per arm: the frame and chain position of its hand capsule (`*_hand`), if it has one.
+    hands: Vec<Option<(usize, usize)>>,
     exact_within_m: f64,
     boxes: CapsuleBoxQuery,
 }
@@ -436,6 +459,15 @@ impl CollisionModel {
             .iter()
             .map(|c| Capsule::new(to_parry(&c.a), to_parry(&c.b), c.radius))
             .collect();
+        let hands = (0..dgv_ipc::limits::ARM_COUNT)
+            .map(|arm| {
+                fk.frame_names().iter().enumerate().find_map(|(frame, name)| {
+                    let hand = name.ends_with("_hand") && fk.arm_of_frame(frame) == arm;
+                    let capsule = capsules.iter().find(|c| c.frame == frame && hand)?;
+                    Some((frame, capsule.chain_position))
+                })
+            })
+            .collect();
         Ok(Self {
             link_object_m: vec![f64::INFINITY; capsules.len() * max_objects],
             capsules,
@@ -447,6 +479,7 @@ impl CollisionModel {
             inter_arm_fixed_pairs,
             world,
             max_objects,
+            hands,
             exact_within_m: DEFAULT_EXACT_WITHIN_M,
             boxes: CapsuleBoxQuery::new(),
         })
@@ -511,6 +544,21 @@ impl CollisionModel {
     /// bound beyond [`set_exact_within_m`](Self::set_exact_within_m)).
     pub fn link_object_m(&self, capsule: usize, object: usize) -> f64 {
         self.link_object_m[capsule * self.max_objects + object]
+    }
+
+    /// Fixes each held object of `objects` in its hand's frame at the configuration whose FK
+    /// frames are `frames` (the measured one): later queries carry it with the hand. An
+    /// object held by an arm without a hand capsule stays where it is.
+    pub fn carry(&self, frames: &[Isometry3<f64>], objects: &mut [ObjectBox]) {
+        for object in objects {
+            let hand = object
+                .held_by
+                .and_then(|arm| self.hands.get(arm).copied().flatten());
+            object.carried = hand.map(|(frame, _)| Carried {
+                frame,
+                in_hand: frames[frame].inverse() * object.pose,
+            });
+        }
     }
 
     /// Distances at the configuration whose FK frames are `frames`, against `objects`
@@ -578,11 +626,21 @@ impl CollisionModel {
         }
         self.link_object_m.fill(f64::INFINITY);
         for (o, object) in objects.iter().take(self.max_objects).enumerate() {
-            let box_pose = pose_to_parry(&object.pose);
+            let pose = object
+                .carried
+                .map_or(object.pose, |c| frames[c.frame] * c.in_hand);
+            let box_pose = pose_to_parry(&pose);
             let he = object.half_extents;
             let cuboid = Cuboid::new(Vector::new(he.x, he.y, he.z));
+            let holder = object
+                .held_by
+                .and_then(|arm| Some((arm, self.hands.get(arm).copied().flatten()?.1)));
             for c in 0..self.capsules.len() {
-                if !self.capsules[c].objects {
+                let capsule = &self.capsules[c];
+                let next_to_holder = holder.is_some_and(|(arm, hand)| {
+                    capsule.arm == arm && capsule.chain_position.abs_diff(hand) < MIN_CHAIN_SEPARATION
+                });
+                if !capsule.objects || next_to_holder {
                     continue;
                 }
                 let d = self.boxes.bounded_distance_m(

@@ -332,11 +332,15 @@ impl Pipeline {
     }
 
     /// The objects a stop's brake or a hold's return is checked against: the newest known
-    /// (planning uses the same priors).
+    /// (planning uses the same priors), held ones fixed in their hands at the measured
+    /// configuration.
     fn refresh_boxes(&mut self, inputs: &InputTracker) {
         if let Some(p) = inputs.priors() {
             self.boxes.clear();
             self.boxes.extend(p.objects().iter().map(ObjectBox::from_prior));
+        }
+        if let Some(state) = inputs.joint_state() {
+            self.safety.carry_held(&state.position_rad, &mut self.boxes);
         }
     }
 

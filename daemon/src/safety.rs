@@ -184,6 +184,16 @@ impl SafetyFilter {
         })
     }
 
+    /// Fixes the held objects of `objects` in their hands' frames at the measured
+    /// configuration `measured_rad`, so the configurations a plan passes through carry them
+    /// ([`CollisionModel::carry`]).
+    pub fn carry_held(&mut self, measured_rad: &[f64; JOINT_COUNT], objects: &mut [ObjectBox]) {
+        if objects.iter().any(|o| o.held_by.is_some()) {
+            self.fk.compute(measured_rad, &mut self.frames);
+            self.collision.carry(&self.frames, objects);
+        }
+    }
+
     /// Makes the arms' configuration `measured_rad` the reference [`check_path`](Self::check_path)
     /// compares against (as [`filter`](Self::filter) does), for paths planned without a
     /// proposal (a hold's return); returns its clearance.

@@ -19,6 +19,8 @@ fn cuboid(centre: [f64; 3], yaw: f64, half: [f64; 3]) -> ObjectBox {
         ),
         half_extents: Vector3::from(half),
         target: false,
+        held_by: None,
+        carried: None,
     }
 }
 
@@ -256,4 +258,65 @@ fn fingers_folded_onto_their_own_pedestal_are_a_self_collision_though_objects_ma
     let c = model.clearance(&frames, &[between]);
     assert!(c.object_m > 0.005, "{c:?}");
     assert_eq!(model.part_name(c.object_pair.0), None, "the hand, not a finger");
+}
+
+#[test]
+fn a_held_object_is_not_counted_against_the_links_next_to_its_hand_and_moves_with_the_hand() {
+    let (fk, mut model) = model();
+    let mut frames = fk.frame_buffer();
+    let q = both(HOME);
+    fk.compute(&q, &mut frames);
+    // A peg-sized box inside arm 0's wrist (link 7, beside link 6).
+    let wrist = frames[fk.frame_index("arm0_link7").unwrap()].translation.vector;
+    let mut peg = cuboid([wrist.x, wrist.y, wrist.z], 0.0, [0.02, 0.02, 0.02]);
+    let c = model.clearance(&frames, &[peg]);
+    assert!(c.object_m < 0.0, "a free box in the wrist collides: {c:?}");
+    peg.held_by = Some(0);
+    let c = model.clearance(&frames, &[peg]);
+    assert!(c.object_m > 0.0, "held by arm 0, clear of links 1–5: {c:?}");
+    peg.held_by = Some(1);
+    let c = model.clearance(&frames, &[peg]);
+    assert!(
+        c.object_m < 0.0,
+        "held by the other arm, arm 0's wrist still collides: {c:?}"
+    );
+
+    // Carried from the home pose to one with arm 0 turned about its base: every distance
+    // equals that of a free box where the hand has taken it.
+    peg.held_by = Some(0);
+    model.carry(&frames, core::slice::from_mut(&mut peg));
+    let mut turned = q;
+    turned[0] = 0.6;
+    turned[5] = 2.2;
+    fk.compute(&turned, &mut frames);
+    let hand = fk.frame_index("arm0_hand").unwrap();
+    let home_hand = {
+        let mut home_frames = fk.frame_buffer();
+        fk.compute(&q, &mut home_frames);
+        home_frames[hand]
+    };
+    let mut moved = peg;
+    (moved.held_by, moved.carried) = (None, None);
+    moved.pose = frames[hand] * home_hand.inverse() * peg.pose;
+    assert!((moved.pose.translation.vector - peg.pose.translation.vector).norm() > 0.1);
+    model.clearance(&frames, &[peg]);
+    let carried: Vec<f64> = (0..model.capsule_count())
+        .map(|c| model.link_object_m(c, 0))
+        .collect();
+    model.clearance(&frames, &[moved]);
+    for (c, d) in carried.iter().enumerate() {
+        let arm0_near_hand = {
+            let name = &fk.frame_names()[model.capsule_frame(c)];
+            name.starts_with("arm0_") && ["link6", "link7", "hand"].iter().any(|l| name.ends_with(l))
+        };
+        if arm0_near_hand {
+            assert_eq!(*d, f64::INFINITY, "capsule {c} is next to the holding hand");
+        } else {
+            let free = model.link_object_m(c, 0);
+            assert!(
+                *d == free || (d - free).abs() < 1e-9,
+                "capsule {c}: {d} against {free}"
+            );
+        }
+    }
 }

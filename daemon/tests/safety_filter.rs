@@ -259,6 +259,8 @@ fn an_obstacle_in_the_hands_path_stops_the_chunk_and_a_target_there_does_not() {
         pose: Isometry3::translation(hand.x, hand.y, hand.z),
         half_extents: Vector3::new(0.03, 0.03, 0.03),
         target: false,
+        held_by: None,
+        carried: None,
     };
     let out = filter.filter(&start, &chunk, 10.0, &[obstacle]);
     assert_eq!(
@@ -405,6 +407,8 @@ fn box_ahead_of_the_hand(fk: &Kinematics, q: &[f64; 14], gap_m: f64) -> ObjectBo
         pose: Isometry3::translation(centre.x, centre.y, centre.z),
         half_extents: Vector3::new(half, half, half),
         target: false,
+        held_by: None,
+        carried: None,
     }
 }
 
@@ -579,6 +583,8 @@ fn slab_under_arm0(filter: &mut SafetyFilter, fk: &Kinematics, q: &[f64; 14], cl
         pose: Isometry3::translation(hand.x, hand.y, top_z - 0.05),
         half_extents: Vector3::new(0.15, 0.15, 0.05),
         target: false,
+        held_by: None,
+        carried: None,
     };
     let mut top = hand.z - 0.5;
     while filter

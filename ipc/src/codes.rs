@@ -131,7 +131,8 @@ wire_code! {
         SequenceDuplicate = 7 => "sequence_duplicate",
         /// Instruction text that is not valid UTF-8 or longer than its buffer.
         InvalidUtf8 = 8 => "invalid_utf8",
-        /// An arm mask other than left, right or both.
+        /// An arm mask other than left, right or both, or an object held by an arm that does
+        /// not exist.
         UnknownArm = 9 => "unknown_arm",
         /// A command code that is not defined.
         UnknownCommand = 10 => "unknown_command",

@@ -123,6 +123,7 @@ pub fn all() -> Vec<TypeLayout> {
             alignment,
             confidence,
             target,
+            held_by,
             reserved
         }),
         describe!(PerceptionPriors {

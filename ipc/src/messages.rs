@@ -100,8 +100,12 @@ pub struct ObjectPrior {
     pub confidence: f64,
     /// Target indicator f³: 1 for a task target, 0 for an obstacle / bystander.
     pub target: u8,
+    /// 0 for a free object; 1 + the arm's index when that arm's hand holds it rigidly (a
+    /// grasped tool, a peg fixed to the hand). The safety filter carries a held object with
+    /// the hand through a plan and does not count it against the links next to that hand.
+    pub held_by: u8,
     /// Zero.
-    pub reserved: [u8; 7],
+    pub reserved: [u8; 6],
 }
 
 /// The VLM's object list for one perception update.

@@ -2,7 +2,7 @@
 //! the previous message. Stateful checks (limits, timestamps, sequences) live in the daemon.
 
 use crate::codes::{Arms, RejectReason, TaskCommandKind};
-use crate::limits::{MAX_OBJECTS, MAX_PROPOSAL_STEPS};
+use crate::limits::{ARM_COUNT, MAX_OBJECTS, MAX_PROPOSAL_STEPS};
 use crate::messages::{ActionProposal, JointState, ObjectPrior, PerceptionPriors, TaskCommand};
 
 /// Largest plausible gripper opening (m); a Franka hand opens to 0.08.
@@ -109,6 +109,9 @@ impl ObjectPrior {
         {
             return Err(RejectReason::ScoreOutOfRange);
         }
+        if self.held_by as usize > ARM_COUNT {
+            return Err(RejectReason::UnknownArm);
+        }
         Ok(())
     }
 }
@@ -205,6 +208,17 @@ mod tests {
             set(&mut o);
             assert_eq!(o.validate(), Err(RejectReason::ScoreOutOfRange));
         }
+    }
+
+    #[test]
+    fn an_object_held_by_an_arm_that_does_not_exist_is_rejected() {
+        let mut o = good_object();
+        for arm in 0..=ARM_COUNT as u8 {
+            o.held_by = arm;
+            assert_eq!(o.validate(), Ok(()), "held_by {arm}");
+        }
+        o.held_by = ARM_COUNT as u8 + 1;
+        assert_eq!(o.validate(), Err(RejectReason::UnknownArm));
     }
 
     #[test]

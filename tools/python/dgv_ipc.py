@@ -90,7 +90,8 @@ class ObjectPrior(_Message):
         ("alignment", F64),
         ("confidence", F64),
         ("target", U8),
-        ("reserved", U8 * 7),
+        ("held_by", U8),  # 0 free, 1 + the index of the arm whose hand holds it
+        ("reserved", U8 * 6),
     ]
 
 

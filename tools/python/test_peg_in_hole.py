@@ -64,6 +64,7 @@ class PegInHoleTest(unittest.TestCase):
         self.assertEqual(msg.object_count, 2, "peg and plate, no table")
         peg, plate = msg.objects[0], msg.objects[1]
         self.assertEqual((peg.target, plate.target), (1, 1))
+        self.assertEqual((peg.held_by, plate.held_by), (1, 2), "each held by its arm's hand (1 + arm index)")
         sim = env.sim
         # The peg's axis end points (its cylinder spans ± half-length along body z).
         mat = np.array(sim.data.body_xmat[env.peg_body_id]).reshape(3, 3)

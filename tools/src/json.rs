@@ -103,6 +103,8 @@ pub struct ObjectLine {
     confidence: f64,
     #[serde(default)]
     target: u8,
+    #[serde(default)]
+    held_by: u8,
 }
 
 /// `{"objects": [{"id": 1, "pose": [...], ...}]}`
@@ -176,7 +178,8 @@ impl PriorsLine {
                 alignment: o.alignment,
                 confidence: o.confidence,
                 target: o.target,
-                reserved: [0; 7],
+                held_by: o.held_by,
+                reserved: [0; 6],
             };
         }
         Ok(m)

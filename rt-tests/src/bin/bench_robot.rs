@@ -68,6 +68,8 @@ fn main() {
             pose: Isometry3::translation(-0.3 + 0.04 * i as f64, 0.2 * ((i % 5) as f64 - 2.0), 0.95),
             half_extents: Vector3::new(0.03, 0.03, 0.03),
             target: i == 0,
+            held_by: None,
+            carried: None,
         })
         .collect();
     let (sweep, _) = time(iterations, |k| {

@@ -203,6 +203,12 @@ class HandoverExpert:
     # Arm 0's grasp point above the handle's centre line (m): keeps its hand 0.02 m (dgvd's
     # object margin) clear of the table it picks the hammer from.
     GRASP_HEIGHT_M = 0.006
+    # A grasp point closer than NEAR_BASE_M (horizontally) to arm 0's base puts the hand
+    # beside its own pedestal (0.18 m radius, 0.13 m above the table top): the hand leans its
+    # fingertips towards the base, by up to NEAR_BASE_LEAN_RAD, which moves the hand body away.
+    NEAR_BASE_M = 0.30
+    NEAR_BASE_SPAN_M = 0.08  # the full lean this much closer
+    NEAR_BASE_LEAN_RAD = 0.45
 
     def __init__(self, env):
         self.env = env
@@ -215,7 +221,9 @@ class HandoverExpert:
         self.phase = "approach"
         self.phase_steps = 0
         self.mats = [eef_mat(self.env, 0), eef_mat(self.env, 1)]
-        self.rest_mat1 = self.mats[1]
+        self.rest_mat0, self.rest_mat1 = self.mats
+        base = self.env.sim.model.body_name2id(self.env.robots[0].robot_model.root_body)
+        self.base0 = np.array(self.env.sim.data.body_xpos[base])
         self.rest = [eef_pos(self.env, 0), eef_pos(self.env, 1)]
         across = self.rest[1] - self.rest[0]
         across[2] = 0.0
@@ -241,6 +249,17 @@ class HandoverExpert:
         hand), and the handle's horizontal direction."""
         centre, axis, u = self.handle_frame()
         return centre - self.grasp_offset_m * axis, centre + self.grasp_offset_m * axis, u
+
+    def grasp_orientation(self, g0, across):
+        """Arm 0's hand at grasp point `g0`: fingers closing along `across`, leaning its
+        fingertips towards arm 0's base when `g0` is near it (NEAR_BASE_M)."""
+        upright = fingers_along(self.rest_mat0, across)
+        from_base = (g0 - self.base0)[:2]
+        distance = float(np.linalg.norm(from_base))
+        lean = self.NEAR_BASE_LEAN_RAD * float(np.clip((self.NEAR_BASE_M - distance) / self.NEAR_BASE_SPAN_M, 0.0, 1.0))
+        if lean == 0.0:
+            return upright
+        return leaning_back(upright, np.array([*(from_base / distance), 0.0]), lean)
 
     def holds(self, arm):
         """Arm `arm`'s fingers closed on the handle (not past it) with its hand at the handle."""
@@ -302,7 +321,7 @@ class HandoverExpert:
             grip = [0.0, 1.0]
         across = np.array([-u[1], u[0]])
         if p in ("approach", "descend"):
-            self.mats[0] = mats[0] = fingers_along(eef_mat(env, 0), across)
+            self.mats[0] = mats[0] = self.grasp_orientation(g0, across)
         if p in ("carry", "receive"):
             self.mats[1] = mats[1] = leaning_back(fingers_along(self.rest_mat1, across), self.towards_arm1,
                                                   self.RECEIVE_LEAN_RAD)
@@ -352,6 +371,13 @@ def rotation_between(a, b):
     return np.eye(3) + k + k @ k / (1.0 + c)
 
 
+def rotation_about(axis, angle_rad):
+    """The rotation by `angle_rad` about direction `axis` (Rodrigues)."""
+    axis = np.asarray(axis, dtype=float) / np.linalg.norm(axis)
+    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    return np.eye(3) + np.sin(angle_rad) * k + (1.0 - np.cos(angle_rad)) * k @ k
+
+
 def solve_ik(env, robot_index, target_pos, target_mat, q_start, iterations=300):
     """Joint positions of robot `robot_index` (its 7 joints) that put its eef at a pose, by
     damped least squares on a scratch copy of the simulator state (the simulation itself is
@@ -389,6 +415,9 @@ class PegInHoleExpert:
     PRESENT_RAISE_M = 0.0  # and this much higher
     STANDOFF_M = 0.05  # peg tip this far in front of the plate before pushing
     INSERT_T_M = 0.07  # pushed until the hole's centre is this far ahead of the peg's centre
+    PEG_ROLLS_RAD = (0.0, np.pi, np.pi / 2, -np.pi / 2)  # turns of the peg about its axis, tried in order
+    PRESENT_LEAD_RAD = 0.15  # joint-space target lead of the leading joint while presenting
+    PRESENT_RAMP_STEPS = 10
     ALIGN_TOLERANCE_M = 0.006
     OFF_LINE_M = 0.02  # while pushing: back out beyond this distance of the hole's centre
     # Starting points for the presentation pose's IK (arm joints 2, 4, 6; joints 3 and 5 at
@@ -431,21 +460,32 @@ class PegInHoleExpert:
         self.hole_goal = (0.5 * (sites[0] + sites[1]) + self.PRESENT_OFFSET_M * self.towards_arm1
                           + np.array([0.0, 0.0, self.PRESENT_RAISE_M]))
         peg_goal = self.hole_goal - (self.half_length + self.STANDOFF_M) * self.towards_arm1
-        site_goals = [peg_goal - self.mat_goal[0] @ self.peg_offset,
-                      self.hole_goal - self.mat_goal[1] @ self.hole_offset]
         q = simenv.joint_positions(env)
         self.q_present = q.copy()
-        for i in range(2):
-            own = q[7 * i : 7 * i + 7]
-            starts = [own] + [np.array([own[0], a, 0.0, b, 0.0, c, own[6]]) for a, b, c in self.IK_STARTS]
-            solutions = [solve_ik(env, i, site_goals[i], self.mat_goal[i], s) for s in starts]
-            reached = [r for r in solutions if r[1] < 0.003 and r[2] < 0.02]
+        self.q_present[7:], _ = self._present_solution(1, self.hole_goal - self.mat_goal[1] @ self.hole_offset,
+                                                       self.mat_goal[1], q[7:])
+        # The peg is a cylinder: turned about its own axis it enters the hole the same way. The
+        # smallest turn comes first; another roll only where that one has no solution.
+        smallest = self.mat_goal[0]
+        for roll in self.PEG_ROLLS_RAD:
+            mat_goal = rotation_about(self.towards_arm1, roll) @ smallest
+            q_arm0, reached = self._present_solution(0, peg_goal - mat_goal @ self.peg_offset, mat_goal, q[:7])
+            if reached or roll == 0.0:
+                self.q_present[:7], self.mat_goal[0] = q_arm0, mat_goal
             if reached:
-                # The one nearest the arm's configuration, away from the joint limits.
-                best = min(reached, key=lambda r: np.abs(r[0] - own).sum() + 2.0 * self._limit_penalty(i, r[0]))
-            else:
-                best = min(solutions, key=lambda r: r[1] + 0.1 * r[2])
-            self.q_present[7 * i : 7 * i + 7] = best[0]
+                break
+
+    def _present_solution(self, robot_index, site_goal, mat_goal, own):
+        """Arm `robot_index`'s joint positions that put its eef at the pose, from several IK
+        starts: the reached one nearest `own` and away from the joint limits (else the closest
+        miss), and whether it was reached."""
+        starts = [own] + [np.array([own[0], a, 0.0, b, 0.0, c, own[6]]) for a, b, c in self.IK_STARTS]
+        solutions = [solve_ik(self.env, robot_index, site_goal, mat_goal, s) for s in starts]
+        reached = [r for r in solutions if r[1] < 0.003 and r[2] < 0.02]
+        if reached:
+            best = min(reached, key=lambda r: np.abs(r[0] - own).sum() + 2.0 * self._limit_penalty(robot_index, r[0]))
+            return best[0], True
+        return min(solutions, key=lambda r: r[1] + 0.1 * r[2])[0], False
 
     def _limit_penalty(self, robot_index, q):
         """How far `q` reaches into the 0.3 rad next to each joint limit (rad, summed)."""
@@ -464,8 +504,16 @@ class PegInHoleExpert:
         # The hole's live axis, oriented from arm 0's side to arm 1's.
         axis = hole_normal if hole_normal @ self.towards_arm1 >= 0 else -hole_normal
         if self.phase == "present":
-            q_target = q + np.clip(self.q_present - q, -MAX_JOINT_STEP_RAD, MAX_JOINT_STEP_RAD)
-            if np.abs(self.q_present - q).max() < 0.02 or self.phase_steps > 100:
+            # One straight joint-space move: every joint's target the same fraction of its way
+            # ahead, the leading one PRESENT_LEAD_RAD (the chunk's kp-150 response then moves
+            # it at about 1.5 rad/s; a 0.08-rad lead crawls at 0.5 rad/s and a 3-rad wrist turn
+            # does not finish in the phase's 100 steps).
+            # The lead ramps up over PRESENT_RAMP_STEPS: a full lead from rest asks joint 7, which
+            # carries the peg, for more torque than it has (the tracking error's worst steps).
+            error = self.q_present - q
+            lead = self.PRESENT_LEAD_RAD * min(1.0, self.phase_steps / self.PRESENT_RAMP_STEPS)
+            q_target = q + error * min(1.0, lead / max(np.abs(error).max(), 1e-9))
+            if np.abs(error).max() < 0.02 or self.phase_steps > 100:
                 self._set("align")
             return inside_joint_limits(env, q_target), np.zeros(2)
         if self.phase == "align":

@@ -86,15 +86,16 @@ class PerceptionEmulator:
                                     quat=_mat_quat_xyzw(sim.data.geom_xmat[g]), half=np.array(sim.model.geom_size[g]), **extra))
         elif self.task == "TwoArmPegInHole":
             # The peg (a cylinder along its body z, fixed to arm 0's hand) and the plate with the
-            # hole (fixed to arm 1's hand; one box over its four bars, centred on the hole).
+            # hole (fixed to arm 1's hand; one box over its four bars, centred on the hole), each
+            # reported as held by its hand.
             peg_pos, peg_mat = simenv.peg_frame(env)
             radius, half_length = env.peg.size
             objects.append(dict(id=2, class_id=4, pos=peg_pos,
                                 quat=_mat_quat_xyzw(peg_mat), half=np.array([radius, radius, half_length]),
-                                target=1, alpha=0.9, aff={"insertable": 0.95, "graspable": 0.2}))
+                                target=1, held_by=1, alpha=0.9, aff={"insertable": 0.95, "graspable": 0.2}))
             plate_pos, plate_mat = simenv.plate_frame(env)
             objects.append(dict(id=3, class_id=5, pos=plate_pos, quat=_mat_quat_xyzw(plate_mat),
-                                half=np.array([0.17, 0.17, 0.01]), target=1, alpha=0.85,
+                                half=np.array([0.17, 0.17, 0.01]), target=1, held_by=2, alpha=0.85,
                                 aff={"receptacle": 0.9, "support": 0.3}))
         elif self.task == "TwoArmTransport":
             objects += self._transport(env, sim)
@@ -182,4 +183,5 @@ class PerceptionEmulator:
             for name, score in o["aff"].items():
                 slot.affordance[AFF[name]] = score
             slot.alignment, slot.confidence, slot.target = o["alpha"], o["confidence"], o["target"]
+            slot.held_by = o.get("held_by", 0)
         return msg

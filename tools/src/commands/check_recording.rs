@@ -208,7 +208,10 @@ fn check_recordings(files: &[PathBuf], config: Option<&std::path::Path>) -> Resu
                         .find(|(sequence, _)| *sequence == a.joint_state_sequence)
                         .map_or(a.start_position_rad, |(_, q)| *q);
                     robot.kinematics.compute(&measured_start, &mut frames);
-                    let at_start = robot.collision.clearance(&frames, boxes);
+                    // Held objects move with their hands through the message, as in dgvd.
+                    let mut boxes = boxes.clone();
+                    robot.collision.carry(&frames, &mut boxes);
+                    let at_start = robot.collision.clearance(&frames, &boxes);
                     if a.reason == StatusReason::SafetyHold as u32 {
                         let near = 2.0
                             * config
@@ -232,7 +235,7 @@ fn check_recordings(files: &[PathBuf], config: Option<&std::path::Path>) -> Resu
                         }
                         v.configurations += 1;
                         robot.kinematics.compute(&q, &mut frames);
-                        let now = clearances(&robot.collision.clearance(&frames, boxes));
+                        let now = clearances(&robot.collision.clearance(&frames, &boxes));
                         let (mut in_contact, mut deepened) = (false, false);
                         for ((kind, d), (_, d_start)) in now.iter().zip(&start) {
                             if *d < 0.0 {
