@@ -93,6 +93,36 @@ struct FixedShape {
     name: Option<String>,
 }
 
+/// A collision part's shape in its link frame ([`CollisionModel::part_shape`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum PartShape {
+    /// A capsule: the axis from `a` to `b`, and the radius.
+    Capsule {
+        /// One end of the axis.
+        a: Point3<f64>,
+        /// The other end.
+        b: Point3<f64>,
+        /// Radius (m).
+        radius_m: f64,
+    },
+    /// A box centred at `pose`.
+    Box {
+        /// Centre and axes in the link frame.
+        pose: Isometry3<f64>,
+        /// Half extents along its axes (m).
+        half_extents_m: Vector3<f64>,
+    },
+    /// A cylinder centred at `pose`, its axis along the pose's local y.
+    Cylinder {
+        /// Centre and axes in the link frame.
+        pose: Isometry3<f64>,
+        /// Radius (m).
+        radius_m: f64,
+        /// Half the length along the axis (m).
+        half_height_m: f64,
+    },
+}
+
 /// An object box in the world frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ObjectBox {
@@ -519,6 +549,36 @@ impl CollisionModel {
         match part.checked_sub(self.capsules.len()) {
             Some(b) => self.fixed_shapes[b].frame,
             None => self.capsules[part].frame,
+        }
+    }
+
+    /// The shape of part `part` in its link frame (for drawing the robot): a capsule's axis end
+    /// points and radius, or a fixed shape's pose and geometry.
+    pub fn part_shape(&self, part: usize) -> PartShape {
+        match part.checked_sub(self.capsules.len()) {
+            None => {
+                let c = &self.capsules[part];
+                PartShape::Capsule {
+                    a: c.a,
+                    b: c.b,
+                    radius_m: c.radius,
+                }
+            }
+            Some(k) => {
+                let f = &self.fixed_shapes[k];
+                match f.geometry {
+                    FixedGeometry::Cuboid(c) => PartShape::Box {
+                        pose: f.pose,
+                        half_extents_m: Vector3::new(c.half_extents.x, c.half_extents.y, c.half_extents.z),
+                    },
+                    FixedGeometry::Cylinder(c) => PartShape::Cylinder {
+                        // parry's cylinder axis is local y; the stored pose turns URDF's z onto it.
+                        pose: f.pose,
+                        radius_m: c.radius,
+                        half_height_m: c.half_height,
+                    },
+                }
+            }
         }
     }
 

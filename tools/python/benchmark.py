@@ -110,6 +110,12 @@ def worker(jobs, results, worker_id, common):
                 time.sleep(0.2)
                 recorder.send_signal(signal.SIGINT)
                 recorder.wait(timeout=30)
+                if common["foxglove"]:
+                    # Beside it, the form Foxglove opens (README, "Look at an episode").
+                    subprocess.run(linked([str(DGVD.parent / "dgv"), "export", "--urdf",
+                                           str(simenv.robot_urdf(job["task"], job["layout"])), "--foxglove", str(path),
+                                           str(path.with_suffix(".foxglove.mcap"))]),
+                                   stderr=subprocess.DEVNULL, check=True)
             r.update(config=c["name"], model=c["model"], perturb=job["perturb"], obstacle=job["obstacle"], group=job["group"],
                      wall_s=time.monotonic() - t0, worker=worker_id)
             results.put(r)
@@ -233,7 +239,11 @@ def main():
     p.add_argument("--report-only", action="store_true")
     p.add_argument("--record", type=pathlib.Path,
                    help="record every dgvd-driven episode (MCAP) here, for `dgv check-recording`")
+    p.add_argument("--foxglove", action="store_true",
+                   help="with --record: also write each recording's Foxglove form beside it (X.foxglove.mcap)")
     args = p.parse_args()
+    if args.foxglove and not args.record:
+        p.error("--foxglove writes the Foxglove form of --record's recordings: give --record DIR")
     if args.task not in simenv.TASKS:
         p.error(f"--task {args.task!r}: allowed {', '.join(simenv.TASKS)}")
     args.max_steps = args.max_steps or simenv.DEFAULT_MAX_STEPS[args.task]
@@ -273,7 +283,7 @@ def main():
             for _ in range(n):
                 q_jobs.put(None)
             common = dict(max_steps=args.max_steps, noise_m=args.noise_m, record=args.record and str(args.record),
-                          parent_pid=os.getpid())
+                          foxglove=args.foxglove, parent_pid=os.getpid())
             procs = [ctx.Process(target=worker, args=(q_jobs, q_results, k, common)) for k in range(n)]
             for pr in procs:
                 pr.start()

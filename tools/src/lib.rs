@@ -4,6 +4,7 @@
 //! [`recording`] format the recorder, the replayer, the [`train`]er and the determinism and
 //! safety-invariant checks share.
 
+pub mod foxglove;
 pub mod plot;
 pub mod recording;
 pub mod train;

@@ -60,6 +60,11 @@ enum Command {
     Train(commands::train::Args),
     /// Live cycle statistics from the daemon's diagnostics.
     Top(commands::top::Args),
+    /// A recording in the form Foxglove decodes (`--foxglove IN OUT`): link frames, robot
+    /// shapes, object boxes, measured / commanded / planned joints, plan status, diagnostics.
+    Export(commands::export::Args),
+    /// Serve a running dgvd's topics live to Foxglove (WebSocket, 127.0.0.1:8765 by default).
+    Foxglove(commands::foxglove::Args),
 }
 
 fn run(cli: Cli) -> Result<(), Error> {
@@ -76,6 +81,8 @@ fn run(cli: Cli) -> Result<(), Error> {
         Command::Model(args) => commands::model::exec(args),
         Command::Train(args) => commands::train::exec(&args),
         Command::Top(args) => commands::top::exec(&names()?, &args),
+        Command::Export(args) => commands::export::exec(&args),
+        Command::Foxglove(args) => commands::foxglove::exec(&names()?, &args),
     }
 }
 

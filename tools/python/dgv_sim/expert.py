@@ -208,7 +208,7 @@ class HandoverExpert:
     # fingertips towards the base, by up to NEAR_BASE_LEAN_RAD, which moves the hand body away.
     NEAR_BASE_M = 0.30
     NEAR_BASE_SPAN_M = 0.08  # the full lean this much closer
-    NEAR_BASE_LEAN_RAD = 0.45
+    NEAR_BASE_LEAN_RAD = 0.65
 
     def __init__(self, env):
         self.env = env

@@ -38,6 +38,13 @@ fn describe_cycle(d: &Diagnostics) -> String {
     )
 }
 
+/// `p50 / p99 / max` of `ns` in µs (sorts it).
+fn percentiles_us(ns: &mut [u64]) -> String {
+    ns.sort_unstable();
+    let at = |q: f64| ns[((ns.len() - 1) as f64 * q).round() as usize] as f64 * 1e-3;
+    format!("{:.0} / {:.0} / {:.0}", at(0.5), at(0.99), at(1.0))
+}
+
 fn cycle_report(files: &[PathBuf], slowest: usize) -> Result<(), Error> {
     for file in files {
         let rec = recording::Recording::open_reporting(file)?;
@@ -46,6 +53,18 @@ fn cycle_report(files: &[PathBuf], slowest: usize) -> Result<(), Error> {
             cycles.push(m.decode().ok_or("bad diagnostics")?);
         }
         println!("{}: {} cycles", file.display(), cycles.len());
+        let mut wake: Vec<u64> = cycles
+            .iter()
+            .map(|d| d.actual_wakeup_ns.saturating_sub(d.scheduled_wakeup_ns))
+            .collect();
+        let mut compute: Vec<u64> = cycles.iter().map(|d| d.cycle_compute_ns).collect();
+        if !cycles.is_empty() {
+            println!(
+                "  wake-up latency p50 / p99 / max {} µs; compute p50 / p99 / max {} µs",
+                percentiles_us(&mut wake),
+                percentiles_us(&mut compute)
+            );
+        }
         for pair in cycles.windows(2) {
             let (before, d) = (&pair[0], &pair[1]);
             let missed = d

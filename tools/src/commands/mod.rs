@@ -6,6 +6,8 @@ pub mod check_recording;
 pub mod cycle_report;
 pub mod describe;
 pub mod echo;
+pub mod export;
+pub mod foxglove;
 pub mod model;
 pub mod publish;
 pub mod record;
