@@ -251,15 +251,18 @@ class HandoverExpert:
         return centre - self.grasp_offset_m * axis, centre + self.grasp_offset_m * axis, u
 
     def grasp_orientation(self, g0, across):
-        """Arm 0's hand at grasp point `g0`: fingers closing along `across`, leaning its
-        fingertips towards arm 0's base when `g0` is near it (NEAR_BASE_M)."""
-        upright = fingers_along(self.rest_mat0, across)
+        """Arm 0's hand at grasp point `g0`: fingers closing along `across`, keeping the hand's
+        current tilt, or leaning its fingertips towards arm 0's base when `g0` is near it
+        (NEAR_BASE_M). Also sets `upright`, the same without the lean, which the hand
+        carries the hammer in."""
         from_base = (g0 - self.base0)[:2]
         distance = float(np.linalg.norm(from_base))
         lean = self.NEAR_BASE_LEAN_RAD * float(np.clip((self.NEAR_BASE_M - distance) / self.NEAR_BASE_SPAN_M, 0.0, 1.0))
         if lean == 0.0:
-            return upright
-        return leaning_back(upright, np.array([*(from_base / distance), 0.0]), lean)
+            self.upright = fingers_along(eef_mat(self.env, 0), across)
+            return self.upright
+        self.upright = fingers_along(self.rest_mat0, across)
+        return leaning_back(self.upright, np.array([*(from_base / distance), 0.0]), lean)
 
     def holds(self, arm):
         """Arm `arm`'s fingers closed on the handle (not past it) with its hand at the handle."""
@@ -338,7 +341,7 @@ class HandoverExpert:
             self._set("grasp")
         elif p == "grasp" and self.phase_steps > 8:
             self._set("carry")
-            self.carry_mat = turned_about_z(self.mats[0], u, self.towards_arm1)
+            self.carry_mat = turned_about_z(self.upright, u, self.towards_arm1)
         elif p in ("carry", "receive") and not held and self.regrasps < 3:
             self.regrasps += 1
             self._set("approach")
