@@ -223,6 +223,9 @@ pub struct RealtimeSection {
     pub priority: i32,
     /// CPUs to pin the loop thread to.
     pub cpu_affinity: Vec<usize>,
+    /// Wake-up latency the CPUs are held at through `/dev/cpu_dma_latency` while dgvd runs
+    /// (µs; 0 keeps them out of every idle state, as cyclictest does); -1 leaves them alone.
+    pub cpu_dma_latency_us: i32,
 }
 
 /// A validated configuration; relative paths already resolved.
@@ -534,6 +537,13 @@ impl Config {
             0,
             99,
             "0..=99 (0: no SCHED_FIFO)",
+        )?;
+        check_range(
+            "realtime.cpu_dma_latency_us",
+            r.cpu_dma_latency_us,
+            -1,
+            1_000_000,
+            "-1..=1000000 (µs; -1: do not hold /dev/cpu_dma_latency)",
         )?;
         let cpus = std::thread::available_parallelism().map_or(1, |n| n.get()).max(1);
         for (index, &cpu) in r.cpu_affinity.iter().enumerate() {

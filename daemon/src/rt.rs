@@ -1,4 +1,5 @@
-//! Real-time setup of the loop thread: memory locking, SCHED_FIFO, CPU affinity. Each step is
+//! Real-time setup of the loop thread: memory locking, SCHED_FIFO, CPU affinity, and the CPU
+//! wake-up latency held through `/dev/cpu_dma_latency` ([`CpuLatencyHold`]). Each step is
 //! taken from the config and degrades to a [`RtWarning`] when the OS does not permit it (an
 //! unprivileged user, a container), so the daemon still runs — with a clear message.
 
@@ -25,6 +26,13 @@ pub enum RtWarning {
         /// The OS error.
         error: String,
     },
+    /// `/dev/cpu_dma_latency` could not be opened or written.
+    CpuDmaLatency {
+        /// The requested latency (µs).
+        latency_us: i32,
+        /// The OS error.
+        error: String,
+    },
 }
 
 impl fmt::Display for RtWarning {
@@ -43,8 +51,57 @@ impl fmt::Display for RtWarning {
             RtWarning::Affinity { cpus, error } => {
                 write!(f, "realtime.cpu_affinity: cannot pin to CPUs {cpus:?} ({error})")
             }
+            RtWarning::CpuDmaLatency { latency_us, error } => write!(
+                f,
+                "realtime.cpu_dma_latency_us: cannot hold {CPU_DMA_LATENCY} at {latency_us} µs \
+                 ({error}); deep CPU idle states may add wake-up latency (give the service user \
+                 write access to it, as the Debian package's udev rule does for the `dgv` group)"
+            ),
         }
     }
+}
+
+/// The PM QoS device that bounds the CPUs' wake-up latency while a process holds it open.
+pub const CPU_DMA_LATENCY: &str = "/dev/cpu_dma_latency";
+
+/// `/dev/cpu_dma_latency` held open at a latency, as cyclictest does: the kernel keeps the
+/// CPUs out of idle states slower to leave than that until the file is closed (on drop, or
+/// when the process dies).
+#[derive(Debug)]
+pub struct CpuLatencyHold {
+    _file: std::fs::File,
+    latency_us: i32,
+}
+
+impl CpuLatencyHold {
+    /// Opens [`CPU_DMA_LATENCY`] and writes `latency_us` (the 32-bit binary form the kernel
+    /// reads).
+    pub fn acquire(latency_us: i32) -> Result<Self, RtWarning> {
+        use std::io::Write;
+        let warning = |e: std::io::Error| RtWarning::CpuDmaLatency {
+            latency_us,
+            error: e.to_string(),
+        };
+        let mut file = std::fs::OpenOptions::new()
+            .write(true)
+            .open(CPU_DMA_LATENCY)
+            .map_err(warning)?;
+        file.write_all(&latency_us.to_ne_bytes()).map_err(warning)?;
+        Ok(Self {
+            _file: file,
+            latency_us,
+        })
+    }
+
+    /// The latency held (µs).
+    pub fn latency_us(&self) -> i32 {
+        self.latency_us
+    }
+}
+
+/// The hold `settings` ask for (`realtime.cpu_dma_latency_us` ≥ 0), or why there is none.
+pub fn hold_cpu_latency(settings: &RealtimeSection) -> Option<Result<CpuLatencyHold, RtWarning>> {
+    (settings.cpu_dma_latency_us >= 0).then(|| CpuLatencyHold::acquire(settings.cpu_dma_latency_us))
 }
 
 fn last_os_error() -> String {

@@ -32,6 +32,7 @@ fn out_of_range_values_name_the_key_and_the_allowed_range() {
         ("[safety]\nself_collision_margin_m = -0.01", "`safety.self_collision_margin_m` = -0.01 is out of range: allowed 0..=0.5 (m)"),
         ("[realtime]\npriority = 100", "`realtime.priority` = 100 is out of range: allowed 0..=99"),
         ("[realtime]\ncpu_affinity = [0, 5000]", "`realtime.cpu_affinity[1]` = 5000 is out of range"),
+        ("[realtime]\ncpu_dma_latency_us = -2", "`realtime.cpu_dma_latency_us` = -2 is out of range: allowed -1..=1000000"),
         ("[daemon]\nnamespace = \"a b\"", "`daemon.namespace` = \"a b\" is out of range: allowed 1..=64 characters"),
     ] {
         let message = error_of(text);

@@ -5,7 +5,8 @@
 # Contents: /usr/bin/{dgvd,dgv}; /etc/dgv/dgvd.toml (the embedded default, robot path made
 # absolute; a conffile, kept across upgrades); the URDFs and the shipped model under
 # /usr/share/dgv; the systemd unit in /lib/systemd/system (and a tmpfiles.d entry for
-# /tmp/iceoryx2); a postinst that creates the `dgv` system user and group. The service is not enabled or started by the package: an operator
+# /tmp/iceoryx2); a udev rule giving the `dgv` group /dev/cpu_dma_latency; a postinst that
+# creates the `dgv` system user and group. The service is not enabled or started by the package: an operator
 # decides when a planner may move the arms (`systemctl enable --now dgvd`).
 set -euo pipefail
 root=$(cd "$(dirname "$0")/../.." && pwd)
@@ -28,6 +29,9 @@ install -m 644 README.md "$stage/usr/share/doc/dgv/README.md"
 # iceoryx2's registry directory, which the unit's ReadWritePaths names, after every boot.
 install -d "$stage/usr/lib/tmpfiles.d"
 echo 'd /tmp/iceoryx2 1777 root root -' > "$stage/usr/lib/tmpfiles.d/dgv.conf"
+# The `dgv` group may hold the CPUs' wake-up latency (realtime.cpu_dma_latency_us).
+install -d "$stage/lib/udev/rules.d"
+echo 'KERNEL=="cpu_dma_latency", GROUP="dgv", MODE="0660"' > "$stage/lib/udev/rules.d/60-dgv-cpu-dma-latency.rules"
 echo /etc/dgv/dgvd.toml > "$stage/DEBIAN/conffiles"
 size_kb=$(du -sk --exclude=DEBIAN "$stage" | cut -f1)
 cat > "$stage/DEBIAN/control" <<CONTROL
@@ -54,6 +58,10 @@ if [ "$1" = configure ]; then
   fi
   if command -v systemd-tmpfiles >/dev/null; then systemd-tmpfiles --create dgv.conf || true; fi
   [ -d /tmp/iceoryx2 ] || install -d -m 1777 /tmp/iceoryx2
+  if command -v udevadm >/dev/null && [ -d /run/udev ]; then
+    udevadm control --reload-rules || true
+    udevadm trigger --sysname-match=cpu_dma_latency || true
+  fi
   if [ -d /run/systemd/system ]; then systemctl daemon-reload || true; fi
 fi
 POSTINST

@@ -18,7 +18,8 @@ trap 'dpkg --purge dgv >/dev/null 2>&1 || true' EXIT
 dpkg -i "$deb" >/dev/null
 fail() { echo "package test: $*" >&2; exit 1; }
 for f in /usr/bin/dgvd /usr/bin/dgv /etc/dgv/dgvd.toml /usr/share/dgv/robots/dual_panda.urdf \
-         /usr/share/dgv/models/dgv_lift.safetensors /lib/systemd/system/dgvd.service; do
+         /usr/share/dgv/models/dgv_lift.safetensors /lib/systemd/system/dgvd.service \
+         /lib/udev/rules.d/60-dgv-cpu-dma-latency.rules; do
   [ -e "$f" ] || fail "$f not installed"
 done
 grep -qx /etc/dgv/dgvd.toml /var/lib/dpkg/info/dgv.conffiles || fail "/etc/dgv/dgvd.toml is not a conffile"

@@ -72,6 +72,22 @@ fn main() -> ExitCode {
     for warning in Daemon::apply_realtime(&config) {
         eprintln!("dgvd: warning: {warning}");
     }
+    // Held until dgvd exits; the kernel lets go of it if dgvd dies.
+    let _cpu_latency = match dgv_daemon::rt::hold_cpu_latency(&config.realtime) {
+        Some(Ok(hold)) => {
+            eprintln!(
+                "dgvd: holding {} at {} µs",
+                dgv_daemon::rt::CPU_DMA_LATENCY,
+                hold.latency_us()
+            );
+            Some(hold)
+        }
+        Some(Err(warning)) => {
+            eprintln!("dgvd: warning: {warning}");
+            None
+        }
+        None => None,
+    };
     // A dgvd or client killed with SIGKILL leaves its shared memory behind; clean it first.
     let cleanup = dgv_ipc::remove_dead_nodes::<iceoryx2::prelude::ipc::Service>();
     if cleanup.removed + cleanup.failed > 0 {
