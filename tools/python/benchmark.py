@@ -112,10 +112,12 @@ def worker(jobs, results, worker_id, common):
                 recorder.wait(timeout=30)
                 if common["foxglove"]:
                     # Beside it, the form Foxglove opens (README, "Look at an episode").
-                    subprocess.run(linked([str(DGVD.parent / "dgv"), "export", "--urdf",
-                                           str(simenv.robot_urdf(job["task"], job["layout"])), "--foxglove", str(path),
-                                           str(path.with_suffix(".foxglove.mcap"))]),
-                                   stderr=subprocess.DEVNULL, check=True)
+                    urdf = ROOT / "configs" / simenv.robot_urdf(job["task"], job["layout"])
+                    export = subprocess.run(linked([str(DGVD.parent / "dgv"), "export", "--urdf", str(urdf), "--foxglove",
+                                                    str(path), str(path.with_suffix(".foxglove.mcap"))]),
+                                            stderr=subprocess.PIPE, text=True)
+                    if export.returncode != 0:
+                        print(f"dgv export --foxglove {path}: {export.stderr.strip()}", file=sys.stderr, flush=True)
             r.update(config=c["name"], model=c["model"], perturb=job["perturb"], obstacle=job["obstacle"], group=job["group"],
                      wall_s=time.monotonic() - t0, worker=worker_id)
             results.put(r)

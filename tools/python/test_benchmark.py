@@ -46,5 +46,30 @@ class ModelSwitchesTest(unittest.TestCase):
         self.assertIn("temporal", run.stderr)
 
 
+class FoxgloveFormTest(unittest.TestCase):
+    def test_a_recorded_episode_gets_its_foxglove_form_beside_it(self):
+        with tempfile.TemporaryDirectory() as d:
+            out, rec = pathlib.Path(d) / "table", pathlib.Path(d) / "rec"
+            run = subprocess.run([sys.executable, str(ROOT / "tools" / "python" / "benchmark.py"), "--out", str(out),
+                                  "--config", "expert", "--task", "TwoArmPegInHole", "--seeds", "1", "--episodes", "1",
+                                  "--workers", "1", "--record", str(rec), "--foxglove"],
+                                 capture_output=True, text=True, timeout=600)
+            self.assertEqual(run.returncode, 0, run.stderr[-2000:])
+            recording = rec / "expert-via-dgvd_TwoArmPegInHole_100000.mcap"
+            form = recording.with_suffix(".foxglove.mcap")
+            self.assertTrue(recording.exists() and form.exists(), sorted(p.name for p in rec.iterdir()))
+            self.assertNotIn("dgv export", run.stderr)
+            from mcap.reader import make_reader
+            with form.open("rb") as f:
+                topics = {channel.topic for channel in make_reader(f).get_summary().channels.values()}
+            self.assertTrue({"/tf", "/robot/shapes", "/objects", "/joints/measured", "/dgv/plan"} <= topics, topics)
+
+    def test_foxglove_without_record_is_refused(self):
+        run = subprocess.run([sys.executable, str(ROOT / "tools" / "python" / "benchmark.py"), "--out", "/tmp/unused",
+                              "--task", "TwoArmLift", "--foxglove"], capture_output=True, text=True, timeout=60)
+        self.assertNotEqual(run.returncode, 0)
+        self.assertIn("--foxglove writes the Foxglove form of --record", run.stderr)
+
+
 if __name__ == "__main__":
     unittest.main()
