@@ -46,11 +46,15 @@ pub fn describe_priors(m: &PerceptionPriors) -> String {
             .max_by(|a, b| o.affordance[**a as usize].total_cmp(&o.affordance[**b as usize]))
             .expect("affordances exist");
         s += &format!(
-            "\n  id={} class={} xyz={:?} target={} alpha={:.2} conf={:.2} top_affordance={}",
+            "\n  id={} class={} xyz={:?} target={} held_by={} alpha={:.2} conf={:.2} top_affordance={}",
             o.id,
             o.class_id,
             round3(&o.pose[..3]),
             o.target,
+            match o.held_by {
+                0 => "none".to_owned(),
+                n => format!("arm{}", n - 1),
+            },
             o.alignment,
             o.confidence,
             best
