@@ -152,21 +152,70 @@ impl From<mcap::McapError> for RecordingError {
 }
 
 /// The file under the MCAP writer: a flush (the writer's, after each closed chunk) also
-/// hands the data to the disk.
-struct SyncedFile(File);
+/// hands the data to the disk, from a thread of its own. `fdatasync` can take tens of
+/// milliseconds on a busy disk, longer than the subscribers' 4-sample buffers last the
+/// recorder's drain loop at 100 Hz; in the loop it lost messages. Finishing the file syncs it
+/// in the foreground.
+struct SyncedFile {
+    file: File,
+    sync_requests: Option<std::sync::mpsc::SyncSender<()>>,
+    syncer: Option<std::thread::JoinHandle<()>>,
+}
+
+impl SyncedFile {
+    fn new(file: File) -> std::io::Result<Self> {
+        let to_sync = file.try_clone()?;
+        // One request queued at most: a sync that starts after a flush covers it.
+        let (sync_requests, requests) = std::sync::mpsc::sync_channel::<()>(1);
+        let syncer = std::thread::Builder::new()
+            .name("dgv-record-sync".into())
+            .spawn(move || {
+                for () in requests {
+                    let _ = to_sync.sync_data();
+                }
+            })?;
+        Ok(Self {
+            file,
+            sync_requests: Some(sync_requests),
+            syncer: Some(syncer),
+        })
+    }
+
+    /// Stops the background syncs and syncs in the foreground, reporting its error.
+    fn sync_now(&mut self) -> std::io::Result<()> {
+        self.sync_requests.take();
+        if let Some(syncer) = self.syncer.take() {
+            let _ = syncer.join();
+        }
+        self.file.sync_data()
+    }
+}
+
+impl Drop for SyncedFile {
+    fn drop(&mut self) {
+        self.sync_requests.take();
+        if let Some(syncer) = self.syncer.take() {
+            let _ = syncer.join();
+        }
+    }
+}
 
 impl Write for SyncedFile {
     fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
-        self.0.write(buf)
+        self.file.write(buf)
     }
     fn flush(&mut self) -> std::io::Result<()> {
-        self.0.sync_data()
+        if let Some(requests) = &self.sync_requests {
+            // Full: a sync is queued and will cover these writes too.
+            let _ = requests.try_send(());
+        }
+        Ok(())
     }
 }
 
 impl Seek for SyncedFile {
     fn seek(&mut self, pos: SeekFrom) -> std::io::Result<u64> {
-        self.0.seek(pos)
+        self.file.seek(pos)
     }
 }
 
@@ -207,7 +256,7 @@ impl Recorder {
     /// (written at once).
     pub fn create(path: &Path, metadata: &BTreeMap<String, String>) -> Result<Self, RecordingError> {
         let options = mcap::WriteOptions::new().chunk_size(Some(CHUNK_SIZE_BYTES));
-        let mut writer = options.create(BufWriter::new(SyncedFile(File::create(path)?)))?;
+        let mut writer = options.create(BufWriter::new(SyncedFile::new(File::create(path)?)?))?;
         let mut channels = BTreeMap::new();
         for topic in Topic::ALL {
             let type_name = type_name_of(topic);
@@ -298,7 +347,9 @@ impl Recorder {
             })?;
         }
         self.writer.finish()?;
-        self.writer.into_inner().flush()?;
+        let mut file = self.writer.into_inner();
+        file.flush()?;
+        file.get_mut().sync_now()?;
         Ok(())
     }
 }
