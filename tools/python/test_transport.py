@@ -38,6 +38,25 @@ class TransportTest(unittest.TestCase):
         self.assertEqual(expert.phase[0], "retreat", "arm 0 let go: the hammer went from hand to hand")
         env.close()
 
+    def test_priors_report_the_lid_held_by_the_hand_that_lifts_it_and_nothing_held_before(self):
+        env = simenv.make_env("TwoArmTransport", "opposed", seed=2)
+        env.reset()
+        expert, driver = TransportExpert(env), TrajectoryDriver(env)
+        perception = PerceptionEmulator(env, "TwoArmTransport", QUIET)
+        held_before, held_lifting = set(), []
+        for _ in range(120):
+            expert_step(driver, expert)
+            msg = perception.observe()
+            objects = {o.id: o for o in msg.objects[: msg.object_count]}
+            if expert.phase[0] in ("lid_approach", "lid_descend"):
+                held_before |= {oid for oid, o in objects.items() if o.held_by}
+            if expert.phase[0] == "lid_aside":
+                held_lifting.append((objects[4].held_by, objects[5].held_by, objects[2].held_by))
+        self.assertEqual(held_before, set(), "nothing is held before a hand closes on it")
+        self.assertTrue(held_lifting, "the expert carries the lid aside within 120 steps")
+        self.assertTrue(all(h == (1, 1, 0) for h in held_lifting), f"lid and its handle held by arm 0, hammer free: {held_lifting}")
+        env.close()
+
     def test_priors_carry_payload_lid_trash_bins_and_tables_where_the_simulator_has_them(self):
         env = simenv.make_env("TwoArmTransport", "opposed", seed=3)
         env.reset()

@@ -563,6 +563,10 @@ class TransportExpert:
     RETREAT_STEPS = 20
     MIN_HELD_WIDTH_M = 0.02  # the hammer handle is 0.03 m thick, the trash cube 0.04 m
     MAX_RETRIES = 3
+    # A part on a bin's floor is taken with the fingertips leaning towards the arm's own base:
+    # a vertical hand puts the forearm (link 5) on the bin's near wall, within dgvd's 2-cm
+    # object margin; leaning moves the wrist in over the bin.
+    PICK_LEAN_RAD = 0.4
 
     def __init__(self, env):
         self.env = env
@@ -590,6 +594,8 @@ class TransportExpert:
         start = self._bin("start_bin")
         self.lid_goal = start - self.LID_ASIDE_M * self._away_axis(start)
         self.carry_mat = None
+        self.bases = [np.array(env.sim.data.body_xpos[env.sim.model.body_name2id(r.robot_model.root_body)])
+                      for r in env.robots]
 
     # --- the scene, live ---
     def _bin(self, name):
@@ -648,12 +654,27 @@ class TransportExpert:
         self.retries[arm] += 1
         return True
 
+    def _pick_mat(self, arm, part, across):
+        """The hand over a part on a bin's floor: fingers across it, leaning `PICK_LEAN_RAD`
+        with the fingertips towards the arm's base."""
+        if not self.PICK_LEAN_RAD or part[2] > self._rim_z():
+            return fingers_along(eef_mat(self.env, arm), across)
+        out = (part - self.bases[arm])[:2]
+        out = np.array([*(out / (np.linalg.norm(out) + 1e-9)), 0.0])
+        return leaning_back(fingers_along(self.rest_mats[arm], across), out, self.PICK_LEAN_RAD)
+
+    def _cube_across(self, arm, cube, face):
+        """Of a cube's two horizontal face normals, the one across the arm's reach (the axis
+        the hand leans about, so the fingers stay on two faces)."""
+        out = (cube - self.bases[arm])[:2]
+        return face if abs(face @ out) < 0.7071 * np.linalg.norm(out) * np.linalg.norm(face) else np.array([-face[1], face[0]])
+
     def _over_part(self, arm, part, across, errors, n, next_phase):
         """Approach of a part in a bin: at carrying height until over it, then down to
         `APPROACH_M` above it; `next_phase` once there."""
         env = self.env
         here, travel_z = eef_pos(env, arm), self._rim_z() + self.CLEAR_M
-        self.mats[arm] = fingers_along(eef_mat(env, arm), across)
+        self.mats[arm] = self._pick_mat(arm, part, across)
         if np.linalg.norm(here[:2] - part[:2]) < 0.03:
             goal = part + np.array([0.0, 0.0, self.APPROACH_M])
         else:
@@ -662,7 +683,7 @@ class TransportExpert:
 
     def _down_onto(self, arm, goal, across, errors, n, max_steps, next_phase):
         """Down onto a grasp point with the fingers open and across the part."""
-        self.mats[arm] = fingers_along(eef_mat(self.env, arm), across)
+        self.mats[arm] = self._pick_mat(arm, goal, across)
         return goal, self.mats[arm], 0.0, (next_phase if errors < 0.006 or n > max_steps else None)
 
     # --- the two arms ---
@@ -728,6 +749,7 @@ class TransportExpert:
         travel_z = self._rim_z() + self.CLEAR_M
         here = eef_pos(env, 1)
         trash, trash_across = self._trash()
+        trash_across = self._cube_across(1, trash, trash_across)
         centre, u = self._handle()
         g1 = centre + self.GRASP_OFFSET_M * u
         if p == "trash_approach":

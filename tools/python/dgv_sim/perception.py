@@ -15,6 +15,9 @@ AFF = {name: i for i, name in enumerate(dgv_ipc.AFFORDANCES)}
 # TwoArmTransport: the object ids of the bins' floors and walls (five per bin, bin b from
 # BIN_PART_IDS + 5·b).
 BIN_PART_IDS = 30
+# A grasp robosuite's contact check saw this many control steps ago still counts: finger
+# contacts flicker while a part is carried, and a VLM's "in the hand" does not.
+HELD_GRACE_STEPS = 5
 INSTRUCTIONS = {
     "TwoArmLift": "lift the pot with both arms by its handles",
     "TwoArmHandover": "hand the hammer over from one arm to the other",
@@ -61,6 +64,18 @@ class PerceptionEmulator:
         self.rng = np.random.default_rng(seed)
         self.history = deque(maxlen=self.settings.latency_steps + 1)
         self.sequence = 0
+        self.grasp_seen = {}  # (part, arm) → the last sequence at which the arm grasped it
+
+    def _held_by(self, part, geoms):
+        """`ObjectPrior.held_by` of a part: 1 + the arm whose fingers grasp `geoms` (robosuite's
+        `_check_grasp`, with `HELD_GRACE_STEPS` of grace), the later arm when both do; 0 if free."""
+        held = 0
+        for arm, robot in enumerate(self.env.robots):
+            if self.env._check_grasp(gripper=robot.gripper, object_geoms=geoms):
+                self.grasp_seen[part, arm] = self.sequence
+            if self.sequence - self.grasp_seen.get((part, arm), -HELD_GRACE_STEPS - 1) <= HELD_GRACE_STEPS:
+                held = arm + 1
+        return held
 
     def instruction(self):
         return INSTRUCTIONS[self.task]
@@ -114,30 +129,33 @@ class PerceptionEmulator:
                             aff={"support": 1.0, "obstacle": 0.3}))
         return objects
 
-    @staticmethod
-    def _transport(env, sim):
+    def _transport(self, env, sim):
         """TwoArmTransport: the hammer (payload) in the start bin under its lid on arm 0's table,
         the trash cube in the target bin and the trash bin on arm 1's, and the two tables. What
-        a hand must reach into or grasp is a target (the bins too: a hand reaches into them)."""
+        a hand must reach into or grasp is a target (the bins too: a hand reaches into them).
+        The hammer, the lid and the trash cube are reported held by the hand that grasps them."""
         t = env.transport
         objects = []
-        hammer = dict(target=1, alpha=0.9, aff={"graspable": 0.95, "hand_over": 0.9, "liftable": 0.5})
+        hammer = dict(target=1, alpha=0.9, held_by=self._held_by("payload", t.payload),
+                      aff={"graspable": 0.95, "hand_over": 0.9, "liftable": 0.5})
         for oid, geom in ((2, "payload_handle"), (3, "payload_head")):
             g = sim.model.geom_name2id(geom)
             objects.append(dict(id=oid, class_id=oid + 1, pos=np.array(sim.data.geom_xpos[g]),
                                 quat=_mat_quat_xyzw(sim.data.geom_xmat[g]), half=np.array(sim.model.geom_size[g]),
                                 **hammer))
         bin_half = np.array(env.bin_size) / 2  # the lid covers the bin
+        lid_held = self._held_by("lid", t.lid)
         lid = sim.model.body_name2id(t.lid.root_body)
         objects.append(dict(id=4, class_id=6, pos=np.array(sim.data.body_xpos[lid]), quat=_quat_xyzw(sim.data.body_xquat[lid]),
-                            half=np.array([bin_half[0], bin_half[1], 0.005]), target=1, alpha=0.7,
+                            half=np.array([bin_half[0], bin_half[1], 0.005]), target=1, alpha=0.7, held_by=lid_held,
                             aff={"liftable": 0.8, "obstacle": 0.4}))
         handle = t.lid_handle_geom_ids[0]
         objects.append(dict(id=5, class_id=7, pos=np.array(sim.data.geom_xpos[handle]),
                             quat=_mat_quat_xyzw(sim.data.geom_xmat[handle]), half=np.array(sim.model.geom_size[handle]),
-                            target=1, alpha=0.8, aff={"graspable": 0.95, "liftable": 0.6}))
+                            target=1, alpha=0.8, held_by=lid_held, aff={"graspable": 0.95, "liftable": 0.6}))
         objects.append(dict(id=6, class_id=8, pos=np.array(t.trash_pos), quat=_quat_xyzw(sim.data.body_xquat[t.trash_body_id]),
-                            half=np.array([0.02, 0.02, 0.02]), target=1, alpha=0.8, aff={"graspable": 0.9, "pushable": 0.5}))
+                            half=np.array([0.02, 0.02, 0.02]), target=1, alpha=0.8, held_by=self._held_by("trash", t.trash),
+                            aff={"graspable": 0.9, "pushable": 0.5}))
         # A bin is its floor and four walls (the colliding boxes MuJoCo has), not one solid box:
         # a hand reaches into it, and dgvd keeps the arm's other links clear of the walls only.
         for b, (name, alpha) in enumerate((("start_bin", 0.5), ("target_bin", 0.9), ("trash_bin", 0.8))):
