@@ -137,7 +137,13 @@ def mean_std(xs):
     return m, var ** 0.5
 
 
-def report(out, records):
+def row_key(row):
+    return (row["config"], row["task"], row["layout"], bool(row["perturbation"]), bool(row.get("obstacle", False)))
+
+
+def report(out, records, kept_rows=()):
+    """The table over `records`, plus the rows of `kept_rows` (an earlier table's) for the
+    conditions `records` do not cover."""
     groups = {}
     for r in records:
         groups.setdefault((r["config"], r["task"], r["layout"], bool(r["perturb"]), bool(r.get("obstacle", False))),
@@ -170,6 +176,8 @@ def report(out, records):
                          mean_steps_when_successful=(sum(steps) / len(steps)) if steps else None,
                          safety_interventions=interventions, missed_increments=missed,
                          brakes_replaced_by_hold=sum(replaced) if replaced else None))
+    measured = {row_key(r) for r in rows}
+    rows = sorted(rows + [r for r in kept_rows if row_key(r) not in measured], key=row_key)
     (out / "results.json").write_text(json.dumps(rows, indent=2))
     lines = ["| config | task | layout | perturbation | seeds × episodes | success % (mean ± std) | steps to success | "
              "safety interventions | missed increments | tracking error p50 / p99 / max (mrad) |",
@@ -239,6 +247,9 @@ def main():
     p.add_argument("--only-seeds", help="comma-separated episode seeds of the table to run (e.g. 103016,104007: "
                                           "rerun single episodes of it)")
     p.add_argument("--report-only", action="store_true")
+    p.add_argument("--keep-rows", type=pathlib.Path,
+                   help="an earlier results.json: its rows for conditions this table's episodes do not cover are kept "
+                        "(rerun one task of a shipped table)")
     p.add_argument("--record", type=pathlib.Path,
                    help="record every dgvd-driven episode (MCAP) here, for `dgv check-recording`")
     p.add_argument("--foxglove", action="store_true",
@@ -259,6 +270,14 @@ def main():
         if not only <= table_seeds:
             p.error(f"--only-seeds: {sorted(only - table_seeds)} not in this table (100000 + 1000·group + index, "
                     f"group < --seeds {args.seeds}, index < --episodes {args.episodes})")
+    kept_rows = []
+    if args.keep_rows:
+        try:
+            kept_rows = json.loads(args.keep_rows.read_text())
+            for r in kept_rows:
+                row_key(r)
+        except (OSError, ValueError, KeyError, TypeError) as e:
+            p.error(f"--keep-rows {args.keep_rows}: not a results.json of this benchmark ({e})")
     args.out.mkdir(parents=True, exist_ok=True)
     log = args.out / "episodes.jsonl"
     records = [json.loads(l) for l in log.read_text().splitlines() if l.strip()] if log.exists() else []
@@ -310,7 +329,7 @@ def main():
                           f"({rates}; eta {eta / 60:.0f} min)", file=sys.stderr, flush=True)
             for pr in procs:
                 pr.join()
-    report(args.out, records)
+    report(args.out, records, kept_rows)
 
 
 if __name__ == "__main__":

@@ -4,6 +4,7 @@ runs because benchmark.py (and record_demos.py) copy them over (`dgv_sim.daemon_
 
     .venv/bin/python -m unittest tools/python/test_benchmark.py
 """
+import json
 import os
 import pathlib
 import subprocess
@@ -69,6 +70,36 @@ class FoxgloveFormTest(unittest.TestCase):
                               "--task", "TwoArmLift", "--foxglove"], capture_output=True, text=True, timeout=60)
         self.assertNotEqual(run.returncode, 0)
         self.assertIn("--foxglove writes the Foxglove form of --record", run.stderr)
+
+
+class KeepRowsTest(unittest.TestCase):
+    def test_a_rerun_task_replaces_its_row_and_the_other_rows_of_the_earlier_table_stay(self):
+        shipped = json.loads((ROOT / "configs" / "models" / "benchmark_expert_via_dgvd.json").read_text())
+        lift = next(r for r in shipped if r["task"] == "TwoArmLift")
+        episode = dict(config="expert-via-dgvd", task="TwoArmLift", layout="opposed", perturb=True, group=0, seed=100000,
+                       success=False, steps=250, stages_reached={}, tracking_error_rad=dict(p50=1e-3, p99=2e-3, max=3e-3))
+        with tempfile.TemporaryDirectory() as d:
+            out = pathlib.Path(d)
+            (out / "episodes.jsonl").write_text(json.dumps(episode) + "\n")
+            run = subprocess.run([sys.executable, str(ROOT / "tools" / "python" / "benchmark.py"), "--out", str(out),
+                                  "--report-only", "--keep-rows", str(ROOT / "configs" / "models" / "benchmark_expert_via_dgvd.json")],
+                                 capture_output=True, text=True, timeout=120)
+            self.assertEqual(run.returncode, 0, run.stderr[-2000:])
+            rows = json.loads((out / "results.json").read_text())
+        self.assertEqual(sorted(r["task"] for r in rows), sorted(r["task"] for r in shipped), "one row per task, as before")
+        rerun = next(r for r in rows if r["task"] == "TwoArmLift")
+        self.assertEqual((rerun["episodes"], rerun["success_mean_pct"]), (1, 0.0), "the Lift row is this run's")
+        self.assertNotEqual(lift["episodes"], 1)
+        self.assertEqual([r for r in rows if r["task"] != "TwoArmLift"], [r for r in shipped if r["task"] != "TwoArmLift"])
+
+    def test_a_file_that_is_not_a_table_is_refused_naming_it(self):
+        with tempfile.TemporaryDirectory() as d:
+            bad = pathlib.Path(d) / "bad.json"
+            bad.write_text('[{"task": "TwoArmLift"}]')
+            run = subprocess.run([sys.executable, str(ROOT / "tools" / "python" / "benchmark.py"), "--out", d,
+                                  "--report-only", "--keep-rows", str(bad)], capture_output=True, text=True, timeout=60)
+        self.assertNotEqual(run.returncode, 0)
+        self.assertIn(f"--keep-rows {bad}: not a results.json", run.stderr)
 
 
 if __name__ == "__main__":
