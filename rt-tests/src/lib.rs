@@ -19,6 +19,8 @@
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
+pub mod reference;
+
 /// Allocations observed by [`count_allocations`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct AllocationCount {

@@ -1,0 +1,175 @@
+//! The whole cycle on recorded closed-loop inputs: the joint states, perception priors and
+//! task commands of a benchmark episode, offered to dgvd's input tracker and planned by the
+//! real pipeline (graph window → perturbation + local subgraph update → GNN → safety filter →
+//! ruckig → action increments), in the recording's order and with its log times. A cycle is
+//! timed from offering its joint state to the planned message; the stages are the pipeline's
+//! own per-stage times. The default input is a committed episode of the shipped Lift model
+//! with the target displaced (`fixtures/lift_dgv_contact_seed100000.mcap`): it holds, is
+//! slowed and cut by the safety filter near the pot and the other arm. The candle ratio is
+//! `bench-reference`'s measurement (candle batch 1 over dgvd's GNN tick) on the same
+//! recording and weights.
+//!
+//! ```text
+//! cargo run --release -p dgv-rt-tests --bin bench-cycle [-- --recording FILE --model FILE --repeats 5 --out DIR]
+//! ```
+//!
+//! The last line printed is one JSON object:
+//! `{"cycle_us": {"p50", "p99", "max"}, "stages_us": {STAGE: {"p50", "p99", "max"}}, "candle_ratio_p50", …}`.
+
+use std::path::Path;
+
+use dgv_daemon::clock::monotonic_ns;
+use dgv_daemon::config::Config;
+use dgv_daemon::inputs::{InputLimits, InputTracker};
+use dgv_daemon::pipeline::CycleContext;
+use dgv_daemon::runtime::build_pipeline;
+use dgv_ipc::{ActionIncrements, JointState, PerceptionPriors, PlannerStatus, Stage, TaskCommand, Topic};
+use dgv_rt_tests::reference::tick_against_candle;
+use dgv_rt_tests::LatencySummary;
+use dgv_tools::recording::Recording;
+
+const FIXTURE: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/fixtures/lift_dgv_contact_seed100000.mcap"
+);
+const MODEL: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/../configs/models/dgv_lift.safetensors"
+);
+
+fn opt(name: &str) -> Option<String> {
+    std::env::args().skip_while(|a| a != name).nth(1)
+}
+
+fn fail(message: String) -> ! {
+    eprintln!("bench-cycle: {message}");
+    std::process::exit(2);
+}
+
+/// What the replay saw, besides the times.
+#[derive(Default)]
+struct CycleKinds {
+    planning: usize,
+    stops: usize,
+    with_interventions: usize,
+}
+
+fn main() {
+    let recording_path = opt("--recording").unwrap_or_else(|| FIXTURE.into());
+    let model = dgv_rt_tests::model_path_arg().unwrap_or_else(|| {
+        std::fs::canonicalize(MODEL).map_or_else(|_| MODEL.into(), |p| p.display().to_string())
+    });
+    let repeats: usize = opt("--repeats").map_or(5, |r| {
+        r.parse()
+            .unwrap_or_else(|_| fail(format!("--repeats {r}: a number")))
+    });
+    let recording = Recording::open(Path::new(&recording_path))
+        .unwrap_or_else(|e| fail(format!("{recording_path}: {e}")));
+    let config = Config::from_toml_str(&format!("[model]\npath = \"{model}\"\n"), None)
+        .unwrap_or_else(|e| fail(format!("config: {e}")));
+
+    let mut cycle_ns = Vec::new();
+    let mut stage_ns: Vec<Vec<u64>> = vec![Vec::new(); Stage::ALL.len()];
+    let mut kinds = CycleKinds::default();
+    let mut out = Box::new(ActionIncrements::zeroed());
+    for _ in 0..repeats {
+        let (mut pipeline, limits) =
+            build_pipeline(&config).unwrap_or_else(|e| fail(format!("pipeline: {e}")));
+        let mut inputs = InputTracker::new(InputLimits::new(&config, limits));
+        for (cycle, m) in recording.messages.iter().enumerate() {
+            let now = m.log_time_ns;
+            let started = monotonic_ns();
+            match m.topic {
+                Topic::JointState => match m.decode::<JointState>() {
+                    Some(state) => {
+                        let _ = inputs.offer_joint_state(&state, now);
+                    }
+                    None => continue,
+                },
+                Topic::PerceptionPriors => {
+                    if let Some(priors) = m.decode::<PerceptionPriors>() {
+                        let _ = inputs.offer_priors(&priors, now);
+                    }
+                    continue;
+                }
+                Topic::TaskCommand => {
+                    if let Some(command) = m.decode::<TaskCommand>() {
+                        let _ = inputs.offer_task_command(&command, now);
+                    }
+                    continue;
+                }
+                _ => continue,
+            }
+            let report = pipeline.plan(
+                &CycleContext {
+                    cycle_sequence: cycle as u64,
+                    t0_ns: now,
+                    now_ns: now,
+                },
+                &inputs,
+                &mut out,
+            );
+            cycle_ns.push(monotonic_ns() - started);
+            for (samples, ns) in stage_ns.iter_mut().zip(report.stage_compute_ns) {
+                samples.push(ns);
+            }
+            if report.status == PlannerStatus::Planning {
+                kinds.planning += 1;
+            } else {
+                kinds.stops += 1;
+            }
+            kinds.with_interventions += report.safety_interventions.iter().any(|&n| n > 0) as usize;
+        }
+    }
+    if cycle_ns.is_empty() {
+        fail(format!("{recording_path}: no joint states to plan from"));
+    }
+    let mut reference = tick_against_candle(Path::new(&model), Path::new(&recording_path), repeats)
+        .unwrap_or_else(|e| fail(format!("candle reference: {e}")));
+    let dgvd_tick = LatencySummary::of(&mut reference.dgvd_ns);
+    let candle = LatencySummary::of(&mut reference.candle_ns);
+    let candle_ratio_p50 = candle.p50_ns as f64 / dgvd_tick.p50_ns.max(1) as f64;
+
+    let cycles = cycle_ns.len() / repeats.max(1);
+    println!(
+        "{cycles} cycles of {} × {repeats}: {} planning, {} stops, {} with safety interventions (per pass)",
+        Path::new(&recording_path)
+            .file_name()
+            .unwrap_or_default()
+            .to_string_lossy(),
+        kinds.planning / repeats.max(1),
+        kinds.stops / repeats.max(1),
+        kinds.with_interventions / repeats.max(1)
+    );
+    println!("{}", dgv_rt_tests::latency_header());
+    let whole = LatencySummary::of(&mut cycle_ns.clone());
+    println!("{}", whole.row("whole cycle (joint state offered → increments)"));
+    let us = |ns: u64| ns as f64 / 1e3;
+    let summary_json = |s: &LatencySummary| serde_json::json!({"p50": us(s.p50_ns), "p99": us(s.p99_ns), "max": us(s.max_ns)});
+    let mut stages = serde_json::Map::new();
+    for (stage, samples) in Stage::ALL.iter().zip(stage_ns.iter_mut()) {
+        let s = LatencySummary::of(samples);
+        println!("{}", s.row(&format!("  {}", stage.name())));
+        stages.insert(stage.name().to_string(), summary_json(&s));
+    }
+    println!("{}", dgvd_tick.row("GNN tick alone (DgvPlanner::tick)"));
+    println!("{}", candle.row("candle batch 1, same weights and inputs"));
+    println!("candle / dgvd tick: p50 {candle_ratio_p50:.1}×");
+    let json = serde_json::json!({
+        "cycle_us": summary_json(&whole),
+        "stages_us": stages,
+        "candle_ratio_p50": candle_ratio_p50,
+        "cycles": cycles, "repeats": repeats,
+        "planning_cycles": kinds.planning / repeats.max(1), "stop_cycles": kinds.stops / repeats.max(1),
+        "cycles_with_interventions": kinds.with_interventions / repeats.max(1),
+        "recording": recording_path, "model": model,
+    });
+    dgv_rt_tests::write_report(
+        &dgv_rt_tests::report_dir(),
+        "cycle",
+        "whole cycle on recorded inputs",
+        &json,
+        &[("whole cycle", &cycle_ns)],
+    );
+    println!("{json}");
+}
