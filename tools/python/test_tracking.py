@@ -84,6 +84,22 @@ class TrajectoryDriverTest(unittest.TestCase):
         self.assertTrue(env._check_success(), f"last phase {expert.phase}")
         self.assertLess(driver.tracking_error()["p99"], 0.005, driver.tracking_error())
 
+    def test_skipping_robosuites_arm_controllers_changes_nothing_the_physics_does(self):
+        # Their torques are overwritten at every substep; only the time they took is saved.
+        runs = []
+        for skip in (False, True):
+            env = simenv.make_env("TwoArmLift", "opposed", seed=5)
+            env.reset()
+            expert, driver = LiftExpert(env), TrajectoryDriver(env, skip_arm_controllers=skip)
+            states, fingers = [], np.concatenate([r._ref_gripper_joint_pos_indexes["right"] for r in env.robots])
+            for _ in range(100):  # through the grasp: the grippers' controllers still run
+                expert_step(driver, expert)
+                states.append(np.array(env.sim.data.qpos))
+            runs.append(np.array(states))
+            env.close()
+        np.testing.assert_array_equal(runs[0], runs[1])
+        self.assertGreater(float(np.ptp(runs[1][:, fingers], axis=0).min()), 0.005, "every finger moved")
+
 
 if __name__ == "__main__":
     unittest.main()

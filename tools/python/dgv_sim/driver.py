@@ -38,8 +38,14 @@ DAMPING_NMS_RAD = np.tile([100.0, 100.0, 100.0, 40.0, 40.0, 40.0, 20.0], 2)
 class TrajectoryDriver:
     """Tracks dgvd's 1 kHz trajectories on both arms of a robosuite env (see the module doc)."""
 
-    def __init__(self, env, stiffness=STIFFNESS_NM_RAD, damping=DAMPING_NMS_RAD):
+    def __init__(self, env, stiffness=STIFFNESS_NM_RAD, damping=DAMPING_NMS_RAD, skip_arm_controllers=True):
         self.env = env
+        if skip_arm_controllers:
+            # robosuite's own arm controllers would compute torques at every substep that
+            # `_pre_action` then overwrites: only the grippers' controllers run.
+            for robot in env.robots:
+                for arm in robot.arms:
+                    robot._enabled_parts[arm] = False
         self.stiffness, self.impedance_damping = np.asarray(stiffness), np.asarray(damping)
         self.qpos_idx = np.concatenate([r._ref_joint_pos_indexes for r in env.robots])
         self.qvel_idx = np.concatenate([r._ref_joint_vel_indexes for r in env.robots])
