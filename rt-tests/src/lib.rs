@@ -20,6 +20,7 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
 pub mod reference;
+pub mod replay;
 
 /// Allocations observed by [`count_allocations`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]

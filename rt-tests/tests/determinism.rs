@@ -8,9 +8,8 @@ use dgv_daemon::dgv::model::{Architecture, ModelSpec};
 use dgv_daemon::inputs::{InputLimits, InputTracker};
 use dgv_daemon::pipeline::CycleContext;
 use dgv_daemon::runtime::build_pipeline;
-use dgv_ipc::{
-    ActionIncrements, ActionProposal, JointState, PerceptionPriors, PlannerStatus, TaskCommand, Topic,
-};
+use dgv_ipc::{ActionIncrements, ActionProposal, PlannerStatus, Topic};
+use dgv_rt_tests::replay::offer_recorded_input;
 use dgv_tools::recording::Recording;
 
 const FIXTURE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/fixtures/lift_expert_seed3.mcap");
@@ -35,19 +34,10 @@ fn replay(recording: &Recording, model: &Path) -> (Vec<Vec<u8>>, usize) {
     for (cycle, m) in recording.messages.iter().enumerate() {
         // Time is the recording's own (log time), so the replay does not depend on the clock.
         let now = m.log_time_ns;
-        match m.topic {
-            Topic::JointState => {
-                let _ = inputs.offer_joint_state(&m.decode::<JointState>().unwrap(), now);
-            }
-            Topic::PerceptionPriors => {
-                let _ = inputs.offer_priors(&m.decode::<PerceptionPriors>().unwrap(), now);
-                continue;
-            }
-            Topic::TaskCommand => {
-                let _ = inputs.offer_task_command(&m.decode::<TaskCommand>().unwrap(), now);
-                continue;
-            }
-            _ => continue,
+        let offered =
+            offer_recorded_input(&mut inputs, m).unwrap_or_else(|t| panic!("a {t} that does not decode"));
+        if offered != Some(Topic::JointState) {
+            continue;
         }
         *out = ActionIncrements::zeroed();
         let report = pipeline.plan(
@@ -107,16 +97,13 @@ fn a_recorded_proposal_replayed_through_the_proposal_path_reproduces_the_recorde
     let (mut compared, mut recorded_plans) = (0, 0);
     for m in &recording.messages {
         let now = m.log_time_ns;
+        if offer_recorded_input(&mut inputs, m)
+            .unwrap_or_else(|t| panic!("a {t} that does not decode"))
+            .is_some()
+        {
+            continue;
+        }
         match m.topic {
-            Topic::JointState => {
-                let _ = inputs.offer_joint_state(&m.decode::<JointState>().unwrap(), now);
-            }
-            Topic::PerceptionPriors => {
-                let _ = inputs.offer_priors(&m.decode::<PerceptionPriors>().unwrap(), now);
-            }
-            Topic::TaskCommand => {
-                let _ = inputs.offer_task_command(&m.decode::<TaskCommand>().unwrap(), now);
-            }
             Topic::ActionProposal => {
                 let _ = inputs.offer_proposal(&m.decode::<ActionProposal>().unwrap(), now);
             }

@@ -23,8 +23,9 @@ use dgv_daemon::config::Config;
 use dgv_daemon::inputs::{InputLimits, InputTracker};
 use dgv_daemon::pipeline::CycleContext;
 use dgv_daemon::runtime::build_pipeline;
-use dgv_ipc::{ActionIncrements, JointState, PerceptionPriors, PlannerStatus, Stage, TaskCommand, Topic};
+use dgv_ipc::{ActionIncrements, PlannerStatus, Stage, Topic};
 use dgv_rt_tests::reference::tick_against_candle;
+use dgv_rt_tests::replay::offer_recorded_input;
 use dgv_rt_tests::LatencySummary;
 use dgv_tools::recording::Recording;
 
@@ -79,26 +80,8 @@ fn main() {
         for (cycle, m) in recording.messages.iter().enumerate() {
             let now = m.log_time_ns;
             let started = monotonic_ns();
-            match m.topic {
-                Topic::JointState => match m.decode::<JointState>() {
-                    Some(state) => {
-                        let _ = inputs.offer_joint_state(&state, now);
-                    }
-                    None => continue,
-                },
-                Topic::PerceptionPriors => {
-                    if let Some(priors) = m.decode::<PerceptionPriors>() {
-                        let _ = inputs.offer_priors(&priors, now);
-                    }
-                    continue;
-                }
-                Topic::TaskCommand => {
-                    if let Some(command) = m.decode::<TaskCommand>() {
-                        let _ = inputs.offer_task_command(&command, now);
-                    }
-                    continue;
-                }
-                _ => continue,
+            if offer_recorded_input(&mut inputs, m) != Ok(Some(Topic::JointState)) {
+                continue;
             }
             let report = pipeline.plan(
                 &CycleContext {
