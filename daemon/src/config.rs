@@ -207,8 +207,10 @@ pub struct OutputSection {
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SafetySection {
-    /// Clearance kept between the arms and between an arm and an object (m).
+    /// Clearance kept between an arm and an object (m).
     pub collision_margin_m: f64,
+    /// Clearance kept between the two arms, an arm and the other arm's mount included (m).
+    pub inter_arm_margin_m: f64,
     /// Clearance kept between links of the same arm (m).
     pub self_collision_margin_m: f64,
 }
@@ -519,6 +521,13 @@ impl Config {
         check_range(
             "safety.collision_margin_m",
             self.safety.collision_margin_m,
+            0.0,
+            0.5,
+            "0..=0.5 (m)",
+        )?;
+        check_range(
+            "safety.inter_arm_margin_m",
+            self.safety.inter_arm_margin_m,
             0.0,
             0.5,
             "0..=0.5 (m)",

@@ -251,6 +251,7 @@ impl Pipeline {
                 .graph
                 .operating_distance_m
                 .max(config.safety.collision_margin_m)
+                .max(config.safety.inter_arm_margin_m)
                 + 0.05,
         );
         Self {
@@ -268,10 +269,7 @@ impl Pipeline {
             ),
             safety: SafetyFilter::new(
                 limits,
-                CollisionMargins {
-                    self_m: config.safety.self_collision_margin_m,
-                    others_m: config.safety.collision_margin_m,
-                },
+                CollisionMargins::from_config(&config.safety),
                 robot.kinematics,
                 collision,
                 horizon,
@@ -364,10 +362,7 @@ impl Pipeline {
         let rest = self.timing.position_at(duration_s);
         self.safety.set_reference(&state.position_rad, &self.boxes);
         let n = commanded_path(out, self.path_check.stride_samples, &mut self.path_check.path);
-        let contact = CollisionMargins {
-            self_m: 0.0,
-            others_m: 0.0,
-        };
+        let contact = CollisionMargins::uniform(0.0);
         match self
             .safety
             .check_path_within(&self.path_check.path[..n], &self.boxes, contact)

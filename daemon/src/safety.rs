@@ -56,14 +56,16 @@ impl FilteredChunk {
     }
 }
 
-/// The clearances the filter keeps (m): between links of one arm, and between the arms and
+/// The clearances the filter keeps (m): between links of one arm, between the arms, and
 /// between an arm and an object.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CollisionMargins {
     /// Between links of the same arm (`safety.self_collision_margin_m`).
     pub self_m: f64,
-    /// Between the two arms and between an arm and an object (`safety.collision_margin_m`).
-    pub others_m: f64,
+    /// Between the two arms (`safety.inter_arm_margin_m`).
+    pub inter_arm_m: f64,
+    /// Between an arm and an object (`safety.collision_margin_m`).
+    pub object_m: f64,
 }
 
 impl CollisionMargins {
@@ -71,8 +73,32 @@ impl CollisionMargins {
     pub fn uniform(margin_m: f64) -> Self {
         Self {
             self_m: margin_m,
-            others_m: margin_m,
+            inter_arm_m: margin_m,
+            object_m: margin_m,
         }
+    }
+
+    /// The margins of a config's `[safety]` table.
+    pub fn from_config(safety: &crate::config::SafetySection) -> Self {
+        Self {
+            self_m: safety.self_collision_margin_m,
+            inter_arm_m: safety.inter_arm_margin_m,
+            object_m: safety.collision_margin_m,
+        }
+    }
+
+    /// The margin of one collision class.
+    pub fn of(&self, reason: SafetyReason) -> f64 {
+        match reason {
+            SafetyReason::SelfCollision => self.self_m,
+            SafetyReason::InterArmCollision => self.inter_arm_m,
+            _ => self.object_m,
+        }
+    }
+
+    /// The largest of the three.
+    pub fn largest_m(&self) -> f64 {
+        self.self_m.max(self.inter_arm_m).max(self.object_m)
     }
 }
 
@@ -98,8 +124,8 @@ fn position_box(limits: &JointLimits, j: usize) -> (f64, f64) {
 fn class_distance(c: &Clearance, reason: SafetyReason, margins: CollisionMargins) -> (f64, f64) {
     match reason {
         SafetyReason::SelfCollision => (c.self_m, margins.self_m),
-        SafetyReason::InterArmCollision => (c.inter_arm_m, margins.others_m),
-        _ => (c.object_m, margins.others_m),
+        SafetyReason::InterArmCollision => (c.inter_arm_m, margins.inter_arm_m),
+        _ => (c.object_m, margins.object_m),
     }
 }
 
@@ -107,9 +133,9 @@ fn collision_reason(now: &Clearance, step: &Clearance, margins: CollisionMargins
     let violates = |d: f64, d_now: f64, margin: f64| d < margin && d < d_now - IMPROVEMENT_M;
     if violates(step.self_m, now.self_m, margins.self_m) {
         Some(SafetyReason::SelfCollision)
-    } else if violates(step.inter_arm_m, now.inter_arm_m, margins.others_m) {
+    } else if violates(step.inter_arm_m, now.inter_arm_m, margins.inter_arm_m) {
         Some(SafetyReason::InterArmCollision)
-    } else if violates(step.object_m, now.object_m, margins.others_m) {
+    } else if violates(step.object_m, now.object_m, margins.object_m) {
         Some(SafetyReason::ObjectCollision)
     } else {
         None
@@ -223,7 +249,7 @@ impl SafetyFilter {
         // bounding-sphere lower bound.
         let exact_within_m = self.collision.exact_within_m();
         self.collision
-            .set_exact_within_m(exact_within_m.min(margins.self_m.max(margins.others_m) + 0.01));
+            .set_exact_within_m(exact_within_m.min(margins.largest_m() + 0.01));
         let reason = path.iter().find_map(|q| {
             let clearance = self.clearance_at(q, objects);
             collision_reason(&now, &clearance, margins)

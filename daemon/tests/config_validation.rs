@@ -29,6 +29,7 @@ fn out_of_range_values_name_the_key_and_the_allowed_range() {
         ("[output]\nsample_rate_hz = 10.0", "`output.sample_rate_hz` = 10 is out of range: allowed daemon.rate_hz (20)..=10000 (Hz)"),
         ("[output]\ncoverage_periods = 3.0\n[daemon]\nrate_hz = 10.0", "`output.coverage_periods` = 3 is out of range: allowed 1..=2.000 at this rate"),
         ("[safety]\ncollision_margin_m = 1.0", "`safety.collision_margin_m` = 1 is out of range: allowed 0..=0.5 (m)"),
+        ("[safety]\ninter_arm_margin_m = 0.6", "`safety.inter_arm_margin_m` = 0.6 is out of range: allowed 0..=0.5 (m)"),
         ("[safety]\nself_collision_margin_m = -0.01", "`safety.self_collision_margin_m` = -0.01 is out of range: allowed 0..=0.5 (m)"),
         ("[realtime]\npriority = 100", "`realtime.priority` = 100 is out of range: allowed 0..=99"),
         ("[realtime]\ncpu_affinity = [0, 5000]", "`realtime.cpu_affinity[1]` = 5000 is out of range"),

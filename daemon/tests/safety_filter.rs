@@ -231,7 +231,8 @@ fn the_self_collision_margin_is_kept_apart_from_the_inter_arm_and_object_margin(
     );
     let margins = CollisionMargins {
         self_m: 0.005,
-        others_m: 0.02,
+        inter_arm_m: 0.02,
+        object_m: 0.02,
     };
     let mut split = SafetyFilter::new(limits, margins, fk.clone(), collision(), 32);
     let out = split.filter(&start, &chunk, 10.0, &[]);

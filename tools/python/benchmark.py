@@ -62,9 +62,10 @@ def perturbation_label(row):
     return " + ".join(parts) or "no"
 
 
-def start_dgvd(model, namespace, urdf):
+def start_dgvd(model, namespace, task, layout):
     cfg = tempfile.NamedTemporaryFile("w", suffix=".toml", delete=False)
-    cfg.write(dgvd_config(namespace, model, ROOT / "configs" / urdf))
+    cfg.write(dgvd_config(namespace, model, ROOT / "configs" / simenv.robot_urdf(task, layout),
+                          simenv.safety_config(task, ROOT / "configs")))
     cfg.close()
     env = dict(os.environ, DGV_CONFIG_DIR=str(ROOT / "configs"))
     proc = subprocess.Popen(linked([str(DGVD), "--config", cfg.name]), env=env, stdout=subprocess.DEVNULL,
@@ -89,7 +90,7 @@ def worker(jobs, results, worker_id, common):
             # proposals).
             if c["model"] not in daemons:
                 namespace = f"bench{os.getpid()}_{len(daemons)}"
-                daemons[c["model"]] = start_dgvd(c["model"], namespace, simenv.robot_urdf(job["task"], job["layout"]))
+                daemons[c["model"]] = start_dgvd(c["model"], namespace, job["task"], job["layout"])
                 ports[c["model"]] = bridge.Ports(namespace)
             args = bridge.episode_args(job["task"], job["layout"], c["driver"], perturb=job["perturb"],
                                        obstacle=job["obstacle"], max_steps=common["max_steps"], noise_m=common["noise_m"])

@@ -53,7 +53,8 @@ def main():
     # Both ways dgvd drives: with the model (DAgger) or with the expert's proposals.
     config = out / ".dgvd.toml"
     config.write_text(dgvd_config(namespace, pathlib.Path(args.model).resolve() if args.model else None,
-                                  ROOT / "configs" / simenv.robot_urdf(args.task, args.layout)))
+                                  ROOT / "configs" / simenv.robot_urdf(args.task, args.layout),
+                                  simenv.safety_config(args.task, ROOT / "configs")))
     dgvd = subprocess.Popen(linked([str(DGV.parent / "dgvd"), "--config", str(config)]), stderr=subprocess.DEVNULL,
                             env=dict(os.environ, DGV_CONFIG_DIR=str(ROOT / "configs")))
     time.sleep(0.5)

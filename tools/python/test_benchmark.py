@@ -28,7 +28,7 @@ class ModelSwitchesTest(unittest.TestCase):
 
     def test_dgvd_runs_an_ablation_model_with_its_switches_and_refuses_it_without(self):
         urdf = "robots/dual_panda_handover.urdf"
-        proc, cfg = benchmark.start_dgvd(str(NO_STG), f"bench_test_{uuid.uuid4().hex[:8]}", urdf)
+        proc, cfg = benchmark.start_dgvd(str(NO_STG), f"bench_test_{uuid.uuid4().hex[:8]}", "TwoArmHandover", "opposed")
         try:
             self.assertIsNone(proc.poll(), "dgvd runs the w/o STG model")
         finally:
@@ -45,6 +45,26 @@ class ModelSwitchesTest(unittest.TestCase):
             os.unlink(f.name)
         self.assertNotEqual(run.returncode, 0)
         self.assertIn("temporal", run.stderr)
+
+
+class TaskConfigTest(unittest.TestCase):
+    def test_the_tools_dgvd_keeps_the_margins_of_the_tasks_config(self):
+        """The handover's dgvd keeps configs/handover.toml's inter-arm margin (the one
+        `dgv check-recording --config configs/handover.toml` checks), and dgvd accepts it."""
+        safety = benchmark.simenv.safety_config("TwoArmHandover", ROOT / "configs")
+        self.assertEqual(safety, {"inter_arm_margin_m": 0.01})
+        self.assertEqual(benchmark.simenv.safety_config("TwoArmLift", ROOT / "configs"), {})
+        text = daemon_config.dgvd_config("bench_test_cfg", None, ROOT / "configs" / "robots/dual_panda_handover.urdf", safety)
+        self.assertIn("[safety]\ninter_arm_margin_m = 0.01\n", text)
+        with tempfile.NamedTemporaryFile("w", suffix=".toml", delete=False) as f:
+            f.write(text.replace("0.01", "0.9"))
+        try:
+            run = subprocess.run([str(benchmark.DGVD), "--config", f.name, "--check"], capture_output=True, text=True,
+                                 timeout=30, env=dict(os.environ, DGV_CONFIG_DIR=str(ROOT / "configs")))
+        finally:
+            os.unlink(f.name)
+        self.assertNotEqual(run.returncode, 0, "dgvd reads the key the tools write")
+        self.assertIn("safety.inter_arm_margin_m", run.stderr)
 
 
 class FoxgloveFormTest(unittest.TestCase):

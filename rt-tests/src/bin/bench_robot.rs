@@ -222,7 +222,8 @@ fn main() {
         limits,
         CollisionMargins {
             self_m: 0.005,
-            others_m: 0.02,
+            inter_arm_m: 0.02,
+            object_m: 0.02,
         },
         fk.clone(),
         {

@@ -16,13 +16,15 @@ def model_switches(model):
     return {k: metadata[f"dgv.{k}"] for k in ABLATION_SWITCHES if f"dgv.{k}" in metadata}
 
 
-def dgvd_config(namespace, model, urdf):
-    """TOML text merged over dgvd's embedded default: `urdf` is an absolute path. Without a
-    `model` dgvd executes the proposals on `<namespace>/action_proposal` (the scripted experts,
-    any outside policy) through its safety filter and ruckig."""
+def dgvd_config(namespace, model, urdf, safety=None):
+    """TOML text merged over dgvd's embedded default: `urdf` is an absolute path, `safety` the
+    task's `[safety]` keys (`dgv_sim.env.safety_config`). Without a `model` dgvd executes the
+    proposals on `<namespace>/action_proposal` (the scripted experts, any outside policy)
+    through its safety filter and ruckig."""
+    tail = f'[robot]\nurdf = "{urdf}"\n'
+    if safety:
+        tail += "[safety]\n" + "".join(f"{k} = {float(v)!r}\n" for k, v in safety.items())
     if model is None:
-        return (f'[daemon]\nnamespace = "{namespace}"\n[planner]\nsource = "proposal"\n'
-                f'[robot]\nurdf = "{urdf}"\n')
+        return f'[daemon]\nnamespace = "{namespace}"\n[planner]\nsource = "proposal"\n' + tail
     switches = "".join(f"{k} = {v}\n" for k, v in model_switches(model).items())
-    return (f'[daemon]\nnamespace = "{namespace}"\n[model]\npath = "{model}"\n{switches}'
-            f'[robot]\nurdf = "{urdf}"\n')
+    return f'[daemon]\nnamespace = "{namespace}"\n[model]\npath = "{model}"\n{switches}' + tail

@@ -47,6 +47,26 @@ URDF_STEMS = {
 }
 
 
+# dgvd's config per task (configs/), merged over the embedded default (TwoArmLift's).
+TASK_CONFIGS = {
+    "TwoArmHandover": "handover.toml",
+    "TwoArmPegInHole": "peg_in_hole.toml",
+    "TwoArmTransport": "transport.toml",
+}
+
+
+def safety_config(task, configs_dir):
+    """The `[safety]` keys of the task's dgvd config (`configs/<task>.toml`): the margins the
+    tools' dgvd keeps for this task, the ones `dgv check-recording --config` checks."""
+    import tomllib
+
+    name = TASK_CONFIGS.get(task)
+    if name is None:
+        return {}
+    with open(f"{configs_dir}/{name}", "rb") as f:
+        return tomllib.load(f).get("safety", {})
+
+
 def robot_urdf(task, layout):
     """dgvd's `robot.urdf` (relative to configs/) with the arm bases where robosuite puts them
     for this task and layout (tools/robot/make_dual_panda_urdf.py)."""

@@ -99,12 +99,11 @@ fn check_recordings(files: &[PathBuf], config: Option<&std::path::Path>) -> Resu
     let mut frames = robot.kinematics.frame_buffer();
     let mut v = Violations::default();
     let mut details = 0;
-    let margin_of = |kind: &str| {
-        if kind == "self" {
-            config.safety.self_collision_margin_m
-        } else {
-            config.safety.collision_margin_m
-        }
+    let margins = dgv_daemon::safety::CollisionMargins::from_config(&config.safety);
+    let margin_of = |kind: &str| match kind {
+        "self" => margins.self_m,
+        "inter-arm" => margins.inter_arm_m,
+        _ => margins.object_m,
     };
     // Safety holds by the closest pair at the measured start: (kind, link, other) → count.
     let mut holds: BTreeMap<(&'static str, String, String), u64> = BTreeMap::new();
@@ -213,11 +212,7 @@ fn check_recordings(files: &[PathBuf], config: Option<&std::path::Path>) -> Resu
                     robot.collision.carry(&frames, &mut boxes);
                     let at_start = robot.collision.clearance(&frames, &boxes);
                     if a.reason == StatusReason::SafetyHold as u32 {
-                        let near = 2.0
-                            * config
-                                .safety
-                                .collision_margin_m
-                                .max(config.safety.self_collision_margin_m);
+                        let near = 2.0 * margins.largest_m();
                         for key in pairs_within(&at_start, near, &capsule_link, ids) {
                             *holds.entry(key).or_default() += 1;
                         }
@@ -264,8 +259,8 @@ fn check_recordings(files: &[PathBuf], config: Option<&std::path::Path>) -> Resu
     }
     let lv = &v.limits;
     println!(
-        "{} files, {} samples, {} configurations: position {}, velocity {}, acceleration {}, jerk {}, non-finite {}, malformed {}, entering or deepening a collision {} (in contact no deeper than the measured start {}; within the margins ({} m self, {} m others) {})",
-        files.len(), lv.samples, v.configurations, lv.position, lv.velocity, lv.acceleration, lv.jerk, lv.non_finite, lv.malformed, v.collision, v.contact_at_start, config.safety.self_collision_margin_m, config.safety.collision_margin_m, v.within_margin
+        "{} files, {} samples, {} configurations: position {}, velocity {}, acceleration {}, jerk {}, non-finite {}, malformed {}, entering or deepening a collision {} (in contact no deeper than the measured start {}; within the margins ({} m self, {} m inter-arm, {} m object) {})",
+        files.len(), lv.samples, v.configurations, lv.position, lv.velocity, lv.acceleration, lv.jerk, lv.non_finite, lv.malformed, v.collision, v.contact_at_start, margins.self_m, margins.inter_arm_m, margins.object_m, v.within_margin
     );
     if measured[0].0.is_finite() {
         println!("closest approach of the measured joint states:");
