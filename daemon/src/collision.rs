@@ -10,8 +10,11 @@
 //! links [`MIN_CHAIN_SEPARATION`] keeps apart from it), and [`CollisionModel::carry`] fixes it
 //! in the hand's frame, so the configurations a plan passes through carry it along.
 //! Capsule pairs use the exact segment–segment distance minus the radii (negative: depth of
-//! penetration); capsule–box pairs use GJK with a persistent simplex, and EPA (persistent too)
-//! for the penetration depth. Everything is sized at start-up: [`CollisionModel::clearance`]
+//! penetration); capsule–box pairs the closed-form segment–box distance
+//! ([`segment_box`](crate::segment_box)) minus the radius, and where the capsule's axis meets
+//! the box GJK with a persistent simplex and EPA (persistent too) for the penetration depth;
+//! capsule–cylinder pairs GJK and EPA. Pairs whose bounding spheres are further apart than
+//! [`CollisionModel::set_exact_within_m`] get that lower bound instead. Everything is sized at start-up: [`CollisionModel::clearance`]
 //! allocates nothing.
 //!
 //! ```
@@ -36,6 +39,7 @@ use parry3d_f64::shape::{Ball, Capsule, Cuboid, Cylinder, Segment, SupportMap};
 
 use crate::kinematics::Kinematics;
 use crate::robot_description::RobotModelError;
+use crate::segment_box::segment_box_distance_squared;
 
 /// Links this close or closer along a chain are never checked against each other: their
 /// capsules overlap at the shared joint by construction. Counted over the links that have
@@ -265,6 +269,7 @@ impl CapsuleBoxQuery {
             &capsule,
             &pose_to_parry(&object.pose),
             &Cuboid::new(Vector::new(he.x, he.y, he.z)),
+            true,
         )
     }
 
@@ -278,6 +283,7 @@ impl CapsuleBoxQuery {
         shape: &S,
         bounding_radius_m: f64,
         exact_within_m: f64,
+        depth: bool,
     ) -> f64 {
         let s = &capsule.segment;
         let centre = (s.a + s.b) * 0.5;
@@ -286,11 +292,48 @@ impl CapsuleBoxQuery {
         if lower_bound > exact_within_m {
             lower_bound
         } else {
-            self.capsule_convex(capsule, pose, shape)
+            self.capsule_convex(capsule, pose, shape, depth)
         }
     }
 
-    fn capsule_convex<S: SupportMap>(&mut self, capsule: &Capsule, pose: &Pose, shape: &S) -> f64 {
+    /// [`bounded_distance_m`](Self::bounded_distance_m) for a box: in closed form
+    /// ([`segment_box`](crate::segment_box)) unless the capsule's axis meets the box, where
+    /// GJK and EPA measure the depth.
+    fn bounded_box_distance_m(
+        &mut self,
+        capsule: &Capsule,
+        pose: &Pose,
+        cuboid: &Cuboid,
+        exact_within_m: f64,
+        depth: bool,
+    ) -> f64 {
+        let s = &capsule.segment;
+        let centre = (s.a + s.b) * 0.5;
+        let reach = (s.b - s.a).length() * 0.5 + capsule.radius;
+        let lower_bound = (centre - pose.translation).length() - reach - cuboid.half_extents.length();
+        if lower_bound > exact_within_m {
+            return lower_bound;
+        }
+        let d2 = segment_box_distance_squared(
+            pose.inverse_transform_point(s.a),
+            pose.inverse_transform_point(s.b),
+            cuboid.half_extents,
+        );
+        if d2 > 0.0 {
+            d2.sqrt() - capsule.radius
+        } else {
+            self.capsule_convex(capsule, pose, cuboid, depth)
+        }
+    }
+
+    /// Signed distance (`depth`: EPA's penetration depth where they meet, else 0 there).
+    fn capsule_convex<S: SupportMap>(
+        &mut self,
+        capsule: &Capsule,
+        pose: &Pose,
+        shape: &S,
+        depth: bool,
+    ) -> f64 {
         let dir = -pose.translation;
         let dir = if dir.length_squared() > 1e-18 {
             dir.normalize()
@@ -301,6 +344,7 @@ impl CapsuleBoxQuery {
             .reset(CsoPoint::from_shapes(pose, capsule, shape, dir));
         match gjk::closest_points(pose, capsule, shape, f64::MAX, true, &mut self.simplex) {
             GJKResult::ClosestPoints(p1, p2, _) => (p1 - p2).length(),
+            GJKResult::Intersection if !depth => 0.0,
             GJKResult::Intersection => match self.epa.closest_points(pose, capsule, shape, &self.simplex) {
                 Some((p1, p2, _)) => -(p1 - p2).length(),
                 None => 0.0,
@@ -340,12 +384,17 @@ pub struct CollisionModel {
     /// World poses of the fixed shapes in the last query.
     fixed_shape_world: Vec<Pose>,
     world: Vec<Capsule>,
+    /// Bounding sphere (centre, radius) of each world capsule in the last query.
+    world_spheres: Vec<(Vector, f64)>,
     /// Capsule × object signed distances of the last query (row-major by capsule).
     link_object_m: Vec<f64>,
     max_objects: usize,
     /// Per arm: the frame and chain position of its hand capsule (`*_hand`), if it has one.
     hands: Vec<Option<(usize, usize)>>,
     exact_within_m: f64,
+    /// Whether [`clearance`](CollisionModel::clearance) fills `link_object_m` (the pairs that
+    /// count for no class, a target near its hand, are skipped when not).
+    object_table: bool,
     boxes: CapsuleBoxQuery,
 }
 
@@ -485,7 +534,7 @@ impl CollisionModel {
                 }
             }
         }
-        let world = capsules
+        let world: Vec<Capsule> = capsules
             .iter()
             .map(|c| Capsule::new(to_parry(&c.a), to_parry(&c.b), c.radius))
             .collect();
@@ -507,20 +556,30 @@ impl CollisionModel {
             fixed_shapes,
             self_fixed_pairs,
             inter_arm_fixed_pairs,
+            world_spheres: vec![(Vector::ZERO, 0.0); world.len()],
             world,
             max_objects,
             hands,
             exact_within_m: DEFAULT_EXACT_WITHIN_M,
+            object_table: true,
             boxes: CapsuleBoxQuery::new(),
         })
     }
 
-    /// Arm–object pairs whose bounding spheres are further apart than this get that bound
-    /// instead of an exact GJK distance (a lower bound, so nothing closer is ever missed).
-    /// Set it to at least the largest distance anyone reads exactly: the collision margin and
-    /// the graph's operating distance.
+    /// Pairs whose bounding spheres are further apart than this get that bound instead of an
+    /// exact distance (a lower bound, so nothing closer is ever missed): every class's
+    /// smallest distance is exact whenever it is below this. Set it to at least the largest
+    /// distance anyone reads exactly: the collision margins and the graph's operating
+    /// distance.
     pub fn set_exact_within_m(&mut self, distance_m: f64) {
         self.exact_within_m = distance_m;
+    }
+
+    /// Whether [`clearance`](Self::clearance) fills the capsule × object table
+    /// ([`link_object_m`](Self::link_object_m); on by default). Off, the pairs that count
+    /// for no class (a task target next to a hand) are not computed at all.
+    pub fn keep_object_table(&mut self, keep: bool) {
+        self.object_table = keep;
     }
 
     /// The distance within which arm–object pairs are computed exactly (m).
@@ -624,10 +683,7 @@ impl CollisionModel {
     /// Distances at the configuration whose FK frames are `frames`, against `objects`
     /// (at most `max_objects`; more are ignored).
     pub fn clearance(&mut self, frames: &[Isometry3<f64>], objects: &[ObjectBox]) -> Clearance {
-        for (world, c) in self.world.iter_mut().zip(&self.capsules) {
-            let pose = &frames[c.frame];
-            world.segment = Segment::new(to_parry(&(pose * c.a)), to_parry(&(pose * c.b)));
-        }
+        self.place_capsules(frames);
         let mut out = Clearance {
             self_m: f64::INFINITY,
             self_pair: (0, 0),
@@ -636,7 +692,13 @@ impl CollisionModel {
             object_m: f64::INFINITY,
             object_pair: (0, 0),
         };
+        let exact_within_m = self.exact_within_m;
+        let spheres = &self.world_spheres;
         let capsule_distance = |world: &[Capsule], (i, j): (usize, usize)| {
+            let lower_bound = (spheres[i].0 - spheres[j].0).length() - spheres[i].1 - spheres[j].1;
+            if lower_bound > exact_within_m {
+                return lower_bound;
+            }
             distance_segment_segment(&Pose::IDENTITY, &world[i].segment, &world[j].segment)
                 - world[i].radius
                 - world[j].radius
@@ -672,11 +734,11 @@ impl CollisionModel {
                 let d = match &geometry {
                     FixedGeometry::Cuboid(s) => {
                         self.boxes
-                            .bounded_distance_m(capsule, pose, s, bound, self.exact_within_m)
+                            .bounded_box_distance_m(capsule, pose, s, self.exact_within_m, true)
                     }
                     FixedGeometry::Cylinder(s) => {
                         self.boxes
-                            .bounded_distance_m(capsule, pose, s, bound, self.exact_within_m)
+                            .bounded_distance_m(capsule, pose, s, bound, self.exact_within_m, true)
                     }
                 };
                 if d < *distance {
@@ -684,6 +746,30 @@ impl CollisionModel {
                 }
             }
         }
+        (out.object_m, out.object_pair) = self.object_pass(frames, objects, self.object_table, true);
+        out
+    }
+
+    /// Fills only the capsule × object table ([`link_object_m`](Self::link_object_m)) at the
+    /// configuration whose FK frames are `frames`: the graph's joint–object edges. A
+    /// capsule that meets a box gets 0 there (no penetration depth).
+    pub fn object_distances(&mut self, frames: &[Isometry3<f64>], objects: &[ObjectBox]) {
+        self.place_capsules(frames);
+        self.object_pass(frames, objects, true, false);
+    }
+
+    /// Arm–object distances (capsules placed): into the table when `table` (else the pairs
+    /// that count for no class are skipped), with EPA's penetration depth when `depth` (else
+    /// 0 for a capsule that meets a box). Returns the smallest distance that counts and its
+    /// (capsule, object) pair.
+    fn object_pass(
+        &mut self,
+        frames: &[Isometry3<f64>],
+        objects: &[ObjectBox],
+        table: bool,
+        depth: bool,
+    ) -> (f64, (usize, usize)) {
+        let mut closest = (f64::INFINITY, (0, 0));
         self.link_object_m.fill(f64::INFINITY);
         for (o, object) in objects.iter().take(self.max_objects).enumerate() {
             let pose = object
@@ -703,20 +789,40 @@ impl CollisionModel {
                 if !capsule.objects || next_to_holder {
                     continue;
                 }
-                let d = self.boxes.bounded_distance_m(
+                let exempt = object.target && capsule.near_hand;
+                if exempt && !table {
+                    continue;
+                }
+                let d = self.boxes.bounded_box_distance_m(
                     &self.world[c],
                     &box_pose,
                     &cuboid,
-                    he.norm(),
                     self.exact_within_m,
+                    depth,
                 );
-                self.link_object_m[c * self.max_objects + o] = d;
-                let exempt = object.target && self.capsules[c].near_hand;
-                if !exempt && d < out.object_m {
-                    (out.object_m, out.object_pair) = (d, (c, o));
+                if table {
+                    self.link_object_m[c * self.max_objects + o] = d;
+                }
+                if !exempt && d < closest.0 {
+                    closest = (d, (c, o));
                 }
             }
         }
-        out
+        closest
+    }
+
+    /// World segments and bounding spheres of the capsules at `frames`.
+    fn place_capsules(&mut self, frames: &[Isometry3<f64>]) {
+        for ((world, sphere), c) in self
+            .world
+            .iter_mut()
+            .zip(&mut self.world_spheres)
+            .zip(&self.capsules)
+        {
+            let pose = &frames[c.frame];
+            world.segment = Segment::new(to_parry(&(pose * c.a)), to_parry(&(pose * c.b)));
+            let s = &world.segment;
+            *sphere = ((s.a + s.b) * 0.5, (s.b - s.a).length() * 0.5 + c.radius);
+        }
     }
 }

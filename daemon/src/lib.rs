@@ -21,4 +21,5 @@ pub mod rt_pool;
 pub mod ruckig_shim;
 pub mod runtime;
 pub mod safety;
+pub mod segment_box;
 pub mod time_parameterization;

@@ -33,6 +33,10 @@ pub const SLIDE_CLEARANCE_M: f64 = 5e-4;
 pub const SLIDE_ITERATIONS: usize = 3;
 /// Finite-difference step of the clearance gradient (rad).
 const GRADIENT_STEP_RAD: f64 = 1e-4;
+/// A yes/no check (does a configuration cross a margin?) computes distances exactly only up
+/// to the largest margin plus [`IMPROVEMENT_M`] plus this (m): beyond it the bounding spheres'
+/// lower bound decides the same way, for a fraction of the cost.
+const DECISION_EXACT_SLACK_M: f64 = 0.01;
 
 /// What the filter let through.
 #[derive(Debug, Clone)]
@@ -45,7 +49,8 @@ pub struct FilteredChunk {
     pub interventions: [u32; SAFETY_REASON_COUNT],
     /// The factor the chunk was slowed by (1: not slowed).
     pub slowdown: f64,
-    /// Clearance at the measured configuration.
+    /// Clearance at the measured configuration: exact where it decides against the margins,
+    /// a lower bound beyond (see [`CollisionModel::set_exact_within_m`]).
     pub clearance_now: Clearance,
 }
 
@@ -108,6 +113,8 @@ pub struct SafetyFilter {
     margins: CollisionMargins,
     fk: Kinematics,
     collision: CollisionModel,
+    /// Exact distances up to this for the slide's gradients (the model's setting, m).
+    exact_within_m: f64,
     frames: Vec<Isometry3<f64>>,
     out: FilteredChunk,
 }
@@ -164,7 +171,12 @@ impl SafetyFilter {
             limits,
             margins,
             fk,
-            collision,
+            exact_within_m: collision.exact_within_m(),
+            collision: {
+                let mut collision = collision;
+                collision.keep_object_table(false);
+                collision
+            },
             frames,
             out: FilteredChunk {
                 targets_rad: vec![[0.0; JOINT_COUNT]; max_steps],
@@ -196,8 +208,36 @@ impl SafetyFilter {
         self.out.targets_rad[k]
     }
 
-    fn clearance_at(&mut self, q: &[f64; JOINT_COUNT], objects: &[ObjectBox]) -> Clearance {
+    /// The clearance at `q`, exact where a class's distance decides against `margins`
+    /// ([`collision_reason`]); beyond that a lower bound.
+    fn clearance_at(
+        &mut self,
+        q: &[f64; JOINT_COUNT],
+        objects: &[ObjectBox],
+        margins: CollisionMargins,
+    ) -> Clearance {
+        self.clearance_within(q, objects, self.decision_exact_within_m(margins))
+    }
+
+    /// Up to where [`clearance_at`](Self::clearance_at) is exact for `margins` (m).
+    fn decision_exact_within_m(&self, margins: CollisionMargins) -> f64 {
+        self.exact_within_m
+            .min(margins.largest_m() + IMPROVEMENT_M + DECISION_EXACT_SLACK_M)
+    }
+
+    /// The clearance at `q`, exact up to the model's setting (the slide's differences).
+    fn clearance_exact_at(&mut self, q: &[f64; JOINT_COUNT], objects: &[ObjectBox]) -> Clearance {
+        self.clearance_within(q, objects, self.exact_within_m)
+    }
+
+    fn clearance_within(
+        &mut self,
+        q: &[f64; JOINT_COUNT],
+        objects: &[ObjectBox],
+        exact_within_m: f64,
+    ) -> Clearance {
         self.fk.compute(q, &mut self.frames);
+        self.collision.set_exact_within_m(exact_within_m);
         self.collision.clearance(&self.frames, objects)
     }
 
@@ -224,7 +264,7 @@ impl SafetyFilter {
     /// compares against (as [`filter`](Self::filter) does), for paths planned without a
     /// proposal (a hold's return); returns its clearance.
     pub fn set_reference(&mut self, measured_rad: &[f64; JOINT_COUNT], objects: &[ObjectBox]) -> Clearance {
-        self.out.clearance_now = self.clearance_at(measured_rad, objects);
+        self.out.clearance_now = self.clearance_at(measured_rad, objects, self.margins);
         self.out.clearance_now
     }
 
@@ -245,17 +285,10 @@ impl SafetyFilter {
         margins: CollisionMargins,
     ) -> Option<SafetyReason> {
         let now = self.out.clearance_now;
-        // Only distances below the margin decide here: farther pairs may keep their cheap
-        // bounding-sphere lower bound.
-        let exact_within_m = self.collision.exact_within_m();
-        self.collision
-            .set_exact_within_m(exact_within_m.min(margins.largest_m() + 0.01));
-        let reason = path.iter().find_map(|q| {
-            let clearance = self.clearance_at(q, objects);
+        path.iter().find_map(|q| {
+            let clearance = self.clearance_at(q, objects, margins);
             collision_reason(&now, &clearance, margins)
-        });
-        self.collision.set_exact_within_m(exact_within_m);
-        reason
+        })
     }
 
     /// Filters `increments_rad` (per step, from the measured position `measured_rad`; a step
@@ -358,12 +391,12 @@ impl SafetyFilter {
         // Collision, step by step: stop before the first step that violates the margin.
         // The reference is where the arm is, not its clamp into the position box: a measured
         // state beyond the box (pushed past it) would otherwise hide how deep it already is.
-        let now = self.clearance_at(measured_rad, objects);
+        let now = self.clearance_at(measured_rad, objects, self.margins);
         self.out.clearance_now = now;
         let mut safe_steps = steps;
         for k in 0..steps {
             let target = self.out.targets_rad[k];
-            let clearance = self.clearance_at(&target, objects);
+            let clearance = self.clearance_at(&target, objects, self.margins);
             if let Some(reason) = collision_reason(&now, &clearance, self.margins) {
                 self.out.interventions[reason as usize] += 1;
                 safe_steps = k;
@@ -412,24 +445,26 @@ impl SafetyFilter {
         let mut gradient = [0.0; JOINT_COUNT];
         for _ in 0..SLIDE_ITERATIONS {
             let q: [f64; JOINT_COUNT] = core::array::from_fn(|j| start[j] + step[j]);
-            let clearance = self.clearance_at(&q, objects);
+            let clearance = self.clearance_exact_at(&q, objects);
             let Some(reason) = collision_reason(now, &clearance, margins) else {
                 return Some(q);
             };
             let (d_now, margin) = class_distance(now, reason, margins);
             if gradient_of != Some(reason) {
                 // `now` is the measured configuration's; the differences are taken at `start`,
-                // which is that configuration clamped into the position box.
-                let d_start = if start == measured {
+                // which is that configuration clamped into the position box. `now` is exact
+                // where it decides only: a larger distance is measured again.
+                let decided_exactly = d_now <= self.decision_exact_within_m(margins);
+                let d_start = if start == measured && decided_exactly {
                     d_now
                 } else {
-                    class_distance(&self.clearance_at(start, objects), reason, margins).0
+                    class_distance(&self.clearance_exact_at(start, objects), reason, margins).0
                 };
                 gradient = [0.0; JOINT_COUNT];
                 for j in (0..JOINT_COUNT).filter(|&j| moving[j]) {
                     let mut probe = *start;
                     probe[j] += GRADIENT_STEP_RAD;
-                    let probed = self.clearance_at(&probe, objects);
+                    let probed = self.clearance_exact_at(&probe, objects);
                     gradient[j] = (class_distance(&probed, reason, margins).0 - d_start) / GRADIENT_STEP_RAD;
                 }
                 gradient_of = Some(reason);
@@ -455,7 +490,7 @@ impl SafetyFilter {
             }
         }
         let q: [f64; JOINT_COUNT] = core::array::from_fn(|j| start[j] + step[j]);
-        let clearance = self.clearance_at(&q, objects);
+        let clearance = self.clearance_exact_at(&q, objects);
         collision_reason(now, &clearance, margins).is_none().then_some(q)
     }
 }

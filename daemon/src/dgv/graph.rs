@@ -393,7 +393,9 @@ impl GraphWindow {
         for o in 0..count {
             self.boxes.push(object_box(next.object(o)));
         }
-        collision.clearance(frames, &self.boxes);
+        if s.joint_object_edges {
+            collision.object_distances(frames, &self.boxes);
+        }
         let chain_edge = |edges: &mut Vec<Edge>, a: usize, b: usize| {
             for (src, dst) in [(a, b), (b, a)] {
                 edges.push(Edge {
