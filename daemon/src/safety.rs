@@ -445,7 +445,7 @@ impl SafetyFilter {
         let mut gradient = [0.0; JOINT_COUNT];
         for _ in 0..SLIDE_ITERATIONS {
             let q: [f64; JOINT_COUNT] = core::array::from_fn(|j| start[j] + step[j]);
-            let clearance = self.clearance_exact_at(&q, objects);
+            let clearance = self.clearance_at(&q, objects, margins);
             let Some(reason) = collision_reason(now, &clearance, margins) else {
                 return Some(q);
             };
@@ -464,7 +464,9 @@ impl SafetyFilter {
                 for j in (0..JOINT_COUNT).filter(|&j| moving[j]) {
                     let mut probe = *start;
                     probe[j] += GRADIENT_STEP_RAD;
-                    let probed = self.clearance_exact_at(&probe, objects);
+                    // A probe moves no point by more than ~0.2 mm: its distance is exact
+                    // within d_start + 1 cm, bit for bit as with the wide setting.
+                    let probed = self.clearance_within(&probe, objects, self.exact_within_m.min(d_start + 0.01));
                     gradient[j] = (class_distance(&probed, reason, margins).0 - d_start) / GRADIENT_STEP_RAD;
                 }
                 gradient_of = Some(reason);
@@ -490,7 +492,7 @@ impl SafetyFilter {
             }
         }
         let q: [f64; JOINT_COUNT] = core::array::from_fn(|j| start[j] + step[j]);
-        let clearance = self.clearance_exact_at(&q, objects);
+        let clearance = self.clearance_at(&q, objects, margins);
         collision_reason(now, &clearance, margins).is_none().then_some(q)
     }
 }

@@ -449,15 +449,18 @@ fn a_plan_is_sent_only_if_its_samples_and_the_brake_after_it_keep_the_margin() {
     // clear, but no jerk-limited motion can stop there: it overshoots by ~0.13 rad (v²/2a).
     let mut velocity = [0.0; 14];
     velocity[0] = 2.0;
-    let clearance_of = |filter: &mut SafetyFilter, q: [f64; 14], obstacle| {
-        filter
-            .filter(&q, &[[0.0; 14]], period_s, &[obstacle])
-            .clearance_now
-            .object_m
+    // The filter's clearance is exact only where it decides (within the margin): the gap is
+    // measured with a model of its own.
+    let robot = urdf_rs::read_file(URDF).unwrap();
+    let mut gauge = CollisionModel::from_urdf(&robot, &fk, 8).unwrap();
+    let mut frames = fk.frame_buffer();
+    let mut clearance_of = |q: [f64; 14], obstacle| {
+        fk.compute(&q, &mut frames);
+        gauge.clearance(&frames, &[obstacle]).object_m
     };
     let mut gap = 0.2;
     let mut obstacle = box_ahead_of_the_hand(&fk, &start, gap);
-    while clearance_of(&mut filter, start, obstacle) > 2.0 * MARGIN_M {
+    while clearance_of(start, obstacle) > 2.0 * MARGIN_M {
         gap -= 0.005;
         obstacle = box_ahead_of_the_hand(&fk, &start, gap);
     }
