@@ -395,6 +395,9 @@ pub struct CollisionModel {
     /// Whether [`clearance`](CollisionModel::clearance) fills `link_object_m` (the pairs that
     /// count for no class, a target near its hand, are skipped when not).
     object_table: bool,
+    /// Queries answered so far ([`clearance`](CollisionModel::clearance) and
+    /// [`object_distances`](CollisionModel::object_distances)).
+    queries: u64,
     boxes: CapsuleBoxQuery,
 }
 
@@ -562,6 +565,7 @@ impl CollisionModel {
             hands,
             exact_within_m: DEFAULT_EXACT_WITHIN_M,
             object_table: true,
+            queries: 0,
             boxes: CapsuleBoxQuery::new(),
         })
     }
@@ -580,6 +584,11 @@ impl CollisionModel {
     /// for no class (a task target next to a hand) are not computed at all.
     pub fn keep_object_table(&mut self, keep: bool) {
         self.object_table = keep;
+    }
+
+    /// Queries answered since start-up (the pipeline bounds them per cycle).
+    pub fn queries(&self) -> u64 {
+        self.queries
     }
 
     /// The distance within which arm–object pairs are computed exactly (m).
@@ -683,6 +692,7 @@ impl CollisionModel {
     /// Distances at the configuration whose FK frames are `frames`, against `objects`
     /// (at most `max_objects`; more are ignored).
     pub fn clearance(&mut self, frames: &[Isometry3<f64>], objects: &[ObjectBox]) -> Clearance {
+        self.queries += 1;
         self.place_capsules(frames);
         let mut out = Clearance {
             self_m: f64::INFINITY,
@@ -754,6 +764,7 @@ impl CollisionModel {
     /// configuration whose FK frames are `frames`: the graph's joint–object edges. A
     /// capsule that meets a box gets 0 there (no penetration depth).
     pub fn object_distances(&mut self, frames: &[Isometry3<f64>], objects: &[ObjectBox]) {
+        self.queries += 1;
         self.place_capsules(frames);
         self.object_pass(frames, objects, true, false);
     }

@@ -177,6 +177,35 @@ pub struct PlanReport {
     /// This cycle's stop would have braked into a contact and holds the measured position
     /// instead (its collision class is in `safety_interventions`).
     pub brake_replaced_by_hold: bool,
+    /// Clearance queries of the safety filter and the path checks this cycle (FK + every
+    /// collision pair); at most [`CycleWorkBound::clearance_queries`].
+    pub clearance_queries: u32,
+    /// ruckig calculations this cycle; at most [`CycleWorkBound::ruckig_calculations`].
+    pub ruckig_calculations: u32,
+}
+
+/// The most work one cycle can do, fixed at start-up by the config: the safety filter and
+/// the re-parameterization never loop on data. Per cycle, with H the chunk's steps (the
+/// model's horizon, or `MAX_PROPOSAL_STEPS` for proposals), C = ⌈`output.coverage_periods`⌉
+/// plan lengths tried, P the path check's capacity (a message's samples and the longest
+/// brake, every [`PATH_CHECK_STRIDE_S`]) and J = 14 joints:
+///
+/// - clearance queries ≤ (1 + H) filtering + (S·(J + 2) + 1) sliding (S =
+///   [`SLIDE_ITERATIONS`](crate::safety::SLIDE_ITERATIONS)) + C·P checking the plans tried
+///   + 2·(1 + P) for the stop that follows a refused plan (a hold's return, then its brake);
+/// - ruckig calculations ≤ Σ_{m=1..C} (m + 2) for the plans tried (m periods, the brake
+///   after them, the brake from the takeover point) + 3 for the stop.
+///
+/// The graph stage adds one arm–object pass of its own. With the embedded default config
+/// (P = 52) and a model of horizon 4: 264 clearance queries and 10 ruckig calculations; with
+/// proposals (H = 32) 292. Replaying the committed contact-rich episode, the busiest cycle
+/// did 46 and 8 (`rt-tests/tests/work_bound.rs`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct CycleWorkBound {
+    /// Clearance queries (see [`PlanReport::clearance_queries`]).
+    pub clearance_queries: u32,
+    /// ruckig calculations (see [`PlanReport::ruckig_calculations`]).
+    pub ruckig_calculations: u32,
 }
 
 /// The stages, sized at start-up.
@@ -415,6 +444,30 @@ impl Pipeline {
         )
     }
 
+    /// The most work one cycle does ([`CycleWorkBound`]).
+    pub fn work_bound(&self) -> CycleWorkBound {
+        let h = self.increments.len();
+        let c = self.coverage_steps;
+        let p = self.path_check.path.len();
+        let slide = crate::safety::SLIDE_ITERATIONS * (JOINT_COUNT + 2) + 1;
+        CycleWorkBound {
+            clearance_queries: (1 + h + slide + c * p + 2 * (1 + p)) as u32,
+            ruckig_calculations: ((1..=c).map(|m| m + 2).sum::<usize>() + 3) as u32,
+        }
+    }
+
+    /// Counters before a cycle, for its report.
+    fn work_counters(&self) -> (u64, u64) {
+        (self.safety.collision().queries(), self.timing.calculations())
+    }
+
+    /// Writes the work done since `before` into `report`.
+    fn report_work(&self, before: (u64, u64), report: &mut PlanReport) {
+        let (queries, calculations) = self.work_counters();
+        report.clearance_queries = (queries - before.0) as u32;
+        report.ruckig_calculations = (calculations - before.1) as u32;
+    }
+
     /// Samples written per message.
     pub fn samples_per_message(&self) -> usize {
         self.samples_per_message
@@ -463,6 +516,7 @@ impl Pipeline {
         status: PlannerStatus,
         reason: StatusReason,
     ) -> PlanReport {
+        let before = self.work_counters();
         let (_, flags) = self.write_header(cycle, inputs, out);
         self.refresh_boxes(inputs);
         let mut safety_interventions = [0; SAFETY_REASON_COUNT];
@@ -470,7 +524,7 @@ impl Pipeline {
         if let Some(class) = replaced {
             safety_interventions[class as usize] += 1;
         }
-        PlanReport {
+        let mut report = PlanReport {
             status,
             reason,
             input_flags: flags,
@@ -479,7 +533,11 @@ impl Pipeline {
             stage_compute_ns: [0; STAGE_COUNT],
             safety_interventions,
             brake_replaced_by_hold: replaced.is_some(),
-        }
+            clearance_queries: 0,
+            ruckig_calculations: 0,
+        };
+        self.report_work(before, &mut report);
+        report
     }
 
     /// Plans one cycle into `out`, which the caller provides (the loaned shared-memory sample).
@@ -489,6 +547,7 @@ impl Pipeline {
         inputs: &InputTracker,
         out: &mut ActionIncrements,
     ) -> PlanReport {
+        let before = self.work_counters();
         let (status, flags) = self.write_header(cycle, inputs, out);
         let task = inputs.task();
 
@@ -512,6 +571,8 @@ impl Pipeline {
             stage_compute_ns: [0; STAGE_COUNT],
             safety_interventions: [0; SAFETY_REASON_COUNT],
             brake_replaced_by_hold: false,
+            clearance_queries: 0,
+            ruckig_calculations: 0,
         };
         let has_source = self.planner.is_some() || self.source == PlannerSource::Proposal;
         let (planner_status, reason) = match fallback(&status, inputs, has_source) {
@@ -528,6 +589,7 @@ impl Pipeline {
         }
         report.status = planner_status;
         report.reason = reason;
+        self.report_work(before, &mut report);
         report
     }
 

@@ -466,7 +466,8 @@ impl SafetyFilter {
                     probe[j] += GRADIENT_STEP_RAD;
                     // A probe moves no point by more than ~0.2 mm: its distance is exact
                     // within d_start + 1 cm, bit for bit as with the wide setting.
-                    let probed = self.clearance_within(&probe, objects, self.exact_within_m.min(d_start + 0.01));
+                    let probed =
+                        self.clearance_within(&probe, objects, self.exact_within_m.min(d_start + 0.01));
                     gradient[j] = (class_distance(&probed, reason, margins).0 - d_start) / GRADIENT_STEP_RAD;
                 }
                 gradient_of = Some(reason);

@@ -74,6 +74,7 @@ pub struct TimeParameterizer {
     sample_period_s: f64,
     samples: usize,
     chunk_samples: usize,
+    calculations: u64,
 }
 
 impl TimeParameterizer {
@@ -86,6 +87,7 @@ impl TimeParameterizer {
             sample_period_s,
             samples,
             chunk_samples: samples,
+            calculations: 0,
         }
     }
 
@@ -94,6 +96,16 @@ impl TimeParameterizer {
     pub fn with_chunk_samples(mut self, samples: usize) -> Self {
         self.chunk_samples = samples;
         self
+    }
+
+    /// ruckig calculations since start-up (the pipeline bounds them per cycle).
+    pub fn calculations(&self) -> u64 {
+        self.calculations
+    }
+
+    fn calculate(&mut self, input: &RuckigInput<JOINT_COUNT>) -> (RuckigResult, f64) {
+        self.calculations += 1;
+        self.otg.calculate(input)
     }
 
     /// Input from the state `from` with the joint limits.
@@ -172,7 +184,7 @@ impl TimeParameterizer {
                 }
             }
             input.minimum_duration = period_s;
-            let (result, _) = self.otg.calculate(&input);
+            let (result, _) = self.calculate(&input);
             if !result.is_ok() {
                 return Err(result);
             }
@@ -192,7 +204,7 @@ impl TimeParameterizer {
             }
         }
         // The brake, so that a driver that gets no further message comes to rest.
-        let (result, duration) = self.otg.calculate(&self.brake_input(&state));
+        let (result, duration) = self.calculate(&self.brake_input(&state));
         if !result.is_ok() {
             return Err(result);
         }
@@ -247,7 +259,7 @@ impl TimeParameterizer {
         if path.is_empty() {
             return Ok(0);
         }
-        let (result, duration) = self.otg.calculate(&self.brake_input(from));
+        let (result, duration) = self.calculate(&self.brake_input(from));
         if !result.is_ok() {
             return Err(result);
         }
@@ -275,7 +287,7 @@ impl TimeParameterizer {
         measured: &JointState,
         out: &mut ActionIncrements,
     ) -> Result<f64, RuckigResult> {
-        let (result, duration) = self.otg.calculate(input);
+        let (result, duration) = self.calculate(input);
         if !result.is_ok() {
             return Err(result);
         }

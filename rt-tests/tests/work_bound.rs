@@ -1,0 +1,120 @@
+//! The safety filter's and the re-parameterization's work per cycle is bounded by the config
+//! (`Pipeline::work_bound`): replaying recorded contact-rich episodes — holds, slides, cuts and
+//! refused plans — no cycle does more clearance queries or ruckig calculations than the bound.
+
+use std::path::Path;
+
+use dgv_daemon::config::Config;
+use dgv_daemon::inputs::{InputLimits, InputTracker};
+use dgv_daemon::pipeline::{CycleContext, CycleWorkBound, PlanReport};
+use dgv_daemon::runtime::build_pipeline;
+use dgv_ipc::{ActionIncrements, ActionProposal, PlannerStatus, Topic};
+use dgv_rt_tests::replay::offer_recorded_input;
+use dgv_tools::recording::Recording;
+
+const CONTACT_FIXTURE: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/fixtures/lift_dgv_contact_seed100000.mcap"
+);
+const PROPOSAL_FIXTURE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/fixtures/lift_expert_seed3.mcap");
+const MODEL: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/../configs/models/dgv_lift.safetensors"
+);
+
+/// Plans once per recorded joint state and returns the bound and every cycle's report.
+fn replay(fixture: &str, config: &str) -> (CycleWorkBound, Vec<PlanReport>) {
+    let recording = Recording::open(Path::new(fixture)).unwrap();
+    let config = Config::from_toml_str(config, None).unwrap();
+    let (mut pipeline, limits) = build_pipeline(&config).unwrap();
+    let mut inputs = InputTracker::new(InputLimits::new(&config, limits));
+    let mut out = Box::new(ActionIncrements::zeroed());
+    let mut reports = Vec::new();
+    for (cycle, m) in recording.messages.iter().enumerate() {
+        let now = m.log_time_ns;
+        let offered =
+            offer_recorded_input(&mut inputs, m).unwrap_or_else(|t| panic!("a {t} that does not decode"));
+        if m.topic == Topic::ActionProposal {
+            let _ = inputs.offer_proposal(&m.decode::<ActionProposal>().unwrap(), now);
+        }
+        if offered != Some(Topic::JointState) {
+            continue;
+        }
+        let cycle = CycleContext {
+            cycle_sequence: cycle as u64,
+            t0_ns: now,
+            now_ns: now,
+        };
+        reports.push(pipeline.plan(&cycle, &inputs, &mut out));
+    }
+    (pipeline.work_bound(), reports)
+}
+
+fn assert_within(bound: CycleWorkBound, reports: &[PlanReport]) -> (u32, u32) {
+    let most_queries = reports.iter().map(|r| r.clearance_queries).max().unwrap();
+    let most_calculations = reports.iter().map(|r| r.ruckig_calculations).max().unwrap();
+    for (k, r) in reports.iter().enumerate() {
+        assert!(
+            r.clearance_queries <= bound.clearance_queries
+                && r.ruckig_calculations <= bound.ruckig_calculations,
+            "cycle {k}: {} queries, {} ruckig calculations, bound {bound:?}",
+            r.clearance_queries,
+            r.ruckig_calculations
+        );
+    }
+    (most_queries, most_calculations)
+}
+
+#[test]
+fn no_cycle_of_the_contact_rich_model_episode_does_more_work_than_the_bound() {
+    let (bound, reports) = replay(CONTACT_FIXTURE, &format!("[model]\npath = \"{MODEL}\"\n"));
+    let planned = reports
+        .iter()
+        .filter(|r| r.status == PlannerStatus::Planning)
+        .count();
+    let stepped_in = reports
+        .iter()
+        .filter(|r| r.safety_interventions.iter().any(|&n| n > 0))
+        .count();
+    assert!(
+        planned >= 200 && stepped_in >= 20,
+        "{planned} planned, {stepped_in} with interventions"
+    );
+    let (queries, calculations) = assert_within(bound, &reports);
+    // The counters count: a plan checks its samples and its brake, a cut plan is tried again.
+    assert!(
+        queries >= 20 && calculations >= 5,
+        "{queries} queries, {calculations} calculations"
+    );
+    eprintln!("bound {bound:?}; most in one cycle: {queries} queries, {calculations} ruckig calculations");
+}
+
+#[test]
+fn no_cycle_of_the_recorded_proposal_episode_does_more_work_than_the_bound() {
+    let (bound, reports) = replay(PROPOSAL_FIXTURE, "[planner]\nsource = \"proposal\"\n");
+    assert!(
+        reports
+            .iter()
+            .filter(|r| r.status == PlannerStatus::Planning)
+            .count()
+            >= 80
+    );
+    let (queries, calculations) = assert_within(bound, &reports);
+    assert!(
+        queries >= 20 && calculations >= 4,
+        "{queries} queries, {calculations} calculations"
+    );
+    eprintln!("bound {bound:?}; most in one cycle: {queries} queries, {calculations} ruckig calculations");
+}
+
+#[test]
+fn the_default_configs_bound_is_the_one_the_docs_state() {
+    let (bound, _) = replay(CONTACT_FIXTURE, &format!("[model]\npath = \"{MODEL}\"\n"));
+    assert_eq!(
+        bound,
+        CycleWorkBound {
+            clearance_queries: 264,
+            ruckig_calculations: 10
+        }
+    );
+}
