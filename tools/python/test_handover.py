@@ -36,6 +36,27 @@ class HandoverTest(unittest.TestCase):
             self.assertGreaterEqual(np.linalg.norm(delta), 0.05 - 1e-9)
             pos = np.array(env.sim.data.get_joint_qpos(env.hammer.joints[0]))[:2]
             self.assertTrue(np.all(np.abs(pos - centre) <= half + 1e-9), f"hammer at {pos} is off the table")
+            self.assert_every_part_over_the_table(env, centre, half)
+
+    def assert_every_part_over_the_table(self, env, centre, half):
+        model = env.sim.model._model
+        root = model.body_rootid[env.sim.model.body_name2id(env.hammer.root_body)]
+        for g in range(model.ngeom):
+            if model.body_rootid[model.geom_bodyid[g]] == root:
+                xy = env.sim.data.geom_xpos[g][:2]
+                self.assertTrue(np.all(np.abs(xy - centre) <= half + 1e-9),
+                                f"{model.geom(g).name} at {xy} hangs over the table's edge")
+
+    def test_a_long_hammer_displaced_near_the_edge_does_not_hang_over_it(self):
+        # Benchmark seed 103030: its draw kept the hammer's centre on the table but not its
+        # head; the 0.2-m hammer tipped off and arm 0 reached for it on the floor.
+        seed = 103030
+        env = simenv.make_env("TwoArmHandover", "opposed", seed=seed)
+        env.reset()
+        rng = np.random.default_rng(seed)
+        rng.integers(15, 35)  # the episode draws its displacement step first (bridge.run_episode)
+        displace_target(env, "TwoArmHandover", rng)
+        self.assert_every_part_over_the_table(env, np.array(env.table_offset[:2]), table_half_extent(env))
 
     def test_priors_carry_handle_head_and_table_at_their_simulated_poses(self):
         env = simenv.make_env("TwoArmHandover", "opposed", seed=5)

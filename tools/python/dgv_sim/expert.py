@@ -191,6 +191,12 @@ class HandoverExpert:
     # ... at most: robosuite draws handles 0.10–0.25 m long, and a finger pad needs this much
     # handle between its centre and the handle's end.
     HANDLE_END_CLEARANCE_M = 0.012
+    # With the head at arm 1's end of the handle, arm 1's grasp point keeps this much handle
+    # between itself and the head: its hand leans back towards the head (RECEIVE_LEAN_RAD),
+    # and fingers 0.015 m from it closed on the head's 0.07-m side instead of the handle ...
+    HEAD_CLEARANCE_M = 0.035
+    # ... as long as the grasp points stay this far apart (a short handle gets less).
+    MIN_GRASP_SPACING_M = 0.08
     HANDOVER_HEIGHT_M = 0.22  # handle above the table top
     RETREAT_M = 0.12
     # Fingers that closed this much narrower than the handle (robosuite draws it 0.03–0.04 m
@@ -231,6 +237,7 @@ class HandoverExpert:
         self.regrasps = 0
         self.retreat_from = None
         self.carry_mat = None
+        self.near_base_shift_m = 0.0
 
     def handle_frame(self):
         """Handle centre, the unit vector along the handle and its horizontal part (unit),
@@ -242,13 +249,36 @@ class HandoverExpert:
         u = np.array([axis[0], axis[1], 0.0])
         u /= np.linalg.norm(u) + 1e-9
         sign = 1.0 if u @ self.towards_arm1 > 0 else -1.0
+        self.head_at_arm1 = sign > 0
         return centre, sign * axis, sign * u
 
     def grasp_points(self):
         """Both grasp points, on the handle's axis (a carried hammer hangs tilted in arm 0's
-        hand), and the handle's horizontal direction."""
+        hand), and the handle's horizontal direction. With the head at arm 1's end, arm 1's
+        moves towards the centre, away from the head (HEAD_CLEARANCE_M)."""
         centre, axis, u = self.handle_frame()
-        return centre - self.grasp_offset_m * axis, centre + self.grasp_offset_m * axis, u
+        offset0 = offset1 = self.grasp_offset_m
+        half = self.env.hammer.handle_length / 2
+        if self.head_at_arm1:
+            clear_of_head = half - self.HEAD_CLEARANCE_M
+            offset1 = min(offset1, max(clear_of_head, self.MIN_GRASP_SPACING_M - offset0))
+        # Arm 0's grasp point beside its own pedestal: both move along the handle, away from
+        # the base, as far as arm 1's end leaves room (decided before the grasp, then kept).
+        if self.phase in ("approach", "descend", "grasp"):
+            g0 = centre - offset0 * axis
+            from_base = (g0 - self.base0)[:2]
+            distance = float(np.linalg.norm(from_base))
+            outwards = float(from_base @ u[:2]) / (distance + 1e-9)
+            wanted = (self.NEAR_BASE_M - distance) / max(outwards, 0.3)
+            end1 = half - (self.HEAD_CLEARANCE_M if self.head_at_arm1 else self.HANDLE_END_CLEARANCE_M)
+            room = end1 - self.MIN_GRASP_SPACING_M + offset0
+            self.near_base_shift_m = float(np.clip(wanted, 0.0, max(room, 0.0))) if outwards > 0 else 0.0
+        shift = self.near_base_shift_m
+        if shift > 0.0:
+            offset0 -= shift
+            offset1 = max(offset1, self.MIN_GRASP_SPACING_M - offset0)
+        self.offset0_m = offset0
+        return centre - offset0 * axis, centre + offset1 * axis, u
 
     def grasp_orientation(self, g0, across):
         """Arm 0's hand at grasp point `g0`: fingers closing along `across`, keeping the hand's
@@ -273,7 +303,7 @@ class HandoverExpert:
     def handover_point(self):
         """Where arm 0 brings its grasp point: the handle centred between the arms."""
         table_z = self.env.sim.data.site_xpos[self.env.table_top_id][2]
-        mid = 0.5 * (self.rest[0] + self.rest[1]) - self.grasp_offset_m * self.towards_arm1
+        mid = 0.5 * (self.rest[0] + self.rest[1]) - self.offset0_m * self.towards_arm1
         return np.array([mid[0], mid[1], table_z + self.HANDOVER_HEIGHT_M])
 
     def _set(self, phase):

@@ -49,7 +49,8 @@ def displace_target(env, task, rng, min_m=0.05, max_m=0.15, keep_clear_of=None,
         clear = keep_clear_of is None or np.linalg.norm(moved - np.asarray(keep_clear_of)[:2]) >= clearance_m
         # A target put down inside a hand is not a displacement a person makes: the contact
         # impulse knocks the arm off its trajectory (up to 23 mrad of tracking error).
-        if np.all(np.abs(moved - centre) <= half) and clear and not _lands_on_robot(env, joint, start, delta):
+        if (np.all(np.abs(moved - centre) <= half) and clear and _rests_on_table(env, joint, start, delta, centre, half)
+                and not _lands_on_robot(env, joint, start, delta)):
             break
         distance = max(min_m, 0.9 * distance)
     else:
@@ -64,6 +65,19 @@ def _place(env, joint, start, delta):
     env.sim.data.set_joint_qpos(joint, qpos)
     env.sim.data.set_joint_qvel(joint, np.zeros(6))
     env.sim.forward()
+
+
+def _rests_on_table(env, joint, start, delta, centre, half):
+    """Whether every part of the target moved by `delta` has its centre over the table: a
+    long target (a hammer) moved near an edge by its centre alone hangs over it and falls
+    off. The target is put back either way."""
+    model, data = env.sim.model._model, env.sim.data._data
+    root = model.body_rootid[model.jnt_bodyid[model.joint(env.sim.model.joint_name2id(joint)).id]]
+    _place(env, joint, start, delta)
+    parts = [g for g in range(model.ngeom) if model.body_rootid[model.geom_bodyid[g]] == root]
+    on_table = all(np.all(np.abs(data.geom_xpos[g][:2] - centre) <= half) for g in parts)
+    _place(env, joint, start, np.zeros(3))
+    return on_table
 
 
 def _lands_on_robot(env, joint, start, delta):
