@@ -1,7 +1,8 @@
 """The scripted experts keep dgvd's clearances: a demonstration recorded through the live topics
 (`record_demos.py`, real `dgv record` process) and checked by `dgv check-recording` against
 the task's collision model never brings the measured arms closer than the margins dgvd's
-safety filter keeps. A demonstration that does teaches a policy motions the filter refuses."""
+safety filter keeps for that task (the ones check-recording reads from the task's config and
+prints). A demonstration that does teaches a policy motions the filter refuses."""
 import pathlib
 import re
 import subprocess
@@ -11,9 +12,11 @@ import unittest
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 DGV = ROOT / "target" / "release" / "dgv"
-# The embedded default's margins (daemon/src/config.rs, configs/dual_panda.toml).
-SELF_MARGIN_M = 0.005
-OTHERS_MARGIN_M = 0.02
+def margins(output):
+    """{kind: metres} of the margins check-recording checked against ("within the margins
+    (0.005 m self, 0.01 m inter-arm, 0.02 m object)")."""
+    m = re.search(r"within the margins \(([0-9.]+) m self, ([0-9.]+) m inter-arm, ([0-9.]+) m object\)", output)
+    return dict(zip(("self", "inter-arm", "object"), map(float, m.groups()))) if m else {}
 
 
 def closest_approaches(output):
@@ -38,15 +41,18 @@ class ExpertClearanceTest(unittest.TestCase):
             check = subprocess.run(args, capture_output=True, text=True, timeout=120)
             self.assertEqual(check.returncode, 0, check.stderr[-2000:])
             closest = closest_approaches(check.stdout + check.stderr)
+            kept = margins(check.stdout + check.stderr)
             self.assertEqual(set(closest), {"self", "inter-arm", "object"}, check.stdout)
-            self.assertGreaterEqual(closest["self"], SELF_MARGIN_M, f"seed {seed}: {closest}")
-            self.assertGreaterEqual(closest["inter-arm"], OTHERS_MARGIN_M, f"seed {seed}: {closest}")
-            self.assertGreaterEqual(closest["object"], OTHERS_MARGIN_M, f"seed {seed}: {closest}")
+            self.assertEqual(set(kept), set(closest), check.stdout)
+            for kind, margin in kept.items():
+                self.assertGreaterEqual(closest[kind], margin, f"seed {seed}: {closest}, margins {kept}")
 
     def test_the_parser_reads_the_closest_approach_lines(self):
         text = ("closest approach of the measured joint states:\n  self      0.0102 m  arm0_link5 – arm0_hand\n"
                 "  inter-arm -0.0030 m  arm0_hand – arm1_hand\n  object    0.0342 m  arm0_hand – object 10\n")
         self.assertEqual(closest_approaches(text), {"self": 0.0102, "inter-arm": -0.003, "object": 0.0342})
+        summary = "within the margins (0.005 m self, 0.01 m inter-arm, 0.02 m object) 0)"
+        self.assertEqual(margins(summary), {"self": 0.005, "inter-arm": 0.01, "object": 0.02})
 
     def test_the_handover_expert_keeps_dgvds_clearances(self):
         self.assert_keeps_clearances("TwoArmHandover", 7, "configs/handover.toml")
