@@ -193,7 +193,8 @@ class HandoverExpert:
     HANDLE_END_CLEARANCE_M = 0.012
     # With the head at arm 1's end of the handle, arm 1's grasp point keeps this much handle
     # between itself and the head: its hand leans back towards the head (RECEIVE_LEAN_RAD),
-    # and fingers 0.015 m from it closed on the head's 0.07-m side instead of the handle ...
+    # and with 0.015 m its fingers stalled 0.071 m apart (the handle is 0.037 m thick): on the
+    # head, not the handle ...
     HEAD_CLEARANCE_M = 0.035
     # ... as long as the grasp points stay this far apart (a short handle gets less).
     MIN_GRASP_SPACING_M = 0.08
