@@ -14,8 +14,8 @@
 //! ([`segment_box`](crate::segment_box)) minus the radius, and where the capsule's axis meets
 //! the box GJK with a persistent simplex and EPA (persistent too) for the penetration depth;
 //! capsule–cylinder pairs GJK and EPA. Pairs whose bounding spheres are further apart than
-//! [`CollisionModel::set_exact_within_m`] get that lower bound instead. Everything is sized at start-up: [`CollisionModel::clearance`]
-//! allocates nothing.
+//! [`CollisionModel::set_exact_within_m`] get that lower bound instead. Everything is sized
+//! at start-up: [`CollisionModel::clearance`] allocates nothing.
 //!
 //! ```
 //! use dgv_daemon::{collision::CollisionModel, kinematics::Kinematics};
@@ -274,46 +274,43 @@ impl CapsuleBoxQuery {
     }
 
     /// The signed distance to a convex `shape` at `pose` whose bounding sphere has radius
-    /// `bounding_radius_m`: exact when the bounding spheres of capsule and shape are within
-    /// `exact_within_m` of each other, else that bound (a lower bound of the distance).
+    /// `bounding_radius_m`, from a capsule whose bounding sphere is `sphere`: exact when the
+    /// two spheres are within `exact_within_m` of each other, else their gap (a lower bound
+    /// of the distance).
     fn bounded_distance_m<S: SupportMap>(
         &mut self,
         capsule: &Capsule,
+        sphere: (Vector, f64),
         pose: &Pose,
         shape: &S,
         bounding_radius_m: f64,
         exact_within_m: f64,
-        depth: bool,
     ) -> f64 {
-        let s = &capsule.segment;
-        let centre = (s.a + s.b) * 0.5;
-        let reach = (s.b - s.a).length() * 0.5 + capsule.radius;
-        let lower_bound = (centre - pose.translation).length() - reach - bounding_radius_m;
+        let lower_bound = sphere_gap_m(sphere, (pose.translation, bounding_radius_m));
         if lower_bound > exact_within_m {
             lower_bound
         } else {
-            self.capsule_convex(capsule, pose, shape, depth)
+            self.capsule_convex(capsule, pose, shape, true)
         }
     }
 
     /// [`bounded_distance_m`](Self::bounded_distance_m) for a box: in closed form
     /// ([`segment_box`](crate::segment_box)) unless the capsule's axis meets the box, where
-    /// GJK and EPA measure the depth.
+    /// GJK and EPA measure the depth (`depth`; else 0 there).
     fn bounded_box_distance_m(
         &mut self,
         capsule: &Capsule,
+        sphere: (Vector, f64),
         pose: &Pose,
         cuboid: &Cuboid,
         exact_within_m: f64,
         depth: bool,
     ) -> f64 {
-        let s = &capsule.segment;
-        let centre = (s.a + s.b) * 0.5;
-        let reach = (s.b - s.a).length() * 0.5 + capsule.radius;
-        let lower_bound = (centre - pose.translation).length() - reach - cuboid.half_extents.length();
+        let lower_bound = sphere_gap_m(sphere, (pose.translation, cuboid.half_extents.length()));
         if lower_bound > exact_within_m {
             return lower_bound;
         }
+        let s = &capsule.segment;
         let d2 = segment_box_distance_squared(
             pose.inverse_transform_point(s.a),
             pose.inverse_transform_point(s.b),
@@ -399,6 +396,12 @@ pub struct CollisionModel {
     /// [`object_distances`](CollisionModel::object_distances)).
     queries: u64,
     boxes: CapsuleBoxQuery,
+}
+
+/// The gap between two bounding spheres `(centre, radius)`: a lower bound of the distance
+/// between anything inside them (m; negative when they overlap).
+fn sphere_gap_m(a: (Vector, f64), b: (Vector, f64)) -> f64 {
+    (a.0 - b.0).length() - a.1 - b.1
 }
 
 /// Default for [`CollisionModel::set_exact_within_m`] (m).
@@ -705,7 +708,7 @@ impl CollisionModel {
         let exact_within_m = self.exact_within_m;
         let spheres = &self.world_spheres;
         let capsule_distance = |world: &[Capsule], (i, j): (usize, usize)| {
-            let lower_bound = (spheres[i].0 - spheres[j].0).length() - spheres[i].1 - spheres[j].1;
+            let lower_bound = sphere_gap_m(spheres[i], spheres[j]);
             if lower_bound > exact_within_m {
                 return lower_bound;
             }
@@ -738,17 +741,16 @@ impl CollisionModel {
             ),
         ] {
             for &(c, b) in pairs.iter() {
-                let (capsule, pose) = (&self.world[c], &self.fixed_shape_world[b]);
-                let geometry = self.fixed_shapes[b].geometry;
-                let bound = geometry.bounding_radius_m();
-                let d = match &geometry {
-                    FixedGeometry::Cuboid(s) => {
+                let (capsule, sphere) = (&self.world[c], self.world_spheres[c]);
+                let pose = &self.fixed_shape_world[b];
+                let within = self.exact_within_m;
+                let d = match &self.fixed_shapes[b].geometry {
+                    FixedGeometry::Cuboid(s) => self
+                        .boxes
+                        .bounded_box_distance_m(capsule, sphere, pose, s, within, true),
+                    g @ FixedGeometry::Cylinder(s) => {
                         self.boxes
-                            .bounded_box_distance_m(capsule, pose, s, self.exact_within_m, true)
-                    }
-                    FixedGeometry::Cylinder(s) => {
-                        self.boxes
-                            .bounded_distance_m(capsule, pose, s, bound, self.exact_within_m, true)
+                            .bounded_distance_m(capsule, sphere, pose, s, g.bounding_radius_m(), within)
                     }
                 };
                 if d < *distance {
@@ -806,6 +808,7 @@ impl CollisionModel {
                 }
                 let d = self.boxes.bounded_box_distance_m(
                     &self.world[c],
+                    self.world_spheres[c],
                     &box_pose,
                     &cuboid,
                     self.exact_within_m,

@@ -34,8 +34,9 @@ pub const SLIDE_ITERATIONS: usize = 3;
 /// Finite-difference step of the clearance gradient (rad).
 const GRADIENT_STEP_RAD: f64 = 1e-4;
 /// A yes/no check (does a configuration cross a margin?) computes distances exactly only up
-/// to the largest margin plus [`IMPROVEMENT_M`] plus this (m): beyond it the bounding spheres'
-/// lower bound decides the same way, for a fraction of the cost.
+/// to the largest margin plus [`IMPROVEMENT_M`] plus this (m), a slide's gradient probe up to
+/// the distance at its start plus this: beyond it the bounding spheres' lower bound decides
+/// the same way, for a fraction of the cost.
 const DECISION_EXACT_SLACK_M: f64 = 0.01;
 
 /// What the filter let through.
@@ -89,15 +90,6 @@ impl CollisionMargins {
             self_m: safety.self_collision_margin_m,
             inter_arm_m: safety.inter_arm_margin_m,
             object_m: safety.collision_margin_m,
-        }
-    }
-
-    /// The margin of one collision class.
-    pub fn of(&self, reason: SafetyReason) -> f64 {
-        match reason {
-            SafetyReason::SelfCollision => self.self_m,
-            SafetyReason::InterArmCollision => self.inter_arm_m,
-            _ => self.object_m,
         }
     }
 
@@ -465,9 +457,9 @@ impl SafetyFilter {
                     let mut probe = *start;
                     probe[j] += GRADIENT_STEP_RAD;
                     // A probe moves no point by more than ~0.2 mm: its distance is exact
-                    // within d_start + 1 cm, bit for bit as with the wide setting.
-                    let probed =
-                        self.clearance_within(&probe, objects, self.exact_within_m.min(d_start + 0.01));
+                    // within d_start + the slack, bit for bit as with the wide setting.
+                    let within = self.exact_within_m.min(d_start + DECISION_EXACT_SLACK_M);
+                    let probed = self.clearance_within(&probe, objects, within);
                     gradient[j] = (class_distance(&probed, reason, margins).0 - d_start) / GRADIENT_STEP_RAD;
                 }
                 gradient_of = Some(reason);
