@@ -50,7 +50,9 @@ fn replay(fixture: &str, config: &str) -> (CycleWorkBound, Vec<PlanReport>) {
     (pipeline.work_bound(), reports)
 }
 
-fn assert_within(bound: CycleWorkBound, reports: &[PlanReport]) -> (u32, u32) {
+/// Checks every cycle against the bound, and that the busiest did at least `least` (queries,
+/// ruckig calculations): the counters count.
+fn assert_within(bound: CycleWorkBound, reports: &[PlanReport], least: (u32, u32)) {
     let most_queries = reports.iter().map(|r| r.clearance_queries).max().unwrap();
     let most_calculations = reports.iter().map(|r| r.ruckig_calculations).max().unwrap();
     for (k, r) in reports.iter().enumerate() {
@@ -62,7 +64,13 @@ fn assert_within(bound: CycleWorkBound, reports: &[PlanReport]) -> (u32, u32) {
             r.ruckig_calculations
         );
     }
-    (most_queries, most_calculations)
+    assert!(
+        most_queries >= least.0 && most_calculations >= least.1,
+        "{most_queries} queries, {most_calculations} calculations"
+    );
+    eprintln!(
+        "bound {bound:?}; most in one cycle: {most_queries} queries, {most_calculations} ruckig calculations"
+    );
 }
 
 #[test]
@@ -80,38 +88,27 @@ fn no_cycle_of_the_contact_rich_model_episode_does_more_work_than_the_bound() {
         planned >= 200 && stepped_in >= 20,
         "{planned} planned, {stepped_in} with interventions"
     );
-    let (queries, calculations) = assert_within(bound, &reports);
-    // The counters count: a plan checks its samples and its brake, a cut plan is tried again.
-    assert!(
-        queries >= 20 && calculations >= 5,
-        "{queries} queries, {calculations} calculations"
-    );
-    eprintln!("bound {bound:?}; most in one cycle: {queries} queries, {calculations} ruckig calculations");
+    // A plan checks its samples and its brake, a cut plan is tried again.
+    assert_within(bound, &reports, (20, 5));
 }
 
 #[test]
 fn no_cycle_of_the_recorded_proposal_episode_does_more_work_than_the_bound() {
     let (bound, reports) = replay(PROPOSAL_FIXTURE, "[planner]\nsource = \"proposal\"\n");
-    assert!(
-        reports
-            .iter()
-            .filter(|r| r.status == PlannerStatus::Planning)
-            .count()
-            >= 80
-    );
-    let (queries, calculations) = assert_within(bound, &reports);
-    assert!(
-        queries >= 20 && calculations >= 4,
-        "{queries} queries, {calculations} calculations"
-    );
-    eprintln!("bound {bound:?}; most in one cycle: {queries} queries, {calculations} ruckig calculations");
+    let planned = reports
+        .iter()
+        .filter(|r| r.status == PlannerStatus::Planning)
+        .count();
+    assert!(planned >= 80, "{planned} planned");
+    assert_within(bound, &reports, (20, 4));
 }
 
 #[test]
 fn the_default_configs_bound_is_the_one_the_docs_state() {
-    let (bound, _) = replay(CONTACT_FIXTURE, &format!("[model]\npath = \"{MODEL}\"\n"));
+    let config = Config::from_toml_str(&format!("[model]\npath = \"{MODEL}\"\n"), None).unwrap();
+    let (pipeline, _) = build_pipeline(&config).unwrap();
     assert_eq!(
-        bound,
+        pipeline.work_bound(),
         CycleWorkBound {
             clearance_queries: 264,
             ruckig_calculations: 10
