@@ -242,7 +242,8 @@ class HandoverExpert:
 
     def handle_frame(self):
         """Handle centre, the unit vector along the handle and its horizontal part (unit),
-        both signed to point from arm 0's end of the handle to arm 1's."""
+        both signed to point from arm 0's end of the handle to arm 1's, and whether the head
+        is at arm 1's end."""
         centre = np.array(self.env._handle_xpos)
         head = np.array(self.env.sim.data.geom_xpos[self.head_geom])
         axis = head - centre
@@ -250,17 +251,16 @@ class HandoverExpert:
         u = np.array([axis[0], axis[1], 0.0])
         u /= np.linalg.norm(u) + 1e-9
         sign = 1.0 if u @ self.towards_arm1 > 0 else -1.0
-        self.head_at_arm1 = sign > 0
-        return centre, sign * axis, sign * u
+        return centre, sign * axis, sign * u, sign > 0
 
     def grasp_points(self):
         """Both grasp points, on the handle's axis (a carried hammer hangs tilted in arm 0's
         hand), and the handle's horizontal direction. With the head at arm 1's end, arm 1's
         moves towards the centre, away from the head (HEAD_CLEARANCE_M)."""
-        centre, axis, u = self.handle_frame()
+        centre, axis, u, head_at_arm1 = self.handle_frame()
         offset0 = offset1 = self.grasp_offset_m
         half = self.env.hammer.handle_length / 2
-        if self.head_at_arm1:
+        if head_at_arm1:
             clear_of_head = half - self.HEAD_CLEARANCE_M
             offset1 = min(offset1, max(clear_of_head, self.MIN_GRASP_SPACING_M - offset0))
         # Arm 0's grasp point beside its own pedestal: both move along the handle, away from
@@ -271,14 +271,13 @@ class HandoverExpert:
             distance = float(np.linalg.norm(from_base))
             outwards = float(from_base @ u[:2]) / (distance + 1e-9)
             wanted = (self.NEAR_BASE_M - distance) / max(outwards, 0.3)
-            end1 = half - (self.HEAD_CLEARANCE_M if self.head_at_arm1 else self.HANDLE_END_CLEARANCE_M)
+            end1 = half - (self.HEAD_CLEARANCE_M if head_at_arm1 else self.HANDLE_END_CLEARANCE_M)
             room = end1 - self.MIN_GRASP_SPACING_M + offset0
             self.near_base_shift_m = float(np.clip(wanted, 0.0, max(room, 0.0))) if outwards > 0 else 0.0
         shift = self.near_base_shift_m
         if shift > 0.0:
             offset0 -= shift
             offset1 = max(offset1, self.MIN_GRASP_SPACING_M - offset0)
-        self.offset0_m = offset0
         return centre - offset0 * axis, centre + offset1 * axis, u
 
     def grasp_orientation(self, g0, across):
@@ -304,7 +303,8 @@ class HandoverExpert:
     def handover_point(self):
         """Where arm 0 brings its grasp point: the handle centred between the arms."""
         table_z = self.env.sim.data.site_xpos[self.env.table_top_id][2]
-        mid = 0.5 * (self.rest[0] + self.rest[1]) - self.offset0_m * self.towards_arm1
+        offset0 = self.grasp_offset_m - self.near_base_shift_m  # where arm 0 holds it (grasp_points)
+        mid = 0.5 * (self.rest[0] + self.rest[1]) - offset0 * self.towards_arm1
         return np.array([mid[0], mid[1], table_z + self.HANDOVER_HEIGHT_M])
 
     def _set(self, phase):
