@@ -2,6 +2,7 @@
 //! incremental (cached) path against a full recompute, the ablation switches, model files.
 
 use dgv_daemon::dgv::graph::{perturbation_metric, EdgeKind, GraphSettings, JOINT_NODES, OBJECT_FEATURES};
+use dgv_daemon::dgv::linalg::Dense;
 use dgv_daemon::dgv::model::{Architecture, ModelError, ModelSpec, ModelWeights};
 use dgv_daemon::dgv::network::gat_fuse;
 use dgv_daemon::dgv::DgvPlanner;
@@ -123,7 +124,7 @@ fn the_perturbation_metric_matches_a_hand_computed_case() {
 #[test]
 fn the_gat_fusion_matches_a_hand_computed_case() {
     // D = 2, W = I, a = [1, 0 | 0, 1]: e_vj = LeakyReLU(x_v[0] + h_j[1]).
-    let w = [1.0, 0.0, 0.0, 1.0];
+    let w = Dense::new(&[1.0, 0.0, 0.0, 1.0], None, 2, 2);
     let a = [1.0, 0.0, 0.0, 1.0];
     let x_v = [1.0f32, 0.0];
     let h = [[0.0f32, 1.0], [0.0, -3.0]];

@@ -1,18 +1,29 @@
-//! The one dense kernel the network needs: `Y = X · Wᵀ (+ b)`, with `W` stored `[out, in]`
-//! row-major (the PyTorch / candle layout), register-tiled 4 rows × 4 outputs, AVX2+FMA when
-//! the CPU has it (checked once, at run time) and a scalar fallback with the same summation
-//! order per lane group. No allocation (DESIGN.md: every library sgemm tried allocates per
+//! The one dense kernel the network needs: `Y = X · Wᵀ (+ b)` for a layer whose `W` comes
+//! `[out, in]` row-major (the PyTorch / candle layout). [`Dense::new`] packs `W` once, at
+//! start-up, as `Wᵀ` (`[in, out]`, rows padded to a multiple of 8); the kernel then broadcasts
+//! one input and multiplies it into 8 outputs at a time, register-tiled up to 4 rows × 16
+//! outputs (one row × 64 for the single-row decoder layers), AVX2+FMA when the CPU has it
+//! (checked once, at run time), and a scalar fallback that sums every output in the same
+//! order (one fused multiply-add per input, then the bias), so both kernels give the same
+//! bits. A layer can compute a range of its outputs only ([`Dense::apply_columns`]): the GMM
+//! decoder needs the mode logits and one mode's means, not every mode's means and log-stds.
+//! No allocation after [`Dense::new`] (DESIGN.md: every library sgemm tried allocates per
 //! call).
 //!
 //! ```
-//! use dgv_daemon::dgv::linalg::linear;
+//! use dgv_daemon::dgv::linalg::Dense;
+//! let w = [1.0, 0.0, 0.0, 0.0, 1.0, 1.0];          // 2 outputs × 3 inputs
+//! let layer = Dense::new(&w, Some(&[0.5, -1.0]), 2, 3);
 //! let x = [1.0, 2.0, 3.0, 4.0, 5.0, 6.0];          // 2 rows × 3
-//! let w = [1.0, 0.0, 0.0, 0.0, 1.0, 1.0];          // 2 outputs × 3
 //! let mut y = [0.0; 4];
-//! linear(&x, 2, 3, &w, Some(&[0.5, -1.0]), 2, &mut y);
+//! layer.apply(&x, 2, &mut y);
 //! assert_eq!(y, [1.5, 4.0, 4.5, 10.0]);
+//! let mut second = [0.0; 2];
+//! layer.apply_columns(&x, 2, 1..2, &mut second);   // output 1 of both rows
+//! assert_eq!(second, [4.0, 10.0]);
 //! ```
 
+use std::ops::Range;
 use std::sync::OnceLock;
 
 fn use_avx2() -> bool {
@@ -31,7 +42,7 @@ fn use_avx2() -> bool {
     })
 }
 
-/// Which kernel [`linear`] uses on this CPU: `"avx2+fma"` or `"scalar"` (`DGV_NO_SIMD` forces
+/// Which kernel [`Dense`] uses on this CPU: `"avx2+fma"` or `"scalar"` (`DGV_NO_SIMD` forces
 /// scalar).
 pub fn kernel_name() -> &'static str {
     if use_avx2() {
@@ -41,130 +52,214 @@ pub fn kernel_name() -> &'static str {
     }
 }
 
-/// `y[r][o] = Σ_k x[r][k] · w[o][k] + bias[o]` for `rows` rows of `k` inputs and `out` outputs.
-/// `y` is overwritten.
-pub fn linear(x: &[f32], rows: usize, k: usize, w: &[f32], bias: Option<&[f32]>, out: usize, y: &mut [f32]) {
-    assert!(
-        x.len() >= rows * k && w.len() >= out * k && y.len() >= rows * out,
-        "linear: buffer sizes"
-    );
-    if let Some(b) = bias {
-        assert!(b.len() >= out, "linear: bias size");
-    }
-    #[cfg(target_arch = "x86_64")]
-    if use_avx2() {
-        // SAFETY: the CPU supports AVX2 and FMA (checked above); bounds are asserted.
-        unsafe { avx2::linear(x, rows, k, w, bias, out, y) };
-        return;
-    }
-    scalar_linear(x, rows, k, w, bias, out, y);
+/// Lanes of one AVX2 vector; packed rows are padded to a multiple of it.
+const LANES: usize = 8;
+
+/// A dense layer `y[r][o] = Σ_i x[r][i] · w[o][i] + bias[o]`, its weights packed for the
+/// kernel (see the module doc).
+#[derive(Debug, Clone)]
+pub struct Dense {
+    inputs: usize,
+    outputs: usize,
+    /// Packed row length: `outputs` rounded up to [`LANES`].
+    ld: usize,
+    /// `Wᵀ`, `inputs` rows of `ld`, then one vector of slack so that a tile's last loads stay
+    /// inside the buffer.
+    packed: Vec<f32>,
+    /// The bias padded to `ld + LANES`, or `None`.
+    bias: Option<Vec<f32>>,
 }
 
-/// Dot product in 8 interleaved partial sums, combined in a fixed order — the same order as
-/// the AVX2 lanes, so both kernels agree closely.
-fn dot_scalar(a: &[f32], b: &[f32]) -> f32 {
-    let mut acc = [0.0f32; 8];
-    let chunks = a.len() / 8;
-    for c in 0..chunks {
-        for l in 0..8 {
-            acc[l] = a[c * 8 + l].mul_add(b[c * 8 + l], acc[l]);
+impl Dense {
+    /// Packs `w` (`[outputs, inputs]` row-major) and `bias` (`[outputs]`).
+    ///
+    /// # Panics
+    /// If `w` or `bias` is shorter than its shape.
+    pub fn new(w: &[f32], bias: Option<&[f32]>, outputs: usize, inputs: usize) -> Self {
+        assert!(w.len() >= outputs * inputs, "Dense: weight size");
+        let ld = outputs.div_ceil(LANES) * LANES;
+        let mut packed = vec![0.0; inputs * ld + LANES];
+        for o in 0..outputs {
+            for i in 0..inputs {
+                packed[i * ld + o] = w[o * inputs + i];
+            }
+        }
+        let bias = bias.map(|b| {
+            assert!(b.len() >= outputs, "Dense: bias size");
+            let mut padded = vec![0.0; ld + LANES];
+            padded[..outputs].copy_from_slice(&b[..outputs]);
+            padded
+        });
+        Self {
+            inputs,
+            outputs,
+            ld,
+            packed,
+            bias,
         }
     }
-    let mut sum = ((acc[0] + acc[4]) + (acc[2] + acc[6])) + ((acc[1] + acc[5]) + (acc[3] + acc[7]));
-    for i in chunks * 8..a.len() {
-        sum = a[i].mul_add(b[i], sum);
-    }
-    sum
-}
 
-fn scalar_linear(
-    x: &[f32],
-    rows: usize,
-    k: usize,
-    w: &[f32],
-    bias: Option<&[f32]>,
-    out: usize,
-    y: &mut [f32],
-) {
-    for r in 0..rows {
-        let xr = &x[r * k..(r + 1) * k];
-        for o in 0..out {
-            let b = bias.map_or(0.0, |b| b[o]);
-            y[r * out + o] = dot_scalar(xr, &w[o * k..(o + 1) * k]) + b;
+    /// Inputs per row.
+    pub fn inputs(&self) -> usize {
+        self.inputs
+    }
+
+    /// Outputs per row.
+    pub fn outputs(&self) -> usize {
+        self.outputs
+    }
+
+    /// `y` (`[rows, outputs]`) from `x` (`[rows, inputs]`); `y` is overwritten.
+    pub fn apply(&self, x: &[f32], rows: usize, y: &mut [f32]) {
+        self.apply_columns(x, rows, 0..self.outputs, y);
+    }
+
+    /// Outputs `columns` only: `y` is `[rows, columns.len()]`, row-major.
+    pub fn apply_columns(&self, x: &[f32], rows: usize, columns: Range<usize>, y: &mut [f32]) {
+        let width = columns.len();
+        assert!(
+            columns.end <= self.outputs && x.len() >= rows * self.inputs && y.len() >= rows * width,
+            "Dense: buffer sizes"
+        );
+        if width == 0 || rows == 0 {
+            return;
+        }
+        #[cfg(target_arch = "x86_64")]
+        if use_avx2() {
+            // SAFETY: the CPU supports AVX2 and FMA (checked above); the sizes are asserted
+            // and `packed` / `bias` carry a vector of slack past every row a tile reads.
+            unsafe { avx2::dense(self, x, rows, columns.start, width, y) };
+            return;
+        }
+        self.scalar(x, rows, columns.start, width, y);
+    }
+
+    fn scalar(&self, x: &[f32], rows: usize, first: usize, width: usize, y: &mut [f32]) {
+        for r in 0..rows {
+            let xr = &x[r * self.inputs..(r + 1) * self.inputs];
+            for c in 0..width {
+                let column = first + c;
+                let mut sum = 0.0f32;
+                for (i, xi) in xr.iter().enumerate() {
+                    sum = xi.mul_add(self.packed[i * self.ld + column], sum);
+                }
+                y[r * width + c] = sum + self.bias.as_ref().map_or(0.0, |b| b[column]);
+            }
         }
     }
 }
 
 #[cfg(target_arch = "x86_64")]
 mod avx2 {
+    use super::{Dense, LANES};
     use core::arch::x86_64::*;
 
+    /// `R` rows × `V` vectors of outputs starting at `w` (a column of the packed `Wᵀ`);
+    /// `valid` of the tile's `8·V` outputs are stored.
     #[inline]
     #[target_feature(enable = "avx2,fma")]
-    unsafe fn hsum(v: __m256) -> f32 {
-        // Lanes (0+4), (1+5), (2+6), (3+7), then pairwise: the scalar kernel's order.
-        let lo = _mm256_castps256_ps128(v);
-        let hi = _mm256_extractf128_ps(v, 1);
-        let s = _mm_add_ps(lo, hi); // [0+4, 1+5, 2+6, 3+7]
-        let shuf = _mm_movehl_ps(s, s); // [2+6, 3+7, ..]
-        let t = _mm_add_ps(s, shuf); // [(0+4)+(2+6), (1+5)+(3+7), ..]
-        let u = _mm_shuffle_ps(t, t, 0b01);
-        _mm_cvtss_f32(_mm_add_ss(t, u))
-    }
-
-    #[inline]
-    #[target_feature(enable = "avx2,fma")]
-    unsafe fn tail(x: &[f32], w: &[f32], from: usize, mut sum: f32) -> f32 {
-        for i in from..x.len() {
-            sum = x[i].mul_add(w[i], sum);
-        }
-        sum
-    }
-
-    /// 4×4 register tile of dot products over k in steps of 8.
-    #[target_feature(enable = "avx2,fma")]
-    pub unsafe fn linear(
-        x: &[f32],
-        rows: usize,
-        k: usize,
-        w: &[f32],
-        bias: Option<&[f32]>,
-        out: usize,
-        y: &mut [f32],
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn tile<const R: usize, const V: usize>(
+        x: *const f32,
+        inputs: usize,
+        w: *const f32,
+        ld: usize,
+        bias: Option<*const f32>,
+        y: *mut f32,
+        y_stride: usize,
+        valid: usize,
     ) {
-        let k8 = k / 8 * 8;
-        let xp = x.as_ptr();
-        let wp = w.as_ptr();
+        let mut acc = [[_mm256_setzero_ps(); V]; R];
+        for i in 0..inputs {
+            let row = unsafe { w.add(i * ld) };
+            let mut wv = [_mm256_setzero_ps(); V];
+            for (v, wv) in wv.iter_mut().enumerate() {
+                *wv = unsafe { _mm256_loadu_ps(row.add(v * LANES)) };
+            }
+            for (r, acc_row) in acc.iter_mut().enumerate() {
+                let xb = _mm256_set1_ps(unsafe { *x.add(r * inputs + i) });
+                for v in 0..V {
+                    acc_row[v] = _mm256_fmadd_ps(xb, wv[v], acc_row[v]);
+                }
+            }
+        }
+        for (r, acc_row) in acc.iter().enumerate() {
+            for (v, &sum) in acc_row.iter().enumerate() {
+                let s = match bias {
+                    Some(b) => _mm256_add_ps(sum, unsafe { _mm256_loadu_ps(b.add(v * LANES)) }),
+                    None => sum,
+                };
+                let lanes = valid.saturating_sub(v * LANES).min(LANES);
+                let out = unsafe { y.add(r * y_stride + v * LANES) };
+                if lanes == LANES {
+                    unsafe { _mm256_storeu_ps(out, s) };
+                } else if lanes > 0 {
+                    let mut t = [0.0f32; LANES];
+                    unsafe { _mm256_storeu_ps(t.as_mut_ptr(), s) };
+                    for (l, value) in t.iter().enumerate().take(lanes) {
+                        unsafe { *out.add(l) = *value };
+                    }
+                }
+            }
+        }
+    }
+
+    /// Rows `rn` (1 … 4) of one column block of `V` vectors.
+    #[inline]
+    #[target_feature(enable = "avx2,fma")]
+    #[allow(clippy::too_many_arguments)]
+    unsafe fn rows_of<const V: usize>(
+        rn: usize,
+        x: *const f32,
+        inputs: usize,
+        w: *const f32,
+        ld: usize,
+        bias: Option<*const f32>,
+        y: *mut f32,
+        y_stride: usize,
+        valid: usize,
+    ) {
+        unsafe {
+            match rn {
+                4 => tile::<4, V>(x, inputs, w, ld, bias, y, y_stride, valid),
+                3 => tile::<3, V>(x, inputs, w, ld, bias, y, y_stride, valid),
+                2 => tile::<2, V>(x, inputs, w, ld, bias, y, y_stride, valid),
+                _ => tile::<1, V>(x, inputs, w, ld, bias, y, y_stride, valid),
+            }
+        }
+    }
+
+    /// Outputs `first .. first + width` of `rows` rows into `y` (`[rows, width]`).
+    #[target_feature(enable = "avx2,fma")]
+    pub unsafe fn dense(layer: &Dense, x: &[f32], rows: usize, first: usize, width: usize, y: &mut [f32]) {
+        let (inputs, ld) = (layer.inputs, layer.ld);
+        let w0 = unsafe { layer.packed.as_ptr().add(first) };
+        let b0 = layer.bias.as_ref().map(|b| unsafe { b.as_ptr().add(first) });
+        let yp = y.as_mut_ptr();
         let mut r = 0;
         while r < rows {
             let rn = (rows - r).min(4);
-            let mut o = 0;
-            while o < out {
-                let on = (out - o).min(4);
-                let mut acc = [[_mm256_setzero_ps(); 4]; 4];
-                let mut kk = 0;
-                while kk < k8 {
-                    let mut wv = [_mm256_setzero_ps(); 4];
-                    for (j, wv) in wv.iter_mut().enumerate().take(on) {
-                        *wv = unsafe { _mm256_loadu_ps(wp.add((o + j) * k + kk)) };
-                    }
-                    for (i, acc_row) in acc.iter_mut().enumerate().take(rn) {
-                        let xv = unsafe { _mm256_loadu_ps(xp.add((r + i) * k + kk)) };
-                        for j in 0..on {
-                            acc_row[j] = _mm256_fmadd_ps(xv, wv[j], acc_row[j]);
-                        }
-                    }
-                    kk += 8;
+            let xr = unsafe { x.as_ptr().add(r * inputs) };
+            let yr = unsafe { yp.add(r * width) };
+            let mut c = 0;
+            // A single row has no rows to share a weight load with: 8 independent sums
+            // instead keep the FMA units busy.
+            if rn == 1 {
+                while width - c >= 8 * LANES {
+                    let (w, b, out) = unsafe { (w0.add(c), b0.map(|b| b.add(c)), yr.add(c)) };
+                    unsafe { tile::<1, 8>(xr, inputs, w, ld, b, out, width, 8 * LANES) };
+                    c += 8 * LANES;
                 }
-                for (i, acc_row) in acc.iter().enumerate().take(rn) {
-                    let xr = &x[(r + i) * k..(r + i + 1) * k];
-                    for j in 0..on {
-                        let wr = &w[(o + j) * k..(o + j + 1) * k];
-                        let sum = unsafe { tail(xr, wr, k8, hsum(acc_row[j])) };
-                        y[(r + i) * out + o + j] = sum + bias.map_or(0.0, |b| b[o + j]);
-                    }
+            }
+            while c < width {
+                let valid = (width - c).min(2 * LANES);
+                let (w, b, out) = unsafe { (w0.add(c), b0.map(|b| b.add(c)), yr.add(c)) };
+                if valid > LANES {
+                    unsafe { rows_of::<2>(rn, xr, inputs, w, ld, b, out, width, valid) };
+                } else {
+                    unsafe { rows_of::<1>(rn, xr, inputs, w, ld, b, out, width, valid) };
                 }
-                o += 4;
+                c += 2 * LANES;
             }
             r += 4;
         }
@@ -197,56 +292,87 @@ pub fn softmax(v: &mut [f32]) {
         *x /= sum;
     }
 }
-
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    fn reference(x: &[f32], rows: usize, k: usize, w: &[f32], out: usize) -> Vec<f64> {
+    fn reference(x: &[f32], rows: usize, k: usize, w: &[f32], bias: &[f32], out: usize) -> Vec<f64> {
         let mut y = vec![0.0; rows * out];
         for r in 0..rows {
             for o in 0..out {
-                y[r * out + o] = (0..k).map(|i| x[r * k + i] as f64 * w[o * k + i] as f64).sum();
+                y[r * out + o] = bias[o] as f64
+                    + (0..k)
+                        .map(|i| x[r * k + i] as f64 * w[o * k + i] as f64)
+                        .sum::<f64>();
             }
         }
         y
     }
 
+    fn random(n: usize, seed: &mut u32) -> Vec<f32> {
+        (0..n)
+            .map(|_| {
+                *seed = seed.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+                (*seed >> 8) as f32 / (1u32 << 24) as f32 - 0.5
+            })
+            .collect()
+    }
+
+    const SHAPES: [(usize, usize, usize); 9] = [
+        (1, 1, 1),
+        (3, 7, 5),
+        (4, 8, 4),
+        (5, 17, 9),
+        (16, 64, 64),
+        (13, 100, 33),
+        (30, 32, 32),
+        (1, 128, 645),
+        (1, 112, 128),
+    ];
+
     #[test]
-    fn both_kernels_match_a_double_precision_reference_on_ragged_shapes() {
+    fn the_kernel_matches_a_double_precision_reference_and_the_scalar_kernel_bit_for_bit() {
         let mut seed = 1u32;
-        let mut next = || {
-            seed = seed.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
-            (seed >> 8) as f32 / (1u32 << 24) as f32 - 0.5
-        };
-        for &(rows, k, out) in &[
-            (1, 1, 1),
-            (3, 7, 5),
-            (4, 8, 4),
-            (5, 17, 9),
-            (16, 64, 64),
-            (13, 100, 33),
-        ] {
-            let x: Vec<f32> = (0..rows * k).map(|_| next()).collect();
-            let w: Vec<f32> = (0..out * k).map(|_| next()).collect();
-            let want = reference(&x, rows, k, &w, out);
-            let mut simd = vec![0.0; rows * out];
-            linear(&x, rows, k, &w, None, out, &mut simd);
+        for &(rows, k, out) in &SHAPES {
+            let x = random(rows * k, &mut seed);
+            let w = random(out * k, &mut seed);
+            let b = random(out, &mut seed);
+            let layer = Dense::new(&w, Some(&b), out, k);
+            let want = reference(&x, rows, k, &w, &b, out);
+            let mut fast = vec![0.0; rows * out];
+            layer.apply(&x, rows, &mut fast);
             let mut scalar = vec![0.0; rows * out];
-            scalar_linear(&x, rows, k, &w, None, out, &mut scalar);
+            layer.scalar(&x, rows, 0, out, &mut scalar);
             for i in 0..rows * out {
-                assert!(
-                    (simd[i] as f64 - want[i]).abs() < 1e-5,
-                    "simd {rows}x{k}x{out} [{i}]"
-                );
-                assert!(
-                    (scalar[i] as f64 - want[i]).abs() < 1e-5,
-                    "scalar {rows}x{k}x{out} [{i}]"
-                );
-                assert!(
-                    (simd[i] - scalar[i]).abs() <= 1e-6 * (1.0 + scalar[i].abs()),
-                    "kernels agree"
-                );
+                assert!((fast[i] as f64 - want[i]).abs() < 1e-5, "{rows}x{k}x{out} [{i}]");
+                assert_eq!(fast[i].to_bits(), scalar[i].to_bits(), "{rows}x{k}x{out} [{i}]");
+            }
+        }
+    }
+
+    #[test]
+    fn a_range_of_outputs_is_those_outputs_of_the_whole_layer() {
+        let mut seed = 7u32;
+        for &(rows, k, out) in &SHAPES {
+            let x = random(rows * k, &mut seed);
+            let w = random(out * k, &mut seed);
+            let layer = Dense::new(&w, None, out, k);
+            let mut whole = vec![0.0; rows * out];
+            layer.apply(&x, rows, &mut whole);
+            for columns in [
+                0..out,
+                0..out.min(5),
+                out / 3..out,
+                out / 2..(out / 2 + 3).min(out),
+            ] {
+                let width = columns.len();
+                let mut part = vec![f32::NAN; rows * width];
+                layer.apply_columns(&x, rows, columns.clone(), &mut part);
+                for r in 0..rows {
+                    for (c, column) in columns.clone().enumerate() {
+                        assert_eq!(part[r * width + c].to_bits(), whole[r * out + column].to_bits());
+                    }
+                }
             }
         }
     }

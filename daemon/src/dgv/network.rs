@@ -16,7 +16,7 @@ use super::graph::{
     EdgeKind, GraphStep, GraphWindow, EDGE_KINDS, JOINT_FEATURES, JOINT_NODES, JOINT_NODES_PER_ARM,
     OBJECT_FEATURES,
 };
-use super::linalg::{linear, relu, softmax};
+use super::linalg::{relu, softmax, Dense};
 use super::model::{Architecture, ModelSpec, ModelWeights, ACTION_DIMS, MLP_OBJECT_SLOTS, PROPRIO_DIMS};
 
 /// GAT LeakyReLU slope.
@@ -44,22 +44,22 @@ pub struct ActionChunk {
 /// The GAT fusion of one perturbed node (paper §4.3): `x_v` is the encoded new observation,
 /// `neighbours` the encoded neighbours. Returns `x_v + ELU(Σ_j α_vj W h_j)` over
 /// `{v} ∪ N(v)`, with `e_vj = LeakyReLU(aᵀ[W x_v ‖ W h_j])` and α the softmax of e. `w` is
-/// `[D, D]`, `a` is `[2D]`; `wh` (`[(1 + |N|) × D]`), `scores` (`[1 + |N|]`) and `out`
+/// the `[D, D]` layer W, `a` is `[2D]`; `wh` (`[(1 + |N|) × D]`), `scores` (`[1 + |N|]`) and `out`
 /// (`[D]`) are scratch / output.
 pub fn gat_fuse(
     x_v: &[f32],
     neighbours: &mut dyn Iterator<Item = &[f32]>,
-    w: &[f32],
+    w: &Dense,
     a: &[f32],
     wh: &mut [f32],
     scores: &mut [f32],
     out: &mut [f32],
 ) -> usize {
     let d = x_v.len();
-    linear(x_v, 1, d, w, None, d, &mut wh[..d]);
+    w.apply(x_v, 1, &mut wh[..d]);
     let mut n = 1;
     for h in neighbours {
-        linear(h, 1, d, w, None, d, &mut wh[n * d..(n + 1) * d]);
+        w.apply(h, 1, &mut wh[n * d..(n + 1) * d]);
         n += 1;
     }
     let query: f32 = a[..d].iter().zip(&wh[..d]).map(|(x, y)| x * y).sum();
@@ -83,38 +83,38 @@ pub fn gat_fuse(
 
 /// One GCN layer: message weights (self, then one per [`EdgeKind`]) and bias.
 struct GcnLayer {
-    weights: [Vec<f32>; EDGE_KINDS + 1],
+    weights: [Dense; EDGE_KINDS + 1],
     bias: Vec<f32>,
 }
 
 /// The graph network's weights (DGV architecture).
 struct GraphParams {
-    joint_encoder: (Vec<f32>, Vec<f32>),
-    object_encoder: (Vec<f32>, Vec<f32>),
-    gat_weight: Vec<f32>,
+    joint_encoder: Dense,
+    object_encoder: Dense,
+    gat_weight: Dense,
     gat_attention: Vec<f32>,
     gcn: Vec<GcnLayer>,
-    query: Vec<f32>,
-    key: Vec<f32>,
-    value: Vec<f32>,
-    output: Vec<f32>,
+    query: Dense,
+    key: Dense,
+    value: Dense,
+    output: Dense,
     object_score: Vec<f32>,
 }
 
 /// What computes the readout.
 enum Body {
-    Graph(GraphParams),
+    Graph(Box<GraphParams>),
     /// MLP-BC: input layer, hidden layer.
-    Mlp((Vec<f32>, Vec<f32>), (Vec<f32>, Vec<f32>)),
+    Mlp(Dense, Dense),
 }
 
 /// Weights resolved by name once, at start-up.
 struct Params {
     body: Body,
-    decoder_hidden: (Vec<f32>, Vec<f32>),
-    decoder_output: (Vec<f32>, Vec<f32>),
-    refine_hidden: (Vec<f32>, Vec<f32>),
-    refine_output: (Vec<f32>, Vec<f32>),
+    decoder_hidden: Dense,
+    decoder_output: Dense,
+    refine_hidden: Dense,
+    refine_output: Dense,
     joint_norm: (Vec<f32>, Vec<f32>),
     object_norm: (Vec<f32>, Vec<f32>),
     action_norm: (Vec<f32>, Vec<f32>),
@@ -125,6 +125,15 @@ impl Params {
         let t = |name: &str| w.get(name).to_vec();
         let pair =
             |prefix: &str, a: &str, b: &str| (t(&format!("{prefix}.{a}")), t(&format!("{prefix}.{b}")));
+        let shapes: std::collections::HashMap<String, Vec<usize>> =
+            w.spec.tensor_shapes().into_iter().collect();
+        // `{prefix}.weight` (`[out, in]`), with `{prefix}.bias` where `bias`.
+        let dense = |prefix: &str, bias: bool| {
+            let weight = format!("{prefix}.weight");
+            let shape = &shapes[&weight];
+            let b = bias.then(|| w.get(&format!("{prefix}.bias")));
+            Dense::new(w.get(&weight), b, shape[0], shape[1])
+        };
         let kinds = [
             "self",
             "joint_joint",
@@ -133,34 +142,31 @@ impl Params {
             "object_object",
         ];
         let body = match w.spec.architecture {
-            Architecture::MlpBc => Body::Mlp(
-                pair("mlp.input", "weight", "bias"),
-                pair("mlp.hidden", "weight", "bias"),
-            ),
-            Architecture::Dgv => Body::Graph(GraphParams {
-                joint_encoder: pair("encoder.joint", "weight", "bias"),
-                object_encoder: pair("encoder.object", "weight", "bias"),
-                gat_weight: t("gat.weight"),
+            Architecture::MlpBc => Body::Mlp(dense("mlp.input", true), dense("mlp.hidden", true)),
+            Architecture::Dgv => Body::Graph(Box::new(GraphParams {
+                joint_encoder: dense("encoder.joint", true),
+                object_encoder: dense("encoder.object", true),
+                gat_weight: dense("gat", false),
                 gat_attention: t("gat.attention"),
                 gcn: (0..w.spec.layers)
                     .map(|l| GcnLayer {
-                        weights: kinds.map(|k| t(&format!("gcn.{l}.{k}.weight"))),
+                        weights: kinds.map(|k| dense(&format!("gcn.{l}.{k}"), false)),
                         bias: t(&format!("gcn.{l}.bias")),
                     })
                     .collect(),
-                query: t("temporal.query.weight"),
-                key: t("temporal.key.weight"),
-                value: t("temporal.value.weight"),
-                output: t("temporal.output.weight"),
+                query: dense("temporal.query", false),
+                key: dense("temporal.key", false),
+                value: dense("temporal.value", false),
+                output: dense("temporal.output", false),
                 object_score: t("readout.object_score.weight"),
-            }),
+            })),
         };
         Self {
             body,
-            decoder_hidden: pair("decoder.hidden", "weight", "bias"),
-            decoder_output: pair("decoder.output", "weight", "bias"),
-            refine_hidden: pair("refine.hidden", "weight", "bias"),
-            refine_output: pair("refine.output", "weight", "bias"),
+            decoder_hidden: dense("decoder.hidden", true),
+            decoder_output: dense("decoder.output", true),
+            refine_hidden: dense("refine.hidden", true),
+            refine_output: dense("refine.output", true),
             joint_norm: pair("norm.joint", "mean", "std"),
             object_norm: pair("norm.object", "mean", "std"),
             action_norm: pair("norm.action", "mean", "std"),
@@ -194,6 +200,7 @@ pub struct DgvNetwork {
     lag_slots: Vec<(usize, usize, usize)>,
     readout: Vec<f32>,
     hidden: Vec<f32>,
+    /// The mode logits, then the chosen mode's means (`[M + H·16]`).
     decoded: Vec<f32>,
     refine_in: Vec<f32>,
     refine_out: Vec<f32>,
@@ -226,8 +233,8 @@ impl DgvNetwork {
         let p = Params::resolve(&weights);
         if let Body::Graph(g) = &p.body {
             let lag = weights.get("temporal.lag");
-            linear(lag, spec.window, d, &g.key, None, d, &mut lag_key);
-            linear(lag, spec.window, d, &g.value, None, d, &mut lag_value);
+            g.key.apply(lag, spec.window, &mut lag_key);
+            g.value.apply(lag, spec.window, &mut lag_value);
         }
         let a = spec.action_len();
         Self {
@@ -251,7 +258,7 @@ impl DgvNetwork {
             lag_slots: vec![(0, 0, 0); window],
             readout: vec![0.0; spec.readout()],
             hidden: vec![0.0; spec.decoder_hidden],
-            decoded: vec![0.0; spec.decoder_out()],
+            decoded: vec![0.0; spec.modes + a],
             refine_in: vec![0.0; spec.readout() + a],
             refine_out: vec![0.0; a],
             chunk: ActionChunk {
@@ -295,15 +302,8 @@ impl DgvNetwork {
             let f = i % JOINT_FEATURES;
             *x = (y - jm[f]) / js[f];
         }
-        linear(
-            &self.normalized,
-            JOINT_NODES,
-            JOINT_FEATURES,
-            &g.joint_encoder.0,
-            Some(&g.joint_encoder.1),
-            d,
-            &mut self.h[..JOINT_NODES * d],
-        );
+        g.joint_encoder
+            .apply(&self.normalized, JOINT_NODES, &mut self.h[..JOINT_NODES * d]);
         let objects = step.object_count;
         let (om, os) = (&self.p.object_norm.0, &self.p.object_norm.1);
         for (i, (x, y)) in self
@@ -315,15 +315,8 @@ impl DgvNetwork {
             let f = i % OBJECT_FEATURES;
             *x = (y - om[f]) / os[f];
         }
-        linear(
-            &self.normalized,
-            objects,
-            OBJECT_FEATURES,
-            &g.object_encoder.0,
-            Some(&g.object_encoder.1),
-            d,
-            &mut self.h[JOINT_NODES * d..n * d],
-        );
+        g.object_encoder
+            .apply(&self.normalized, objects, &mut self.h[JOINT_NODES * d..n * d]);
         relu(&mut self.h[..n * d]);
 
         // GAT local update of the perturbed objects (from the un-fused embeddings).
@@ -370,14 +363,17 @@ impl DgvNetwork {
         let stride = self.max_nodes * d;
         for layer in &g.gcn {
             for (k, w) in layer.weights.iter().enumerate() {
-                linear(
-                    &self.h[..n * d],
-                    n,
-                    d,
-                    w,
-                    None,
-                    d,
-                    &mut self.messages[k * stride..k * stride + n * d],
+                // Self messages for every node; an edge kind's only from the nodes it leaves.
+                let sources = match k {
+                    0 => 0..n,
+                    _ if EDGE_SOURCE_IS_JOINT[k - 1] => 0..JOINT_NODES,
+                    _ => JOINT_NODES..n,
+                };
+                let rows = sources.len();
+                w.apply(
+                    &self.h[sources.start * d..sources.end * d],
+                    rows,
+                    &mut self.messages[k * stride + sources.start * d..k * stride + sources.end * d],
                 );
             }
             let bias = &layer.bias;
@@ -403,16 +399,8 @@ impl DgvNetwork {
         // Cache: spatial embedding, key and value of every node of this step.
         let cache = &mut self.caches[slot];
         cache.spatial[..n * d].copy_from_slice(&self.h[..n * d]);
-        linear(&self.h[..n * d], n, d, &g.key, None, d, &mut cache.key[..n * d]);
-        linear(
-            &self.h[..n * d],
-            n,
-            d,
-            &g.value,
-            None,
-            d,
-            &mut cache.value[..n * d],
-        );
+        g.key.apply(&self.h[..n * d], n, &mut cache.key[..n * d]);
+        g.value.apply(&self.h[..n * d], n, &mut cache.value[..n * d]);
     }
 
     /// Computes the cache of the newest step only (the incremental path).
@@ -440,15 +428,7 @@ impl DgvNetwork {
             self.attended[..n * d].copy_from_slice(&now.spatial[..n * d]);
             return;
         }
-        linear(
-            &now.spatial[..n * d],
-            n,
-            d,
-            &g.query,
-            None,
-            d,
-            &mut self.query[..n * d],
-        );
+        g.query.apply(&now.spatial[..n * d], n, &mut self.query[..n * d]);
         let scale = 1.0 / (d as f32).sqrt();
         let lags = window.len().min(self.caches.len());
         for i in 0..n {
@@ -484,15 +464,8 @@ impl DgvNetwork {
                 }
             }
         }
-        linear(
-            &self.context[..n * d],
-            n,
-            d,
-            &g.output,
-            None,
-            d,
-            &mut self.attended[..n * d],
-        );
+        g.output
+            .apply(&self.context[..n * d], n, &mut self.attended[..n * d]);
         let spatial = &self.caches[window.slot(0)].spatial;
         for i in 0..n * d {
             self.attended[i] += spatial[i];
@@ -543,15 +516,14 @@ impl DgvNetwork {
             }
         }
 
-        // GMM decoder.
+        // GMM decoder: the mode logits first, then the means of the chosen mode only (the
+        // other modes' means and every log-std are the training loss's, not the plan's).
         let (r, a, m) = (self.spec.readout(), self.spec.action_len(), self.spec.modes);
-        two_layer_mlp(
-            &self.readout,
-            &self.p.decoder_hidden,
-            &self.p.decoder_output,
-            &mut self.hidden,
-            &mut self.decoded,
-        );
+        self.p.decoder_hidden.apply(&self.readout, 1, &mut self.hidden);
+        relu(&mut self.hidden);
+        self.p
+            .decoder_output
+            .apply_columns(&self.hidden, 1, 0..m, &mut self.decoded[..m]);
         self.chunk.mode_weights.copy_from_slice(&self.decoded[..m]);
         softmax(&mut self.chunk.mode_weights);
         let mode = match sample {
@@ -570,7 +542,11 @@ impl DgvNetwork {
             }
         };
         self.chunk.mode = mode;
-        let mean = &self.decoded[m + mode * a..m + (mode + 1) * a];
+        let means = m + mode * a..m + (mode + 1) * a;
+        self.p
+            .decoder_output
+            .apply_columns(&self.hidden, 1, means, &mut self.decoded[m..m + a]);
+        let mean = &self.decoded[m..m + a];
 
         // Refinement: ΔΠ = μ + MLP([readout ‖ μ]).
         self.refine_in[..r].copy_from_slice(&self.readout);
@@ -585,7 +561,7 @@ impl DgvNetwork {
         let (am, asd) = (&self.p.action_norm.0, &self.p.action_norm.1);
         for i in 0..a {
             let dim = i % ACTION_DIMS;
-            let normalized = self.decoded[m + mode * a + i] + self.refine_out[i];
+            let normalized = self.decoded[m + i] + self.refine_out[i];
             self.chunk.actions[i] = normalized * asd[dim] + am[dim];
         }
     }
@@ -636,18 +612,11 @@ pub fn mlp_input(
     tail.copy_from_slice(proprio);
 }
 
-/// `y = W₂ · ReLU(W₁ · x + b₁) + b₂` for one input vector; layers are (weight, bias) and the
-/// sizes come from the buffers.
-fn two_layer_mlp(
-    x: &[f32],
-    first: &(Vec<f32>, Vec<f32>),
-    second: &(Vec<f32>, Vec<f32>),
-    hidden: &mut [f32],
-    y: &mut [f32],
-) {
-    linear(x, 1, x.len(), &first.0, Some(&first.1), hidden.len(), hidden);
+/// `y = W₂ · ReLU(W₁ · x + b₁) + b₂` for one input vector.
+fn two_layer_mlp(x: &[f32], first: &Dense, second: &Dense, hidden: &mut [f32], y: &mut [f32]) {
+    first.apply(x, 1, hidden);
     relu(hidden);
-    linear(hidden, 1, hidden.len(), &second.0, Some(&second.1), y.len(), y);
+    second.apply(hidden, 1, y);
 }
 
 fn uniform(state: &mut u64) -> f32 {
@@ -658,3 +627,12 @@ fn uniform(state: &mut u64) -> f32 {
 }
 
 const _: () = assert!(EdgeKind::JointJoint as usize == 0 && EDGE_KINDS == 4);
+
+/// Per [`EdgeKind`], whether its edges leave a joint node (else an object node): a kind's
+/// messages are computed for those nodes only.
+const EDGE_SOURCE_IS_JOINT: [bool; EDGE_KINDS] = [true, false, true, false];
+const _: () = assert!(
+    EdgeKind::ObjectToJoint as usize == 1
+        && EdgeKind::JointToObject as usize == 2
+        && EdgeKind::ObjectObject as usize == 3
+);
