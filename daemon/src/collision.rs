@@ -37,6 +37,8 @@ use parry3d_f64::query::epa::EPA;
 use parry3d_f64::query::gjk::{self, CsoPoint, GJKResult, VoronoiSimplex};
 use parry3d_f64::shape::{Ball, Capsule, Cuboid, Cylinder, Segment, SupportMap};
 
+use dgv_ipc::limits::JOINT_COUNT;
+
 use crate::kinematics::Kinematics;
 use crate::robot_description::RobotModelError;
 use crate::segment_box::segment_box_distance_squared;
@@ -760,6 +762,22 @@ impl CollisionModel {
         }
         (out.object_m, out.object_pair) = self.object_pass(frames, objects, self.object_table, true);
         out
+    }
+
+    /// Per joint, how far from its axis any of the arms' own geometry (link capsules, shapes
+    /// fixed to links) can lie ([`Kinematics::bound_lever_arms`]); carried objects are not
+    /// included.
+    pub fn lever_arm_bounds_m(&self, fk: &Kinematics) -> [f64; JOINT_COUNT] {
+        let mut lever_arm_m = [0.0; JOINT_COUNT];
+        for c in &self.capsules {
+            let extent_m = c.a.coords.norm().max(c.b.coords.norm()) + c.radius;
+            fk.bound_lever_arms(c.frame, extent_m, &mut lever_arm_m);
+        }
+        for f in &self.fixed_shapes {
+            let extent_m = f.pose.translation.vector.norm() + f.geometry.bounding_radius_m();
+            fk.bound_lever_arms(f.frame, extent_m, &mut lever_arm_m);
+        }
+        lever_arm_m
     }
 
     /// Fills only the capsule × object table ([`link_object_m`](Self::link_object_m)) at the

@@ -150,6 +150,26 @@ impl Kinematics {
         vec![Isometry3::identity(); self.steps.len()]
     }
 
+    /// Raises `lever_arm_m[j]`, for every revolute joint j on the chain to `frame`, to a bound
+    /// on how far from joint j's axis a point within `extent_m` of `frame`'s origin can lie, in
+    /// any configuration: `extent_m` plus the lengths of the link offsets between them. A
+    /// change Δq then moves such a point by at most Σ_j `lever_arm_m[j]`·|Δq_j|.
+    pub fn bound_lever_arms(&self, frame: usize, extent_m: f64, lever_arm_m: &mut [f64; JOINT_COUNT]) {
+        let mut frame = frame;
+        let mut length_m = extent_m;
+        loop {
+            let step = &self.steps[frame];
+            if let Some((_, j)) = step.revolute {
+                lever_arm_m[j] = lever_arm_m[j].max(length_m);
+            }
+            length_m += step.origin.translation.vector.norm();
+            match step.parent {
+                Some(parent) => frame = parent,
+                None => break,
+            }
+        }
+    }
+
     /// World poses of every frame for joint positions `q_rad`. `frames` must have
     /// [`frame_count`](Self::frame_count) entries. Allocates nothing.
     pub fn compute(&self, q_rad: &[f64; JOINT_COUNT], frames: &mut [Isometry3<f64>]) {

@@ -38,6 +38,10 @@ const GRADIENT_STEP_RAD: f64 = 1e-4;
 /// the distance at its start plus this: beyond it the bounding spheres' lower bound decides
 /// the same way, for a fraction of the cost.
 const DECISION_EXACT_SLACK_M: f64 = 0.01;
+/// [`SafetyFilter::check_path`] skips a configuration only when the motion bound from the
+/// last one it checked stays this much inside that one's slack (m): room for the distance
+/// queries' own rounding, so the skipped configurations are those an exact check passes.
+const SKIP_TOLERANCE_M: f64 = 1e-4;
 
 /// What the filter let through.
 #[derive(Debug, Clone)]
@@ -108,6 +112,9 @@ pub struct SafetyFilter {
     /// Exact distances up to this for the slide's gradients (the model's setting, m).
     exact_within_m: f64,
     frames: Vec<Isometry3<f64>>,
+    /// Per joint, how far from its axis the arms' geometry can lie (m): bounds the motion
+    /// between two configurations of a path ([`check_path`](Self::check_path)).
+    lever_arm_m: [f64; JOINT_COUNT],
     out: FilteredChunk,
 }
 
@@ -141,6 +148,31 @@ fn collision_reason(now: &Clearance, step: &Clearance, margins: CollisionMargins
     }
 }
 
+/// How far below `step`'s distances the nearest class's threshold lies (m): how much any
+/// distance may shrink before [`collision_reason`] finds a violation (≤ 0: none is left).
+fn clearance_slack_m(now: &Clearance, step: &Clearance, margins: CollisionMargins) -> f64 {
+    let slack = |d: f64, d_now: f64, margin: f64| d - margin.min(d_now - IMPROVEMENT_M);
+    slack(step.self_m, now.self_m, margins.self_m)
+        .min(slack(step.inter_arm_m, now.inter_arm_m, margins.inter_arm_m))
+        .min(slack(step.object_m, now.object_m, margins.object_m))
+}
+
+/// A bound on how much any distance between the arms' geometry, the objects they carry and
+/// the fixed objects changes from `from` to `to` (m): each arm's points move by at most
+/// Σ_j `lever_arm_m[j]`·|Δq_j|, and a pair moves apart or together by at most the sum of its
+/// two sides' motion.
+fn motion_bound_m(
+    lever_arm_m: &[f64; JOINT_COUNT],
+    from: &[f64; JOINT_COUNT],
+    to: &[f64; JOINT_COUNT],
+) -> f64 {
+    let arm = |range: core::ops::Range<usize>| -> f64 {
+        range.map(|j| lever_arm_m[j] * (to[j] - from[j]).abs()).sum()
+    };
+    let half = JOINT_COUNT / 2;
+    2.0 * arm(0..half).max(arm(half..JOINT_COUNT))
+}
+
 impl SafetyFilter {
     /// A filter for chunks of up to `max_steps` steps.
     pub fn new(
@@ -160,6 +192,7 @@ impl SafetyFilter {
             object_pair: (0, 0),
         };
         Self {
+            lever_arm_m: collision.lever_arm_bounds_m(&fk),
             limits,
             margins,
             fk,
@@ -264,6 +297,12 @@ impl SafetyFilter {
     /// brake that may follow it) against the margins, relative to the clearance measured by the
     /// last [`filter`](Self::filter) call. Returns the class of the first configuration that
     /// comes closer than its margin and closer than the measured one; `None` when all keep it.
+    ///
+    /// A configuration is skipped where the last one checked kept every class's threshold by
+    /// more than the path can have moved since: no point of the arms (or of a carried object)
+    /// moves further than Σ_j r_j·|Δq_j| per arm, r_j the joint's lever-arm bound, so no
+    /// distance changes by more than twice the larger arm's sum. The answer is the one
+    /// checking every configuration gives ([`check_every_configuration`](Self::check_every_configuration)).
     pub fn check_path(&mut self, path: &[[f64; JOINT_COUNT]], objects: &[ObjectBox]) -> Option<SafetyReason> {
         self.check_path_within(path, objects, self.margins)
     }
@@ -277,6 +316,38 @@ impl SafetyFilter {
         margins: CollisionMargins,
     ) -> Option<SafetyReason> {
         let now = self.out.clearance_now;
+        let mut lever_arm_m = self.lever_arm_m;
+        for object in objects {
+            if let Some(carried) = object.carried {
+                let extent_m = carried.in_hand.translation.vector.norm() + object.half_extents.norm();
+                self.fk
+                    .bound_lever_arms(carried.frame, extent_m, &mut lever_arm_m);
+            }
+        }
+        let mut checked: Option<(&[f64; JOINT_COUNT], f64)> = None;
+        for q in path {
+            if let Some((from, slack_m)) = checked {
+                if motion_bound_m(&lever_arm_m, from, q) < slack_m - SKIP_TOLERANCE_M {
+                    continue;
+                }
+            }
+            let clearance = self.clearance_at(q, objects, margins);
+            if let Some(reason) = collision_reason(&now, &clearance, margins) {
+                return Some(reason);
+            }
+            checked = Some((q, clearance_slack_m(&now, &clearance, margins)));
+        }
+        None
+    }
+
+    /// [`check_path`](Self::check_path) without skipping: every configuration is checked (the
+    /// reference the skipping is tested against).
+    pub fn check_every_configuration(
+        &mut self,
+        path: &[[f64; JOINT_COUNT]],
+        objects: &[ObjectBox],
+    ) -> Option<SafetyReason> {
+        let (now, margins) = (self.out.clearance_now, self.margins);
         path.iter().find_map(|q| {
             let clearance = self.clearance_at(q, objects, margins);
             collision_reason(&now, &clearance, margins)

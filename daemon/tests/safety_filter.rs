@@ -918,3 +918,66 @@ fn dgvd_reports_each_brake_it_replaced_by_a_hold_in_its_diagnostics() {
         "moving out of the contact, it brakes"
     );
 }
+
+/// A reproducible path: from `start`, `samples` configurations, each `step_rad` (per joint, in
+/// a direction that drifts) from the last.
+fn wandering_path(start: &[f64; 14], samples: usize, step_rad: f64, seed: &mut u64) -> Vec<[f64; 14]> {
+    let mut next = || {
+        *seed ^= *seed << 13;
+        *seed ^= *seed >> 7;
+        *seed ^= *seed << 17;
+        (*seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+    };
+    let mut direction: [f64; 14] = core::array::from_fn(|_| next());
+    let mut q = *start;
+    (0..samples)
+        .map(|_| {
+            for j in 0..14 {
+                direction[j] = 0.8 * direction[j] + 0.2 * next();
+                q[j] += step_rad * direction[j];
+            }
+            q
+        })
+        .collect()
+}
+
+#[test]
+fn the_path_check_that_skips_configurations_answers_as_checking_every_one() {
+    let (mut filter, _, fk) = setup();
+    let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+    let (mut paths, mut flagged, mut skipped_queries) = (0, 0, 0i64);
+    for start in [both(HOME), arm0_reaching()] {
+        for gap_m in [0.0, 0.01, 0.03, 0.08, 0.2] {
+            let obstacle = box_ahead_of_the_hand(&fk, &start, gap_m);
+            let mut carried = obstacle;
+            carried.pose = Isometry3::translation(0.0, 0.0, 0.0);
+            carried.held_by = Some(1);
+            for objects in [vec![obstacle], vec![obstacle, carried]] {
+                let mut objects = objects;
+                filter.carry_held(&start, &mut objects);
+                for step_rad in [0.001, 0.004, 0.02] {
+                    for _ in 0..6 {
+                        let path = wandering_path(&start, 40, step_rad, &mut seed);
+                        filter.set_reference(&start, &objects);
+                        let before = filter.collision().queries();
+                        let fast = filter.check_path(&path, &objects);
+                        let middle = filter.collision().queries();
+                        let every = filter.check_every_configuration(&path, &objects);
+                        let after = filter.collision().queries();
+                        assert_eq!(fast, every, "start {start:?}, gap {gap_m}, step {step_rad}");
+                        paths += 1;
+                        flagged += usize::from(every.is_some());
+                        skipped_queries += (after - middle) as i64 - (middle - before) as i64;
+                    }
+                }
+            }
+        }
+    }
+    eprintln!("{flagged} of {paths} paths flagged; skipping saved {skipped_queries} queries");
+    // Both answers occur, and skipping saves work.
+    assert!(
+        flagged > 10 && flagged < paths - 10,
+        "{flagged} of {paths} flagged"
+    );
+    assert!(skipped_queries > 0, "{skipped_queries}");
+}
