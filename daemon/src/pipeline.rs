@@ -111,10 +111,15 @@ pub fn parameterize_checked(
     dropped: &mut [u32; SAFETY_REASON_COUNT],
 ) -> Result<usize, PlanRefusal> {
     let mut refusal = None;
-    for m in (1..=max_steps.min(safety.steps())).rev() {
-        let takeover = timing
-            .along_chunk(start, safety.targets(), m, period_s, out)
-            .map_err(PlanRefusal::Ruckig)?;
+    let longest = max_steps.min(safety.steps());
+    for m in (1..=longest).rev() {
+        // Shorter plans keep the longer one's first steps: only the brake is planned again.
+        let takeover = if m == longest {
+            timing.along_chunk(start, safety.targets(), m, period_s, out)
+        } else {
+            timing.shorten_chunk(m, out)
+        }
+        .map_err(PlanRefusal::Ruckig)?;
         match check_commanded(safety, timing, check, &takeover, objects, out).map_err(PlanRefusal::Ruckig)? {
             None => return Ok(m),
             Some(reason) => {

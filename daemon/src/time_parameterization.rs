@@ -5,7 +5,7 @@
 //! fast as the acceleration and jerk limits allow, and the configurations a plan will command
 //! ([`commanded_path`], [`TimeParameterizer::brake_path`]) for the safety filter to check.
 
-use dgv_ipc::limits::JOINT_COUNT;
+use dgv_ipc::limits::{JOINT_COUNT, MAX_PROPOSAL_STEPS};
 use dgv_ipc::{ActionIncrements, JointState};
 
 use crate::robot::JointLimits;
@@ -67,6 +67,17 @@ impl PlanStart {
 /// needs room to reach it exactly).
 pub const THROUGH_VELOCITY_FRACTION: f64 = 0.98;
 
+/// Where step k of the last [`TimeParameterizer::along_chunk`] plan ended.
+#[derive(Debug, Clone, Copy)]
+struct StepEnd {
+    /// The planned state at the step's end.
+    state: PlanStart,
+    /// Samples written up to it.
+    written: usize,
+    /// The position of the last of them (what the next increment is taken from).
+    last_sample_rad: [f64; JOINT_COUNT],
+}
+
 /// Samples ruckig trajectories into driver-rate increments. Sized at start-up.
 pub struct TimeParameterizer {
     otg: Ruckig<JOINT_COUNT>,
@@ -75,6 +86,9 @@ pub struct TimeParameterizer {
     samples: usize,
     chunk_samples: usize,
     calculations: u64,
+    /// The last chunk plan's steps, for [`shorten_chunk`](Self::shorten_chunk).
+    step_ends: [StepEnd; MAX_PROPOSAL_STEPS],
+    planned_steps: usize,
 }
 
 impl TimeParameterizer {
@@ -88,6 +102,16 @@ impl TimeParameterizer {
             samples,
             chunk_samples: samples,
             calculations: 0,
+            step_ends: [StepEnd {
+                state: PlanStart {
+                    position_rad: [0.0; JOINT_COUNT],
+                    velocity_rad_s: [0.0; JOINT_COUNT],
+                    acceleration_rad_s2: [0.0; JOINT_COUNT],
+                },
+                written: 0,
+                last_sample_rad: [0.0; JOINT_COUNT],
+            }; MAX_PROPOSAL_STEPS],
+            planned_steps: 0,
         }
     }
 
@@ -160,14 +184,14 @@ impl TimeParameterizer {
         period_s: f64,
         out: &mut ActionIncrements,
     ) -> Result<PlanStart, RuckigResult> {
-        let steps = steps.min(targets_rad.len());
+        let steps = steps.min(targets_rad.len()).min(MAX_PROPOSAL_STEPS);
         let per_step = ((period_s / self.sample_period_s).round() as usize).max(1);
         let capacity = self.chunk_samples.min(out.position_increment_rad.len());
         out.start_position_rad = start.position_rad;
         let mut previous = start.position_rad;
         let mut written = 0;
         let mut state = *start;
-        let mut takeover = *start;
+        self.planned_steps = 0;
         for k in 0..steps {
             let before = if k == 0 {
                 start.position_rad
@@ -199,12 +223,47 @@ impl TimeParameterizer {
                 written += 1;
             }
             state = self.state_at(period_s);
-            if k == 0 {
-                takeover = state;
-            }
+            self.step_ends[k] = StepEnd {
+                state,
+                written,
+                last_sample_rad: previous,
+            };
+            self.planned_steps = k + 1;
         }
-        // The brake, so that a driver that gets no further message comes to rest.
-        let (result, duration) = self.calculate(&self.brake_input(&state));
+        self.brake_after(&state, written, previous, out)?;
+        Ok(self.step_ends[0].state)
+    }
+
+    /// The last [`along_chunk`](Self::along_chunk) plan cut to its first `steps` steps and
+    /// braked from there: what `along_chunk` with `steps` writes, without planning the steps
+    /// again. `steps` must be at least 1 and at most the plan's.
+    pub fn shorten_chunk(
+        &mut self,
+        steps: usize,
+        out: &mut ActionIncrements,
+    ) -> Result<PlanStart, RuckigResult> {
+        assert!(
+            (1..=self.planned_steps).contains(&steps),
+            "shorten_chunk: {steps} steps of {}",
+            self.planned_steps
+        );
+        let end = self.step_ends[steps - 1];
+        self.planned_steps = steps;
+        self.brake_after(&end.state, end.written, end.last_sample_rad, out)?;
+        Ok(self.step_ends[0].state)
+    }
+
+    /// The brake after a chunk's steps (`written` samples so far, the last at `previous`), so
+    /// that a driver that gets no further message comes to rest.
+    fn brake_after(
+        &mut self,
+        state: &PlanStart,
+        mut written: usize,
+        mut previous: [f64; JOINT_COUNT],
+        out: &mut ActionIncrements,
+    ) -> Result<(), RuckigResult> {
+        let capacity = self.chunk_samples.min(out.position_increment_rad.len());
+        let (result, duration) = self.calculate(&self.brake_input(state));
         if !result.is_ok() {
             return Err(result);
         }
@@ -217,7 +276,7 @@ impl TimeParameterizer {
             written += 1;
         }
         out.sample_count = written as u32;
-        Ok(takeover)
+        Ok(())
     }
 
     /// The planned state of the last trajectory (a plan, a brake or a brake path) at `time_s`.

@@ -981,3 +981,46 @@ fn the_path_check_that_skips_configurations_answers_as_checking_every_one() {
     );
     assert!(skipped_queries > 0, "{skipped_queries}");
 }
+
+#[test]
+fn a_chunk_plan_cut_short_is_the_plan_of_the_shorter_chunk() {
+    let (_, limits, _) = setup();
+    let (dt, period_s) = (0.001, 0.02);
+    let mut seed = 77u64;
+    let start = PlanStart {
+        position_rad: both(HOME),
+        velocity_rad_s: [0.05; 14],
+        acceleration_rad_s2: [0.0; 14],
+    };
+    for step_rad in [0.002, 0.01] {
+        let targets = wandering_path(&start.position_rad, 8, step_rad, &mut seed);
+        let mut cut = TimeParameterizer::new(limits.clone(), dt, 200).with_chunk_samples(200);
+        let mut cut_out = ActionIncrements::zeroed();
+        cut.along_chunk(&start, &targets, 8, period_s, &mut cut_out)
+            .unwrap();
+        for m in (1..8).rev() {
+            let before = cut.calculations();
+            let cut_takeover = cut.shorten_chunk(m, &mut cut_out).unwrap();
+            assert_eq!(cut.calculations() - before, 1, "only the brake is planned again");
+            let mut fresh = TimeParameterizer::new(limits.clone(), dt, 200).with_chunk_samples(200);
+            let mut fresh_out = ActionIncrements::zeroed();
+            let fresh_takeover = fresh
+                .along_chunk(&start, &targets, m, period_s, &mut fresh_out)
+                .unwrap();
+            assert_eq!(cut_takeover, fresh_takeover, "{m} steps");
+            let n = fresh_out.sample_count as usize;
+            assert_eq!(cut_out.sample_count as usize, n, "{m} steps");
+            assert_eq!(cut_out.start_position_rad, fresh_out.start_position_rad);
+            assert_eq!(
+                cut_out.position_increment_rad[..n],
+                fresh_out.position_increment_rad[..n],
+                "{m} steps"
+            );
+            assert_eq!(
+                cut_out.velocity_rad_s[..n],
+                fresh_out.velocity_rad_s[..n],
+                "{m} steps"
+            );
+        }
+    }
+}
