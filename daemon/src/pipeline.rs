@@ -198,13 +198,14 @@ pub struct PlanReport {
 /// - clearance queries ≤ (1 + H) filtering + (S·(J + 2) + 1) sliding (S =
 ///   [`SLIDE_ITERATIONS`](crate::safety::SLIDE_ITERATIONS)) + C·P checking the plans tried
 ///   + 2·(1 + P) for the stop that follows a refused plan (a hold's return, then its brake);
-/// - ruckig calculations ≤ Σ_{m=1..C} (m + 2) for the plans tried (m periods, the brake
-///   after them, the brake from the takeover point) + 3 for the stop.
+/// - ruckig calculations ≤ (C + 2) for the longest plan (C periods, the brake after them, the
+///   brake from the takeover point) + 2·(C − 1) for the shorter ones (each keeps the longest
+///   plan's periods and plans its two brakes) + 3 for the stop.
 ///
 /// The graph stage adds one arm–object pass of its own. With the embedded default config
-/// (P = 52) and a model of horizon 4: 264 clearance queries and 10 ruckig calculations; with
+/// (P = 52) and a model of horizon 4: 264 clearance queries and 9 ruckig calculations; with
 /// proposals (H = 32) 292. Replaying the committed contact-rich episode, the busiest cycle
-/// did 46 and 8 (`rt-tests/tests/work_bound.rs`).
+/// did 44 and 7 (`rt-tests/tests/work_bound.rs`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct CycleWorkBound {
     /// Clearance queries (see [`PlanReport::clearance_queries`]).
@@ -457,7 +458,7 @@ impl Pipeline {
         let slide = crate::safety::SLIDE_ITERATIONS * (JOINT_COUNT + 2) + 1;
         CycleWorkBound {
             clearance_queries: (1 + h + slide + c * p + 2 * (1 + p)) as u32,
-            ruckig_calculations: ((1..=c).map(|m| m + 2).sum::<usize>() + 3) as u32,
+            ruckig_calculations: ((c + 2) + 2 * c.saturating_sub(1) + 3) as u32,
         }
     }
 

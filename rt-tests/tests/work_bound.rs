@@ -111,7 +111,7 @@ fn the_default_configs_bound_is_the_one_the_docs_state() {
         pipeline.work_bound(),
         CycleWorkBound {
             clearance_queries: 264,
-            ruckig_calculations: 10
+            ruckig_calculations: 9
         }
     );
 }
