@@ -50,14 +50,23 @@ def main():
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     namespace = f"demos{os.getpid()}"
-    # Both ways dgvd drives: with the model (DAgger) or with the expert's proposals.
-    config = out / ".dgvd.toml"
+    # Both ways dgvd drives: with the model (DAgger) or with the expert's proposals. One config
+    # and one log per run, so that runs recording into the same directory keep their own dgvd.
+    config = out / f".dgvd-{namespace}.toml"
     config.write_text(dgvd_config(namespace, pathlib.Path(args.model).resolve() if args.model else None,
                                   ROOT / "configs" / simenv.robot_urdf(args.task, args.layout),
                                   simenv.safety_config(args.task, ROOT / "configs")))
-    dgvd = subprocess.Popen(linked([str(DGV.parent / "dgvd"), "--config", str(config)]), stderr=subprocess.DEVNULL,
-                            env=dict(os.environ, DGV_CONFIG_DIR=str(ROOT / "configs")))
+    log = out / f".dgvd-{namespace}.log"
+    with open(log, "wb") as log_file:
+        dgvd = subprocess.Popen(linked([str(DGV.parent / "dgvd"), "--config", str(config)]), stderr=log_file,
+                                env=dict(os.environ, DGV_CONFIG_DIR=str(ROOT / "configs")))
     time.sleep(0.5)
+
+    def require_dgvd():
+        # Without dgvd every step would wait for increments that never come, and the episode
+        # would be recorded as the expert's failure.
+        if dgvd.poll() is not None:
+            sys.exit(f"dgvd exited with status {dgvd.returncode} (its log: {log}); no episode recorded from here on")
     driver = "dagger" if args.model else "expert"
     import bridge  # robosuite loads here, once for the whole run
 
@@ -68,6 +77,7 @@ def main():
         if path.exists():
             done += 1
             continue
+        require_dgvd()
         outcome = out / f".episode_{seed:05d}.json"
         partial = out / f".episode_{seed:05d}.mcap.partial"
         recorder = subprocess.Popen(linked([str(DGV), "-n", namespace, "record", "--out", str(partial), "--meta-file",
@@ -93,6 +103,7 @@ def main():
             print(f"seed {seed}: bridge failed: {failure}", file=sys.stderr)
             partial.unlink(missing_ok=True)
             continue
+        require_dgvd()  # an episode that lost dgvd on the way is not kept
         partial.rename(path)
         outcome.unlink(missing_ok=True)
         done += 1
@@ -100,6 +111,8 @@ def main():
         print(f"[{done}/{args.episodes}] seed {seed}: {'success' if result['success'] else 'failure'} in {result['steps']} steps", flush=True)
     dgvd.send_signal(signal.SIGTERM)
     dgvd.wait(timeout=10)
+    config.unlink(missing_ok=True)
+    log.unlink(missing_ok=True)
     print(f"{done} episodes in {out} ({successes} new successes this run)")
 
 
