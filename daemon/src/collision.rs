@@ -371,6 +371,26 @@ pub struct Clearance {
     pub object_pair: (usize, usize),
 }
 
+/// Which distances of a [`Clearance`] a query computes ([`CollisionModel::clearance_of`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Classes {
+    /// Self pairs (links of one arm, shapes fixed to it).
+    pub self_m: bool,
+    /// Inter-arm pairs.
+    pub inter_arm_m: bool,
+    /// Arm–object pairs.
+    pub object_m: bool,
+}
+
+impl Classes {
+    /// Every class.
+    pub const ALL: Self = Self {
+        self_m: true,
+        inter_arm_m: true,
+        object_m: true,
+    };
+}
+
 /// Link capsules, the pairs to check, and the query scratch.
 pub struct CollisionModel {
     capsules: Vec<LinkCapsule>,
@@ -697,6 +717,17 @@ impl CollisionModel {
     /// Distances at the configuration whose FK frames are `frames`, against `objects`
     /// (at most `max_objects`; more are ignored).
     pub fn clearance(&mut self, frames: &[Isometry3<f64>], objects: &[ObjectBox]) -> Clearance {
+        self.clearance_of(frames, objects, Classes::ALL)
+    }
+
+    /// [`clearance`](Self::clearance) for the `classes` asked for only (the others read
+    /// `f64::INFINITY`); each class's distance and pair are those `clearance` finds.
+    pub fn clearance_of(
+        &mut self,
+        frames: &[Isometry3<f64>],
+        objects: &[ObjectBox],
+        classes: Classes,
+    ) -> Clearance {
         self.queries += 1;
         self.place_capsules(frames);
         let mut out = Clearance {
@@ -718,13 +749,19 @@ impl CollisionModel {
                 - world[i].radius
                 - world[j].radius
         };
-        for &pair in &self.self_pairs {
+        let self_pairs: &[(usize, usize)] = if classes.self_m { &self.self_pairs } else { &[] };
+        let inter_arm_pairs: &[(usize, usize)] = if classes.inter_arm_m {
+            &self.inter_arm_pairs
+        } else {
+            &[]
+        };
+        for &pair in self_pairs {
             let d = capsule_distance(&self.world, pair);
             if d < out.self_m {
                 (out.self_m, out.self_pair) = (d, pair);
             }
         }
-        for &pair in &self.inter_arm_pairs {
+        for &pair in inter_arm_pairs {
             let d = capsule_distance(&self.world, pair);
             if d < out.inter_arm_m {
                 (out.inter_arm_m, out.inter_arm_pair) = (d, pair);
@@ -734,14 +771,23 @@ impl CollisionModel {
             *world = pose_to_parry(&(frames[fixed.frame] * fixed.pose));
         }
         let fixed_from = self.capsules.len();
-        for (pairs, distance, pair) in [
-            (&self.self_fixed_pairs, &mut out.self_m, &mut out.self_pair),
+        for (wanted, pairs, distance, pair) in [
             (
+                classes.self_m,
+                &self.self_fixed_pairs,
+                &mut out.self_m,
+                &mut out.self_pair,
+            ),
+            (
+                classes.inter_arm_m,
                 &self.inter_arm_fixed_pairs,
                 &mut out.inter_arm_m,
                 &mut out.inter_arm_pair,
             ),
         ] {
+            if !wanted {
+                continue;
+            }
             for &(c, b) in pairs.iter() {
                 let (capsule, sphere) = (&self.world[c], self.world_spheres[c]);
                 let pose = &self.fixed_shape_world[b];
@@ -760,7 +806,9 @@ impl CollisionModel {
                 }
             }
         }
-        (out.object_m, out.object_pair) = self.object_pass(frames, objects, self.object_table, true);
+        if classes.object_m {
+            (out.object_m, out.object_pair) = self.object_pass(frames, objects, self.object_table, true);
+        }
         out
     }
 

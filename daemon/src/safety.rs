@@ -18,7 +18,7 @@ use dgv_ipc::limits::{JOINT_COUNT, SAFETY_REASON_COUNT};
 use dgv_ipc::SafetyReason;
 use nalgebra::Isometry3;
 
-use crate::collision::{Clearance, CollisionModel, ObjectBox};
+use crate::collision::{Classes, Clearance, CollisionModel, ObjectBox};
 use crate::kinematics::Kinematics;
 use crate::robot::JointLimits;
 
@@ -132,6 +132,18 @@ fn class_distance(c: &Clearance, reason: SafetyReason, margins: CollisionMargins
         SafetyReason::SelfCollision => (c.self_m, margins.self_m),
         SafetyReason::InterArmCollision => (c.inter_arm_m, margins.inter_arm_m),
         _ => (c.object_m, margins.object_m),
+    }
+}
+
+/// The one collision class `reason` names (see [`class_distance`]).
+fn class_of(reason: SafetyReason) -> Classes {
+    Classes {
+        self_m: reason == SafetyReason::SelfCollision,
+        inter_arm_m: reason == SafetyReason::InterArmCollision,
+        object_m: !matches!(
+            reason,
+            SafetyReason::SelfCollision | SafetyReason::InterArmCollision
+        ),
     }
 }
 
@@ -530,7 +542,11 @@ impl SafetyFilter {
                     // A probe moves no point by more than ~0.2 mm: its distance is exact
                     // within d_start + the slack, bit for bit as with the wide setting.
                     let within = self.exact_within_m.min(d_start + DECISION_EXACT_SLACK_M);
-                    let probed = self.clearance_within(&probe, objects, within);
+                    self.fk.compute(&probe, &mut self.frames);
+                    self.collision.set_exact_within_m(within);
+                    let probed = self
+                        .collision
+                        .clearance_of(&self.frames, objects, class_of(reason));
                     gradient[j] = (class_distance(&probed, reason, margins).0 - d_start) / GRADIENT_STEP_RAD;
                 }
                 gradient_of = Some(reason);
