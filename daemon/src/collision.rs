@@ -275,28 +275,39 @@ impl CapsuleBoxQuery {
         )
     }
 
-    /// The signed distance to a convex `shape` at `pose` whose bounding sphere has radius
-    /// `bounding_radius_m`, from a capsule whose bounding sphere is `sphere`: exact when the
-    /// two spheres are within `exact_within_m` of each other, else their gap (a lower bound
-    /// of the distance).
-    fn bounded_distance_m<S: SupportMap>(
+    /// The signed distance to a cylinder at `pose` (axis along its local y) from a capsule whose
+    /// bounding sphere is `sphere`: exact when neither lower bound exceeds `exact_within_m`,
+    /// else that lower bound: the gap between the bounding spheres, then the distance to the
+    /// capsule around the cylinder (its axis, its radius), a segment–segment distance.
+    fn bounded_cylinder_distance_m(
         &mut self,
         capsule: &Capsule,
         sphere: (Vector, f64),
         pose: &Pose,
-        shape: &S,
-        bounding_radius_m: f64,
+        cylinder: &Cylinder,
         exact_within_m: f64,
     ) -> f64 {
+        let bounding_radius_m = cylinder.radius.hypot(cylinder.half_height);
         let lower_bound = sphere_gap_m(sphere, (pose.translation, bounding_radius_m));
         if lower_bound > exact_within_m {
-            lower_bound
-        } else {
-            self.capsule_convex(capsule, pose, shape, true)
+            return lower_bound;
         }
+        let h = cylinder.half_height;
+        let axis = Segment::new(
+            pose.transform_point(Vector::new(0.0, -h, 0.0)),
+            pose.transform_point(Vector::new(0.0, h, 0.0)),
+        );
+        let around = distance_segment_segment(&Pose::IDENTITY, &capsule.segment, &axis)
+            - capsule.radius
+            - cylinder.radius;
+        if around > exact_within_m {
+            return around;
+        }
+        self.capsule_convex(capsule, pose, cylinder, true)
     }
 
-    /// [`bounded_distance_m`](Self::bounded_distance_m) for a box: in closed form
+    /// The signed distance to a box at `pose`, exact when the bounding spheres are within
+    /// `exact_within_m` of each other (else their gap, a lower bound): in closed form
     /// ([`segment_box`](crate::segment_box)) unless the capsule's axis meets the box, where
     /// GJK and EPA measure the depth (`depth`; else 0 there).
     fn bounded_box_distance_m(
@@ -796,10 +807,9 @@ impl CollisionModel {
                     FixedGeometry::Cuboid(s) => self
                         .boxes
                         .bounded_box_distance_m(capsule, sphere, pose, s, within, true),
-                    g @ FixedGeometry::Cylinder(s) => {
-                        self.boxes
-                            .bounded_distance_m(capsule, sphere, pose, s, g.bounding_radius_m(), within)
-                    }
+                    FixedGeometry::Cylinder(s) => self
+                        .boxes
+                        .bounded_cylinder_distance_m(capsule, sphere, pose, s, within),
                 };
                 if d < *distance {
                     (*distance, *pair) = (d, (c, fixed_from + b));
