@@ -14,7 +14,7 @@
 //! which is exact for jerk limits; what ruckig then commands, and the brake from where the next cycle takes over, are checked again
 //! with [`SafetyFilter::check_path`], so a plan is only sent if stopping after it is safe too.
 
-use dgv_ipc::limits::{JOINT_COUNT, SAFETY_REASON_COUNT};
+use dgv_ipc::limits::{JOINTS_PER_ARM, JOINT_COUNT, SAFETY_REASON_COUNT};
 use dgv_ipc::SafetyReason;
 use nalgebra::Isometry3;
 
@@ -160,29 +160,64 @@ fn collision_reason(now: &Clearance, step: &Clearance, margins: CollisionMargins
     }
 }
 
-/// How far below `step`'s distances the nearest class's threshold lies (m): how much any
-/// distance may shrink before [`collision_reason`] finds a violation (≤ 0: none is left).
-fn clearance_slack_m(now: &Clearance, step: &Clearance, margins: CollisionMargins) -> f64 {
+/// Per class (self, inter-arm, arm–object), how far `step`'s distance lies above the
+/// threshold [`collision_reason`] holds it to (m): how much it may shrink before a violation.
+fn clearance_slack_m(now: &Clearance, step: &Clearance, margins: CollisionMargins) -> [f64; 3] {
     let slack = |d: f64, d_now: f64, margin: f64| d - margin.min(d_now - IMPROVEMENT_M);
-    slack(step.self_m, now.self_m, margins.self_m)
-        .min(slack(step.inter_arm_m, now.inter_arm_m, margins.inter_arm_m))
-        .min(slack(step.object_m, now.object_m, margins.object_m))
+    [
+        slack(step.self_m, now.self_m, margins.self_m),
+        slack(step.inter_arm_m, now.inter_arm_m, margins.inter_arm_m),
+        slack(step.object_m, now.object_m, margins.object_m),
+    ]
 }
 
-/// A bound on how much any distance between the arms' geometry, the objects they carry and
-/// the fixed objects changes from `from` to `to` (m): each arm's points move by at most
-/// Σ_j `lever_arm_m[j]`·|Δq_j|, and a pair moves apart or together by at most the sum of its
-/// two sides' motion.
+/// Per class, a bound on how much its distances change from `from` to `to` (m). Each arm's
+/// points move by at most D_a = Σ_j `lever_arm_m[j]`·|Δq_j| over its joints, and a pair's
+/// distance changes by at most its two sides' motion: two links of one arm 2·D_a, the two
+/// arms D_0 + D_1, an arm and a fixed object D_a, an arm and a carried object (`carrying`)
+/// up to 2·max D_a.
 fn motion_bound_m(
     lever_arm_m: &[f64; JOINT_COUNT],
     from: &[f64; JOINT_COUNT],
     to: &[f64; JOINT_COUNT],
-) -> f64 {
+    carrying: bool,
+) -> [f64; 3] {
     let arm = |range: core::ops::Range<usize>| -> f64 {
         range.map(|j| lever_arm_m[j] * (to[j] - from[j]).abs()).sum()
     };
-    let half = JOINT_COUNT / 2;
-    2.0 * arm(0..half).max(arm(half..JOINT_COUNT))
+    let (d0, d1) = (arm(0..JOINTS_PER_ARM), arm(JOINTS_PER_ARM..JOINT_COUNT));
+    let most = d0.max(d1);
+    [2.0 * most, d0 + d1, if carrying { 2.0 * most } else { most }]
+}
+
+/// The configurations a sequence of checks may skip: those whose motion from the last one
+/// checked stays, for every class, inside that one's slack ([`SafetyFilter::check_path`]).
+struct Skipper {
+    lever_arm_m: [f64; JOINT_COUNT],
+    carrying: bool,
+    last: Option<([f64; JOINT_COUNT], [f64; 3])>,
+}
+
+impl Skipper {
+    /// Whether `q` keeps every threshold because the last checked configuration kept each by
+    /// more than the motion between them.
+    fn skips(&self, q: &[f64; JOINT_COUNT]) -> bool {
+        self.last.is_some_and(|(from, slack_m)| {
+            let moved_m = motion_bound_m(&self.lever_arm_m, &from, q, self.carrying);
+            (0..3).all(|c| moved_m[c] < slack_m[c] - SKIP_TOLERANCE_M)
+        })
+    }
+
+    /// `q` was checked and kept every threshold with `clearance`.
+    fn checked(
+        &mut self,
+        q: &[f64; JOINT_COUNT],
+        now: &Clearance,
+        clearance: &Clearance,
+        margins: CollisionMargins,
+    ) {
+        self.last = Some((*q, clearance_slack_m(now, clearance, margins)));
+    }
 }
 
 impl SafetyFilter {
@@ -311,10 +346,11 @@ impl SafetyFilter {
     /// comes closer than its margin and closer than the measured one; `None` when all keep it.
     ///
     /// A configuration is skipped where the last one checked kept every class's threshold by
-    /// more than the path can have moved since: no point of the arms (or of a carried object)
-    /// moves further than Σ_j r_j·|Δq_j| per arm, r_j the joint's lever-arm bound, so no
-    /// distance changes by more than twice the larger arm's sum. The answer is the one
-    /// checking every configuration gives ([`check_every_configuration`](Self::check_every_configuration)).
+    /// more than that class's distances can have changed since: no point of an arm (or of an
+    /// object it carries) moves further than Σ_j r_j·|Δq_j| over the arm's joints, r_j the
+    /// joint's lever-arm bound, and a distance changes by at most its two sides' motion. The
+    /// answer is the one checking every configuration gives
+    /// ([`check_every_configuration`](Self::check_every_configuration)).
     pub fn check_path(&mut self, path: &[[f64; JOINT_COUNT]], objects: &[ObjectBox]) -> Option<SafetyReason> {
         self.check_path_within(path, objects, self.margins)
     }
@@ -328,6 +364,22 @@ impl SafetyFilter {
         margins: CollisionMargins,
     ) -> Option<SafetyReason> {
         let now = self.out.clearance_now;
+        let mut skipper = self.skipper(objects);
+        for q in path {
+            if skipper.skips(q) {
+                continue;
+            }
+            let clearance = self.clearance_at(q, objects, margins);
+            if let Some(reason) = collision_reason(&now, &clearance, margins) {
+                return Some(reason);
+            }
+            skipper.checked(q, &now, &clearance, margins);
+        }
+        None
+    }
+
+    /// A [`Skipper`] with nothing checked yet, its lever arms raised for the carried objects.
+    fn skipper(&self, objects: &[ObjectBox]) -> Skipper {
         let mut lever_arm_m = self.lever_arm_m;
         for object in objects {
             if let Some(carried) = object.carried {
@@ -336,20 +388,11 @@ impl SafetyFilter {
                     .bound_lever_arms(carried.frame, extent_m, &mut lever_arm_m);
             }
         }
-        let mut checked: Option<(&[f64; JOINT_COUNT], f64)> = None;
-        for q in path {
-            if let Some((from, slack_m)) = checked {
-                if motion_bound_m(&lever_arm_m, from, q) < slack_m - SKIP_TOLERANCE_M {
-                    continue;
-                }
-            }
-            let clearance = self.clearance_at(q, objects, margins);
-            if let Some(reason) = collision_reason(&now, &clearance, margins) {
-                return Some(reason);
-            }
-            checked = Some((q, clearance_slack_m(&now, &clearance, margins)));
+        Skipper {
+            lever_arm_m,
+            carrying: objects.iter().any(|o| o.carried.is_some()),
+            last: None,
         }
-        None
     }
 
     /// [`check_path`](Self::check_path) without skipping: every configuration is checked (the
@@ -466,17 +509,25 @@ impl SafetyFilter {
         // Collision, step by step: stop before the first step that violates the margin.
         // The reference is where the arm is, not its clamp into the position box: a measured
         // state beyond the box (pushed past it) would otherwise hide how deep it already is.
+        // A step within the motion bound of the last configuration checked (the measured one
+        // first) keeps the margins without a query of its own (see `check_path`).
         let now = self.clearance_at(measured_rad, objects, self.margins);
         self.out.clearance_now = now;
+        let mut skipper = self.skipper(objects);
+        skipper.checked(measured_rad, &now, &now, self.margins);
         let mut safe_steps = steps;
         for k in 0..steps {
             let target = self.out.targets_rad[k];
+            if skipper.skips(&target) {
+                continue;
+            }
             let clearance = self.clearance_at(&target, objects, self.margins);
             if let Some(reason) = collision_reason(&now, &clearance, self.margins) {
                 self.out.interventions[reason as usize] += 1;
                 safe_steps = k;
                 break;
             }
+            skipper.checked(&target, &now, &clearance, self.margins);
         }
         // Already the first step crosses a margin: rather than hold (a policy that keeps
         // proposing the same step would stay held for good), slide that step along the margin.
