@@ -72,6 +72,8 @@ fn main() {
     let mut cycle_ns = Vec::new();
     let mut stage_ns: Vec<Vec<u64>> = vec![Vec::new(); Stage::ALL.len()];
     let mut kinds = CycleKinds::default();
+    // Per cycle: clearance queries, ruckig calculations.
+    let (mut queries, mut calculations) = (Vec::new(), Vec::new());
     let mut out = Box::new(ActionIncrements::zeroed());
     for _ in 0..repeats {
         let (mut pipeline, limits) =
@@ -102,6 +104,8 @@ fn main() {
                 kinds.stops += 1;
             }
             kinds.with_interventions += report.safety_interventions.iter().any(|&n| n > 0) as usize;
+            queries.push(report.clearance_queries);
+            calculations.push(report.ruckig_calculations);
         }
     }
     if cycle_ns.is_empty() {
@@ -138,6 +142,20 @@ fn main() {
     println!("{}", dgvd_tick.row("GNN tick alone (DgvPlanner::tick)"));
     println!("{}", candle.row("candle batch 1, same weights and inputs"));
     println!("candle / dgvd tick: p50 {candle_ratio_p50:.1}×");
+    let work = |counts: &mut Vec<u32>| {
+        counts.sort_unstable();
+        let pick = |p: f64| counts[((counts.len() - 1) as f64 * p).round() as usize];
+        serde_json::json!({"p50": pick(0.5), "p99": pick(0.99), "max": pick(1.0)})
+    };
+    let work_json = serde_json::json!({
+        "clearance_queries": work(&mut queries),
+        "ruckig_calculations": work(&mut calculations),
+    });
+    println!(
+        "work per cycle (p50 / p99 / max): clearance queries {q}, ruckig calculations {r}",
+        q = format_work(&work_json["clearance_queries"]),
+        r = format_work(&work_json["ruckig_calculations"])
+    );
     let json = serde_json::json!({
         "cycle_us": summary_json(&whole),
         "stages_us": stages,
@@ -145,6 +163,7 @@ fn main() {
         "cycles": cycles, "repeats": repeats,
         "planning_cycles": kinds.planning / repeats.max(1), "stop_cycles": kinds.stops / repeats.max(1),
         "cycles_with_interventions": kinds.with_interventions / repeats.max(1),
+        "work_per_cycle": work_json,
         "recording": recording_path, "model": model,
     });
     dgv_rt_tests::write_report(
@@ -155,4 +174,8 @@ fn main() {
         &[("whole cycle", &cycle_ns)],
     );
     println!("{json}");
+}
+
+fn format_work(w: &serde_json::Value) -> String {
+    format!("{} / {} / {}", w["p50"], w["p99"], w["max"])
 }
