@@ -376,10 +376,15 @@ impl DgvNetwork {
                     &mut self.messages[k * stride + sources.start * d..k * stride + sources.end * d],
                 );
             }
+            // Slices zipped rather than indexed, so that the element loops vectorize (the
+            // same operations per element, in the same order).
             let bias = &layer.bias;
-            for i in 0..n {
-                for c in 0..d {
-                    self.next[i * d + c] = self.messages[i * d + c] + bias[c];
+            for (next, own) in self.next[..n * d]
+                .chunks_exact_mut(d)
+                .zip(self.messages[..n * d].chunks_exact(d))
+            {
+                for ((x, m), b) in next.iter_mut().zip(own).zip(bias) {
+                    *x = m + b;
                 }
             }
             for e in &step.edges {
@@ -387,12 +392,12 @@ impl DgvNetwork {
                 let (src, dst) = (e.src as usize, e.dst as usize);
                 let scale = e.weight / self.degree[k * n + dst];
                 let m = &self.messages[(k + 1) * stride + src * d..(k + 1) * stride + (src + 1) * d];
-                for c in 0..d {
-                    self.next[dst * d + c] += scale * m[c];
+                for (x, m) in self.next[dst * d..(dst + 1) * d].iter_mut().zip(m) {
+                    *x += scale * m;
                 }
             }
-            for i in 0..n * d {
-                self.h[i] += self.next[i].max(0.0);
+            for (h, next) in self.h[..n * d].iter_mut().zip(&self.next[..n * d]) {
+                *h += next.max(0.0);
             }
         }
 
@@ -459,8 +464,9 @@ impl DgvNetwork {
             for (s, &(lag, slot, index)) in self.lag_slots[..count].iter().enumerate() {
                 let v = &self.caches[slot].value[index * d..(index + 1) * d];
                 let lv = &self.lag_value[lag * d..(lag + 1) * d];
-                for c in 0..d {
-                    ctx[c] += self.lag_scores[s] * (v[c] + lv[c]);
+                let w = self.lag_scores[s];
+                for ((x, v), lv) in ctx.iter_mut().zip(v).zip(lv) {
+                    *x += w * (v + lv);
                 }
             }
         }
