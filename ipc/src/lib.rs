@@ -36,6 +36,7 @@
 pub mod codes;
 pub mod layout;
 pub mod limits;
+mod management;
 mod messages;
 mod services;
 mod validate;
@@ -43,6 +44,10 @@ mod validate;
 pub use codes::{
     Affordance, Arms, InputFlags, PlannerStatus, RejectReason, SafetyReason, Stage, StatusReason,
     TaskCommandKind,
+};
+pub use management::{
+    check_global_management_in, check_global_management_segment, ManagementSegmentError,
+    GLOBAL_MANAGEMENT_SEGMENT_BYTES,
 };
 pub use messages::{
     ActionIncrements, ActionProposal, Diagnostics, JointState, ObjectPrior, PerceptionPriors, TaskCommand,

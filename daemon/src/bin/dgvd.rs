@@ -88,6 +88,21 @@ fn main() -> ExitCode {
         }
         None => None,
     };
+    // A damaged iceoryx2 management segment would make the node below wait forever.
+    match dgv_ipc::check_global_management_segment() {
+        Ok(removed) => {
+            for path in removed {
+                eprintln!(
+                    "dgvd: warning: removed iceoryx2's damaged global management segment {} (iceoryx2 creates a new one)",
+                    path.display()
+                );
+            }
+        }
+        Err(e) => {
+            eprintln!("dgvd: {e}");
+            return ExitCode::from(1);
+        }
+    }
     // A dgvd or client killed with SIGKILL leaves its shared memory behind; clean it first.
     let cleanup = dgv_ipc::remove_dead_nodes::<iceoryx2::prelude::ipc::Service>();
     if cleanup.removed + cleanup.failed > 0 {

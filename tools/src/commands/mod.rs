@@ -22,6 +22,13 @@ use iceoryx2::prelude::*;
 pub type Error = Box<dyn std::error::Error>;
 
 pub fn node() -> Result<Node<ipc::Service>, Error> {
+    // A damaged iceoryx2 management segment would make the node wait forever.
+    for path in dgv_ipc::check_global_management_segment().map_err(|e| e.to_string())? {
+        eprintln!(
+            "dgv: warning: removed iceoryx2's damaged global management segment {} (iceoryx2 creates a new one)",
+            path.display()
+        );
+    }
     Ok(NodeBuilder::new()
         .create::<ipc::Service>()
         .map_err(|e| format!("iceoryx2 node: {e:?}"))?)
