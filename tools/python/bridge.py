@@ -45,7 +45,7 @@ class Ports:
 
         self.namespace = namespace
         iox.set_log_level_from_env_or(iox.LogLevel.Error)
-        self.node = iox.NodeBuilder.new().create(iox.ServiceType.Ipc)
+        self.node = dgv_ipc.node()
         self.joint_state = dgv_ipc.publisher(self.node, namespace, dgv_ipc.JointState)
         self.priors = dgv_ipc.publisher(self.node, namespace, dgv_ipc.PerceptionPriors)
         self.task = dgv_ipc.publisher(self.node, namespace, dgv_ipc.TaskCommand)

@@ -5,12 +5,13 @@ names (``dgv.v1.*``) as the Rust types, plus helpers that open services with the
 quality of service. ``tools/python/test_layout.py`` checks every size and offset against
 ``dgv schema --json`` so the two cannot drift apart.
 
-    import iceoryx2 as iox
     import dgv_ipc
-    node = iox.NodeBuilder.new().create(iox.ServiceType.Ipc)
+    node = dgv_ipc.node()
     pub = dgv_ipc.publisher(node, "dgv", dgv_ipc.JointState)
 """
 import ctypes
+import os
+import sys
 import time
 
 CONTRACT_VERSION = 1
@@ -212,6 +213,53 @@ TOPICS = {
     "applied_actions": ActionIncrements,
     "action_proposal": ActionProposal,
 }
+
+
+# iceoryx2 0.10's global management segment (ipc/src/management.rs): a 16-byte node counter in
+# /dev/shm that every local user may write. Truncated, it makes every later node creation wait
+# for it forever.
+GLOBAL_MANAGEMENT_SEGMENT_BYTES = 16
+
+
+def check_global_management_segment(directory="/dev/shm", prefix="iox2_"):
+    """What ``dgv_ipc::check_global_management_segment`` does before dgvd and ``dgv`` create a
+    node: a damaged segment (size not 16 bytes, older than 1 s so as not to race its creator)
+    this process may remove is removed; one it may not is a ``PermissionError`` naming it.
+    Returns the paths removed."""
+    removed = []
+    try:
+        entries = list(os.scandir(directory))
+    except OSError:
+        return removed
+    for entry in entries:
+        if not (entry.name.startswith(prefix) and entry.name.endswith(".global_mgmt")):
+            continue
+        try:
+            st = entry.stat(follow_symlinks=False)
+        except FileNotFoundError:
+            continue
+        if st.st_size == GLOBAL_MANAGEMENT_SEGMENT_BYTES or time.time() - st.st_mtime < 1.0:
+            continue
+        try:
+            os.remove(entry.path)
+            removed.append(entry.path)
+        except FileNotFoundError:
+            pass
+        except PermissionError as e:
+            raise PermissionError(
+                f"iceoryx2's global management segment {entry.path} is {st.st_size} bytes instead of "
+                f"{GLOBAL_MANAGEMENT_SEGMENT_BYTES} (owner uid {st.st_uid}), so every new iceoryx2 node would "
+                f"wait for it forever; remove it as its owner or as root (rm {entry.path}) and start again") from e
+    return removed
+
+
+def node():
+    """An iceoryx2 IPC node, created after :func:`check_global_management_segment`."""
+    import iceoryx2 as iox
+
+    for path in check_global_management_segment():
+        print(f"dgv_ipc: warning: removed iceoryx2's damaged global management segment {path}", file=sys.stderr)
+    return iox.NodeBuilder.new().create(iox.ServiceType.Ipc)
 
 
 def monotonic_ns() -> int:

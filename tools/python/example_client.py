@@ -27,7 +27,7 @@ def main() -> int:
     args = parser.parse_args()
 
     iox.set_log_level_from_env_or(iox.LogLevel.Error)
-    node = iox.NodeBuilder.new().create(iox.ServiceType.Ipc)
+    node = dgv_ipc.node()
     joint_pub = dgv_ipc.publisher(node, args.namespace, dgv_ipc.JointState)
     task_pub = dgv_ipc.publisher(node, args.namespace, dgv_ipc.TaskCommand)
     increments = dgv_ipc.subscriber(node, args.namespace, dgv_ipc.ActionIncrements)

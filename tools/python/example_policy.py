@@ -42,7 +42,7 @@ def main() -> int:
     period_s = 1.0 / args.rate_hz
 
     iox.set_log_level_from_env_or(iox.LogLevel.Error)
-    node = iox.NodeBuilder.new().create(iox.ServiceType.Ipc)
+    node = dgv_ipc.node()
     joints = dgv_ipc.publisher(node, args.namespace, dgv_ipc.JointState)
     tasks = dgv_ipc.publisher(node, args.namespace, dgv_ipc.TaskCommand)
     proposals = dgv_ipc.publisher(node, args.namespace, dgv_ipc.ActionProposal)

@@ -57,3 +57,26 @@ class MirrorLayoutTest(unittest.TestCase):
 
 if __name__ == "__main__":
     unittest.main()
+
+
+class ManagementSegmentTest(unittest.TestCase):
+    """dgv_ipc.check_global_management_segment, as ipc/src/management.rs tests the Rust one."""
+
+    def test_a_truncated_segment_is_removed_once_settled_and_others_are_left_alone(self):
+        import tempfile
+        import time
+
+        with tempfile.TemporaryDirectory() as d:
+            damaged = os.path.join(d, "iox2_aa_node.0_10_0.global_mgmt")
+            healthy = os.path.join(d, "iox2_bb_node.0_10_0.global_mgmt")
+            other = os.path.join(d, "iox2_cc_123.data")
+            for path, size in ((damaged, 0), (healthy, 16), (other, 0)):
+                with open(path, "wb") as f:
+                    f.write(b"\0" * size)
+            self.assertEqual(dgv_ipc.check_global_management_segment(d), [], "just created: left alone")
+            old = time.time() - 5
+            for path in (damaged, healthy, other):
+                os.utime(path, (old, old))
+            self.assertEqual(dgv_ipc.check_global_management_segment(d), [damaged])
+            self.assertFalse(os.path.exists(damaged))
+            self.assertTrue(os.path.exists(healthy) and os.path.exists(other))
