@@ -288,7 +288,7 @@ impl SafetyFilter {
         objects: &[ObjectBox],
         margins: CollisionMargins,
     ) -> Clearance {
-        self.clearance_within(q, objects, self.decision_exact_within_m(margins))
+        self.clearance_within(q, objects, self.decision_exact_within_m(margins), Classes::ALL)
     }
 
     /// Up to where [`clearance_at`](Self::clearance_at) is exact for `margins` (m).
@@ -299,18 +299,20 @@ impl SafetyFilter {
 
     /// The clearance at `q`, exact up to the model's setting (the slide's differences).
     fn clearance_exact_at(&mut self, q: &[f64; JOINT_COUNT], objects: &[ObjectBox]) -> Clearance {
-        self.clearance_within(q, objects, self.exact_within_m)
+        self.clearance_within(q, objects, self.exact_within_m, Classes::ALL)
     }
 
+    /// The `classes` of the clearance at `q`, exact up to `exact_within_m`.
     fn clearance_within(
         &mut self,
         q: &[f64; JOINT_COUNT],
         objects: &[ObjectBox],
         exact_within_m: f64,
+        classes: Classes,
     ) -> Clearance {
         self.fk.compute(q, &mut self.frames);
         self.collision.set_exact_within_m(exact_within_m);
-        self.collision.clearance(&self.frames, objects)
+        self.collision.clearance_of(&self.frames, objects, classes)
     }
 
     /// `q_rad` clamped into the box targets are kept in (the position limits less
@@ -380,19 +382,20 @@ impl SafetyFilter {
 
     /// A [`Skipper`] with nothing checked yet, its lever arms raised for the carried objects.
     fn skipper(&self, objects: &[ObjectBox]) -> Skipper {
-        let mut lever_arm_m = self.lever_arm_m;
+        let mut skipper = Skipper {
+            lever_arm_m: self.lever_arm_m,
+            carrying: false,
+            last: None,
+        };
         for object in objects {
             if let Some(carried) = object.carried {
                 let extent_m = carried.in_hand.translation.vector.norm() + object.half_extents.norm();
                 self.fk
-                    .bound_lever_arms(carried.frame, extent_m, &mut lever_arm_m);
+                    .bound_lever_arms(carried.frame, extent_m, &mut skipper.lever_arm_m);
+                skipper.carrying = true;
             }
         }
-        Skipper {
-            lever_arm_m,
-            carrying: objects.iter().any(|o| o.carried.is_some()),
-            last: None,
-        }
+        skipper
     }
 
     /// [`check_path`](Self::check_path) without skipping: every configuration is checked (the
@@ -593,11 +596,7 @@ impl SafetyFilter {
                     // A probe moves no point by more than ~0.2 mm: its distance is exact
                     // within d_start + the slack, bit for bit as with the wide setting.
                     let within = self.exact_within_m.min(d_start + DECISION_EXACT_SLACK_M);
-                    self.fk.compute(&probe, &mut self.frames);
-                    self.collision.set_exact_within_m(within);
-                    let probed = self
-                        .collision
-                        .clearance_of(&self.frames, objects, class_of(reason));
+                    let probed = self.clearance_within(&probe, objects, within, class_of(reason));
                     gradient[j] = (class_distance(&probed, reason, margins).0 - d_start) / GRADIENT_STEP_RAD;
                 }
                 gradient_of = Some(reason);

@@ -231,7 +231,12 @@ impl TimeParameterizer {
             self.planned_steps = k + 1;
         }
         self.brake_after(&state, written, previous, out)?;
-        Ok(self.step_ends[0].state)
+        // With no step planned the next cycle takes over where the plan starts.
+        Ok(if steps == 0 {
+            *start
+        } else {
+            self.step_ends[0].state
+        })
     }
 
     /// The last [`along_chunk`](Self::along_chunk) plan cut to its first `steps` steps and

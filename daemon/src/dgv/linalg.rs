@@ -154,12 +154,11 @@ mod avx2 {
     use super::{Dense, LANES};
     use core::arch::x86_64::*;
 
-    /// `R` rows × `V` vectors of outputs starting at `w` (a column of the packed `Wᵀ`);
-    /// `valid` of the tile's `8·V` outputs are stored.
-    #[inline]
-    #[target_feature(enable = "avx2,fma")]
-    #[allow(clippy::too_many_arguments)]
-    unsafe fn tile<const R: usize, const V: usize>(
+    /// One block of a layer's outputs: the rows of `x` (`inputs` apart), the packed `Wᵀ`
+    /// columns from `w` (rows `ld` apart), the bias from `bias`, written to `y` (rows
+    /// `y_stride` apart), `valid` outputs of each row stored.
+    #[derive(Clone, Copy)]
+    struct Block {
         x: *const f32,
         inputs: usize,
         w: *const f32,
@@ -168,16 +167,21 @@ mod avx2 {
         y: *mut f32,
         y_stride: usize,
         valid: usize,
-    ) {
+    }
+
+    /// `R` rows × `V` vectors of outputs of `b` (of which `b.valid` are stored).
+    #[inline]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn tile<const R: usize, const V: usize>(b: Block) {
         let mut acc = [[_mm256_setzero_ps(); V]; R];
-        for i in 0..inputs {
-            let row = unsafe { w.add(i * ld) };
+        for i in 0..b.inputs {
+            let row = unsafe { b.w.add(i * b.ld) };
             let mut wv = [_mm256_setzero_ps(); V];
             for (v, wv) in wv.iter_mut().enumerate() {
                 *wv = unsafe { _mm256_loadu_ps(row.add(v * LANES)) };
             }
             for (r, acc_row) in acc.iter_mut().enumerate() {
-                let xb = _mm256_set1_ps(unsafe { *x.add(r * inputs + i) });
+                let xb = _mm256_set1_ps(unsafe { *b.x.add(r * b.inputs + i) });
                 for v in 0..V {
                     acc_row[v] = _mm256_fmadd_ps(xb, wv[v], acc_row[v]);
                 }
@@ -185,12 +189,12 @@ mod avx2 {
         }
         for (r, acc_row) in acc.iter().enumerate() {
             for (v, &sum) in acc_row.iter().enumerate() {
-                let s = match bias {
-                    Some(b) => _mm256_add_ps(sum, unsafe { _mm256_loadu_ps(b.add(v * LANES)) }),
+                let s = match b.bias {
+                    Some(bias) => _mm256_add_ps(sum, unsafe { _mm256_loadu_ps(bias.add(v * LANES)) }),
                     None => sum,
                 };
-                let lanes = valid.saturating_sub(v * LANES).min(LANES);
-                let out = unsafe { y.add(r * y_stride + v * LANES) };
+                let lanes = b.valid.saturating_sub(v * LANES).min(LANES);
+                let out = unsafe { b.y.add(r * b.y_stride + v * LANES) };
                 if lanes == LANES {
                     unsafe { _mm256_storeu_ps(out, s) };
                 } else if lanes > 0 {
@@ -204,27 +208,16 @@ mod avx2 {
         }
     }
 
-    /// Rows `rn` (1 … 4) of one column block of `V` vectors.
+    /// Rows `rn` (1 … 4) of `b`, `V` vectors of outputs.
     #[inline]
     #[target_feature(enable = "avx2,fma")]
-    #[allow(clippy::too_many_arguments)]
-    unsafe fn rows_of<const V: usize>(
-        rn: usize,
-        x: *const f32,
-        inputs: usize,
-        w: *const f32,
-        ld: usize,
-        bias: Option<*const f32>,
-        y: *mut f32,
-        y_stride: usize,
-        valid: usize,
-    ) {
+    unsafe fn rows_of<const V: usize>(rn: usize, b: Block) {
         unsafe {
             match rn {
-                4 => tile::<4, V>(x, inputs, w, ld, bias, y, y_stride, valid),
-                3 => tile::<3, V>(x, inputs, w, ld, bias, y, y_stride, valid),
-                2 => tile::<2, V>(x, inputs, w, ld, bias, y, y_stride, valid),
-                _ => tile::<1, V>(x, inputs, w, ld, bias, y, y_stride, valid),
+                4 => tile::<4, V>(b),
+                3 => tile::<3, V>(b),
+                2 => tile::<2, V>(b),
+                _ => tile::<1, V>(b),
             }
         }
     }
@@ -232,32 +225,38 @@ mod avx2 {
     /// Outputs `first .. first + width` of `rows` rows into `y` (`[rows, width]`).
     #[target_feature(enable = "avx2,fma")]
     pub unsafe fn dense(layer: &Dense, x: &[f32], rows: usize, first: usize, width: usize, y: &mut [f32]) {
-        let (inputs, ld) = (layer.inputs, layer.ld);
         let w0 = unsafe { layer.packed.as_ptr().add(first) };
         let b0 = layer.bias.as_ref().map(|b| unsafe { b.as_ptr().add(first) });
         let yp = y.as_mut_ptr();
         let mut r = 0;
         while r < rows {
             let rn = (rows - r).min(4);
-            let xr = unsafe { x.as_ptr().add(r * inputs) };
-            let yr = unsafe { yp.add(r * width) };
+            // The block of outputs `c ..` of rows `r ..`, `valid` of them stored per row.
+            let block = |c: usize, valid: usize| Block {
+                x: unsafe { x.as_ptr().add(r * layer.inputs) },
+                inputs: layer.inputs,
+                w: unsafe { w0.add(c) },
+                ld: layer.ld,
+                bias: b0.map(|b| unsafe { b.add(c) }),
+                y: unsafe { yp.add(r * width + c) },
+                y_stride: width,
+                valid,
+            };
             let mut c = 0;
             // A single row has no rows to share a weight load with: 8 independent sums
             // instead keep the FMA units busy.
             if rn == 1 {
                 while width - c >= 8 * LANES {
-                    let (w, b, out) = unsafe { (w0.add(c), b0.map(|b| b.add(c)), yr.add(c)) };
-                    unsafe { tile::<1, 8>(xr, inputs, w, ld, b, out, width, 8 * LANES) };
+                    unsafe { tile::<1, 8>(block(c, 8 * LANES)) };
                     c += 8 * LANES;
                 }
             }
             while c < width {
                 let valid = (width - c).min(2 * LANES);
-                let (w, b, out) = unsafe { (w0.add(c), b0.map(|b| b.add(c)), yr.add(c)) };
                 if valid > LANES {
-                    unsafe { rows_of::<2>(rn, xr, inputs, w, ld, b, out, width, valid) };
+                    unsafe { rows_of::<2>(rn, block(c, valid)) };
                 } else {
-                    unsafe { rows_of::<1>(rn, xr, inputs, w, ld, b, out, width, valid) };
+                    unsafe { rows_of::<1>(rn, block(c, valid)) };
                 }
                 c += 2 * LANES;
             }
