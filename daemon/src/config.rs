@@ -230,6 +230,23 @@ pub struct RealtimeSection {
     pub cpu_dma_latency_us: i32,
 }
 
+/// `[access]`
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AccessSection {
+    /// Deployment directory of the group access model (`dgv_ipc::access`); `None` when the
+    /// config says `""`: iceoryx2's owner-only files, for processes of dgvd's user.
+    #[serde(deserialize_with = "empty_is_none")]
+    pub directory: Option<PathBuf>,
+}
+
+impl AccessSection {
+    /// The access model this section selects.
+    pub fn access(&self) -> dgv_ipc::access::Access {
+        dgv_ipc::access::Access::from_directory(self.directory.as_deref())
+    }
+}
+
 /// A validated configuration; relative paths already resolved.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -252,6 +269,8 @@ pub struct Config {
     pub safety: SafetySection,
     /// `[realtime]`
     pub realtime: RealtimeSection,
+    /// `[access]`
+    pub access: AccessSection,
 }
 
 fn empty_is_none<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<PathBuf>, D::Error> {
@@ -401,6 +420,13 @@ impl Config {
     }
 
     fn validate(&self) -> Result<(), ConfigError> {
+        if let Some(dir) = self.access.directory.as_ref().filter(|d| !d.is_absolute()) {
+            return Err(ConfigError::OutOfRange {
+                key: "access.directory".into(),
+                value: format!("\"{}\"", dir.display()),
+                allowed: "an absolute path, or \"\" for owner-only access".into(),
+            });
+        }
         dgv_ipc::ServiceNames::new(&self.daemon.namespace).map_err(|_| ConfigError::OutOfRange {
             key: "daemon.namespace".into(),
             value: format!("\"{}\"", self.daemon.namespace),

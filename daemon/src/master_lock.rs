@@ -82,17 +82,29 @@ impl fmt::Display for MasterLockError {
 
 impl std::error::Error for MasterLockError {}
 
-/// The lock file of `namespace` (its `/` written as `%`).
+/// The lock file of `namespace` (its `/` written as `%`) for the owner access model.
 pub fn lock_path(namespace: &str) -> PathBuf {
-    std::env::temp_dir()
-        .join("iceoryx2")
-        .join(format!("dgvd-{}.lock", namespace.replace('/', "%")))
+    lock_path_in(&std::env::temp_dir().join("iceoryx2"), namespace)
+}
+
+/// The lock file of `namespace` in directory `dir` (the group access model's deployment
+/// directory, where users outside the group cannot take it).
+pub fn lock_path_in(dir: &std::path::Path, namespace: &str) -> PathBuf {
+    dir.join(format!("dgvd-{}.lock", namespace.replace('/', "%")))
 }
 
 impl MasterLock {
     /// Takes the namespace, or says who has it.
     pub fn acquire(namespace: &str) -> Result<Self, MasterLockError> {
-        let path = lock_path(namespace);
+        Self::acquire_at(lock_path(namespace), namespace)
+    }
+
+    /// Takes the namespace with the lock file in `dir`, or says who has it.
+    pub fn acquire_in(dir: &std::path::Path, namespace: &str) -> Result<Self, MasterLockError> {
+        Self::acquire_at(lock_path_in(dir, namespace), namespace)
+    }
+
+    fn acquire_at(path: PathBuf, namespace: &str) -> Result<Self, MasterLockError> {
         let io = |error| MasterLockError::Io {
             path: path.clone(),
             error,

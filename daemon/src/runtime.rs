@@ -109,19 +109,20 @@ pub struct RunSummary {
     pub skipped_periods: u64,
 }
 
-type Sub<T> = Subscriber<ipc::Service, T, ()>;
-type Pub<T> = Publisher<ipc::Service, T, ()>;
+type Sub<S, T> = Subscriber<S, T, ()>;
+type Pub<S, T> = Publisher<S, T, ()>;
 
-/// The running daemon.
-pub struct Daemon {
+/// The running daemon, on iceoryx2 service type `S` (the access model,
+/// [`dgv_ipc::access::Access`]).
+pub struct Daemon<S: iceoryx2::service::Service = ipc::Service> {
     // Ports are declared before the node so they are dropped first.
-    joint_state: Sub<JointState>,
-    priors: Sub<PerceptionPriors>,
-    task_command: Sub<TaskCommand>,
-    proposal: Sub<ActionProposal>,
-    increments: Pub<ActionIncrements>,
-    diagnostics_out: Pub<Diagnostics>,
-    _node: Node<ipc::Service>,
+    joint_state: Sub<S, JointState>,
+    priors: Sub<S, PerceptionPriors>,
+    task_command: Sub<S, TaskCommand>,
+    proposal: Sub<S, ActionProposal>,
+    increments: Pub<S, ActionIncrements>,
+    diagnostics_out: Pub<S, Diagnostics>,
+    _node: Node<S>,
     inputs: InputTracker,
     pipeline: Pipeline,
     clock: LoopClock,
@@ -136,15 +137,30 @@ fn elapsed(from_ns: u64, to_ns: u64) -> u64 {
 }
 
 impl Daemon {
-    /// Loads the robot model, sizes the pipeline and opens every port.
+    /// Loads the robot model, sizes the pipeline and opens every port on iceoryx2's own
+    /// service type and global config (owner-only access).
     pub fn new(config: &Config) -> Result<Self, StartError> {
+        Self::open(config, iceoryx2::config::Config::global_config())
+    }
+
+    /// Applies the real-time settings to the calling thread (call it from the loop thread).
+    pub fn apply_realtime(config: &Config) -> Vec<RtWarning> {
+        rt::apply(&config.realtime)
+    }
+}
+
+impl<S: iceoryx2::service::Service> Daemon<S> {
+    /// Loads the robot model, sizes the pipeline and opens every port on service type `S`
+    /// with `iceoryx2_config` (which its clients must share).
+    pub fn open(config: &Config, iceoryx2_config: &iceoryx2::config::Config) -> Result<Self, StartError> {
         let (pipeline, joints) = build_pipeline(config)?;
         let names =
             ServiceNames::new(&config.daemon.namespace).map_err(|e| StartError::Node(e.to_string()))?;
         let node = NodeBuilder::new()
             .name(&NodeName::new("dgvd").map_err(|e| StartError::Node(format!("{e:?}")))?)
             .signal_handling_mode(SignalHandlingMode::Disabled)
-            .create::<ipc::Service>()
+            .config(iceoryx2_config)
+            .create::<S>()
             .map_err(|e| StartError::Node(format!("{e:?}")))?;
         let increments = open_publisher(&node, &names.action_increments)?;
         // The namespace lock keeps a second dgvd out; this also catches any other process
@@ -172,11 +188,6 @@ impl Daemon {
             last_overrun: Overrun::default(),
             publish_failures: 0,
         })
-    }
-
-    /// Applies the real-time settings to the calling thread (call it from the loop thread).
-    pub fn apply_realtime(config: &Config) -> Vec<RtWarning> {
-        rt::apply(&config.realtime)
     }
 
     /// Re-bases the clock so the first deadline is one period from now.

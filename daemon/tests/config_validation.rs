@@ -35,6 +35,7 @@ fn out_of_range_values_name_the_key_and_the_allowed_range() {
         ("[realtime]\ncpu_affinity = [0, 5000]", "`realtime.cpu_affinity[1]` = 5000 is out of range"),
         ("[realtime]\ncpu_dma_latency_us = -2", "`realtime.cpu_dma_latency_us` = -2 is out of range: allowed -1..=1000000"),
         ("[daemon]\nnamespace = \"a b\"", "`daemon.namespace` = \"a b\" is out of range: allowed 1..=64 characters"),
+        ("[access]\ndirectory = \"run/dgv\"", "`access.directory` = \"run/dgv\" is out of range: allowed an absolute path, or \"\" for owner-only access"),
     ] {
         let message = error_of(text);
         assert!(message.contains(expected), "{text}\n  gave: {message}\n  want: {expected}");

@@ -194,7 +194,7 @@ fn clients_keep_their_ports_across_a_dgvd_sigkill_and_restart_which_removes_the_
         "nothing new while dgvd is dead"
     );
     assert!(
-        dgv_ipc::count_dead_nodes::<ipc::Service>() >= 1,
+        dgv_ipc::count_dead_nodes::<ipc::Service>(iceoryx2::config::Config::global_config()) >= 1,
         "the killed dgvd left its node's shared memory behind"
     );
     let mut daemon = dgvd(&cfg);
@@ -205,7 +205,7 @@ fn clients_keep_their_ports_across_a_dgvd_sigkill_and_restart_which_removes_the_
         after.len()
     );
     assert_eq!(
-        dgv_ipc::count_dead_nodes::<ipc::Service>(),
+        dgv_ipc::count_dead_nodes::<ipc::Service>(iceoryx2::config::Config::global_config()),
         0,
         "the restarted dgvd removed the stale shared memory"
     );

@@ -18,7 +18,8 @@ fn directive(text: &str, key: &str) -> Option<String> {
 fn the_unit_runs_as_a_dedicated_user_with_rt_priority_and_unlimited_memlock() {
     let text = std::fs::read_to_string(unit()).unwrap();
     assert_eq!(directive(&text, "User").as_deref(), Some("dgv"));
-    assert_eq!(directive(&text, "Group").as_deref(), Some("dgv"));
+    assert_eq!(directive(&text, "Group").as_deref(), Some("dgv-clients"));
+    assert_eq!(directive(&text, "SupplementaryGroups").as_deref(), Some("dgv"));
     assert_eq!(directive(&text, "LimitRTPRIO").as_deref(), Some("99"));
     assert_eq!(directive(&text, "LimitMEMLOCK").as_deref(), Some("infinity"));
     // Without these the loop's sched_setscheduler / mlockall calls would be filtered out.
@@ -32,6 +33,26 @@ fn the_unit_runs_as_a_dedicated_user_with_rt_priority_and_unlimited_memlock() {
             "{call} allowed"
         );
     }
+}
+
+#[test]
+fn the_unit_makes_the_deployment_directory_of_the_packaged_config_for_the_clients_group() {
+    let text = std::fs::read_to_string(unit()).unwrap();
+    assert_eq!(directive(&text, "RuntimeDirectory").as_deref(), Some("dgv"));
+    assert_eq!(directive(&text, "RuntimeDirectoryMode").as_deref(), Some("2770"));
+    assert_eq!(
+        directive(&text, "RuntimeDirectoryPreserve").as_deref(),
+        Some("restart")
+    );
+    // The package's config points dgvd at that directory (tools/package/build-deb.sh).
+    let script = std::fs::read_to_string(
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../tools/package/build-deb.sh"),
+    )
+    .unwrap();
+    assert!(
+        script.contains(r#"s|^directory = ""|directory = "/run/dgv"|"#),
+        "packaged access.directory"
+    );
 }
 
 #[test]

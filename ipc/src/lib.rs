@@ -33,6 +33,7 @@
 //! assert_eq!(state.validate(), Err(dgv_ipc::RejectReason::NonFinite));
 //! ```
 
+pub mod access;
 pub mod codes;
 pub mod layout;
 pub mod limits;

@@ -299,9 +299,11 @@ pub struct DeadNodeCleanup {
 
 /// Removes the shared memory of every iceoryx2 node whose process died without cleaning up
 /// (a SIGKILLed `dgvd` or client), so a restarted daemon starts from clean services.
-pub fn remove_dead_nodes<S: iceoryx2::service::Service>() -> DeadNodeCleanup {
+/// `config` is the iceoryx2 config the peers share (`Config::global_config()` for the owner
+/// access model).
+pub fn remove_dead_nodes<S: iceoryx2::service::Service>(config: &Config) -> DeadNodeCleanup {
     let mut found = DeadNodeCleanup::default();
-    let _ = Node::<S>::list(Config::global_config(), |state| {
+    let _ = Node::<S>::list(config, |state| {
         if let NodeState::Dead(view) = state {
             match view.try_remove_stale_resources() {
                 Ok(()) => found.removed += 1,
@@ -314,9 +316,9 @@ pub fn remove_dead_nodes<S: iceoryx2::service::Service>() -> DeadNodeCleanup {
 }
 
 /// Dead nodes currently listed (for tests and diagnostics).
-pub fn count_dead_nodes<S: iceoryx2::service::Service>() -> usize {
+pub fn count_dead_nodes<S: iceoryx2::service::Service>(config: &Config) -> usize {
     let mut dead = 0;
-    let _ = Node::<S>::list(Config::global_config(), |state| {
+    let _ = Node::<S>::list(config, |state| {
         dead += matches!(state, NodeState::Dead(_)) as usize;
         CallbackProgression::Continue
     });

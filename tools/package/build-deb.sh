@@ -6,7 +6,8 @@
 # absolute; a conffile, kept across upgrades); the URDFs and the shipped model under
 # /usr/share/dgv; the systemd unit in /lib/systemd/system (and a tmpfiles.d entry for
 # /tmp/iceoryx2); a udev rule giving the `dgv` group /dev/cpu_dma_latency; a postinst that
-# creates the `dgv` system user and group. The service is not enabled or started by the package: an operator
+# creates the `dgv` system user and group and the `dgv-clients` group (who may exchange
+# messages with dgvd: README, "Who may talk to dgvd"). The service is not enabled or started by the package: an operator
 # decides when a planner may move the arms (`systemctl enable --now dgvd`).
 set -euo pipefail
 root=$(cd "$(dirname "$0")/../.." && pwd)
@@ -20,8 +21,12 @@ install -d "$stage/DEBIAN" "$stage/usr/bin" "$stage/etc/dgv" "$stage/usr/share/d
   "$stage/usr/share/dgv/models" "$stage/lib/systemd/system" "$stage/usr/share/doc/dgv"
 install -m 755 target/release/dgvd target/release/dgv "$stage/usr/bin/"
 strip --strip-debug "$stage/usr/bin/dgvd" "$stage/usr/bin/dgv"
-sed 's|^urdf = "robots/|urdf = "/usr/share/dgv/robots/|' configs/dual_panda.toml > "$stage/etc/dgv/dgvd.toml"
+# The service's access model: its files in /run/dgv (the unit's RuntimeDirectory=), shared
+# with the dgv-clients group.
+sed -e 's|^urdf = "robots/|urdf = "/usr/share/dgv/robots/|' -e 's|^directory = ""|directory = "/run/dgv"|' \
+  configs/dual_panda.toml > "$stage/etc/dgv/dgvd.toml"
 grep -q '^urdf = "/usr/share/dgv/robots/dual_panda.urdf"' "$stage/etc/dgv/dgvd.toml"
+grep -q '^directory = "/run/dgv"' "$stage/etc/dgv/dgvd.toml"
 install -m 644 configs/robots/*.urdf "$stage/usr/share/dgv/robots/"
 install -m 644 configs/models/dgv_lift.safetensors "$stage/usr/share/dgv/models/"
 install -m 644 configs/systemd/dgvd.service "$stage/lib/systemd/system/"
@@ -53,9 +58,11 @@ cat > "$stage/DEBIAN/postinst" <<'POSTINST'
 set -e
 if [ "$1" = configure ]; then
   if ! getent group dgv >/dev/null; then addgroup --quiet --system dgv >/dev/null; fi
+  if ! getent group dgv-clients >/dev/null; then addgroup --quiet --system dgv-clients >/dev/null; fi
   if ! getent passwd dgv >/dev/null; then
     adduser --quiet --system --ingroup dgv --no-create-home --home /nonexistent --shell /usr/sbin/nologin dgv >/dev/null
   fi
+  adduser --quiet dgv dgv-clients >/dev/null
   if command -v systemd-tmpfiles >/dev/null; then systemd-tmpfiles --create dgv.conf || true; fi
   [ -d /tmp/iceoryx2 ] || install -d -m 1777 /tmp/iceoryx2
   if command -v udevadm >/dev/null && [ -d /run/udev ]; then
@@ -72,6 +79,7 @@ if [ -d /run/systemd/system ]; then systemctl daemon-reload || true; fi
 if [ "$1" = purge ]; then
   if getent passwd dgv >/dev/null; then deluser --quiet --system dgv >/dev/null || true; fi
   if getent group dgv >/dev/null; then delgroup --quiet --system dgv >/dev/null || true; fi
+  if getent group dgv-clients >/dev/null; then delgroup --quiet --system dgv-clients >/dev/null || true; fi
 fi
 POSTRM
 cat > "$stage/DEBIAN/prerm" <<'PRERM'

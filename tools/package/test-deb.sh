@@ -25,6 +25,9 @@ done
 grep -qx /etc/dgv/dgvd.toml /var/lib/dpkg/info/dgv.conffiles || fail "/etc/dgv/dgvd.toml is not a conffile"
 getent passwd dgv >/dev/null || fail "no dgv user"
 getent group dgv >/dev/null || fail "no dgv group"
+getent group dgv-clients >/dev/null || fail "no dgv-clients group"
+id -nG dgv | tr ' ' '\n' | grep -qx dgv-clients || fail "dgv is not in dgv-clients"
+grep -q '^directory = "/run/dgv"$' /etc/dgv/dgvd.toml || fail "the installed config does not use /run/dgv"
 DGV_CONFIG_DIR=/etc/dgv /usr/bin/dgvd --config /etc/dgv/dgvd.toml --check || fail "dgvd --check on the installed config"
 unit=/lib/systemd/system/dgvd.service
 grep -q '^ExecStart=/usr/bin/dgvd --config /etc/dgv/dgvd.toml$' "$unit" || fail "the unit does not start the packaged dgvd"
@@ -39,4 +42,5 @@ for f in /usr/bin/dgvd /usr/bin/dgv /etc/dgv/dgvd.toml /lib/systemd/system/dgvd.
   [ ! -e "$f" ] || fail "$f left after dpkg --purge"
 done
 ! getent passwd dgv >/dev/null || fail "the dgv user is left after purge"
+! getent group dgv-clients >/dev/null || fail "the dgv-clients group is left after purge"
 echo "package test: $(basename "$deb") installs, checks (exposure $score), verifies and purges cleanly"

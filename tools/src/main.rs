@@ -17,6 +17,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 use commands::Error;
+use dgv_ipc::access::Access;
 use dgv_ipc::ServiceNames;
 
 #[derive(Parser, Debug)]
@@ -25,6 +26,10 @@ struct Cli {
     /// Service namespace (daemon.namespace in the config).
     #[arg(long, short, global = true, default_value = "dgv")]
     namespace: String,
+    /// The deployment directory of a dgvd with the group access model (`access.directory` in
+    /// its config); unset: iceoryx2's owner-only files (a dgvd of this user).
+    #[arg(long, global = true, env = "DGV_ACCESS_DIR")]
+    access_dir: Option<std::path::PathBuf>,
     #[command(subcommand)]
     command: Command,
 }
@@ -69,20 +74,36 @@ enum Command {
 
 fn run(cli: Cli) -> Result<(), Error> {
     let names = || ServiceNames::new(&cli.namespace);
+    let access = Access::from_directory(cli.access_dir.as_deref());
+    let owner_only = |what: &str| -> Result<(), Error> {
+        match access {
+            Access::Owner => Ok(()),
+            Access::Group(_) => Err(format!(
+                "`dgv {what}` speaks the owner access model only; run it without --access-dir"
+            )
+            .into()),
+        }
+    };
     match cli.command {
         Command::Schema(args) => commands::schema::exec(&args),
         Command::CheckConfig(args) => commands::check_config::exec(&args),
-        Command::Echo(args) => commands::echo::exec(&names()?, &args),
-        Command::Pub(args) => commands::publish::exec(&names()?, &args),
-        Command::Record(args) => commands::record::exec(names, &args),
-        Command::Replay(args) => commands::replay::exec(&names()?, &args),
+        Command::Echo(args) => commands::echo::exec(&names()?, &access, &args),
+        Command::Pub(args) => commands::publish::exec(&names()?, &access, &args),
+        Command::Record(args) => commands::record::exec(names, &access, &args),
+        Command::Replay(args) => {
+            owner_only("replay")?;
+            commands::replay::exec(&names()?, &args)
+        }
         Command::CheckRecording(args) => commands::check_recording::exec(&args),
         Command::CycleReport(args) => commands::cycle_report::exec(&args),
         Command::Model(args) => commands::model::exec(args),
         Command::Train(args) => commands::train::exec(&args),
-        Command::Top(args) => commands::top::exec(&names()?, &args),
+        Command::Top(args) => commands::top::exec(&names()?, &access, &args),
         Command::Export(args) => commands::export::exec(&args),
-        Command::Foxglove(args) => commands::foxglove::exec(&names()?, &args),
+        Command::Foxglove(args) => {
+            owner_only("foxglove")?;
+            commands::foxglove::exec(&names()?, &args)
+        }
     }
 }
 

@@ -5,8 +5,10 @@ use std::process::ExitCode;
 
 use clap::Parser;
 use dgv_daemon::config::Config;
+use dgv_daemon::master_lock::MasterLock;
 use dgv_daemon::rt_pool::RtPoolAllocator;
 use dgv_daemon::runtime::{termination_flag, Daemon};
+use dgv_ipc::access::{Access, WithService};
 
 // The loop thread's allocations (iceoryx2's per-loan bookkeeping) come from a preallocated
 // TLSF pool instead of malloc; every other thread uses the system allocator.
@@ -60,8 +62,19 @@ fn main() -> ExitCode {
             }
         };
     }
+    let access = config.access.access();
+    if let Access::Group(dir) = &access {
+        if let Err(e) = dgv_ipc::access::prepare_directory(dir) {
+            eprintln!("dgvd: {e}");
+            return ExitCode::from(1);
+        }
+    }
     // One planner per namespace: held until dgvd exits, dropped by the kernel if it dies.
-    let _master = match dgv_daemon::master_lock::MasterLock::acquire(&config.daemon.namespace) {
+    let lock = match &access {
+        Access::Owner => MasterLock::acquire(&config.daemon.namespace),
+        Access::Group(dir) => MasterLock::acquire_in(dir, &config.daemon.namespace),
+    };
+    let _master = match lock {
         Ok(lock) => lock,
         Err(e) => {
             eprintln!("dgvd: {e}");
@@ -89,41 +102,70 @@ fn main() -> ExitCode {
         None => None,
     };
     // A damaged iceoryx2 management segment would make the node below wait forever.
-    match dgv_ipc::check_global_management_segment() {
-        Ok(removed) => {
-            for path in removed {
-                eprintln!(
+    // (Under the group model it lives in the deployment directory, out of others' reach.)
+    if access == Access::Owner {
+        match dgv_ipc::check_global_management_segment() {
+            Ok(removed) => {
+                for path in removed {
+                    eprintln!(
                     "dgvd: warning: removed iceoryx2's damaged global management segment {} (iceoryx2 creates a new one)",
                     path.display()
                 );
+                }
+            }
+            Err(e) => {
+                eprintln!("dgvd: {e}");
+                return ExitCode::from(1);
             }
         }
-        Err(e) => {
-            eprintln!("dgvd: {e}");
-            return ExitCode::from(1);
-        }
     }
-    // A dgvd or client killed with SIGKILL leaves its shared memory behind; clean it first.
-    let cleanup = dgv_ipc::remove_dead_nodes::<iceoryx2::prelude::ipc::Service>();
-    if cleanup.removed + cleanup.failed > 0 {
-        eprintln!(
-            "dgvd: removed the shared memory of {} dead iceoryx2 node(s){}",
-            cleanup.removed,
-            if cleanup.failed > 0 {
-                format!(", {} could not be removed", cleanup.failed)
-            } else {
-                String::new()
-            }
-        );
-    }
-    let mut daemon = match Daemon::new(&config) {
-        Ok(d) => d,
-        Err(e) => {
-            eprintln!("dgvd: {e}");
-            return ExitCode::from(e.exit_code());
-        }
+    let serve = Serve {
+        config: &config,
+        cycles: args.cycles,
+        stop,
     };
-    eprintln!(
+    match access.with_service(serve) {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("dgvd: {e}");
+            ExitCode::from(1)
+        }
+    }
+}
+
+/// The rest of dgvd's life on the service type the access model selects.
+struct Serve<'a> {
+    config: &'a Config,
+    cycles: Option<u64>,
+    stop: &'static std::sync::atomic::AtomicBool,
+}
+
+impl WithService for Serve<'_> {
+    type Output = ExitCode;
+
+    fn run<S: iceoryx2::service::Service>(self, iceoryx2_config: &iceoryx2::config::Config) -> ExitCode {
+        let Serve { config, cycles, stop } = self;
+        // A dgvd or client killed with SIGKILL leaves its shared memory behind; clean it first.
+        let cleanup = dgv_ipc::remove_dead_nodes::<S>(iceoryx2_config);
+        if cleanup.removed + cleanup.failed > 0 {
+            eprintln!(
+                "dgvd: removed the shared memory of {} dead iceoryx2 node(s){}",
+                cleanup.removed,
+                if cleanup.failed > 0 {
+                    format!(", {} could not be removed", cleanup.failed)
+                } else {
+                    String::new()
+                }
+            );
+        }
+        let mut daemon = match Daemon::<S>::open(config, iceoryx2_config) {
+            Ok(d) => d,
+            Err(e) => {
+                eprintln!("dgvd: {e}");
+                return ExitCode::from(e.exit_code());
+            }
+        };
+        eprintln!(
         "dgvd: running at {} Hz, namespace `{}`, {} samples per hold (a plan: its periods and the brake, \
          up to {}) at {} Hz, planner: {}",
         config.daemon.rate_hz,
@@ -138,19 +180,20 @@ fn main() -> ExitCode {
             (_, Some(p)) => format!("DGV model {}", p.display()),
         },
     );
-    let summary = daemon.run(stop, args.cycles);
-    let pool = dgv_daemon::rt_pool::stats();
-    eprintln!(
-        "dgvd: stopped after {} cycles ({} deadline misses, {} periods skipped); final hold published; \
+        let summary = daemon.run(stop, cycles);
+        let pool = dgv_daemon::rt_pool::stats();
+        eprintln!(
+            "dgvd: stopped after {} cycles ({} deadline misses, {} periods skipped); final hold published; \
          rt pool: {} loop allocations served, {} B in use, high-water {} B of {} B, {} fell back to malloc",
-        summary.cycles,
-        summary.deadline_misses,
-        summary.skipped_periods,
-        pool.served,
-        pool.in_use_bytes,
-        pool.high_water_bytes,
-        dgv_daemon::rt_pool::POOL_BYTES,
-        pool.fallbacks
-    );
-    ExitCode::SUCCESS
+            summary.cycles,
+            summary.deadline_misses,
+            summary.skipped_periods,
+            pool.served,
+            pool.in_use_bytes,
+            pool.high_water_bytes,
+            dgv_daemon::rt_pool::POOL_BYTES,
+            pool.fallbacks
+        );
+        ExitCode::SUCCESS
+    }
 }

@@ -130,13 +130,14 @@ pub fn describe_diagnostics(m: &Diagnostics) -> String {
         .map(|r| format!("{r}={}", m.rejected_total[*r as usize]))
         .collect();
     format!(
-        "cycle={} {} wake_latency={:.1}us compute={:.1}us misses={} skipped={} stale_js={} stale_priors={} objects={} perturbed={} brakes_held={} rejected=[{}]",
+        "cycle={} {} wake_latency={:.1}us compute={:.1}us misses={} skipped={} joint_states={} stale_js={} stale_priors={} objects={} perturbed={} brakes_held={} rejected=[{}]",
         m.cycle_sequence,
         status_text(m.status, m.reason),
         (m.actual_wakeup_ns as f64 - m.scheduled_wakeup_ns as f64) / 1e3,
         m.cycle_compute_ns as f64 / 1e3,
         m.deadline_misses_total,
         m.skipped_periods_total,
+        m.joint_states_received_total,
         m.stale_joint_state_total,
         m.stale_priors_total,
         m.object_count,

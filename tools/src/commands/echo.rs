@@ -1,7 +1,8 @@
 //! `dgv echo`: Print the messages of a topic, decoded.
 
 use super::Error;
-use super::{node, topic};
+use super::{node, topic, with_access};
+use dgv_ipc::access::{Access, WithService};
 
 use std::time::Duration;
 
@@ -23,17 +24,30 @@ pub struct Args {
     pub timeout_s: Option<f64>,
 }
 
-pub fn exec(names: &ServiceNames, args: &Args) -> Result<(), Error> {
-    echo(names, &args.topic, args.count, args.timeout_s)
+pub fn exec(names: &ServiceNames, access: &Access, args: &Args) -> Result<(), Error> {
+    with_access(access, Echo { names, args })
 }
 
-fn echo_topic<T: std::fmt::Debug + ZeroCopySend + 'static>(
+struct Echo<'a> {
+    names: &'a ServiceNames,
+    args: &'a Args,
+}
+
+impl WithService for Echo<'_> {
+    type Output = Result<(), Error>;
+
+    fn run<S: iceoryx2::service::Service>(self, _: &iceoryx2::config::Config) -> Self::Output {
+        echo::<S>(self.names, &self.args.topic, self.args.count, self.args.timeout_s)
+    }
+}
+
+fn echo_topic<S: iceoryx2::service::Service, T: std::fmt::Debug + ZeroCopySend + 'static>(
     name: &iceoryx2::service::service_name::ServiceName,
     describe: fn(&T) -> String,
     count: Option<u64>,
     timeout_s: Option<f64>,
 ) -> Result<(), Error> {
-    let node = node()?;
+    let node = node::<S>()?;
     let sub = open_subscriber::<_, T>(&node, name)?;
     let publishers = dgv_ipc::publisher_count::<_, T>(&node, name)?;
     if name.as_str().ends_with("/action_increments") && publishers > 1 {
@@ -67,16 +81,21 @@ fn echo_topic<T: std::fmt::Debug + ZeroCopySend + 'static>(
     }
 }
 
-fn echo(names: &ServiceNames, name: &str, count: Option<u64>, timeout_s: Option<f64>) -> Result<(), Error> {
+fn echo<S: iceoryx2::service::Service>(
+    names: &ServiceNames,
+    name: &str,
+    count: Option<u64>,
+    timeout_s: Option<f64>,
+) -> Result<(), Error> {
     let t = topic(name)?;
     let service = names.of(t);
     match t {
-        Topic::JointState => echo_topic(service, describe_joint_state, count, timeout_s),
-        Topic::PerceptionPriors => echo_topic(service, describe_priors, count, timeout_s),
-        Topic::TaskCommand => echo_topic(service, describe_task, count, timeout_s),
-        Topic::ActionIncrements => echo_topic(service, describe_increments, count, timeout_s),
-        Topic::Diagnostics => echo_topic(service, describe_diagnostics, count, timeout_s),
-        Topic::AppliedActions => echo_topic(service, describe_increments, count, timeout_s),
-        Topic::ActionProposal => echo_topic(service, describe_proposal, count, timeout_s),
+        Topic::JointState => echo_topic::<S, _>(service, describe_joint_state, count, timeout_s),
+        Topic::PerceptionPriors => echo_topic::<S, _>(service, describe_priors, count, timeout_s),
+        Topic::TaskCommand => echo_topic::<S, _>(service, describe_task, count, timeout_s),
+        Topic::ActionIncrements => echo_topic::<S, _>(service, describe_increments, count, timeout_s),
+        Topic::Diagnostics => echo_topic::<S, _>(service, describe_diagnostics, count, timeout_s),
+        Topic::AppliedActions => echo_topic::<S, _>(service, describe_increments, count, timeout_s),
+        Topic::ActionProposal => echo_topic::<S, _>(service, describe_proposal, count, timeout_s),
     }
 }

@@ -1,8 +1,9 @@
 //! `dgv pub`: Publish joint states, priors, task commands or proposals.
 
 use super::Error;
-use super::{node, topic};
+use super::{node, topic, with_access};
 use crate::json;
+use dgv_ipc::access::{Access, WithService};
 
 use std::io::BufRead;
 use std::path::PathBuf;
@@ -55,8 +56,21 @@ pub struct Args {
     #[arg(long, default_value_t = 50.0)]
     period_ms: f64,
 }
-pub fn exec(names: &ServiceNames, args: &Args) -> Result<(), Error> {
-    publish(names, args)
+pub fn exec(names: &ServiceNames, access: &Access, args: &Args) -> Result<(), Error> {
+    with_access(access, Publish { names, args })
+}
+
+struct Publish<'a> {
+    names: &'a ServiceNames,
+    args: &'a Args,
+}
+
+impl WithService for Publish<'_> {
+    type Output = Result<(), Error>;
+
+    fn run<S: iceoryx2::service::Service>(self, _: &iceoryx2::config::Config) -> Self::Output {
+        publish::<S>(self.names, self.args)
+    }
 }
 
 /// Franka's "ready" pose, both arms.
@@ -123,13 +137,13 @@ impl Pacer {
     }
 }
 
-fn publish_all<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
+fn publish_all<S: iceoryx2::service::Service, T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
     name: &iceoryx2::service::service_name::ServiceName,
     rate: f64,
     linger_ms: u64,
     mut next: impl FnMut(u64, u64) -> Result<Option<T>, Error>,
 ) -> Result<u64, Error> {
-    let node = node()?;
+    let node = node::<S>()?;
     let publisher = open_publisher::<_, T>(&node, name)?;
     // Give subscribers of the daemon a moment to connect to a freshly created publisher.
     std::thread::sleep(Duration::from_millis(50));
@@ -170,7 +184,7 @@ fn next_line<L: serde::de::DeserializeOwned>(
     Ok(None)
 }
 
-fn publish(names: &ServiceNames, args: &Args) -> Result<(), Error> {
+fn publish<S: iceoryx2::service::Service>(names: &ServiceNames, args: &Args) -> Result<(), Error> {
     let (rate, count, linger_ms) = (args.rate, args.count, args.linger_ms);
     let t = topic(&args.topic)?;
     let service = names.of(t);
@@ -182,67 +196,68 @@ fn publish(names: &ServiceNames, args: &Args) -> Result<(), Error> {
     };
     let within = |seq: u64| count.is_none_or(|c| seq <= c);
     let mut line_no = 0;
-    let sent =
-        match t {
-            Topic::JointState => {
-                publish_all::<JointState>(service, rate, linger_ms, |seq, now| match &mut lines {
-                    Some(l) => Ok(next_line::<json::JointStateLine>(l.as_mut(), &mut line_no)?
-                        .map(|j| j.to_wire(seq, now))),
-                    None => Ok(within(seq).then(|| JointState {
-                        sequence: seq,
-                        timestamp_ns: now,
-                        ..generated_joint_state(seq, rate)
-                    })),
-                })?
-            }
-            Topic::PerceptionPriors => {
-                publish_all::<PerceptionPriors>(service, rate, linger_ms, |seq, now| match &mut lines {
-                    Some(l) => next_line::<json::PriorsLine>(l.as_mut(), &mut line_no)?
-                        .map(|p| p.to_wire(seq, now).map_err(Into::into))
-                        .transpose(),
-                    None => Ok(within(seq).then(|| PerceptionPriors {
-                        sequence: seq,
-                        timestamp_ns: now,
-                        ..generated_priors(seq, rate, args.objects)
-                    })),
-                })?
-            }
-            Topic::TaskCommand => {
-                publish_all::<TaskCommand>(service, rate, linger_ms, |seq, now| match &mut lines {
-                    Some(l) => next_line::<json::TaskLine>(l.as_mut(), &mut line_no)?
-                        .map(|c| c.to_wire(seq, now).map_err(Into::into))
-                        .transpose(),
-                    None if seq == 1 => {
-                        let kind = json::parse_command(
-                            args.command
-                                .as_deref()
-                                .ok_or("task_command needs --command or --file")?,
-                        )?;
-                        Ok(Some(json::task_command(
-                            kind,
-                            json::parse_arms(&args.arms)?,
-                            args.task_id,
-                            &args.instruction,
-                            seq,
-                            now,
-                        )?))
-                    }
-                    None => Ok(None),
-                })?
-            }
-            Topic::ActionProposal => {
-                let period_ns = (args.period_ms * 1e6).round() as u64;
-                match &mut lines {
-                    Some(l) => publish_all::<ActionProposal>(service, rate, linger_ms, |seq, now| {
-                        next_line::<json::ProposalLine>(l.as_mut(), &mut line_no)?
-                            .map(|p| p.to_wire(seq, now, period_ns).map_err(Into::into))
-                            .transpose()
-                    })?,
-                    None => publish_generated_proposals(names, service, rate, linger_ms, period_ns, count)?,
+    let sent = match t {
+        Topic::JointState => {
+            publish_all::<S, JointState>(service, rate, linger_ms, |seq, now| match &mut lines {
+                Some(l) => {
+                    Ok(next_line::<json::JointStateLine>(l.as_mut(), &mut line_no)?
+                        .map(|j| j.to_wire(seq, now)))
                 }
+                None => Ok(within(seq).then(|| JointState {
+                    sequence: seq,
+                    timestamp_ns: now,
+                    ..generated_joint_state(seq, rate)
+                })),
+            })?
+        }
+        Topic::PerceptionPriors => {
+            publish_all::<S, PerceptionPriors>(service, rate, linger_ms, |seq, now| match &mut lines {
+                Some(l) => next_line::<json::PriorsLine>(l.as_mut(), &mut line_no)?
+                    .map(|p| p.to_wire(seq, now).map_err(Into::into))
+                    .transpose(),
+                None => Ok(within(seq).then(|| PerceptionPriors {
+                    sequence: seq,
+                    timestamp_ns: now,
+                    ..generated_priors(seq, rate, args.objects)
+                })),
+            })?
+        }
+        Topic::TaskCommand => {
+            publish_all::<S, TaskCommand>(service, rate, linger_ms, |seq, now| match &mut lines {
+                Some(l) => next_line::<json::TaskLine>(l.as_mut(), &mut line_no)?
+                    .map(|c| c.to_wire(seq, now).map_err(Into::into))
+                    .transpose(),
+                None if seq == 1 => {
+                    let kind = json::parse_command(
+                        args.command
+                            .as_deref()
+                            .ok_or("task_command needs --command or --file")?,
+                    )?;
+                    Ok(Some(json::task_command(
+                        kind,
+                        json::parse_arms(&args.arms)?,
+                        args.task_id,
+                        &args.instruction,
+                        seq,
+                        now,
+                    )?))
+                }
+                None => Ok(None),
+            })?
+        }
+        Topic::ActionProposal => {
+            let period_ns = (args.period_ms * 1e6).round() as u64;
+            match &mut lines {
+                Some(l) => publish_all::<S, ActionProposal>(service, rate, linger_ms, |seq, now| {
+                    next_line::<json::ProposalLine>(l.as_mut(), &mut line_no)?
+                        .map(|p| p.to_wire(seq, now, period_ns).map_err(Into::into))
+                        .transpose()
+                })?,
+                None => publish_generated_proposals::<S>(names, service, rate, linger_ms, period_ns, count)?,
             }
-            other => return Err(format!("`{other}` is published by dgvd, not by clients").into()),
-        };
+        }
+        other => return Err(format!("`{other}` is published by dgvd, not by clients").into()),
+    };
     eprintln!("dgv pub: sent {sent} message(s) on `{}`", service.as_str());
     Ok(())
 }
@@ -250,7 +265,7 @@ fn publish(names: &ServiceNames, args: &Args) -> Result<(), Error> {
 /// `dgv pub action_proposal --generate`: for the newest joint state on `joint_state`, a
 /// proposal that swings arm 0's first joint by ±0.1 rad at 0.25 Hz (ΔΠ of 8 steps), so a dgvd
 /// with `planner.source = "proposal"` visibly moves. Nothing is sent until a joint state arrives.
-fn publish_generated_proposals(
+fn publish_generated_proposals<S: iceoryx2::service::Service>(
     names: &ServiceNames,
     service: &iceoryx2::service::service_name::ServiceName,
     rate: f64,
@@ -258,12 +273,12 @@ fn publish_generated_proposals(
     period_ns: u64,
     count: Option<u64>,
 ) -> Result<u64, Error> {
-    let node = node()?;
+    let node = node::<S>()?;
     let states = open_subscriber::<_, JointState>(&node, &names.joint_state)?;
     let mut newest: Option<JointState> = None;
     let started = monotonic_ns();
     let period_s = period_ns as f64 * 1e-9;
-    publish_all::<ActionProposal>(service, rate, linger_ms, |seq, now| {
+    publish_all::<S, ActionProposal>(service, rate, linger_ms, |seq, now| {
         if count.is_some_and(|c| seq > c) {
             return Ok(None);
         }

@@ -2,7 +2,8 @@
 
 use dgv_tools::recording;
 
-use super::Error;
+use super::{with_access, Error};
+use dgv_ipc::access::{Access, WithService};
 
 use std::path::PathBuf;
 use std::time::Duration;
@@ -38,22 +39,45 @@ pub struct Args {
 
 pub fn exec(
     names: impl Fn() -> Result<ServiceNames, dgv_ipc::NamespaceError>,
+    access: &Access,
     args: &Args,
 ) -> Result<(), Error> {
     match (&args.recover[..], &args.out) {
         ([input, output], _) => recover_recording(input, output),
-        (_, Some(out)) => record(
-            &names()?,
-            out,
-            args.duration_s,
-            &args.meta,
-            args.meta_file.as_deref(),
+        (_, Some(out)) => with_access(
+            access,
+            Record {
+                names: &names()?,
+                out,
+                args,
+            },
         ),
         _ => Err("dgv record: --out or --recover IN OUT".into()),
     }
 }
 
-fn record(
+struct Record<'a> {
+    names: &'a ServiceNames,
+    out: &'a std::path::Path,
+    args: &'a Args,
+}
+
+impl WithService for Record<'_> {
+    type Output = Result<(), Error>;
+
+    fn run<S: iceoryx2::service::Service>(self, _: &iceoryx2::config::Config) -> Self::Output {
+        let a = self.args;
+        record::<S>(
+            self.names,
+            self.out,
+            a.duration_s,
+            &a.meta,
+            a.meta_file.as_deref(),
+        )
+    }
+}
+
+fn record<S: iceoryx2::service::Service>(
     names: &ServiceNames,
     out: &std::path::Path,
     duration_s: Option<f64>,
@@ -64,17 +88,16 @@ fn record(
     let stop = dgv_daemon::runtime::termination_flag();
     let node = NodeBuilder::new()
         .signal_handling_mode(SignalHandlingMode::Disabled)
-        .create::<ipc::Service>()
+        .config(super::iceoryx2_config())
+        .create::<S>()
         .map_err(|e| format!("iceoryx2 node: {e:?}"))?;
-    let js: Subscriber<ipc::Service, JointState, ()> = open_subscriber(&node, &names.joint_state)?;
-    let pr: Subscriber<ipc::Service, PerceptionPriors, ()> =
-        open_subscriber(&node, &names.perception_priors)?;
-    let tc: Subscriber<ipc::Service, TaskCommand, ()> = open_subscriber(&node, &names.task_command)?;
-    let ai: Subscriber<ipc::Service, ActionIncrements, ()> =
-        open_subscriber(&node, &names.action_increments)?;
-    let dg: Subscriber<ipc::Service, Diagnostics, ()> = open_subscriber(&node, &names.diagnostics)?;
-    let ap: Subscriber<ipc::Service, ActionIncrements, ()> = open_subscriber(&node, &names.applied_actions)?;
-    let pp: Subscriber<ipc::Service, ActionProposal, ()> = open_subscriber(&node, &names.action_proposal)?;
+    let js: Subscriber<S, JointState, ()> = open_subscriber(&node, &names.joint_state)?;
+    let pr: Subscriber<S, PerceptionPriors, ()> = open_subscriber(&node, &names.perception_priors)?;
+    let tc: Subscriber<S, TaskCommand, ()> = open_subscriber(&node, &names.task_command)?;
+    let ai: Subscriber<S, ActionIncrements, ()> = open_subscriber(&node, &names.action_increments)?;
+    let dg: Subscriber<S, Diagnostics, ()> = open_subscriber(&node, &names.diagnostics)?;
+    let ap: Subscriber<S, ActionIncrements, ()> = open_subscriber(&node, &names.applied_actions)?;
+    let pp: Subscriber<S, ActionProposal, ()> = open_subscriber(&node, &names.action_proposal)?;
     let mut metadata = std::collections::BTreeMap::new();
     for kv in meta {
         let (k, v) = kv

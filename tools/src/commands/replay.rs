@@ -37,7 +37,7 @@ pub fn exec(names: &ServiceNames, args: &Args) -> Result<(), Error> {
 fn replay(names: &ServiceNames, file: &std::path::Path, topics: &[String], speed: f64) -> Result<(), Error> {
     let rec = recording::Recording::open_reporting(file)?;
     let wanted: Vec<Topic> = topics.iter().map(|t| topic(t)).collect::<Result<_, _>>()?;
-    let node = node()?;
+    let node = node::<iceoryx2::prelude::ipc::Service>()?;
     let js = open_publisher::<_, JointState>(&node, &names.joint_state)?;
     let pr = open_publisher::<_, PerceptionPriors>(&node, &names.perception_priors)?;
     let tc = open_publisher::<_, TaskCommand>(&node, &names.task_command)?;

@@ -1,7 +1,8 @@
 //! `dgv top`: Live cycle statistics from the daemon's diagnostics.
 
-use super::node;
 use super::Error;
+use super::{node, with_access};
+use dgv_ipc::access::{Access, WithService};
 
 use std::time::Duration;
 
@@ -20,8 +21,21 @@ pub struct Args {
     pub reports: Option<u64>,
 }
 
-pub fn exec(names: &ServiceNames, args: &Args) -> Result<(), Error> {
-    top(names, args.interval_s, args.reports)
+pub fn exec(names: &ServiceNames, access: &Access, args: &Args) -> Result<(), Error> {
+    with_access(access, Top { names, args })
+}
+
+struct Top<'a> {
+    names: &'a ServiceNames,
+    args: &'a Args,
+}
+
+impl WithService for Top<'_> {
+    type Output = Result<(), Error>;
+
+    fn run<S: iceoryx2::service::Service>(self, _: &iceoryx2::config::Config) -> Self::Output {
+        top::<S>(self.names, self.args.interval_s, self.args.reports)
+    }
 }
 
 fn percentile(sorted: &[f64], p: f64) -> f64 {
@@ -31,8 +45,12 @@ fn percentile(sorted: &[f64], p: f64) -> f64 {
     sorted[((sorted.len() - 1) as f64 * p).round() as usize]
 }
 
-fn top(names: &ServiceNames, interval_s: f64, reports: Option<u64>) -> Result<(), Error> {
-    let node = node()?;
+fn top<S: iceoryx2::service::Service>(
+    names: &ServiceNames,
+    interval_s: f64,
+    reports: Option<u64>,
+) -> Result<(), Error> {
+    let node = node::<S>()?;
     let sub = open_subscriber::<_, Diagnostics>(&node, &names.diagnostics)?;
     let mut latencies = Vec::new();
     let mut computes = Vec::new();
