@@ -181,6 +181,9 @@ pub struct ModelSection {
     pub local_update: bool,
     /// Joint–object edges (false: w/o JOC).
     pub joint_object_edges: bool,
+    /// Joint velocities in the joint nodes' features (false: zeroed, a policy that cannot
+    /// copy the previous motion from them).
+    pub joint_velocity: bool,
     /// 0: most likely mode; otherwise the seed of mode sampling.
     pub sampling_seed: u64,
 }

@@ -24,6 +24,7 @@ fn spec() -> ModelSpec {
         temporal: true,
         local_update: true,
         joint_object_edges: true,
+        joint_velocity: true,
     }
 }
 
@@ -33,6 +34,7 @@ fn settings() -> GraphSettings {
         operating_distance_m: 0.25,
         local_update: true,
         joint_object_edges: true,
+        joint_velocity: true,
         rebuild_period: 10,
     }
 }
@@ -366,4 +368,52 @@ fn model_files_round_trip_and_bad_ones_are_refused_by_name() {
     zero_std.get_mut("norm.action.std")[0] = 0.0;
     let err = ModelWeights::from_bytes(&zero_std.to_bytes()).unwrap_err();
     assert!(err.to_string().contains("norm.action.std"), "{err}");
+}
+
+#[test]
+fn without_joint_velocity_the_joint_nodes_carry_no_velocity() {
+    let s = state(3);
+    let velocities = |settings: GraphSettings| -> Vec<f32> {
+        let mut p = planner(spec(), settings, 4);
+        p.push(&s, Some(&priors(3)));
+        let step = p.window().step(0);
+        (0..7).map(|j| step.joint_features[j * 12 + 10]).collect()
+    };
+    let with = velocities(settings());
+    assert!(
+        with.iter()
+            .zip(&s.velocity_rad_s)
+            .all(|(f, v)| (*f as f64 - v).abs() < 1e-6),
+        "{with:?}"
+    );
+    assert!(with.iter().any(|f| *f != 0.0));
+    let without = velocities(GraphSettings {
+        joint_velocity: false,
+        ..settings()
+    });
+    assert!(without.iter().all(|f| *f == 0.0), "{without:?}");
+}
+
+#[test]
+fn a_model_file_without_the_joint_velocity_key_was_trained_with_velocities() {
+    let bytes = ModelWeights::random(spec(), 3).to_bytes();
+    let key = b"\"dgv.joint_velocity\":\"true\",";
+    let at = bytes
+        .windows(key.len())
+        .position(|w| w == key)
+        .expect("metadata entry");
+    // Blank the entry out of the JSON header (same length, so the offsets stay valid).
+    let mut old = bytes.clone();
+    old[at..at + key.len()].copy_from_slice(&[b' '; 29][..key.len()]);
+    let weights = ModelWeights::from_bytes(&old).unwrap();
+    assert!(weights.spec.joint_velocity);
+    let off = ModelWeights::random(
+        ModelSpec {
+            joint_velocity: false,
+            ..spec()
+        },
+        3,
+    )
+    .to_bytes();
+    assert!(!ModelWeights::from_bytes(&off).unwrap().spec.joint_velocity);
 }

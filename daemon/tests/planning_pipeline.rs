@@ -29,6 +29,7 @@ fn spec() -> ModelSpec {
         temporal: true,
         local_update: true,
         joint_object_edges: true,
+        joint_velocity: true,
     }
 }
 
@@ -193,6 +194,24 @@ fn a_model_file_that_disagrees_with_the_config_is_refused_naming_the_key() {
         "{err}"
     );
     assert!(build_pipeline(&config_with(&no_stg, "temporal = false").unwrap()).is_ok());
+
+    let no_velocity = model_file(
+        "novel",
+        ModelSpec {
+            joint_velocity: false,
+            ..spec()
+        },
+        0.02,
+    );
+    let err = build_pipeline(&config_with(&no_velocity, "").unwrap())
+        .err()
+        .expect("refused");
+    assert!(
+        err.to_string()
+            .contains("`model.joint_velocity` = true is out of range: allowed false only"),
+        "{err}"
+    );
+    assert!(build_pipeline(&config_with(&no_velocity, "joint_velocity = false").unwrap()).is_ok());
 
     let small = model_file("small", ModelSpec { window: 4, ..spec() }, 0.02);
     let err = build_pipeline(&config_with(&small, "").unwrap())

@@ -19,6 +19,10 @@
 //! interoperates. [`layout`] describes every field (offset, size, element type) so that mirrors
 //! in other languages can be checked against it (`dgv schema --json`).
 //!
+//! Who may exchange these messages is the access model ([`access`]): iceoryx2's own
+//! owner-only service type, or [`access::GroupService`] under a deployment directory shared
+//! with one group.
+//!
 //! ```
 //! use dgv_ipc::{JointState, ServiceNames, limits::JOINT_COUNT};
 //!

@@ -235,12 +235,14 @@ fn assert_inference_allocates_nothing(architecture: dgv_daemon::dgv::model::Arch
         temporal: true,
         local_update: true,
         joint_object_edges: true,
+        joint_velocity: true,
     };
     let settings = GraphSettings {
         perturbation_threshold: 0.05,
         operating_distance_m: 0.25,
         local_update: true,
         joint_object_edges: true,
+        joint_velocity: true,
         rebuild_period: 10,
     };
     let mut planner = DgvPlanner::new(ModelWeights::random(spec, 5), 8, 32, settings, robot);
@@ -283,6 +285,7 @@ fn the_planning_pipeline_with_a_model_allocates_nothing_over_10000_cycles() {
         temporal: true,
         local_update: true,
         joint_object_edges: true,
+        joint_velocity: true,
     };
     let path = dgv_rt_tests::random_model_file(spec, 9, 0.01, "alloc");
     let config = Config::from_toml_str(&format!("[model]\npath = \"{}\"\n", path.display()), None).unwrap();

@@ -8,7 +8,8 @@ to `<out>/episodes.jsonl`, so an interrupted run resumes where it stopped. At th
 `--report-only`) the table is written as `<out>/results.md`, `<out>/results.json` and a bar
 chart `<out>/results.png` (mean ± std over seed groups, like the paper's tables).
 
-Episode seeds are 100000 + 1000·group + index: never the demonstration seeds (0…).
+Episode seeds are 100000 + 1000·group + index: never the demonstration seeds (0…), unless
+`--seed-base 0` asks for them (a diagnostic: the learner on the seeds it was trained on).
 
     .venv/bin/python tools/python/benchmark.py --out results/lift \\
         --config "DGV=configs/models/dgv_lift.safetensors" --config "expert" \\
@@ -247,6 +248,9 @@ def main():
     p.add_argument("--noise-m", type=float, default=0.005)
     p.add_argument("--only-seeds", help="comma-separated episode seeds of the table to run (e.g. 103016,104007: "
                                           "rerun single episodes of it)")
+    p.add_argument("--seed-base", type=int, default=100000,
+                   help="episode seeds are SEED_BASE + 1000·group + index; 0 runs the demonstration seeds "
+                        "(a diagnostic: the learner on the seeds it was trained on, never a held-out table)")
     p.add_argument("--report-only", action="store_true")
     p.add_argument("--keep-rows", type=pathlib.Path,
                    help="an earlier results.json: its rows for conditions this table's episodes do not cover are kept "
@@ -261,7 +265,7 @@ def main():
     if args.task not in simenv.TASKS:
         p.error(f"--task {args.task!r}: allowed {', '.join(simenv.TASKS)}")
     args.max_steps = args.max_steps or simenv.DEFAULT_MAX_STEPS[args.task]
-    table_seeds = {100000 + 1000 * g + i for g in range(args.seeds) for i in range(args.episodes)}
+    table_seeds = {args.seed_base + 1000 * g + i for g in range(args.seeds) for i in range(args.episodes)}
     only = None
     if args.only_seeds:
         try:
@@ -269,7 +273,7 @@ def main():
         except ValueError:
             p.error(f"--only-seeds {args.only_seeds!r}: comma-separated integers")
         if not only <= table_seeds:
-            p.error(f"--only-seeds: {sorted(only - table_seeds)} not in this table (100000 + 1000·group + index, "
+            p.error(f"--only-seeds: {sorted(only - table_seeds)} not in this table (seed base + 1000·group + index, "
                     f"group < --seeds {args.seeds}, index < --episodes {args.episodes})")
     kept_rows = []
     if args.keep_rows:
@@ -289,7 +293,7 @@ def main():
         for c in configs:
             for g in range(args.seeds):
                 for i in range(args.episodes):
-                    seed = 100000 + 1000 * g + i
+                    seed = args.seed_base + 1000 * g + i
                     job = dict(config=c, task=args.task, layout=args.layout, perturb=args.perturb, obstacle=args.obstacle,
                                group=g, index=i, seed=seed)
                     if key(dict(job, config=c["name"])) not in done and (only is None or seed in only):

@@ -32,6 +32,7 @@ fn spec(hidden: usize, modes: usize, horizon: usize) -> ModelSpec {
         temporal: true,
         local_update: true,
         joint_object_edges: true,
+        joint_velocity: true,
     }
 }
 

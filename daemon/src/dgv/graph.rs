@@ -177,6 +177,8 @@ pub struct GraphSettings {
     pub local_update: bool,
     /// Joint–object edges (JOC).
     pub joint_object_edges: bool,
+    /// Joint velocities in the joint nodes' features (off: zeroed).
+    pub joint_velocity: bool,
     /// Steps between full rebuilds when `local_update` is off.
     pub rebuild_period: u64,
 }
@@ -328,7 +330,11 @@ impl GraphWindow {
                 let q = state.position_rad[arm * JOINTS_PER_ARM + j];
                 f[8] = q.sin() as f32;
                 f[9] = q.cos() as f32;
-                f[10] = state.velocity_rad_s[arm * JOINTS_PER_ARM + j] as f32;
+                f[10] = if s.joint_velocity {
+                    state.velocity_rad_s[arm * JOINTS_PER_ARM + j] as f32
+                } else {
+                    0.0
+                };
             } else {
                 f[8] = (state.gripper_width_m[arm] / crate::hold::GRIPPER_OPEN_WIDTH_M) as f32;
                 f[9] = 0.0;

@@ -8,9 +8,9 @@
 //! use dgv_daemon::robot::RobotModel;
 //! let robot = RobotModel::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/robots/dual_panda.urdf").as_ref(), 16).unwrap();
 //! let spec = ModelSpec { architecture: Architecture::Dgv, hidden: 16, layers: 2, window: 4, modes: 3, horizon: 4, decoder_hidden: 32,
-//!                        temporal: true, local_update: true, joint_object_edges: true };
+//!                        temporal: true, local_update: true, joint_object_edges: true, joint_velocity: true };
 //! let settings = GraphSettings { perturbation_threshold: 0.05, operating_distance_m: 0.25,
-//!                                local_update: true, joint_object_edges: true, rebuild_period: 10 };
+//!                                local_update: true, joint_object_edges: true, joint_velocity: true, rebuild_period: 10 };
 //! let mut planner = DgvPlanner::new(ModelWeights::random(spec, 1), 4, 16, settings, robot);
 //! let mut state = dgv_ipc::JointState::zeroed();
 //! state.position_rad = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785, 0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785];
@@ -85,6 +85,7 @@ pub fn graph_settings(config: &Config) -> GraphSettings {
         operating_distance_m: config.graph.operating_distance_m,
         local_update: config.model.local_update,
         joint_object_edges: config.model.joint_object_edges,
+        joint_velocity: config.model.joint_velocity,
         rebuild_period: config.graph.rebuild_period,
     }
 }
@@ -169,6 +170,7 @@ impl DgvPlanner {
                 m.joint_object_edges,
                 spec.joint_object_edges,
             ),
+            ("model.joint_velocity", m.joint_velocity, spec.joint_velocity),
         ] {
             if graph_network && configured != trained {
                 return Err(ConfigError::OutOfRange {

@@ -71,6 +71,9 @@ pub struct ModelSpec {
     pub local_update: bool,
     /// Joint–object edges (off: w/o JOC).
     pub joint_object_edges: bool,
+    /// Joint velocities in the joint nodes' features (off: zeroed). Files without the key
+    /// were trained with them.
+    pub joint_velocity: bool,
 }
 
 impl ModelSpec {
@@ -170,6 +173,7 @@ impl ModelSpec {
         put("temporal", self.temporal.to_string());
         put("local_update", self.local_update.to_string());
         put("joint_object_edges", self.joint_object_edges.to_string());
+        put("joint_velocity", self.joint_velocity.to_string());
         m
     }
 
@@ -228,6 +232,10 @@ impl ModelSpec {
             temporal: flag("temporal")?,
             local_update: flag("local_update")?,
             joint_object_edges: flag("joint_object_edges")?,
+            joint_velocity: match m.get("dgv.joint_velocity") {
+                None => true,
+                Some(_) => flag("joint_velocity")?,
+            },
         })
     }
 }

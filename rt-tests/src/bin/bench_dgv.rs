@@ -67,12 +67,14 @@ fn measure(window: usize, objects: usize, ticks: usize, hidden: usize, increment
         temporal: true,
         local_update: true,
         joint_object_edges: true,
+        joint_velocity: true,
     };
     let settings = GraphSettings {
         perturbation_threshold: 0.05,
         operating_distance_m: 0.25,
         local_update: true,
         joint_object_edges: true,
+        joint_velocity: true,
         rebuild_period: 10,
     };
     let robot = RobotModel::load(URDF.as_ref(), 64).expect("URDF");

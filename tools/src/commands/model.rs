@@ -88,6 +88,12 @@ fn model(action: ModelAction) -> Result<(), Error> {
                 r.joint_cosine,
                 r.gripper_agreement
             );
+            println!(
+                "  per arm: cosine {:.3} / {:.3}, speed |predicted| / |label| (median, moving steps) {:.3} / {:.3}",
+                r.arm_cosine[0], r.arm_cosine[1], r.arm_speed_ratio[0], r.arm_speed_ratio[1]
+            );
+            let tenths: Vec<String> = r.cosine_by_tenth.iter().map(|c| format!("{c:.2}")).collect();
+            println!("  cosine by tenth of the episode: {}", tenths.join(" "));
             Ok(())
         }
         ModelAction::Init {
@@ -110,6 +116,7 @@ fn model(action: ModelAction) -> Result<(), Error> {
                 temporal: true,
                 local_update: true,
                 joint_object_edges: true,
+                joint_velocity: true,
             };
             let mut w = ModelWeights::random(spec, seed);
             w.get_mut("norm.action.std").fill(action_std);

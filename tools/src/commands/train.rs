@@ -21,6 +21,10 @@ pub struct Args {
     /// full, no-stg, no-dsg, no-joc, no-da (the paper's ablations) or mlp-bc (the baseline).
     #[arg(long, default_value = "full")]
     variant: String,
+    /// Zero the joint nodes' velocity features (with the no-stg variant: a policy of the
+    /// current state alone, which cannot copy the previous motion).
+    #[arg(long)]
+    no_joint_velocity: bool,
     /// Hidden width D.
     #[arg(long, default_value_t = 32)]
     hidden: usize,
@@ -112,6 +116,7 @@ fn train(args: &Args) -> Result<(), Error> {
         temporal: true,
         local_update: true,
         joint_object_edges: true,
+        joint_velocity: !args.no_joint_velocity,
     });
     let options = TrainOptions {
         data: args.data.clone(),

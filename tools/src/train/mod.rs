@@ -193,6 +193,7 @@ pub fn config_for_spec(config: &Config, spec: &ModelSpec) -> Config {
     config.model.temporal = spec.temporal;
     config.model.local_update = spec.local_update;
     config.model.joint_object_edges = spec.joint_object_edges;
+    config.model.joint_velocity = spec.joint_velocity;
     config.graph.window = spec.window.min(config.graph.window);
     config
 }
@@ -500,6 +501,13 @@ pub struct OpenLoopReport {
     pub joint_cosine: f64,
     /// Gripper commands on the right side of 0.5.
     pub gripper_agreement: f64,
+    /// Per arm: mean cosine of its first increment with the label.
+    pub arm_cosine: [f64; 2],
+    /// Per arm: median of |predicted| / |label| of its first increment (1: the learner moves
+    /// as fast as the demonstration; below 1 it crawls).
+    pub arm_speed_ratio: [f64; 2],
+    /// Per tenth of an episode (by step index), both arms: mean cosine.
+    pub cosine_by_tenth: [f64; 10],
 }
 
 /// Runs `episodes` (loaded for `weights.spec`) through a [`DgvPlanner`] built as dgvd builds it.
@@ -520,6 +528,9 @@ pub fn evaluate_open_loop(
     let mut label = vec![0.0f32; weights.spec.action_len()];
     let (mut n, mut sum, mut sum_sq, mut sse) = (0usize, [0.0f64; JOINT_COUNT], [0.0f64; JOINT_COUNT], 0.0);
     let (mut cosine, mut arms, mut gripper_ok) = (0.0, 0usize, 0usize);
+    let (mut arm_cos, mut arm_n) = ([0.0f64; 2], [0usize; 2]);
+    let mut ratios: [Vec<f64>; 2] = [Vec::new(), Vec::new()];
+    let (mut tenth_cos, mut tenth_n) = ([0.0f64; 10], [0usize; 10]);
     for e in episodes {
         planner.reset();
         for t in 0..e.len() {
@@ -539,8 +550,18 @@ pub fn evaluate_open_loop(
                 let ny: f64 = y.iter().map(|a| (a * a) as f64).sum::<f64>().sqrt();
                 let np: f64 = p.iter().map(|a| (a * a) as f64).sum::<f64>().sqrt();
                 if ny > 1e-9 && np > 1e-9 {
-                    cosine += dot / (ny * np);
+                    let c = dot / (ny * np);
+                    cosine += c;
                     arms += 1;
+                    arm_cos[arm] += c;
+                    arm_n[arm] += 1;
+                    let tenth = (t * 10 / e.len()).min(9);
+                    tenth_cos[tenth] += c;
+                    tenth_n[tenth] += 1;
+                }
+                // Below 1 mrad per period the arm is all but still: its direction says little.
+                if ny > 1e-3 {
+                    ratios[arm].push(np / ny);
                 }
                 let g = JOINT_COUNT + arm;
                 gripper_ok += usize::from((label[g] > 0.5) == (chunk.actions[g] > 0.5));
@@ -551,10 +572,17 @@ pub fn evaluate_open_loop(
     let sst: f64 = (0..JOINT_COUNT)
         .map(|j| sum_sq[j] - sum[j] * sum[j] / n.max(1) as f64)
         .sum();
+    let median = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
+    };
     Ok(OpenLoopReport {
         samples: n,
         joint_r2: 1.0 - sse / sst.max(1e-12),
         joint_cosine: cosine / arms.max(1) as f64,
         gripper_agreement: gripper_ok as f64 / (2 * n).max(1) as f64,
+        arm_cosine: [0, 1].map(|a| arm_cos[a] / arm_n[a].max(1) as f64),
+        arm_speed_ratio: [median(&mut ratios[0]), median(&mut ratios[1])],
+        cosine_by_tenth: std::array::from_fn(|k| tenth_cos[k] / tenth_n[k].max(1) as f64),
     })
 }
