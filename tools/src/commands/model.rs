@@ -94,6 +94,10 @@ fn model(action: ModelAction) -> Result<(), Error> {
             );
             let tenths: Vec<String> = r.cosine_by_tenth.iter().map(|c| format!("{c:.2}")).collect();
             println!("  cosine by tenth of the episode: {}", tenths.join(" "));
+            println!(
+                "  copycat baseline (each step predicted by the previous step's label): R² {:.3}, cosine {:.3}",
+                r.previous_step_r2, r.previous_step_cosine
+            );
             Ok(())
         }
         ModelAction::Init {

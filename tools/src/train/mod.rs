@@ -508,6 +508,11 @@ pub struct OpenLoopReport {
     pub arm_speed_ratio: [f64; 2],
     /// Per tenth of an episode (by step index), both arms: mean cosine.
     pub cosine_by_tenth: [f64; 10],
+    /// R² of the copycat baseline: each step's label predicted by the previous step's label
+    /// (what a policy that repeats its last motion scores open loop).
+    pub previous_step_r2: f64,
+    /// Mean cosine of the copycat baseline, per arm.
+    pub previous_step_cosine: f64,
 }
 
 /// Runs `episodes` (loaded for `weights.spec`) through a [`DgvPlanner`] built as dgvd builds it.
@@ -531,12 +536,31 @@ pub fn evaluate_open_loop(
     let (mut arm_cos, mut arm_n) = ([0.0f64; 2], [0usize; 2]);
     let mut ratios: [Vec<f64>; 2] = [Vec::new(), Vec::new()];
     let (mut tenth_cos, mut tenth_n) = ([0.0f64; 10], [0usize; 10]);
+    let (mut copy_sse, mut copy_cos, mut copy_arms) = (0.0f64, 0.0f64, 0usize);
+    let mut previous = vec![0.0f32; JOINT_COUNT];
     for e in episodes {
         planner.reset();
         for t in 0..e.len() {
             let priors = e.priors_index[t].map(|i| &e.priors_messages[i]);
             let chunk = planner.tick(&e.joint_states[t], priors, true);
             e.label(t, weights.spec.horizon, &mut label);
+            if t > 0 {
+                copy_sse += (0..JOINT_COUNT)
+                    .map(|j| ((label[j] - previous[j]) as f64).powi(2))
+                    .sum::<f64>();
+                for arm in 0..2 {
+                    let r = arm * JOINTS_PER_ARM..(arm + 1) * JOINTS_PER_ARM;
+                    let (y, p) = (&label[r.clone()], &previous[r]);
+                    let dot: f64 = y.iter().zip(p).map(|(a, b)| (a * b) as f64).sum();
+                    let ny: f64 = y.iter().map(|a| (a * a) as f64).sum::<f64>().sqrt();
+                    let np: f64 = p.iter().map(|a| (a * a) as f64).sum::<f64>().sqrt();
+                    if ny > 1e-9 && np > 1e-9 {
+                        copy_cos += dot / (ny * np);
+                        copy_arms += 1;
+                    }
+                }
+            }
+            previous.copy_from_slice(&label[..JOINT_COUNT]);
             for j in 0..JOINT_COUNT {
                 let (y, p) = (label[j] as f64, chunk.actions[j] as f64);
                 sum[j] += y;
@@ -584,5 +608,8 @@ pub fn evaluate_open_loop(
         arm_cosine: [0, 1].map(|a| arm_cos[a] / arm_n[a].max(1) as f64),
         arm_speed_ratio: [median(&mut ratios[0]), median(&mut ratios[1])],
         cosine_by_tenth: std::array::from_fn(|k| tenth_cos[k] / tenth_n[k].max(1) as f64),
+        // Over the same samples less each episode's first (which has no previous step).
+        previous_step_r2: 1.0 - copy_sse / sst.max(1e-12),
+        previous_step_cosine: copy_cos / copy_arms.max(1) as f64,
     })
 }
