@@ -537,7 +537,7 @@ pub fn evaluate_open_loop(
     let mut ratios: [Vec<f64>; 2] = [Vec::new(), Vec::new()];
     let (mut tenth_cos, mut tenth_n) = ([0.0f64; 10], [0usize; 10]);
     let (mut copy_sse, mut copy_cos, mut copy_arms) = (0.0f64, 0.0f64, 0usize);
-    let mut previous = vec![0.0f32; JOINT_COUNT];
+    let mut previous = [0.0f32; JOINT_COUNT];
     for e in episodes {
         planner.reset();
         for t in 0..e.len() {
