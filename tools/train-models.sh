@@ -18,8 +18,8 @@
 # the same steps for TwoArmPegInHole or TwoArmTransport (demonstrations without perturbation; no
 # ablations).
 #
-# With --task lift-state: the state-only Lift learner and its two DAgger rounds (the demo's
-# model, configs/models/dgv_lift_state).
+# With --task lift-state: the state-only Lift learner and its DAgger round (the demo's model,
+# configs/models/dgv_lift_state).
 #
 #   bash tools/train-models.sh [--task lift|lift-state|handover|peg-in-hole|transport] [--ablations] [--epochs N]
 set -euo pipefail
@@ -98,25 +98,19 @@ fi
 if [ "$task" = lift-state ]; then
   # The state-only Lift learner (configs/models/README.md, "state only, then DAgger"): no
   # temporal attention, joint velocities zeroed, so it cannot copy its own motion; round 0 on
-  # the 200 demonstrations, then two DAgger rounds with the newest model driving (the expert
-  # executes half, then 30 %, of the steps and labels all) → configs/models/dgv_lift_state; the
-  # MLP-BC baseline with the same inputs and data → configs/models/dgv_lift_state_mlp_bc.
+  # the 200 demonstrations (→ configs/models/dgv_lift_state_round0), then a DAgger round with
+  # it driving (the expert executes half of the steps and labels all) → configs/models/
+  # dgv_lift_state; the MLP-BC baseline with the same inputs and data →
+  # configs/models/dgv_lift_state_mlp_bc.
   $py tools/python/record_demos.py --task TwoArmLift --episodes 200 --out data/lift
   state=(--variant no-stg --no-joint-velocity --patience 10 --seed 1)
   m0=configs/models/dgv_lift_state_round0.safetensors
-  m1=configs/models/dgv_lift_state_round1.safetensors
   target/release/dgv train data/lift "${state[@]}" --epochs 60 --out "$m0"
   $py tools/python/record_demos.py --model "$m0" --mix 0.5 --first-seed 1000 --episodes 50 --out data/lift_dagger_m_a &
   $py tools/python/record_demos.py --model "$m0" --mix 0.5 --first-seed 2000 --episodes 50 --out data/lift_dagger_m_b
   wait
   target/release/dgv train data/lift data/lift_dagger_m_a data/lift_dagger_m_b --include-failures "${state[@]}" \
-    --epochs 80 --out "$m1"
-  $py tools/python/record_demos.py --model "$m1" --mix 0.3 --first-seed 3000 --episodes 50 --out data/lift_dagger_m2_a &
-  $py tools/python/record_demos.py --model "$m1" --mix 0.3 --first-seed 4000 --episodes 50 --out data/lift_dagger_m2_b
-  wait
-  data=(data/lift data/lift_dagger_m_a data/lift_dagger_m_b data/lift_dagger_m2_a data/lift_dagger_m2_b)
-  target/release/dgv train "${data[@]}" --include-failures "${state[@]}" --epochs 70 \
-    --out configs/models/dgv_lift_state.safetensors
+    --epochs 80 --out configs/models/dgv_lift_state.safetensors
   target/release/dgv train data/lift data/lift_dagger_m_a data/lift_dagger_m_b --include-failures --variant mlp-bc \
     --hidden 128 --no-joint-velocity --epochs 60 --patience 10 --seed 1 --out configs/models/dgv_lift_state_mlp_bc.safetensors
   exit 0
