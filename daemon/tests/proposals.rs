@@ -147,7 +147,9 @@ fn dgvd_executes_proposals_holds_when_they_go_stale_and_rejects_bad_ones() {
                 proposal_sequence += 1;
                 // From joint state 1, older than every state dgvd still remembers.
                 let mut p = proposal(proposal_sequence, 1);
-                if proposal_sequence % 10 == 0 || bad_sent < 3 {
+                // In runs of ten (50 ms, a cycle): dgvd's subscriber keeps only the newest
+                // four, so a lone bad proposal could be overwritten before dgvd reads it.
+                if proposal_sequence % 20 >= 10 || bad_sent < 3 {
                     p.horizon = 0;
                     bad_sent += 1;
                 }
