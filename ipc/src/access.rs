@@ -128,6 +128,39 @@ fn effective_gid() -> u32 {
     unsafe { libc::getegid() }
 }
 
+/// Management of a wrapper concept (listing, existence, removal) is its inner concept's: the
+/// files are the same, only their group and mode differ.
+macro_rules! forward_named_concept_mgmt {
+    ([$($generics:tt)*] $wrapper:ty => $inner:ty) => {
+        impl<$($generics)*> NamedConceptMgmt for $wrapper {
+            type Configuration = <$inner as NamedConceptMgmt>::Configuration;
+
+            fn does_exist_cfg(
+                name: &FileName,
+                cfg: &Self::Configuration,
+            ) -> Result<bool, NamedConceptDoesExistError> {
+                <$inner>::does_exist_cfg(name, cfg)
+            }
+
+            fn list_cfg(cfg: &Self::Configuration) -> Result<Vec<FileName>, NamedConceptListError> {
+                <$inner>::list_cfg(cfg)
+            }
+
+            unsafe fn remove_cfg(
+                name: &FileName,
+                cfg: &Self::Configuration,
+            ) -> Result<bool, NamedConceptRemoveError> {
+                // SAFETY: the caller's guarantee, forwarded.
+                unsafe { <$inner>::remove_cfg(name, cfg) }
+            }
+
+            fn remove_path_hint(value: &Path) -> Result<(), NamedConceptPathHintRemoveError> {
+                <$inner>::remove_path_hint(value)
+            }
+        }
+    };
+}
+
 // --- dynamic storage -----------------------------------------------------------------------
 
 type FileStorage<T> = dynamic_storage::file::Storage<T>;
@@ -154,32 +187,7 @@ impl<T: Debug + Send + Sync + ZeroCopySend> NamedConcept for GroupStorage<T> {
     }
 }
 
-impl<T: Debug + Send + Sync + ZeroCopySend> NamedConceptMgmt for GroupStorage<T> {
-    type Configuration = <FileStorage<T> as NamedConceptMgmt>::Configuration;
-
-    fn does_exist_cfg(
-        name: &FileName,
-        cfg: &Self::Configuration,
-    ) -> Result<bool, NamedConceptDoesExistError> {
-        FileStorage::<T>::does_exist_cfg(name, cfg)
-    }
-
-    fn list_cfg(cfg: &Self::Configuration) -> Result<Vec<FileName>, NamedConceptListError> {
-        FileStorage::<T>::list_cfg(cfg)
-    }
-
-    unsafe fn remove_cfg(
-        name: &FileName,
-        cfg: &Self::Configuration,
-    ) -> Result<bool, NamedConceptRemoveError> {
-        // SAFETY: the caller's guarantee, forwarded.
-        unsafe { FileStorage::<T>::remove_cfg(name, cfg) }
-    }
-
-    fn remove_path_hint(value: &Path) -> Result<(), NamedConceptPathHintRemoveError> {
-        FileStorage::<T>::remove_path_hint(value)
-    }
-}
+forward_named_concept_mgmt!([T: Debug + Send + Sync + ZeroCopySend] GroupStorage<T> => FileStorage<T>);
 
 impl<T: Debug + Send + Sync + ZeroCopySend> DynamicStorage<T> for GroupStorage<T> {
     type Builder<'builder> = GroupStorageBuilder<'builder, T>;
@@ -323,32 +331,7 @@ impl NamedConcept for GroupStatic {
     }
 }
 
-impl NamedConceptMgmt for GroupStatic {
-    type Configuration = <FileStatic as NamedConceptMgmt>::Configuration;
-
-    fn does_exist_cfg(
-        name: &FileName,
-        cfg: &Self::Configuration,
-    ) -> Result<bool, NamedConceptDoesExistError> {
-        FileStatic::does_exist_cfg(name, cfg)
-    }
-
-    fn list_cfg(cfg: &Self::Configuration) -> Result<Vec<FileName>, NamedConceptListError> {
-        FileStatic::list_cfg(cfg)
-    }
-
-    unsafe fn remove_cfg(
-        name: &FileName,
-        cfg: &Self::Configuration,
-    ) -> Result<bool, NamedConceptRemoveError> {
-        // SAFETY: the caller's guarantee, forwarded.
-        unsafe { FileStatic::remove_cfg(name, cfg) }
-    }
-
-    fn remove_path_hint(value: &Path) -> Result<(), NamedConceptPathHintRemoveError> {
-        FileStatic::remove_path_hint(value)
-    }
-}
+forward_named_concept_mgmt!([] GroupStatic => FileStatic);
 
 impl StaticStorageView for GroupStatic {
     fn len(&self) -> u64 {
@@ -473,32 +456,7 @@ type FileMonitoring = monitoring::file_lock::FileLockMonitoring;
 #[derive(Debug)]
 pub struct GroupMonitoring;
 
-impl NamedConceptMgmt for GroupMonitoring {
-    type Configuration = <FileMonitoring as NamedConceptMgmt>::Configuration;
-
-    fn does_exist_cfg(
-        name: &FileName,
-        cfg: &Self::Configuration,
-    ) -> Result<bool, NamedConceptDoesExistError> {
-        FileMonitoring::does_exist_cfg(name, cfg)
-    }
-
-    fn list_cfg(cfg: &Self::Configuration) -> Result<Vec<FileName>, NamedConceptListError> {
-        FileMonitoring::list_cfg(cfg)
-    }
-
-    unsafe fn remove_cfg(
-        name: &FileName,
-        cfg: &Self::Configuration,
-    ) -> Result<bool, NamedConceptRemoveError> {
-        // SAFETY: the caller's guarantee, forwarded.
-        unsafe { FileMonitoring::remove_cfg(name, cfg) }
-    }
-
-    fn remove_path_hint(value: &Path) -> Result<(), NamedConceptPathHintRemoveError> {
-        FileMonitoring::remove_path_hint(value)
-    }
-}
+forward_named_concept_mgmt!([] GroupMonitoring => FileMonitoring);
 
 impl Monitoring for GroupMonitoring {
     type Token = <FileMonitoring as Monitoring>::Token;
