@@ -397,14 +397,21 @@ fn without_joint_velocity_the_joint_nodes_carry_no_velocity() {
 #[test]
 fn a_model_file_without_the_joint_velocity_key_was_trained_with_velocities() {
     let bytes = ModelWeights::random(spec(), 3).to_bytes();
-    let key = b"\"dgv.joint_velocity\":\"true\",";
+    let key = b"\"dgv.joint_velocity\":\"true\"";
     let at = bytes
         .windows(key.len())
         .position(|w| w == key)
         .expect("metadata entry");
-    // Blank the entry out of the JSON header (same length, so the offsets stay valid).
+    // The metadata's order in the JSON header is not fixed: blank the entry and the comma that
+    // separates it from its neighbour (same length, so the offsets stay valid).
+    let (start, end) = if bytes[at + key.len()] == b',' {
+        (at, at + key.len() + 1)
+    } else {
+        assert_eq!(bytes[at - 1], b',', "the entry has a neighbour");
+        (at - 1, at + key.len())
+    };
     let mut old = bytes.clone();
-    old[at..at + key.len()].copy_from_slice(&[b' '; 29][..key.len()]);
+    old[start..end].fill(b' ');
     let weights = ModelWeights::from_bytes(&old).unwrap();
     assert!(weights.spec.joint_velocity);
     let off = ModelWeights::random(
