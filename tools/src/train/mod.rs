@@ -25,6 +25,7 @@ use std::time::Instant;
 use candle_core::{DType, Device, Tensor};
 use candle_nn::{AdamW, Optimizer, ParamsAdamW};
 use dgv_daemon::config::Config;
+use dgv_daemon::dgv::graph::GraphSettings;
 use dgv_daemon::dgv::graph_settings;
 use dgv_daemon::dgv::model::{ModelSpec, ModelWeights};
 use dgv_daemon::robot::RobotModel;
@@ -208,7 +209,10 @@ pub fn load_episodes(
     include_failures: bool,
 ) -> Result<Vec<Episode>, TrainError> {
     let config = config_for_spec(config, spec);
-    let settings = graph_settings(&config);
+    let settings = GraphSettings {
+        feature_spec: spec.feature_spec,
+        ..graph_settings(&config)
+    };
     let mut episodes = Vec::new();
     for path in episode_files(data)? {
         let robot = RobotModel::load(&config.robot.urdf, config.graph.max_objects)
