@@ -26,12 +26,15 @@ import numpy as np
 import dgv_ipc
 from dgv_sim import env as simenv
 from dgv_sim.driver import TrajectoryDriver, chunk_towards, expert_step, local_message
-from dgv_sim.expert import HandoverExpert, LiftExpert, PegInHoleExpert, TransportExpert
+from dgv_sim.expert import HandoverExpert, LiftExpert, LiftStateExpert, PegInHoleExpert, TransportExpert, eef_pos
 from dgv_sim.perception import PerceptionEmulator, PerceptionSettings
 from dgv_sim.perturb import ObstacleEvents, displace_target, target_joint
 
 EXPERTS = {"TwoArmLift": LiftExpert, "TwoArmHandover": HandoverExpert, "TwoArmPegInHole": PegInHoleExpert,
            "TwoArmTransport": TransportExpert}
+# The experts as functions of the current state alone (where they differ): DAgger's labellers,
+# and the demonstrators with `state_expert`.
+STATE_EXPERTS = dict(EXPERTS, TwoArmLift=LiftStateExpert)
 # Steps of the ΔΠ chunk an expert proposes (0.4 s at 20 Hz; dgvd executes the first ones).
 PROPOSAL_HORIZON = 8
 # ActionProposal.source_id of the scripted experts.
@@ -162,12 +165,13 @@ SAFETY_REASONS = ("position_limit", "velocity_limit", "acceleration_limit", "jer
 
 
 def episode_args(task, layout, driver, perturb=False, obstacle=False, max_steps=None, noise_m=0.005,
-                 label_with_expert=False, mix=0.0, increment_timeout_s=0.5):
+                 label_with_expert=False, mix=0.0, increment_timeout_s=0.5, trace=False, state_expert=False):
     """The settings `run_episode` reads (what this script's command line gives it), for tools
     that run episodes in their own process (benchmark.py, record_demos.py)."""
     return types.SimpleNamespace(task=task, layout=layout, driver=driver, perturb=perturb, obstacle=obstacle,
                                  max_steps=max_steps or simenv.DEFAULT_MAX_STEPS[task], noise_m=noise_m,
-                                 label_with_expert=label_with_expert, mix=mix, increment_timeout_s=increment_timeout_s)
+                                 label_with_expert=label_with_expert, mix=mix, increment_timeout_s=increment_timeout_s,
+                                 trace=trace, state_expert=state_expert)
 
 
 def run_episode(args, ports, episode, seed):
@@ -180,11 +184,12 @@ def run_episode(args, ports, episode, seed):
     # Its own generator: episodes without the obstacle draw what they drew before it existed.
     obstacle = ObstacleEvents(env, args.task, np.random.default_rng([seed, 1])) if with_obstacle else None
     perception = PerceptionEmulator(env, args.task, PerceptionSettings(position_noise_m=args.noise_m), seed=seed)
-    expert = EXPERTS[args.task](env) if args.driver == "expert" else None
+    experts = STATE_EXPERTS if getattr(args, "state_expert", False) else EXPERTS
+    expert = experts[args.task](env) if args.driver == "expert" else None
     # DAgger labelling: a shadow expert follows the states dgvd drives the arms into; its ΔΠ
     # step is what gets published as the applied action (the training label). With `mix` > 0
     # its chunk is executed instead on that fraction of the steps (β-mixture).
-    labeller = EXPERTS[args.task](env) if getattr(args, "label_with_expert", False) else None
+    labeller = STATE_EXPERTS[args.task](env) if getattr(args, "label_with_expert", False) else None
     mix = getattr(args, "mix", 0.0)
     perturb_at = int(rng.integers(15, 35)) if args.perturb else -1
     task_id = seed + 1
@@ -242,6 +247,8 @@ def run_episode(args, ports, episode, seed):
                 driver.accept(inc["start"], inc["increments"], inc["velocities"], inc["period_ns"] * 1e-9)
                 gripper = inc["gripper"]
             driver.step(gripper)
+            if label is not None and getattr(args, "trace", False):
+                stats.setdefault("trace", []).append(trace_row(env, args.task, step, labeller, start, label, driver, gripper))
             if label is not None:
                 ports.publish_applied(joint_sequence, start[0], label[0][0], label[1], task_id)
             else:
@@ -276,6 +283,25 @@ def run_episode(args, ports, episode, seed):
     stats["sim_step_ms_p50"] = float(steps_ms[len(steps_ms) // 2]) if steps_ms else None
     env.close()
     return stats
+
+
+def trace_row(env, task, step, labeller, start, label, driver, gripper):
+    """One step of the learner on its own path beside the shadow expert's label (DAgger's
+    diagnostic): the expert's phase, each arm's executed ΔΠ step against the label's (norms,
+    cosine), both gripper commands, and (Lift) each hand's distance to its handle."""
+    executed = driver.commanded[0] - start[0]
+    labelled = np.asarray(label[0][0])
+    row = dict(step=step, phase=getattr(labeller, "phase", None), gripper=[float(g) for g in gripper],
+               label_gripper=[float(g) for g in label[1]], arms=[])
+    for arm in range(2):
+        e, l = executed[7 * arm:7 * arm + 7], labelled[7 * arm:7 * arm + 7]
+        ne, nl = float(np.linalg.norm(e)), float(np.linalg.norm(l))
+        row["arms"].append(dict(step_rad=ne, label_rad=nl, cosine=float(e @ l / (ne * nl)) if ne * nl > 0 else None))
+    if task == "TwoArmLift":
+        handles = [env._handle0_xpos, env._handle1_xpos]
+        row["hand_to_handle_m"] = [[float(v) for v in eef_pos(env, i) - np.asarray(handles[i])] for i in range(2)]
+    row["stages"] = {k: bool(v) for k, v in simenv.task_stages(env, task).items()}
+    return row
 
 
 def summary(r):

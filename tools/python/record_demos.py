@@ -46,6 +46,10 @@ def main():
     p.add_argument("--obstacle", action="store_true", help="an obstacle appears on the table mid-episode, then goes")
     p.add_argument("--model", help="DAgger: dgvd drives with this model, the expert labels")
     p.add_argument("--mix", type=float, default=0.5, help="DAgger: fraction of steps the expert executes")
+    p.add_argument("--state-expert", action="store_true",
+                   help="demonstrate with the expert as a function of the current state alone (DAgger's labeller)")
+    p.add_argument("--trace", action="store_true",
+                   help="DAgger: also write trace_<seed>.json, each step's executed step beside the expert's label")
     args = p.parse_args()
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -87,11 +91,14 @@ def main():
         time.sleep(0.3)
         episode = bridge.episode_args(args.task, args.layout, "dgvd" if args.model else "expert",
                                       perturb=not args.no_perturb and args.task in PERTURBED_TASKS,
-                                      obstacle=args.obstacle, label_with_expert=bool(args.model), mix=args.mix)
+                                      obstacle=args.obstacle, label_with_expert=bool(args.model), mix=args.mix,
+                                      trace=args.trace, state_expert=args.state_expert)
         try:
             result, failure = bridge.run_episode(episode, ports, 0, seed), None
         except Exception as e:  # noqa: BLE001 — reported per episode, the run goes on
             result, failure = None, repr(e)
+        if result is not None and "trace" in result:
+            (out / f"trace_{seed:05d}.json").write_text(json.dumps(result.pop("trace")))
         if result is not None:
             outcome.write_text(json.dumps({"seed": str(seed), "success": str(result["success"]).lower(), "steps": str(result["steps"]),
                                            "perturbation_m": str(result["perturbation_m"]),
