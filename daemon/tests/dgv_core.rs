@@ -25,7 +25,6 @@ fn spec() -> ModelSpec {
         local_update: true,
         joint_object_edges: true,
         joint_velocity: true,
-        feature_spec: dgv_daemon::dgv::graph::FEATURE_SPEC_VERSION,
     }
 }
 
@@ -35,7 +34,6 @@ fn settings() -> GraphSettings {
         operating_distance_m: 0.25,
         local_update: true,
         joint_object_edges: true,
-        feature_spec: dgv_daemon::dgv::graph::FEATURE_SPEC_VERSION,
         joint_velocity: true,
         rebuild_period: 10,
     }
@@ -379,9 +377,7 @@ fn without_joint_velocity_the_joint_nodes_carry_no_velocity() {
         let mut p = planner(spec(), settings, 4);
         p.push(&s, Some(&priors(3)));
         let step = p.window().step(0);
-        (0..7)
-            .map(|j| step.joint_features[j * step.joint_width + 10])
-            .collect()
+        (0..7).map(|j| step.joint_features[j * 12 + 10]).collect()
     };
     let with = velocities(settings());
     assert!(
@@ -427,107 +423,4 @@ fn a_model_file_without_the_joint_velocity_key_was_trained_with_velocities() {
     )
     .to_bytes();
     assert!(!ModelWeights::from_bytes(&off).unwrap().spec.joint_velocity);
-}
-
-/// Largest change of joint features `columns` of `node` between neighbouring configurations of
-/// a sweep of arm 0's joint 6 through the home pose (the hand tilts through pointing down).
-fn largest_step_in_sweep(feature_spec: u32, node: usize, columns: std::ops::Range<usize>) -> f32 {
-    let mut p = planner(
-        ModelSpec {
-            feature_spec,
-            ..spec()
-        },
-        settings(),
-        4,
-    );
-    let mut previous: Option<Vec<f32>> = None;
-    let mut largest = 0.0f32;
-    for k in 0..=60 {
-        let mut s = state(0);
-        s.position_rad[..7].copy_from_slice(&HOME);
-        s.position_rad[5] = 1.271 + 0.01 * k as f64;
-        p.push(&s, None);
-        let step = p.window().step(0);
-        let w = step.joint_width;
-        let row: Vec<f32> = columns
-            .clone()
-            .map(|c| step.joint_features[node * w + c])
-            .collect();
-        if let Some(prev) = &previous {
-            for (a, b) in row.iter().zip(prev) {
-                largest = largest.max((a - b).abs());
-            }
-        }
-        previous = Some(row);
-    }
-    largest
-}
-
-#[test]
-fn the_grasp_orientation_features_are_continuous_where_roll_pitch_yaw_wraps() {
-    let grasp = 7; // arm 0's grasp frame
-    let roll_pitch_yaw = largest_step_in_sweep(1, grasp, 3..6);
-    let axes = [
-        largest_step_in_sweep(2, grasp, 3..6),
-        largest_step_in_sweep(2, grasp, 12..15),
-    ];
-    // The sweep crosses the wrap: feature spec 1's roll jumps by about 2π.
-    assert!(roll_pitch_yaw > 6.0, "{roll_pitch_yaw}");
-    // 0.01 rad per step moves a unit axis by at most 0.01.
-    assert!(axes.iter().all(|&a| a < 0.02), "{axes:?}");
-}
-
-#[test]
-fn feature_spec_2_rows_hold_the_frames_rotation_columns_and_spec_1_rows_are_12_wide() {
-    let s = state(5);
-    let mut p2 = planner(spec(), settings(), 4);
-    p2.push(&s, None);
-    let step = p2.window().step(0);
-    assert_eq!(step.joint_width, 15);
-    for node in 0..JOINT_NODES {
-        let f = &step.joint_features[node * 15..(node + 1) * 15];
-        let (x, y) = (&f[3..6], &f[12..15]);
-        let dot: f32 = x.iter().zip(y).map(|(a, b)| a * b).sum();
-        let norm = |v: &[f32]| v.iter().map(|a| a * a).sum::<f32>().sqrt();
-        assert!((norm(x) - 1.0).abs() < 1e-5 && (norm(y) - 1.0).abs() < 1e-5 && dot.abs() < 1e-5);
-        assert_eq!(f[11], 1.0);
-    }
-    let mut p1 = planner(
-        ModelSpec {
-            feature_spec: 1,
-            ..spec()
-        },
-        settings(),
-        4,
-    );
-    p1.push(&s, None);
-    let old = p1.window().step(0);
-    assert_eq!(old.joint_width, 12);
-    assert_eq!(old.joint_features.len(), JOINT_NODES * 12);
-    // Everything but the orientation is where it was.
-    for node in 0..JOINT_NODES {
-        let (a, b) = (
-            &old.joint_features[node * 12..],
-            &step.joint_features[node * 15..],
-        );
-        assert_eq!(a[..3], b[..3]);
-        assert_eq!(a[6..12], b[6..12]);
-    }
-}
-
-#[test]
-fn a_model_file_with_an_unknown_feature_spec_is_refused_naming_the_key_and_range() {
-    let bytes = ModelWeights::random(spec(), 3).to_bytes();
-    let key = b"\"dgv.feature_spec\":\"2\"";
-    let at = bytes
-        .windows(key.len())
-        .position(|w| w == key)
-        .expect("metadata entry");
-    let mut future = bytes.clone();
-    future[at + key.len() - 2] = b'3';
-    let err = ModelWeights::from_bytes(&future).unwrap_err();
-    assert!(
-        err.to_string().contains("dgv.feature_spec") && err.to_string().contains("1..=2"),
-        "{err}"
-    );
 }

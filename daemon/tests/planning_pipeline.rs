@@ -30,7 +30,6 @@ fn spec() -> ModelSpec {
         local_update: true,
         joint_object_edges: true,
         joint_velocity: true,
-        feature_spec: dgv_daemon::dgv::graph::FEATURE_SPEC_VERSION,
     }
 }
 

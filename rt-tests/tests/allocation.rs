@@ -236,7 +236,6 @@ fn assert_inference_allocates_nothing(architecture: dgv_daemon::dgv::model::Arch
         local_update: true,
         joint_object_edges: true,
         joint_velocity: true,
-        feature_spec: dgv_daemon::dgv::graph::FEATURE_SPEC_VERSION,
     };
     let settings = GraphSettings {
         perturbation_threshold: 0.05,
@@ -244,7 +243,6 @@ fn assert_inference_allocates_nothing(architecture: dgv_daemon::dgv::model::Arch
         local_update: true,
         joint_object_edges: true,
         joint_velocity: true,
-        feature_spec: dgv_daemon::dgv::graph::FEATURE_SPEC_VERSION,
         rebuild_period: 10,
     };
     let mut planner = DgvPlanner::new(ModelWeights::random(spec, 5), 8, 32, settings, robot);
@@ -288,7 +286,6 @@ fn the_planning_pipeline_with_a_model_allocates_nothing_over_10000_cycles() {
         local_update: true,
         joint_object_edges: true,
         joint_velocity: true,
-        feature_spec: dgv_daemon::dgv::graph::FEATURE_SPEC_VERSION,
     };
     let path = dgv_rt_tests::random_model_file(spec, 9, 0.01, "alloc");
     let config = Config::from_toml_str(&format!("[model]\npath = \"{}\"\n", path.display()), None).unwrap();

@@ -74,7 +74,6 @@ fn replaying_a_recorded_episode_twice_gives_byte_identical_increments() {
         local_update: true,
         joint_object_edges: true,
         joint_velocity: true,
-        feature_spec: dgv_daemon::dgv::graph::FEATURE_SPEC_VERSION,
     };
     let model = dgv_rt_tests::random_model_file(spec, 21, 0.01, "determinism");
     let (first, planned) = replay(&recording, &model);

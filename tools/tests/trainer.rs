@@ -33,7 +33,6 @@ fn spec(hidden: usize, modes: usize, horizon: usize) -> ModelSpec {
         local_update: true,
         joint_object_edges: true,
         joint_velocity: true,
-        feature_spec: dgv_daemon::dgv::graph::FEATURE_SPEC_VERSION,
     }
 }
 

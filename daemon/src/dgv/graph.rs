@@ -7,12 +7,8 @@
 //! identity across steps (joint slot, or object id).
 //!
 //! Node features (raw; the network normalizes them with the model's statistics):
-//! - joint (15, feature spec 2): world position `[x y z]` and the frame's x axis (f⁴), arm flag
-//!   f⁵, joint index / 7, sin q, cos q, q̇ — for the grasp node: gripper width / 0.08, 0, 0 — 1
-//!   (bias), then the frame's y axis. The two axes are the orientation without the
-//!   discontinuity of roll-pitch-yaw, whose roll wraps at ±π exactly where a gripper pointing
-//!   down sits. Feature spec 1 (12 wide, models trained before) has `[roll pitch yaw]` in place
-//!   of the x axis and no y axis.
+//! - joint (12): world pose `[x y z roll pitch yaw]` (f⁴), arm flag f⁵, joint index / 7,
+//!   sin q, cos q, q̇ — for the grasp node: gripper width / 0.08, 0, 0 — and 1 (bias).
 //! - object (24): position, quaternion `[qx qy qz qw]`, box f¹, affordances f² (8), target
 //!   f³, alignment α, confidence.
 //!
@@ -31,25 +27,14 @@ use nalgebra::Isometry3;
 use crate::collision::{CollisionModel, ObjectBox};
 use crate::kinematics::{pose_xyz_rpy, Kinematics};
 
-/// The feature layout new models are trained with, stored in model files.
-pub const FEATURE_SPEC_VERSION: u32 = 2;
-/// The feature layouts this build reads (see the module docs).
-pub const FEATURE_SPECS: std::ops::RangeInclusive<u32> = 1..=FEATURE_SPEC_VERSION;
+/// Feature-layout version, stored in model files.
+pub const FEATURE_SPEC_VERSION: u32 = 1;
 /// Joint nodes per arm: link1..link7 and the grasp frame.
 pub const JOINT_NODES_PER_ARM: usize = JOINTS_PER_ARM + 1;
 /// Joint nodes of both arms.
 pub const JOINT_NODES: usize = ARM_COUNT * JOINT_NODES_PER_ARM;
-/// Widest joint node feature row (feature spec 2).
-pub const MAX_JOINT_FEATURES: usize = 15;
-
-/// Joint node feature width of feature spec `feature_spec`.
-pub const fn joint_features(feature_spec: u32) -> usize {
-    if feature_spec == 1 {
-        12
-    } else {
-        MAX_JOINT_FEATURES
-    }
-}
+/// Joint node feature width.
+pub const JOINT_FEATURES: usize = 12;
 /// Object node feature width.
 pub const OBJECT_FEATURES: usize = 24;
 /// δ_v of an object that appeared or vanished.
@@ -88,10 +73,8 @@ pub struct Edge {
 /// One spatial graph.
 #[derive(Debug, Clone)]
 pub struct GraphStep {
-    /// Joint features, `[JOINT_NODES × joint_width]`.
+    /// Joint features, `[JOINT_NODES × JOINT_FEATURES]`.
     pub joint_features: Vec<f32>,
-    /// Joint feature row width ([`joint_features`] of the feature spec).
-    pub joint_width: usize,
     /// Object features, `[max_objects × OBJECT_FEATURES]`; the first `object_count` rows valid.
     pub object_features: Vec<f32>,
     /// Object track ids.
@@ -107,11 +90,10 @@ pub struct GraphStep {
 }
 
 impl GraphStep {
-    fn new(max_objects: usize, joint_width: usize) -> Self {
+    fn new(max_objects: usize) -> Self {
         let n = JOINT_NODES + max_objects;
         Self {
-            joint_features: vec![0.0; JOINT_NODES * joint_width],
-            joint_width,
+            joint_features: vec![0.0; JOINT_NODES * JOINT_FEATURES],
             object_features: vec![0.0; max_objects * OBJECT_FEATURES],
             object_ids: vec![0; max_objects],
             object_count: 0,
@@ -197,8 +179,6 @@ pub struct GraphSettings {
     pub joint_object_edges: bool,
     /// Joint velocities in the joint nodes' features (off: zeroed).
     pub joint_velocity: bool,
-    /// Feature layout (one of [`FEATURE_SPECS`]; a model's own, see the module docs).
-    pub feature_spec: u32,
     /// Steps between full rebuilds when `local_update` is off.
     pub rebuild_period: u64,
 }
@@ -268,15 +248,13 @@ impl GraphWindow {
             }
         }
         Self {
-            steps: (0..window)
-                .map(|_| GraphStep::new(max_objects, joint_features(settings.feature_spec)))
-                .collect(),
+            steps: (0..window).map(|_| GraphStep::new(max_objects)).collect(),
             newest: 0,
             pushed: 0,
             settings,
             nodes: JointNodeMap { frame, capsule },
             boxes: Vec::with_capacity(max_objects),
-            scratch: GraphStep::new(max_objects, joint_features(settings.feature_spec)),
+            scratch: GraphStep::new(max_objects),
         }
     }
 
@@ -341,21 +319,10 @@ impl GraphWindow {
         for node in 0..JOINT_NODES {
             let arm = node / JOINT_NODES_PER_ARM;
             let j = node % JOINT_NODES_PER_ARM;
-            let frame = &frames[self.nodes.frame[node]];
-            let width = next.joint_width;
-            let f = &mut next.joint_features[node * width..(node + 1) * width];
-            if width == MAX_JOINT_FEATURES {
-                let r = frame.rotation.to_rotation_matrix();
-                let t = frame.translation.vector;
-                for i in 0..3 {
-                    f[i] = t[i] as f32;
-                    f[3 + i] = r[(i, 0)] as f32;
-                    f[12 + i] = r[(i, 1)] as f32;
-                }
-            } else {
-                for (slot, v) in f.iter_mut().zip(pose_xyz_rpy(frame)) {
-                    *slot = v as f32;
-                }
+            let pose = pose_xyz_rpy(&frames[self.nodes.frame[node]]);
+            let f = &mut next.joint_features[node * JOINT_FEATURES..(node + 1) * JOINT_FEATURES];
+            for (slot, v) in f.iter_mut().zip(pose) {
+                *slot = v as f32;
             }
             f[6] = arm as f32;
             f[7] = j as f32 / JOINTS_PER_ARM as f32;

@@ -4,15 +4,13 @@
 //! ([`linalg`]). [`DgvPlanner`] is the stage the pipeline calls: one step in, ΔΠ out.
 //!
 //! ```
-//! use dgv_daemon::dgv::{model::{Architecture, ModelSpec, ModelWeights}, DgvPlanner, graph::{self, GraphSettings}};
+//! use dgv_daemon::dgv::{model::{Architecture, ModelSpec, ModelWeights}, DgvPlanner, graph::GraphSettings};
 //! use dgv_daemon::robot::RobotModel;
 //! let robot = RobotModel::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/robots/dual_panda.urdf").as_ref(), 16).unwrap();
 //! let spec = ModelSpec { architecture: Architecture::Dgv, hidden: 16, layers: 2, window: 4, modes: 3, horizon: 4, decoder_hidden: 32,
-//!                        temporal: true, local_update: true, joint_object_edges: true, joint_velocity: true,
-//!                        feature_spec: graph::FEATURE_SPEC_VERSION };
+//!                        temporal: true, local_update: true, joint_object_edges: true, joint_velocity: true };
 //! let settings = GraphSettings { perturbation_threshold: 0.05, operating_distance_m: 0.25,
-//!                                local_update: true, joint_object_edges: true, joint_velocity: true, rebuild_period: 10,
-//!                                feature_spec: graph::FEATURE_SPEC_VERSION };
+//!                                local_update: true, joint_object_edges: true, joint_velocity: true, rebuild_period: 10 };
 //! let mut planner = DgvPlanner::new(ModelWeights::random(spec, 1), 4, 16, settings, robot);
 //! let mut state = dgv_ipc::JointState::zeroed();
 //! state.position_rad = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785, 0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785];
@@ -89,7 +87,6 @@ pub fn graph_settings(config: &Config) -> GraphSettings {
         joint_object_edges: config.model.joint_object_edges,
         joint_velocity: config.model.joint_velocity,
         rebuild_period: config.graph.rebuild_period,
-        feature_spec: graph::FEATURE_SPEC_VERSION,
     }
 }
 
@@ -114,9 +111,7 @@ pub struct DgvPlanner {
 }
 
 impl DgvPlanner {
-    /// A planner for a window of `window` steps and up to `max_objects` objects. The graph
-    /// stage builds the features in the layout the model was trained on, whatever
-    /// `settings.feature_spec` says.
+    /// A planner for a window of `window` steps and up to `max_objects` objects.
     pub fn new(
         weights: ModelWeights,
         window: usize,
@@ -124,10 +119,6 @@ impl DgvPlanner {
         settings: GraphSettings,
         robot: RobotModel,
     ) -> Self {
-        let settings = GraphSettings {
-            feature_spec: weights.spec.feature_spec,
-            ..settings
-        };
         Self {
             graph: GraphStage::new(window, max_objects, settings, robot),
             network: DgvNetwork::new(weights, window, max_objects),

@@ -17,7 +17,7 @@ use std::collections::{BTreeMap, HashMap};
 use std::fmt;
 use std::path::Path;
 
-use super::graph::{joint_features, FEATURE_SPECS, JOINT_NODES, OBJECT_FEATURES};
+use super::graph::{FEATURE_SPEC_VERSION, JOINT_FEATURES, JOINT_NODES, OBJECT_FEATURES};
 
 /// Per-step action dimensions: 14 joint increments + 2 gripper commands.
 pub const ACTION_DIMS: usize = 16;
@@ -74,9 +74,6 @@ pub struct ModelSpec {
     /// Joint velocities in the joint nodes' features (off: zeroed). Files without the key
     /// were trained with them.
     pub joint_velocity: bool,
-    /// The joint features' layout (one of [`FEATURE_SPECS`]: 1 orientation as roll-pitch-yaw,
-    /// 2 as two rotation-matrix columns; see [`super::graph`]).
-    pub feature_spec: u32,
 }
 
 impl ModelSpec {
@@ -89,14 +86,9 @@ impl ModelSpec {
         }
     }
 
-    /// Joint node feature width.
-    pub fn joint_features(&self) -> usize {
-        joint_features(self.feature_spec)
-    }
-
     /// Width of the MLP-BC baseline's flattened input.
     pub fn mlp_input(&self) -> usize {
-        JOINT_NODES * self.joint_features() + MLP_OBJECT_SLOTS * OBJECT_FEATURES + PROPRIO_DIMS
+        JOINT_NODES * JOINT_FEATURES + MLP_OBJECT_SLOTS * OBJECT_FEATURES + PROPRIO_DIMS
     }
 
     /// Flattened action chunk length H · 16.
@@ -120,7 +112,7 @@ impl ModelSpec {
             t.push(("mlp.hidden.bias".into(), vec![d]));
         } else {
             t.extend([
-                ("encoder.joint.weight".into(), vec![d, self.joint_features()]),
+                ("encoder.joint.weight".into(), vec![d, JOINT_FEATURES]),
                 ("encoder.joint.bias".into(), vec![d]),
                 ("encoder.object.weight".into(), vec![d, OBJECT_FEATURES]),
                 ("encoder.object.bias".into(), vec![d]),
@@ -155,7 +147,7 @@ impl ModelSpec {
         t.push(("refine.output.weight".into(), vec![a, h]));
         t.push(("refine.output.bias".into(), vec![a]));
         for (group, n) in [
-            ("joint", self.joint_features()),
+            ("joint", JOINT_FEATURES),
             ("object", OBJECT_FEATURES),
             ("action", ACTION_DIMS),
         ] {
@@ -170,7 +162,7 @@ impl ModelSpec {
         let mut put = |k: &str, v: String| {
             m.insert(format!("dgv.{k}"), v);
         };
-        put("feature_spec", self.feature_spec.to_string());
+        put("feature_spec", FEATURE_SPEC_VERSION.to_string());
         put("architecture", self.architecture.as_str().to_string());
         put("hidden", self.hidden.to_string());
         put("layers", self.layers.to_string());
@@ -212,11 +204,13 @@ impl ModelSpec {
                 problem: "must be true or false".into(),
             })
         };
-        let feature_spec = number(
-            "feature_spec",
-            *FEATURE_SPECS.start() as usize,
-            *FEATURE_SPECS.end() as usize,
-        )? as u32;
+        let spec = number("feature_spec", 0, u32::MAX as usize)?;
+        if spec != FEATURE_SPEC_VERSION as usize {
+            return Err(ModelError::Metadata {
+                key: "dgv.feature_spec".into(),
+                problem: format!("= {spec}, this build reads feature spec {FEATURE_SPEC_VERSION}"),
+            });
+        }
         let architecture = match get("architecture")?.as_str() {
             "dgv" => Architecture::Dgv,
             "mlp_bc" => Architecture::MlpBc,
@@ -242,7 +236,6 @@ impl ModelSpec {
                 None => true,
                 Some(_) => flag("joint_velocity")?,
             },
-            feature_spec,
         })
     }
 }

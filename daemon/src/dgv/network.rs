@@ -13,7 +13,7 @@
 #![allow(clippy::needless_range_loop)]
 
 use super::graph::{
-    EdgeKind, GraphStep, GraphWindow, EDGE_KINDS, JOINT_NODES, JOINT_NODES_PER_ARM, MAX_JOINT_FEATURES,
+    EdgeKind, GraphStep, GraphWindow, EDGE_KINDS, JOINT_FEATURES, JOINT_NODES, JOINT_NODES_PER_ARM,
     OBJECT_FEATURES,
 };
 use super::linalg::{relu, softmax, Dense};
@@ -242,7 +242,7 @@ impl DgvNetwork {
             caches: vec![cache; window],
             lag_key,
             lag_value,
-            normalized: vec![0.0; (n * OBJECT_FEATURES.max(MAX_JOINT_FEATURES)).max(spec.mlp_input())],
+            normalized: vec![0.0; (n * OBJECT_FEATURES.max(JOINT_FEATURES)).max(spec.mlp_input())],
             h: vec![0.0; n * d],
             next: vec![0.0; n * d],
             messages: vec![0.0; (EDGE_KINDS + 1) * n * d],
@@ -298,9 +298,8 @@ impl DgvNetwork {
         let n = step.node_count();
         // Normalized features → type-specific encoders → ReLU: layer-0 embeddings in `h`.
         let (jm, js) = (&self.p.joint_norm.0, &self.p.joint_norm.1);
-        let width = step.joint_width;
         for (i, (x, y)) in self.normalized.iter_mut().zip(&step.joint_features).enumerate() {
-            let f = i % width;
+            let f = i % JOINT_FEATURES;
             *x = (y - jm[f]) / js[f];
         }
         g.joint_encoder
@@ -604,11 +603,10 @@ pub fn mlp_input(
     proprio: &[f32; PROPRIO_DIMS],
     x: &mut [f32],
 ) {
-    let width = step.joint_width;
-    let (joints, rest) = x.split_at_mut(JOINT_NODES * width);
+    let (joints, rest) = x.split_at_mut(JOINT_NODES * JOINT_FEATURES);
     let (objects, tail) = rest.split_at_mut(MLP_OBJECT_SLOTS * OBJECT_FEATURES);
     for (i, (x, y)) in joints.iter_mut().zip(&step.joint_features).enumerate() {
-        let f = i % width;
+        let f = i % JOINT_FEATURES;
         *x = (y - joint_norm.0[f]) / joint_norm.1[f];
     }
     objects.fill(0.0);

@@ -68,7 +68,6 @@ fn measure(window: usize, objects: usize, ticks: usize, hidden: usize, increment
         local_update: true,
         joint_object_edges: true,
         joint_velocity: true,
-        feature_spec: dgv_daemon::dgv::graph::FEATURE_SPEC_VERSION,
     };
     let settings = GraphSettings {
         perturbation_threshold: 0.05,
@@ -76,7 +75,6 @@ fn measure(window: usize, objects: usize, ticks: usize, hidden: usize, increment
         local_update: true,
         joint_object_edges: true,
         joint_velocity: true,
-        feature_spec: dgv_daemon::dgv::graph::FEATURE_SPEC_VERSION,
         rebuild_period: 10,
     };
     let robot = RobotModel::load(URDF.as_ref(), 64).expect("URDF");

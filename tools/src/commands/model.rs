@@ -121,7 +121,6 @@ fn model(action: ModelAction) -> Result<(), Error> {
                 local_update: true,
                 joint_object_edges: true,
                 joint_velocity: true,
-                feature_spec: dgv_daemon::dgv::graph::FEATURE_SPEC_VERSION,
             };
             let mut w = ModelWeights::random(spec, seed);
             w.get_mut("norm.action.std").fill(action_std);

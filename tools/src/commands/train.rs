@@ -117,7 +117,6 @@ fn train(args: &Args) -> Result<(), Error> {
         local_update: true,
         joint_object_edges: true,
         joint_velocity: !args.no_joint_velocity,
-        feature_spec: dgv_daemon::dgv::graph::FEATURE_SPEC_VERSION,
     });
     let options = TrainOptions {
         data: args.data.clone(),

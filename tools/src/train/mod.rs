@@ -25,7 +25,6 @@ use std::time::Instant;
 use candle_core::{DType, Device, Tensor};
 use candle_nn::{AdamW, Optimizer, ParamsAdamW};
 use dgv_daemon::config::Config;
-use dgv_daemon::dgv::graph::GraphSettings;
 use dgv_daemon::dgv::graph_settings;
 use dgv_daemon::dgv::model::{ModelSpec, ModelWeights};
 use dgv_daemon::robot::RobotModel;
@@ -209,10 +208,7 @@ pub fn load_episodes(
     include_failures: bool,
 ) -> Result<Vec<Episode>, TrainError> {
     let config = config_for_spec(config, spec);
-    let settings = GraphSettings {
-        feature_spec: spec.feature_spec,
-        ..graph_settings(&config)
-    };
+    let settings = graph_settings(&config);
     let mut episodes = Vec::new();
     for path in episode_files(data)? {
         let robot = RobotModel::load(&config.robot.urdf, config.graph.max_objects)

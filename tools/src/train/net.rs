@@ -17,7 +17,7 @@ use std::collections::BTreeMap;
 
 use candle_core::{DType, Device, Result, Tensor, Var, D};
 use dgv_daemon::dgv::graph::{
-    GraphStep, EDGE_KINDS, JOINT_NODES, JOINT_NODES_PER_ARM, MAX_JOINT_FEATURES, OBJECT_FEATURES,
+    GraphStep, EDGE_KINDS, JOINT_FEATURES, JOINT_NODES, JOINT_NODES_PER_ARM, OBJECT_FEATURES,
 };
 use dgv_daemon::dgv::model::{Architecture, ModelSpec, ModelWeights, ACTION_DIMS, PROPRIO_DIMS};
 use dgv_daemon::dgv::network::{mlp_input, GAT_NEGATIVE_SLOPE};
@@ -58,11 +58,7 @@ fn mean_std(sums: &[f64], squares: &[f64], n: f64) -> (Vec<f32>, Vec<f32>) {
 impl Normalization {
     /// Statistics over every node and every label of `episodes`.
     pub fn fit(episodes: &[&Episode], horizon: usize) -> Self {
-        let width = episodes
-            .first()
-            .and_then(|e| e.steps.first())
-            .map_or(MAX_JOINT_FEATURES, |s| s.joint_width);
-        let mut js = [vec![0.0f64; width], vec![0.0f64; width]];
+        let mut js = [vec![0.0f64; JOINT_FEATURES], vec![0.0f64; JOINT_FEATURES]];
         let mut os = [vec![0.0f64; OBJECT_FEATURES], vec![0.0f64; OBJECT_FEATURES]];
         let mut acts = [vec![0.0f64; ACTION_DIMS], vec![0.0f64; ACTION_DIMS]];
         let (mut nj, mut no, mut na) = (0.0, 0.0, 0.0);
@@ -70,8 +66,8 @@ impl Normalization {
         for e in episodes {
             for (t, step) in e.steps.iter().enumerate() {
                 for (i, &x) in step.joint_features.iter().enumerate() {
-                    js[0][i % width] += x as f64;
-                    js[1][i % width] += (x as f64).powi(2);
+                    js[0][i % JOINT_FEATURES] += x as f64;
+                    js[1][i % JOINT_FEATURES] += (x as f64).powi(2);
                 }
                 nj += JOINT_NODES as f64;
                 for (i, &x) in step.object_features[..step.object_count * OBJECT_FEATURES]
@@ -193,13 +189,12 @@ impl Batch {
             }
         };
 
-        let width = norm.joint.0.len();
-        let mut joint_x = Vec::with_capacity(s * JOINT_NODES * width);
+        let mut joint_x = Vec::with_capacity(s * JOINT_NODES * JOINT_FEATURES);
         let mut object_x = Vec::with_capacity(objects * OBJECT_FEATURES);
         let mut object_step = Vec::with_capacity(objects);
         for (t, st) in steps.iter().enumerate() {
             for (i, &y) in st.joint_features.iter().enumerate() {
-                let f = i % width;
+                let f = i % JOINT_FEATURES;
                 joint_x.push((y - norm.joint.0[f]) / norm.joint.1[f]);
             }
             for (i, &y) in st.object_features[..st.object_count * OBJECT_FEATURES]
@@ -324,7 +319,7 @@ impl Batch {
         Ok(Self {
             samples: s,
             nodes: n,
-            joint_x: f(joint_x, &[s * JOINT_NODES, width])?,
+            joint_x: f(joint_x, &[s * JOINT_NODES, JOINT_FEATURES])?,
             object_x: f(object_x, &[objects, OBJECT_FEATURES])?,
             object_count: objects,
             gat_groups: groups,
