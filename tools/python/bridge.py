@@ -26,15 +26,12 @@ import numpy as np
 import dgv_ipc
 from dgv_sim import env as simenv
 from dgv_sim.driver import TrajectoryDriver, chunk_towards, expert_step, local_message
-from dgv_sim.expert import HandoverExpert, LiftExpert, LiftStateExpert, PegInHoleExpert, TransportExpert, eef_pos
+from dgv_sim.expert import HandoverExpert, LiftExpert, PegInHoleExpert, TransportExpert, eef_pos
 from dgv_sim.perception import PerceptionEmulator, PerceptionSettings
 from dgv_sim.perturb import ObstacleEvents, displace_target, target_joint
 
 EXPERTS = {"TwoArmLift": LiftExpert, "TwoArmHandover": HandoverExpert, "TwoArmPegInHole": PegInHoleExpert,
            "TwoArmTransport": TransportExpert}
-# The experts as functions of the current state alone (where they differ): DAgger's labellers,
-# and the demonstrators with `state_expert`.
-STATE_EXPERTS = dict(EXPERTS, TwoArmLift=LiftStateExpert)
 # Steps of the ΔΠ chunk an expert proposes (0.4 s at 20 Hz; dgvd executes the first ones).
 PROPOSAL_HORIZON = 8
 # ActionProposal.source_id of the scripted experts.
@@ -165,13 +162,13 @@ SAFETY_REASONS = ("position_limit", "velocity_limit", "acceleration_limit", "jer
 
 
 def episode_args(task, layout, driver, perturb=False, obstacle=False, max_steps=None, noise_m=0.005,
-                 label_with_expert=False, mix=0.0, increment_timeout_s=0.5, trace=False, state_expert=False):
+                 label_with_expert=False, mix=0.0, increment_timeout_s=0.5, trace=False):
     """The settings `run_episode` reads (what this script's command line gives it), for tools
     that run episodes in their own process (benchmark.py, record_demos.py)."""
     return types.SimpleNamespace(task=task, layout=layout, driver=driver, perturb=perturb, obstacle=obstacle,
                                  max_steps=max_steps or simenv.DEFAULT_MAX_STEPS[task], noise_m=noise_m,
                                  label_with_expert=label_with_expert, mix=mix, increment_timeout_s=increment_timeout_s,
-                                 trace=trace, state_expert=state_expert)
+                                 trace=trace)
 
 
 def run_episode(args, ports, episode, seed):
@@ -184,12 +181,11 @@ def run_episode(args, ports, episode, seed):
     # Its own generator: episodes without the obstacle draw what they drew before it existed.
     obstacle = ObstacleEvents(env, args.task, np.random.default_rng([seed, 1])) if with_obstacle else None
     perception = PerceptionEmulator(env, args.task, PerceptionSettings(position_noise_m=args.noise_m), seed=seed)
-    experts = STATE_EXPERTS if getattr(args, "state_expert", False) else EXPERTS
-    expert = experts[args.task](env) if args.driver == "expert" else None
+    expert = EXPERTS[args.task](env) if args.driver == "expert" else None
     # DAgger labelling: a shadow expert follows the states dgvd drives the arms into; its ΔΠ
     # step is what gets published as the applied action (the training label). With `mix` > 0
     # its chunk is executed instead on that fraction of the steps (β-mixture).
-    labeller = STATE_EXPERTS[args.task](env) if getattr(args, "label_with_expert", False) else None
+    labeller = EXPERTS[args.task](env) if getattr(args, "label_with_expert", False) else None
     mix = getattr(args, "mix", 0.0)
     perturb_at = int(rng.integers(15, 35)) if args.perturb else -1
     task_id = seed + 1

@@ -46,8 +46,6 @@ def main():
     p.add_argument("--obstacle", action="store_true", help="an obstacle appears on the table mid-episode, then goes")
     p.add_argument("--model", help="DAgger: dgvd drives with this model, the expert labels")
     p.add_argument("--mix", type=float, default=0.5, help="DAgger: fraction of steps the expert executes")
-    p.add_argument("--state-expert", action="store_true",
-                   help="demonstrate with the expert as a function of the current state alone (DAgger's labeller)")
     p.add_argument("--trace", action="store_true",
                    help="DAgger: also write trace_<seed>.json, each step's executed step beside the expert's label")
     args = p.parse_args()
@@ -92,7 +90,7 @@ def main():
         episode = bridge.episode_args(args.task, args.layout, "dgvd" if args.model else "expert",
                                       perturb=not args.no_perturb and args.task in PERTURBED_TASKS,
                                       obstacle=args.obstacle, label_with_expert=bool(args.model), mix=args.mix,
-                                      trace=args.trace, state_expert=args.state_expert)
+                                      trace=args.trace)
         try:
             result, failure = bridge.run_episode(episode, ports, 0, seed), None
         except Exception as e:  # noqa: BLE001 — reported per episode, the run goes on

@@ -178,53 +178,6 @@ class LiftExpert:
         return inside_joint_limits(env, q_target), np.array(grip)
 
 
-class LiftStateExpert(LiftExpert):
-    """TwoArmLift's expert as a function of the current state alone: each arm's phase is read
-    from where its hand is and whether it holds its handle, never remembered. This is the
-    labeller for states the expert did not drive into (DAgger): `LiftExpert` ends its phases on
-    time-outs too, so on a learner's path it labelled "close the gripper" 25 cm above a handle
-    and "go back up" with the fingers already around it."""
-
-    # The hand is at its handle (what LiftExpert's descent ends on: within this of the point
-    # 5 mm below the handle).
-    AT_HANDLE_M = 0.008
-    # Close enough horizontally to descend (LiftExpert's approach ends within 1 cm).
-    ABOVE_HANDLE_M = 0.01
-    # Lift speed (m per control step, LiftExpert's).
-    RISE_M = 0.01
-
-    def held(self):
-        env = self.env
-        return [bool(env._check_grasp(gripper=env.robots[i].gripper, object_geoms=geoms))
-                for i, geoms in enumerate((env.pot.handle0_geoms, env.pot.handle1_geoms))]
-
-    def act(self):
-        env = self.env
-        q = simenv.joint_positions(env)
-        handles = self.handles()
-        held = self.held()
-        q_target, grip, phases = q.copy(), [0.0, 0.0], []
-        for i in range(2):
-            hand, handle = eef_pos(env, i), handles[i]
-            below_handle = handle + np.array([0, 0, -0.005])
-            mat = self.grasp_orientation(i, handle)
-            if all(held):
-                phase, target, mat, grip[i] = "lift", hand + np.array([0, 0, self.RISE_M]), eef_mat(env, i), 1.0
-            elif held[i] or np.linalg.norm(hand - below_handle) < self.AT_HANDLE_M:
-                # Close on the handle and wait there for the other hand.
-                phase, target, mat, grip[i] = "grasp", hand, eef_mat(env, i), 1.0
-            elif (np.linalg.norm(hand[:2] - handle[:2]) < self.ABOVE_HANDLE_M
-                  and hand[2] - handle[2] < self.APPROACH_HEIGHT + self.ABOVE_HANDLE_M):
-                phase, target = "descend", below_handle
-            else:
-                phase, target = "approach", handle + np.array([0, 0, self.APPROACH_HEIGHT])
-            dq, _ = ik_step(env, i, target, mat)
-            q_target[7 * i: 7 * i + 7] += dq
-            phases.append(phase)
-        self.phase = "/".join(phases)
-        return inside_joint_limits(env, q_target), np.array(grip)
-
-
 class HandoverExpert:
     """TwoArmHandover: arm 0 picks the hammer up by the handle, at the end nearer to itself,
     carries it to a point between the arms while turning it so the handle points at arm 1,
