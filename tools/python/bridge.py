@@ -243,15 +243,16 @@ def run_episode(args, ports, episode, seed):
                 driver.accept(inc["start"], inc["increments"], inc["velocities"], inc["period_ns"] * 1e-9)
                 gripper = inc["gripper"]
             driver.step(gripper)
-            if label is not None and getattr(args, "trace", False):
-                stats.setdefault("trace", []).append(trace_row(env, args.task, step, labeller, start, label, driver, gripper))
             if label is not None:
                 ports.publish_applied(joint_sequence, start[0], label[0][0], label[1], task_id)
             else:
                 ports.publish_applied(joint_sequence, start[0], driver.commanded[0] - start[0], gripper, task_id)
             ports.drain_diagnostics()
-        for stage, now in simenv.task_stages(env, args.task).items():
+        stages_now = simenv.task_stages(env, args.task)
+        for stage, now in stages_now.items():
             stages[stage] = stages.get(stage, False) or bool(now)
+        if label is not None and getattr(args, "trace", False):
+            stats.setdefault("trace", []).append(trace_row(env, step, labeller, start, label, driver, gripper, stages_now))
         stats["steps"] = step + 1
         stats["step_ms"].append((time.monotonic() - t_step) * 1e3)
         if env._check_success():
@@ -281,22 +282,23 @@ def run_episode(args, ports, episode, seed):
     return stats
 
 
-def trace_row(env, task, step, labeller, start, label, driver, gripper):
+def trace_row(env, step, labeller, start, label, driver, gripper, stages_now):
     """One step of the learner on its own path beside the shadow expert's label (DAgger's
     diagnostic): the expert's phase, each arm's executed ΔΠ step against the label's (norms,
-    cosine), both gripper commands, and (Lift) each hand's distance to its handle."""
+    cosine), both gripper commands, the task's stages now, and (Lift) each hand's offset from
+    its handle."""
     executed = driver.commanded[0] - start[0]
     labelled = np.asarray(label[0][0])
     row = dict(step=step, phase=getattr(labeller, "phase", None), gripper=[float(g) for g in gripper],
-               label_gripper=[float(g) for g in label[1]], arms=[])
+               label_gripper=[float(g) for g in label[1]], arms=[],
+               stages={k: bool(v) for k, v in stages_now.items()})
     for arm in range(2):
         e, l = executed[7 * arm:7 * arm + 7], labelled[7 * arm:7 * arm + 7]
         ne, nl = float(np.linalg.norm(e)), float(np.linalg.norm(l))
         row["arms"].append(dict(step_rad=ne, label_rad=nl, cosine=float(e @ l / (ne * nl)) if ne * nl > 0 else None))
-    if task == "TwoArmLift":
-        handles = [env._handle0_xpos, env._handle1_xpos]
-        row["hand_to_handle_m"] = [[float(v) for v in eef_pos(env, i) - np.asarray(handles[i])] for i in range(2)]
-    row["stages"] = {k: bool(v) for k, v in simenv.task_stages(env, task).items()}
+    if isinstance(labeller, LiftExpert):
+        row["hand_to_handle_m"] = [[float(v) for v in eef_pos(env, i) - handle]
+                                   for i, handle in enumerate(labeller.handles())]
     return row
 
 

@@ -95,9 +95,9 @@ def main():
             result, failure = bridge.run_episode(episode, ports, 0, seed), None
         except Exception as e:  # noqa: BLE001 — reported per episode, the run goes on
             result, failure = None, repr(e)
-        if result is not None and "trace" in result:
-            (out / f"trace_{seed:05d}.json").write_text(json.dumps(result.pop("trace")))
         if result is not None:
+            if "trace" in result:
+                (out / f"trace_{seed:05d}.json").write_text(json.dumps(result.pop("trace")))
             outcome.write_text(json.dumps({"seed": str(seed), "success": str(result["success"]).lower(), "steps": str(result["steps"]),
                                            "perturbation_m": str(result["perturbation_m"]),
                                            "obstacle": json.dumps(result.get("obstacle"))}))
