@@ -416,7 +416,8 @@ pub struct CollisionModel {
     world: Vec<Capsule>,
     /// Bounding sphere (centre, radius) of each world capsule in the last query.
     world_spheres: Vec<(Vector, f64)>,
-    /// Capsule × object signed distances of the last query (row-major by capsule).
+    /// Capsule × object signed distances of the last query that filled the table (row-major
+    /// by capsule).
     link_object_m: Vec<f64>,
     max_objects: usize,
     /// Per arm: the frame and chain position of its hand capsule (`*_hand`), if it has one.
@@ -429,6 +430,54 @@ pub struct CollisionModel {
     /// [`object_distances`](CollisionModel::object_distances)).
     queries: u64,
     boxes: CapsuleBoxQuery,
+    /// Each pair's distance in the last full query of every class ([`PairIndex`] order), or
+    /// infinity for a pair that counted for no class there.
+    pair_distance_m: Vec<f64>,
+    /// Whether `pair_distance_m` is that of the last query.
+    pair_distances_current: bool,
+    /// The pairs [`keep_pairs_within`](CollisionModel::keep_pairs_within) kept.
+    kept: KeptPairs,
+    /// Whether the queries compute only `kept`.
+    culling: bool,
+    /// World pose and shape of each object in the current query.
+    object_world: Vec<(Pose, Cuboid)>,
+}
+
+/// Where a pair's distance sits in [`CollisionModel::pair_distance_m`]: self pairs, inter-arm
+/// pairs, self pairs with fixed shapes, inter-arm pairs with fixed shapes, then capsule ×
+/// object (row-major by capsule).
+#[derive(Debug, Clone, Copy)]
+struct PairIndex {
+    inter_arm: usize,
+    self_fixed: usize,
+    inter_arm_fixed: usize,
+    object: usize,
+    end: usize,
+}
+
+impl PairIndex {
+    fn of(model_sizes: (usize, usize, usize, usize), capsules: usize, max_objects: usize) -> Self {
+        let (s, i, sf, isf) = model_sizes;
+        Self {
+            inter_arm: s,
+            self_fixed: s + i,
+            inter_arm_fixed: s + i + sf,
+            object: s + i + sf + isf,
+            end: s + i + sf + isf + capsules * max_objects,
+        }
+    }
+}
+
+/// The pairs a sequence of queries still computes (see [`CollisionModel::keep_pairs_within`]),
+/// each list with room for every pair of its kind.
+#[derive(Debug, Clone, Default)]
+struct KeptPairs {
+    self_pairs: Vec<(usize, usize)>,
+    inter_arm_pairs: Vec<(usize, usize)>,
+    self_fixed_pairs: Vec<(usize, usize)>,
+    inter_arm_fixed_pairs: Vec<(usize, usize)>,
+    /// (capsule, object).
+    object_pairs: Vec<(usize, usize)>,
 }
 
 /// The gap between two bounding spheres `(centre, radius)`: a lower bound of the distance
@@ -586,7 +635,29 @@ impl CollisionModel {
                 })
             })
             .collect();
+        let index = PairIndex::of(
+            (
+                self_pairs.len(),
+                inter_arm_pairs.len(),
+                self_fixed_pairs.len(),
+                inter_arm_fixed_pairs.len(),
+            ),
+            capsules.len(),
+            max_objects,
+        );
+        let kept = KeptPairs {
+            self_pairs: Vec::with_capacity(self_pairs.len()),
+            inter_arm_pairs: Vec::with_capacity(inter_arm_pairs.len()),
+            self_fixed_pairs: Vec::with_capacity(self_fixed_pairs.len()),
+            inter_arm_fixed_pairs: Vec::with_capacity(inter_arm_fixed_pairs.len()),
+            object_pairs: Vec::with_capacity(capsules.len() * max_objects),
+        };
         Ok(Self {
+            pair_distance_m: vec![f64::INFINITY; index.end],
+            pair_distances_current: false,
+            kept,
+            culling: false,
+            object_world: vec![(Pose::IDENTITY, Cuboid::new(Vector::ZERO)); max_objects],
             link_object_m: vec![f64::INFINITY; capsules.len() * max_objects],
             capsules,
             self_pairs,
@@ -749,9 +820,41 @@ impl CollisionModel {
             object_m: f64::INFINITY,
             object_pair: (0, 0),
         };
-        let exact_within_m = self.exact_within_m;
-        let spheres = &self.world_spheres;
-        let capsule_distance = |world: &[Capsule], (i, j): (usize, usize)| {
+        // A full query records each pair's distance: what `keep_pairs_within` culls from.
+        let record = !self.culling && classes == Classes::ALL;
+        let index = self.pair_index();
+        for (world, fixed) in self.fixed_shape_world.iter_mut().zip(&self.fixed_shapes) {
+            *world = pose_to_parry(&(frames[fixed.frame] * fixed.pose));
+        }
+        let Self {
+            world,
+            world_spheres: spheres,
+            kept,
+            culling,
+            pair_distance_m: recorded,
+            boxes,
+            fixed_shapes,
+            fixed_shape_world,
+            exact_within_m,
+            ..
+        } = self;
+        let exact_within_m = *exact_within_m;
+        let (self_pairs, inter_arm_pairs, self_fixed_pairs, inter_arm_fixed_pairs) = if *culling {
+            (
+                &kept.self_pairs[..],
+                &kept.inter_arm_pairs[..],
+                &kept.self_fixed_pairs[..],
+                &kept.inter_arm_fixed_pairs[..],
+            )
+        } else {
+            (
+                &self.self_pairs[..],
+                &self.inter_arm_pairs[..],
+                &self.self_fixed_pairs[..],
+                &self.inter_arm_fixed_pairs[..],
+            )
+        };
+        let capsule_distance = |(i, j): (usize, usize)| {
             let lower_bound = sphere_gap_m(spheres[i], spheres[j]);
             if lower_bound > exact_within_m {
                 return lower_bound;
@@ -760,66 +863,175 @@ impl CollisionModel {
                 - world[i].radius
                 - world[j].radius
         };
-        let self_pairs: &[(usize, usize)] = if classes.self_m { &self.self_pairs } else { &[] };
-        let inter_arm_pairs: &[(usize, usize)] = if classes.inter_arm_m {
-            &self.inter_arm_pairs
-        } else {
-            &[]
-        };
-        for &pair in self_pairs {
-            let d = capsule_distance(&self.world, pair);
-            if d < out.self_m {
-                (out.self_m, out.self_pair) = (d, pair);
+        let capsule_classes = [
+            (classes.self_m, self_pairs, 0, &mut out.self_m, &mut out.self_pair),
+            (
+                classes.inter_arm_m,
+                inter_arm_pairs,
+                index.inter_arm,
+                &mut out.inter_arm_m,
+                &mut out.inter_arm_pair,
+            ),
+        ];
+        for (wanted, pairs, offset, distance, closest) in capsule_classes {
+            if !wanted {
+                continue;
+            }
+            for (k, &pair) in pairs.iter().enumerate() {
+                let d = capsule_distance(pair);
+                if record {
+                    recorded[offset + k] = d;
+                }
+                if d < *distance {
+                    (*distance, *closest) = (d, pair);
+                }
             }
         }
-        for &pair in inter_arm_pairs {
-            let d = capsule_distance(&self.world, pair);
-            if d < out.inter_arm_m {
-                (out.inter_arm_m, out.inter_arm_pair) = (d, pair);
-            }
-        }
-        for (world, fixed) in self.fixed_shape_world.iter_mut().zip(&self.fixed_shapes) {
-            *world = pose_to_parry(&(frames[fixed.frame] * fixed.pose));
-        }
-        let fixed_from = self.capsules.len();
-        for (wanted, pairs, distance, pair) in [
+        let fixed_from = world.len();
+        let fixed_classes = [
             (
                 classes.self_m,
-                &self.self_fixed_pairs,
+                self_fixed_pairs,
+                index.self_fixed,
                 &mut out.self_m,
                 &mut out.self_pair,
             ),
             (
                 classes.inter_arm_m,
-                &self.inter_arm_fixed_pairs,
+                inter_arm_fixed_pairs,
+                index.inter_arm_fixed,
                 &mut out.inter_arm_m,
                 &mut out.inter_arm_pair,
             ),
-        ] {
+        ];
+        for (wanted, pairs, offset, distance, closest) in fixed_classes {
             if !wanted {
                 continue;
             }
-            for &(c, b) in pairs.iter() {
-                let (capsule, sphere) = (&self.world[c], self.world_spheres[c]);
-                let pose = &self.fixed_shape_world[b];
-                let within = self.exact_within_m;
-                let d = match &self.fixed_shapes[b].geometry {
-                    FixedGeometry::Cuboid(s) => self
-                        .boxes
-                        .bounded_box_distance_m(capsule, sphere, pose, s, within, true),
-                    FixedGeometry::Cylinder(s) => self
-                        .boxes
-                        .bounded_cylinder_distance_m(capsule, sphere, pose, s, within),
+            for (k, &(c, b)) in pairs.iter().enumerate() {
+                let (capsule, sphere) = (&world[c], spheres[c]);
+                let pose = &fixed_shape_world[b];
+                let d = match &fixed_shapes[b].geometry {
+                    FixedGeometry::Cuboid(s) => {
+                        boxes.bounded_box_distance_m(capsule, sphere, pose, s, exact_within_m, true)
+                    }
+                    FixedGeometry::Cylinder(s) => {
+                        boxes.bounded_cylinder_distance_m(capsule, sphere, pose, s, exact_within_m)
+                    }
                 };
+                if record {
+                    recorded[offset + k] = d;
+                }
                 if d < *distance {
-                    (*distance, *pair) = (d, (c, fixed_from + b));
+                    (*distance, *closest) = (d, (c, fixed_from + b));
                 }
             }
         }
         if classes.object_m {
-            (out.object_m, out.object_pair) = self.object_pass(frames, objects, self.object_table, true);
+            (out.object_m, out.object_pair) =
+                self.object_pass(frames, objects, self.object_table, true, record);
         }
+        self.pair_distances_current = record;
         out
+    }
+
+    fn pair_index(&self) -> PairIndex {
+        PairIndex::of(
+            (
+                self.self_pairs.len(),
+                self.inter_arm_pairs.len(),
+                self.self_fixed_pairs.len(),
+                self.inter_arm_fixed_pairs.len(),
+            ),
+            self.capsules.len(),
+            self.max_objects,
+        )
+    }
+
+    /// Culls the pairs the next queries compute: until [`keep_all_pairs`](Self::keep_all_pairs),
+    /// [`clearance_of`](Self::clearance_of) computes only the pairs whose distance in the last
+    /// query was at most `within_m` of their class (self, inter-arm, arm–object); the others
+    /// are left out of its minima, and the object table is not filled. That last query must
+    /// have been a full one ([`Classes::ALL`], not itself culled); otherwise nothing is culled
+    /// and this returns false.
+    ///
+    /// For a caller that knows how far the configurations it queries next lie from that
+    /// query's (a pair's distance changes by at most its two sides' motion, see
+    /// [`SafetyFilter::check_path`](crate::safety::SafetyFilter::check_path)): a pair further
+    /// than its threshold plus that motion cannot come within the threshold, so it cannot
+    /// decide, and computing it again is wasted. Allocates nothing.
+    pub fn keep_pairs_within(&mut self, within_m: [f64; 3]) -> bool {
+        if !self.pair_distances_current {
+            return false;
+        }
+        let index = self.pair_index();
+        let Self {
+            kept,
+            pair_distance_m: d,
+            ..
+        } = self;
+        let keep = |into: &mut Vec<(usize, usize)>, pairs: &[(usize, usize)], offset: usize, within: f64| {
+            into.clear();
+            into.extend(
+                pairs
+                    .iter()
+                    .enumerate()
+                    .filter(|&(k, _)| d[offset + k] <= within)
+                    .map(|(_, &pair)| pair),
+            );
+        };
+        keep(&mut kept.self_pairs, &self.self_pairs, 0, within_m[0]);
+        keep(
+            &mut kept.inter_arm_pairs,
+            &self.inter_arm_pairs,
+            index.inter_arm,
+            within_m[1],
+        );
+        keep(
+            &mut kept.self_fixed_pairs,
+            &self.self_fixed_pairs,
+            index.self_fixed,
+            within_m[0],
+        );
+        keep(
+            &mut kept.inter_arm_fixed_pairs,
+            &self.inter_arm_fixed_pairs,
+            index.inter_arm_fixed,
+            within_m[1],
+        );
+        kept.object_pairs.clear();
+        for c in 0..self.capsules.len() {
+            for o in 0..self.max_objects {
+                if d[index.object + c * self.max_objects + o] <= within_m[2] {
+                    kept.object_pairs.push((c, o));
+                }
+            }
+        }
+        self.culling = true;
+        true
+    }
+
+    /// Ends [`keep_pairs_within`](Self::keep_pairs_within): queries compute every pair again.
+    pub fn keep_all_pairs(&mut self) {
+        self.culling = false;
+    }
+
+    /// Pairs computed per query of every class: all of them, or while culling those kept.
+    pub fn active_pair_count(&self) -> usize {
+        if self.culling {
+            let k = &self.kept;
+            k.self_pairs.len()
+                + k.inter_arm_pairs.len()
+                + k.self_fixed_pairs.len()
+                + k.inter_arm_fixed_pairs.len()
+                + k.object_pairs.len()
+        } else {
+            self.self_pairs.len()
+                + self.inter_arm_pairs.len()
+                + self.self_fixed_pairs.len()
+                + self.inter_arm_fixed_pairs.len()
+                + self.capsules.iter().filter(|c| c.objects).count() * self.max_objects
+        }
     }
 
     /// Per joint, how far from its axis any of the arms' own geometry (link capsules, shapes
@@ -844,29 +1056,61 @@ impl CollisionModel {
     pub fn object_distances(&mut self, frames: &[Isometry3<f64>], objects: &[ObjectBox]) {
         self.queries += 1;
         self.place_capsules(frames);
-        self.object_pass(frames, objects, true, false);
+        self.object_pass(frames, objects, true, false, false);
+        self.pair_distances_current = false;
     }
 
     /// Arm–object distances (capsules placed): into the table when `table` (else the pairs
     /// that count for no class are skipped), with EPA's penetration depth when `depth` (else
-    /// 0 for a capsule that meets a box). Returns the smallest distance that counts and its
-    /// (capsule, object) pair.
+    /// 0 for a capsule that meets a box), each pair that counts recorded when `record`.
+    /// While culling only the kept pairs, nothing recorded or tabled. Returns the smallest
+    /// distance that counts and its (capsule, object) pair.
     fn object_pass(
         &mut self,
         frames: &[Isometry3<f64>],
         objects: &[ObjectBox],
         table: bool,
         depth: bool,
+        record: bool,
     ) -> (f64, (usize, usize)) {
         let mut closest = (f64::INFINITY, (0, 0));
-        self.link_object_m.fill(f64::INFINITY);
-        for (o, object) in objects.iter().take(self.max_objects).enumerate() {
+        let n = objects.len().min(self.max_objects);
+        for (world, object) in self.object_world.iter_mut().zip(&objects[..n]) {
             let pose = object
                 .carried
                 .map_or(object.pose, |c| frames[c.frame] * c.in_hand);
-            let box_pose = pose_to_parry(&pose);
             let he = object.half_extents;
-            let cuboid = Cuboid::new(Vector::new(he.x, he.y, he.z));
+            *world = (pose_to_parry(&pose), Cuboid::new(Vector::new(he.x, he.y, he.z)));
+        }
+        if self.culling {
+            for &(c, o) in &self.kept.object_pairs {
+                if o >= n {
+                    continue;
+                }
+                let (box_pose, cuboid) = &self.object_world[o];
+                let d = self.boxes.bounded_box_distance_m(
+                    &self.world[c],
+                    self.world_spheres[c],
+                    box_pose,
+                    cuboid,
+                    self.exact_within_m,
+                    depth,
+                );
+                if d < closest.0 {
+                    closest = (d, (c, o));
+                }
+            }
+            return closest;
+        }
+        if table {
+            self.link_object_m.fill(f64::INFINITY);
+        }
+        let index = self.pair_index();
+        if record {
+            self.pair_distance_m[index.object..index.end].fill(f64::INFINITY);
+        }
+        for (o, object) in objects[..n].iter().enumerate() {
+            let (box_pose, cuboid) = &self.object_world[o];
             let holder = object
                 .held_by
                 .and_then(|arm| Some((arm, self.hands.get(arm).copied().flatten()?.1)));
@@ -885,16 +1129,21 @@ impl CollisionModel {
                 let d = self.boxes.bounded_box_distance_m(
                     &self.world[c],
                     self.world_spheres[c],
-                    &box_pose,
-                    &cuboid,
+                    box_pose,
+                    cuboid,
                     self.exact_within_m,
                     depth,
                 );
                 if table {
                     self.link_object_m[c * self.max_objects + o] = d;
                 }
-                if !exempt && d < closest.0 {
-                    closest = (d, (c, o));
+                if !exempt {
+                    if record {
+                        self.pair_distance_m[index.object + c * self.max_objects + o] = d;
+                    }
+                    if d < closest.0 {
+                        closest = (d, (c, o));
+                    }
                 }
             }
         }

@@ -474,6 +474,12 @@ impl Pipeline {
         report.ruckig_calculations = (calculations - before.1) as u32;
     }
 
+    /// The safety filter's pair culling ([`SafetyFilter::set_pair_culling`]): the same
+    /// increments either way; off only to measure what it saves.
+    pub fn set_pair_culling(&mut self, on: bool) {
+        self.safety.set_pair_culling(on);
+    }
+
     /// Samples written per message.
     pub fn samples_per_message(&self) -> usize {
         self.samples_per_message

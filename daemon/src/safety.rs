@@ -115,6 +115,8 @@ pub struct SafetyFilter {
     /// Per joint, how far from its axis the arms' geometry can lie (m): bounds the motion
     /// between two configurations of a path ([`check_path`](Self::check_path)).
     lever_arm_m: [f64; JOINT_COUNT],
+    /// Whether a sequence of checks leaves out the pairs out of its reach (on by default).
+    pair_culling: bool,
     out: FilteredChunk,
 }
 
@@ -190,6 +192,19 @@ fn motion_bound_m(
     [2.0 * most, d0 + d1, if carrying { 2.0 * most } else { most }]
 }
 
+/// Per class, the most any of `rest` lies from `reference` in motion ([`motion_bound_m`] with
+/// `skipper`'s lever arms).
+fn reach_m(skipper: &Skipper, reference: &[f64; JOINT_COUNT], rest: &[[f64; JOINT_COUNT]]) -> [f64; 3] {
+    let mut reach_m = [0.0f64; 3];
+    for q in rest {
+        let moved_m = motion_bound_m(&skipper.lever_arm_m, reference, q, skipper.carrying);
+        for c in 0..3 {
+            reach_m[c] = reach_m[c].max(moved_m[c]);
+        }
+    }
+    reach_m
+}
+
 /// The configurations a sequence of checks may skip: those whose motion from the last one
 /// checked stays, for every class, inside that one's slack ([`SafetyFilter::check_path`]).
 struct Skipper {
@@ -240,6 +255,7 @@ impl SafetyFilter {
         };
         Self {
             lever_arm_m: collision.lever_arm_bounds_m(&fk),
+            pair_culling: true,
             limits,
             margins,
             fk,
@@ -260,7 +276,14 @@ impl SafetyFilter {
         }
     }
 
-    /// The collision model (its link–object distances are those of the last check).
+    /// Whether [`filter`](Self::filter) and [`check_path`](Self::check_path) leave out of
+    /// their queries the pairs too far away to decide (on by default; the same answers
+    /// either way, off only to measure what culling saves).
+    pub fn set_pair_culling(&mut self, on: bool) {
+        self.pair_culling = on;
+    }
+
+    /// The collision model.
     pub fn collision(&self) -> &CollisionModel {
         &self.collision
     }
@@ -367,17 +390,39 @@ impl SafetyFilter {
     ) -> Option<SafetyReason> {
         let now = self.out.clearance_now;
         let mut skipper = self.skipper(objects);
-        for q in path {
+        let mut culling = false;
+        let mut found = None;
+        for (k, q) in path.iter().enumerate() {
             if skipper.skips(q) {
                 continue;
             }
             let clearance = self.clearance_at(q, objects, margins);
             if let Some(reason) = collision_reason(&now, &clearance, margins) {
-                return Some(reason);
+                found = Some(reason);
+                break;
             }
             skipper.checked(q, &now, &clearance, margins);
+            if !culling && k + 1 < path.len() {
+                culling = self.cull_pairs_beyond(reach_m(&skipper, q, &path[k + 1..]), margins);
+            }
         }
-        None
+        self.collision.keep_all_pairs();
+        found
+    }
+
+    /// After a full query, leaves out of the next queries every pair that was further from
+    /// its class's threshold there than `reach_m` (the most the configurations queried next
+    /// lie from it in motion, [`reach_m`]): such a pair cannot come within the threshold
+    /// there, so it cannot decide. Returns whether pairs are culled (until
+    /// [`CollisionModel::keep_all_pairs`]).
+    fn cull_pairs_beyond(&mut self, reach_m: [f64; 3], margins: CollisionMargins) -> bool {
+        if !self.pair_culling {
+            return false;
+        }
+        // Beyond the exact distance every threshold lies below, plus the tolerance for rounding.
+        let beyond_m = self.decision_exact_within_m(margins) + SKIP_TOLERANCE_M;
+        self.collision
+            .keep_pairs_within(reach_m.map(|reach| beyond_m + reach))
     }
 
     /// A [`Skipper`] with nothing checked yet, its lever arms raised for the carried objects.
@@ -518,6 +563,9 @@ impl SafetyFilter {
         self.out.clearance_now = now;
         let mut skipper = self.skipper(objects);
         skipper.checked(measured_rad, &now, &now, self.margins);
+        // The pairs out of the chunk's reach from the measured configuration are not queried.
+        let reach = reach_m(&skipper, measured_rad, &self.out.targets_rad[..steps]);
+        self.cull_pairs_beyond(reach, self.margins);
         let mut safe_steps = steps;
         for k in 0..steps {
             let target = self.out.targets_rad[k];
@@ -532,6 +580,7 @@ impl SafetyFilter {
             }
             skipper.checked(&target, &now, &clearance, self.margins);
         }
+        self.collision.keep_all_pairs();
         // Already the first step crosses a margin: rather than hold (a policy that keeps
         // proposing the same step would stay held for good), slide that step along the margin.
         if safe_steps == 0 && steps > 0 {
@@ -583,22 +632,36 @@ impl SafetyFilter {
                 // `now` is the measured configuration's; the differences are taken at `start`,
                 // which is that configuration clamped into the position box. `now` is exact
                 // where it decides only: a larger distance is measured again.
+                // (With pair culling the query at start is made anyway: the probes then query
+                // only the pairs it found near; the distance is the same either way.)
                 let decided_exactly = d_now <= self.decision_exact_within_m(margins);
-                let d_start = if start == measured && decided_exactly {
+                let d_start = if start == measured && decided_exactly && !self.pair_culling {
                     d_now
                 } else {
                     class_distance(&self.clearance_exact_at(start, objects), reason, margins).0
                 };
+                // A probe moves no point by more than ~0.2 mm: its distance is exact within
+                // d_start + the slack, bit for bit as with the wide setting, and a pair further
+                // than that plus the probe's motion at start cannot be the nearest.
+                let within = self.exact_within_m.min(d_start + DECISION_EXACT_SLACK_M);
+                if self.pair_culling {
+                    let mut probes = [*start; JOINT_COUNT];
+                    for (j, probe) in probes.iter_mut().enumerate() {
+                        probe[j] += GRADIENT_STEP_RAD;
+                    }
+                    let skipper = self.skipper(objects);
+                    let reach = reach_m(&skipper, start, &probes);
+                    self.collision
+                        .keep_pairs_within(reach.map(|r| within + SKIP_TOLERANCE_M + r));
+                }
                 gradient = [0.0; JOINT_COUNT];
                 for j in (0..JOINT_COUNT).filter(|&j| moving[j]) {
                     let mut probe = *start;
                     probe[j] += GRADIENT_STEP_RAD;
-                    // A probe moves no point by more than ~0.2 mm: its distance is exact
-                    // within d_start + the slack, bit for bit as with the wide setting.
-                    let within = self.exact_within_m.min(d_start + DECISION_EXACT_SLACK_M);
                     let probed = self.clearance_within(&probe, objects, within, class_of(reason));
                     gradient[j] = (class_distance(&probed, reason, margins).0 - d_start) / GRADIENT_STEP_RAD;
                 }
+                self.collision.keep_all_pairs();
                 gradient_of = Some(reason);
             }
             let norm2: f64 = gradient.iter().map(|g| g * g).sum();

@@ -13,6 +13,14 @@ use dgv_rt_tests::replay::offer_recorded_input;
 use dgv_tools::recording::Recording;
 
 const FIXTURE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/fixtures/lift_expert_seed3.mcap");
+const CONTACT_FIXTURE: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/fixtures/lift_dgv_contact_seed100000.mcap"
+);
+const SHIPPED_MODEL: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/../configs/models/dgv_lift.safetensors"
+);
 
 fn bytes(m: &ActionIncrements) -> &[u8] {
     // SAFETY: repr(C) plain numbers without padding.
@@ -25,8 +33,15 @@ fn bytes(m: &ActionIncrements) -> &[u8] {
 }
 
 fn replay(recording: &Recording, model: &Path) -> (Vec<Vec<u8>>, usize) {
+    replay_with(recording, model, true).0
+}
+
+/// The published increments (and how many planned), and the cycles with a safety intervention.
+fn replay_with(recording: &Recording, model: &Path, pair_culling: bool) -> ((Vec<Vec<u8>>, usize), usize) {
     let config = Config::from_toml_str(&format!("[model]\npath = \"{}\"\n", model.display()), None).unwrap();
     let (mut pipeline, limits) = build_pipeline(&config).unwrap();
+    pipeline.set_pair_culling(pair_culling);
+    let mut intervened = 0;
     let mut inputs = InputTracker::new(InputLimits::new(&config, limits));
     let mut out = Box::new(ActionIncrements::zeroed());
     let mut published = Vec::new();
@@ -50,9 +65,27 @@ fn replay(recording: &Recording, model: &Path) -> (Vec<Vec<u8>>, usize) {
             &mut out,
         );
         planned += (report.status == dgv_ipc::PlannerStatus::Planning) as usize;
+        intervened += report.safety_interventions.iter().any(|&n| n > 0) as usize;
         published.push(bytes(&out).to_vec());
     }
-    (published, planned)
+    ((published, planned), intervened)
+}
+
+#[test]
+fn culling_the_pairs_out_of_reach_changes_no_increment_of_a_contact_rich_episode() {
+    // The shipped Lift model's episode with holds, slides and cuts near the pot.
+    let recording = Recording::open(Path::new(CONTACT_FIXTURE)).unwrap();
+    let model = Path::new(SHIPPED_MODEL);
+    let ((culled, planned), intervened) = replay_with(&recording, model, true);
+    let ((every, _), _) = replay_with(&recording, model, false);
+    assert!(
+        planned >= 200 && intervened >= 40,
+        "{planned} planned, {intervened} with interventions"
+    );
+    assert_eq!(culled.len(), every.len());
+    for (k, (a, b)) in culled.iter().zip(&every).enumerate() {
+        assert!(a == b, "cycle {k} differs");
+    }
 }
 
 #[test]

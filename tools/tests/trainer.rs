@@ -13,7 +13,7 @@ use dgv_daemon::dgv::DgvPlanner;
 use dgv_daemon::robot::RobotModel;
 use dgv_tools::train::dataset::Episode;
 use dgv_tools::train::net::{denormalized_actions, loss, Batch, LossWeights, Normalization, TrainNet};
-use dgv_tools::train::{train, TrainOptions};
+use dgv_tools::train::{train, LearningRateSchedule, TrainOptions};
 
 const FIXTURE: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),
@@ -293,6 +293,7 @@ fn options(out: PathBuf, spec: ModelSpec, epochs: usize, seed: u64) -> TrainOpti
         epochs,
         patience: epochs,
         learning_rate: 3e-3,
+        learning_rate_schedule: LearningRateSchedule::Constant,
         batch_episodes: 1,
         validation_fraction: 0.5,
         seed,

@@ -14,7 +14,9 @@
 //! ```
 //!
 //! The last line printed is one JSON object:
-//! `{"cycle_us": {"p50", "p99", "max"}, "stages_us": {STAGE: {"p50", "p99", "max"}}, "candle_ratio_p50", …}`.
+//! `{"cycle_us": {"p50", "p99", "max"}, "stages_us": {STAGE: {"p50", "p99", "max"}}, "candle_ratio_p50", …}`,
+//! with `baseline_no_culling_cycle_us`: the same replay with the safety filter querying every
+//! pair (`Pipeline::set_pair_culling(false)`), run alternately with the real one.
 
 use std::path::Path;
 
@@ -69,45 +71,27 @@ fn main() {
     let config = Config::from_toml_str(&format!("[model]\npath = \"{model}\"\n"), None)
         .unwrap_or_else(|e| fail(format!("config: {e}")));
 
-    let mut cycle_ns = Vec::new();
-    let mut stage_ns: Vec<Vec<u64>> = vec![Vec::new(); Stage::ALL.len()];
-    let mut kinds = CycleKinds::default();
-    // Per cycle: clearance queries, ruckig calculations.
-    let (mut queries, mut calculations) = (Vec::new(), Vec::new());
-    let mut out = Box::new(ActionIncrements::zeroed());
-    for _ in 0..repeats {
-        let (mut pipeline, limits) =
-            build_pipeline(&config).unwrap_or_else(|e| fail(format!("pipeline: {e}")));
-        let mut inputs = InputTracker::new(InputLimits::new(&config, limits));
-        for (cycle, m) in recording.messages.iter().enumerate() {
-            let now = m.log_time_ns;
-            let started = monotonic_ns();
-            if offer_recorded_input(&mut inputs, m) != Ok(Some(Topic::JointState)) {
-                continue;
-            }
-            let report = pipeline.plan(
-                &CycleContext {
-                    cycle_sequence: cycle as u64,
-                    t0_ns: now,
-                    now_ns: now,
-                },
-                &inputs,
-                &mut out,
-            );
-            cycle_ns.push(monotonic_ns() - started);
-            for (samples, ns) in stage_ns.iter_mut().zip(report.stage_compute_ns) {
-                samples.push(ns);
-            }
-            if report.status == PlannerStatus::Planning {
-                kinds.planning += 1;
-            } else {
-                kinds.stops += 1;
-            }
-            kinds.with_interventions += report.safety_interventions.iter().any(|&n| n > 0) as usize;
-            queries.push(report.clearance_queries);
-            calculations.push(report.ruckig_calculations);
+    let mut main_pass = Pass::default();
+    let mut baseline = Pass::default();
+    for repeat in 0..repeats {
+        // The baseline (every pair queried) alternates with the real pipeline, so both see the
+        // same machine.
+        for culling in if repeat % 2 == 0 {
+            [true, false]
+        } else {
+            [false, true]
+        } {
+            let pass = if culling { &mut main_pass } else { &mut baseline };
+            replay(&recording, &config, culling, pass);
         }
     }
+    let Pass {
+        cycle_ns,
+        mut stage_ns,
+        kinds,
+        mut queries,
+        mut calculations,
+    } = main_pass;
     if cycle_ns.is_empty() {
         fail(format!("{recording_path}: no joint states to plan from"));
     }
@@ -131,6 +115,8 @@ fn main() {
     println!("{}", dgv_rt_tests::latency_header());
     let whole = LatencySummary::of(&mut cycle_ns.clone());
     println!("{}", whole.row("whole cycle (joint state offered → increments)"));
+    let unculled = LatencySummary::of(&mut baseline.cycle_ns.clone());
+    println!("{}", unculled.row("  baseline: every pair queried (no culling)"));
     let us = |ns: u64| ns as f64 / 1e3;
     let summary_json = |s: &LatencySummary| serde_json::json!({"p50": us(s.p50_ns), "p99": us(s.p99_ns), "max": us(s.max_ns)});
     let mut stages = serde_json::Map::new();
@@ -142,6 +128,11 @@ fn main() {
     println!("{}", dgvd_tick.row("GNN tick alone (DgvPlanner::tick)"));
     println!("{}", candle.row("candle batch 1, same weights and inputs"));
     println!("candle / dgvd tick: p50 {candle_ratio_p50:.1}×");
+    let culling_ratio_p50 = unculled.p50_ns as f64 / whole.p50_ns.max(1) as f64;
+    println!(
+        "baseline without pair culling / whole cycle: p50 {culling_ratio_p50:.2}×, p99 {:.2}×",
+        unculled.p99_ns as f64 / whole.p99_ns.max(1) as f64
+    );
     let work = |counts: &mut Vec<u32>| {
         counts.sort_unstable();
         let pick = |p: f64| counts[((counts.len() - 1) as f64 * p).round() as usize];
@@ -160,6 +151,7 @@ fn main() {
         "cycle_us": summary_json(&whole),
         "stages_us": stages,
         "candle_ratio_p50": candle_ratio_p50,
+        "baseline_no_culling_cycle_us": summary_json(&unculled),
         "cycles": cycles, "repeats": repeats,
         "planning_cycles": kinds.planning / repeats.max(1), "stop_cycles": kinds.stops / repeats.max(1),
         "cycles_with_interventions": kinds.with_interventions / repeats.max(1),
@@ -174,6 +166,54 @@ fn main() {
         &[("whole cycle", &cycle_ns)],
     );
     println!("{json}");
+}
+
+/// One replay's samples.
+#[derive(Default)]
+struct Pass {
+    cycle_ns: Vec<u64>,
+    stage_ns: Vec<Vec<u64>>,
+    kinds: CycleKinds,
+    /// Per cycle: clearance queries, ruckig calculations.
+    queries: Vec<u32>,
+    calculations: Vec<u32>,
+}
+
+/// Replays `recording` once through a fresh pipeline (pair culling `culling`) into `pass`.
+fn replay(recording: &Recording, config: &Config, culling: bool, pass: &mut Pass) {
+    let (mut pipeline, limits) = build_pipeline(config).unwrap_or_else(|e| fail(format!("pipeline: {e}")));
+    pipeline.set_pair_culling(culling);
+    let mut inputs = InputTracker::new(InputLimits::new(config, limits));
+    let mut out = Box::new(ActionIncrements::zeroed());
+    pass.stage_ns.resize(Stage::ALL.len(), Vec::new());
+    for (cycle, m) in recording.messages.iter().enumerate() {
+        let now = m.log_time_ns;
+        let started = monotonic_ns();
+        if offer_recorded_input(&mut inputs, m) != Ok(Some(Topic::JointState)) {
+            continue;
+        }
+        let report = pipeline.plan(
+            &CycleContext {
+                cycle_sequence: cycle as u64,
+                t0_ns: now,
+                now_ns: now,
+            },
+            &inputs,
+            &mut out,
+        );
+        pass.cycle_ns.push(monotonic_ns() - started);
+        for (samples, ns) in pass.stage_ns.iter_mut().zip(report.stage_compute_ns) {
+            samples.push(ns);
+        }
+        if report.status == PlannerStatus::Planning {
+            pass.kinds.planning += 1;
+        } else {
+            pass.kinds.stops += 1;
+        }
+        pass.kinds.with_interventions += report.safety_interventions.iter().any(|&n| n > 0) as usize;
+        pass.queries.push(report.clearance_queries);
+        pass.calculations.push(report.ruckig_calculations);
+    }
 }
 
 fn format_work(w: &serde_json::Value) -> String {

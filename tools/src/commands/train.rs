@@ -49,6 +49,10 @@ pub struct Args {
     /// AdamW learning rate.
     #[arg(long, default_value_t = 1e-3)]
     learning_rate: f64,
+    /// Learning-rate schedule over the epochs: constant, or cosine (from --learning-rate
+    /// down to 0 at --epochs).
+    #[arg(long, default_value = "constant")]
+    lr_schedule: String,
     /// Episodes per optimizer step.
     #[arg(long, default_value_t = 4)]
     batch_episodes: usize,
@@ -91,6 +95,12 @@ fn train(args: &Args) -> Result<(), Error> {
             args.variant
         )
     })?;
+    let learning_rate_schedule = t::LearningRateSchedule::parse(&args.lr_schedule).ok_or_else(|| {
+        format!(
+            "--lr-schedule `{}` is unknown: allowed constant, cosine",
+            args.lr_schedule
+        )
+    })?;
     for (name, value, lo, hi) in [
         ("--hidden", args.hidden, 1, 1024),
         ("--layers", args.layers, 1, 8),
@@ -126,6 +136,7 @@ fn train(args: &Args) -> Result<(), Error> {
         epochs: args.epochs,
         patience: args.patience,
         learning_rate: args.learning_rate,
+        learning_rate_schedule,
         batch_episodes: args.batch_episodes,
         validation_fraction: args.validation_fraction,
         seed: args.seed,

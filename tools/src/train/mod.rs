@@ -93,8 +93,10 @@ pub struct TrainOptions {
     pub epochs: usize,
     /// Stop after this many epochs without a better validation NLL.
     pub patience: usize,
-    /// AdamW learning rate.
+    /// AdamW learning rate (the first epoch's, under a schedule).
     pub learning_rate: f64,
+    /// How the learning rate changes over the epochs.
+    pub learning_rate_schedule: LearningRateSchedule,
     /// Episodes per optimizer step.
     pub batch_episodes: usize,
     /// Fraction of episodes held out for validation.
@@ -109,6 +111,45 @@ pub struct TrainOptions {
     pub clip_norm: f64,
     /// Print a progress line on stderr.
     pub progress: bool,
+}
+
+/// How the learning rate changes over a run's epochs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LearningRateSchedule {
+    /// The same rate every epoch.
+    Constant,
+    /// Half a cosine from the rate down to 0 over `epochs` (epoch e of E:
+    /// `lr · (1 + cos(π·(e − 1)/E)) / 2`).
+    Cosine,
+}
+
+impl LearningRateSchedule {
+    /// `constant` or `cosine`.
+    pub fn parse(name: &str) -> Option<Self> {
+        match name {
+            "constant" => Some(Self::Constant),
+            "cosine" => Some(Self::Cosine),
+            _ => None,
+        }
+    }
+
+    /// The rate of epoch `epoch` (from 1) of `epochs`, starting from `learning_rate`.
+    ///
+    /// ```
+    /// use dgv_tools::train::LearningRateSchedule::*;
+    /// assert_eq!(Constant.rate(1e-3, 7, 10), 1e-3);
+    /// assert_eq!(Cosine.rate(1e-3, 1, 10), 1e-3);
+    /// assert!((Cosine.rate(1e-3, 6, 10) - 0.5e-3).abs() < 1e-12);
+    /// ```
+    pub fn rate(self, learning_rate: f64, epoch: usize, epochs: usize) -> f64 {
+        match self {
+            Self::Constant => learning_rate,
+            Self::Cosine => {
+                let progress = (epoch.saturating_sub(1)) as f64 / epochs.max(1) as f64;
+                learning_rate * 0.5 * (1.0 + (std::f64::consts::PI * progress).cos())
+            }
+        }
+    }
 }
 
 /// Why a run failed.
@@ -338,6 +379,11 @@ pub fn train(options: &TrainOptions, episodes: &[Episode]) -> Result<TrainReport
     let mut best_weights = weights.clone();
     for epoch in 1..=options.epochs {
         let t_epoch = Instant::now();
+        optimizer.set_learning_rate(options.learning_rate_schedule.rate(
+            options.learning_rate,
+            epoch,
+            options.epochs,
+        ));
         let mut shuffled = train_set.clone();
         rng.shuffle(&mut shuffled);
         let (mut sum_loss, mut sum_nll, mut seen) = (0.0, 0.0, 0usize);
@@ -472,6 +518,8 @@ fn write_outputs(options: &TrainOptions, report: &TrainReport) -> Result<(), Tra
         "model": options.out.display().to_string(),
         "spec": format!("{:?}", options.spec),
         "seed": options.seed,
+        "learning_rate": options.learning_rate,
+        "learning_rate_schedule": format!("{:?}", options.learning_rate_schedule),
         "data": options.data.iter().map(|p| p.display().to_string()).collect::<Vec<_>>(),
         "train_episodes": report.train_episodes,
         "validation_episodes": report.validation_episodes,
