@@ -14,8 +14,11 @@
 //! ([`segment_box`](crate::segment_box)) minus the radius, and where the capsule's axis meets
 //! the box GJK with a persistent simplex and EPA (persistent too) for the penetration depth;
 //! capsule–cylinder pairs GJK and EPA. Pairs whose bounding spheres are further apart than
-//! [`CollisionModel::set_exact_within_m`] get that lower bound instead. Everything is sized
-//! at start-up: [`CollisionModel::clearance`] allocates nothing.
+//! [`CollisionModel::set_exact_within_m`] get that lower bound instead. A sequence of queries
+//! whose configurations lie close together (a path, a chunk's steps, a gradient's probes) can
+//! cull the pairs of the last full query that lay out of its reach
+//! ([`CollisionModel::keep_pairs_within`]): the safety filter does, with its motion bound.
+//! Everything is sized at start-up: [`CollisionModel::clearance`] allocates nothing.
 //!
 //! ```
 //! use dgv_daemon::{collision::CollisionModel, kinematics::Kinematics};
