@@ -37,20 +37,35 @@ from dgv_sim.daemon_config import dgvd_config  # noqa: E402
 from dgv_sim.lifetime import die_with_parent, linked  # noqa: E402
 
 
+MODEL_SETTINGS = {"sampling_seed": int}
+
+
 def parse_config(text):
     """`NAME=MODEL_PATH` (dgvd drives with that model) or `expert` (the scripted expert proposes,
-    dgvd executes: the row is named `expert-via-dgvd`)."""
+    dgvd executes: the row is named `expert-via-dgvd`). `NAME=MODEL_PATH;sampling_seed=N` adds
+    that `[model]` setting to the row's dgvd config (N > 0: dgvd samples the GMM mode instead of
+    taking the most likely one)."""
     if text in ("expert", "expert-via-dgvd"):
-        return dict(name="expert-via-dgvd", driver="expert", model=None)
-    name, _, model = text.partition("=")
+        return dict(name="expert-via-dgvd", driver="expert", model=None, settings={})
+    name, _, rest = text.partition("=")
+    model, *pairs = rest.split(";")
     if not model:
         raise SystemExit(f"--config {text!r}: expected NAME=MODEL_PATH or expert")
+    settings = {}
+    for pair in pairs:
+        k, _, v = pair.partition("=")
+        if k not in MODEL_SETTINGS or not v:
+            raise SystemExit(f"--config {text!r}: setting {pair!r}: allowed {', '.join(f'{n}=VALUE' for n in MODEL_SETTINGS)}")
+        try:
+            settings[k] = MODEL_SETTINGS[k](v)
+        except ValueError:
+            raise SystemExit(f"--config {text!r}: {k} = {v!r} is not a {MODEL_SETTINGS[k].__name__}")
     path = pathlib.Path(model)
     if not path.is_absolute():
         path = ROOT / path
     if not path.exists():
         raise SystemExit(f"--config {text!r}: model file {path} does not exist")
-    return dict(name=name, driver="dgvd", model=str(path))
+    return dict(name=name, driver="dgvd", model=str(path), settings=settings)
 
 
 def key(r):
@@ -63,10 +78,10 @@ def perturbation_label(row):
     return " + ".join(parts) or "no"
 
 
-def start_dgvd(model, namespace, task, layout):
+def start_dgvd(model, namespace, task, layout, settings=None):
     cfg = tempfile.NamedTemporaryFile("w", suffix=".toml", delete=False)
     cfg.write(dgvd_config(namespace, model, ROOT / "configs" / simenv.robot_urdf(task, layout),
-                          simenv.safety_config(task, ROOT / "configs")))
+                          simenv.safety_config(task, ROOT / "configs"), model_settings=settings))
     cfg.close()
     env = dict(os.environ, DGV_CONFIG_DIR=str(ROOT / "configs"))
     proc = subprocess.Popen(linked([str(DGVD), "--config", cfg.name]), env=env, stdout=subprocess.DEVNULL,
@@ -89,13 +104,14 @@ def worker(jobs, results, worker_id, common):
             c = job["config"]
             # One task and layout per run, so one daemon per model (model None: the expert's
             # proposals).
-            if c["model"] not in daemons:
+            daemon = (c["model"], tuple(sorted(c.get("settings", {}).items())))
+            if daemon not in daemons:
                 namespace = f"bench{os.getpid()}_{len(daemons)}"
-                daemons[c["model"]] = start_dgvd(c["model"], namespace, job["task"], job["layout"])
-                ports[c["model"]] = bridge.Ports(namespace)
+                daemons[daemon] = start_dgvd(c["model"], namespace, job["task"], job["layout"], c.get("settings"))
+                ports[daemon] = bridge.Ports(namespace)
             args = bridge.episode_args(job["task"], job["layout"], c["driver"], perturb=job["perturb"],
                                        obstacle=job["obstacle"], max_steps=common["max_steps"], noise_m=common["noise_m"])
-            p = ports[c["model"]]
+            p = ports[daemon]
             recorder = None
             if common["record"] and p is not None:
                 # Every topic of the episode, for `dgv check-recording` (safety invariants).

@@ -47,6 +47,28 @@ class ModelSwitchesTest(unittest.TestCase):
         self.assertIn("temporal", run.stderr)
 
 
+class ModelSettingsTest(unittest.TestCase):
+    def test_a_rows_sampling_seed_reaches_the_dgvd_it_starts_and_a_bad_setting_is_refused(self):
+        row = benchmark.parse_config(f"sampled={NO_STG};sampling_seed=7")
+        self.assertEqual((row["name"], row["settings"]), ("sampled", {"sampling_seed": 7}))
+        text = daemon_config.dgvd_config("bench_test_cfg", NO_STG, ROOT / "configs" / "robots/dual_panda_handover.urdf",
+                                         model_settings=row["settings"])
+        model_table = text.split("[model]\n", 1)[1].split("[robot]", 1)[0]
+        self.assertIn("sampling_seed = 7\n", model_table)
+        proc, cfg = benchmark.start_dgvd(row["model"], f"bench_test_{uuid.uuid4().hex[:8]}", "TwoArmHandover",
+                                         "opposed", row["settings"])
+        try:
+            self.assertIsNone(proc.poll(), "dgvd runs with the sampling seed")
+        finally:
+            proc.terminate()
+            proc.wait(timeout=10)
+            os.unlink(cfg)
+        for bad, names in ((";temperature=2", "sampling_seed=VALUE"), (";sampling_seed=x", "sampling_seed")):
+            with self.assertRaises(SystemExit) as refused:
+                benchmark.parse_config(f"bad={NO_STG}{bad}")
+            self.assertIn(names, str(refused.exception))
+
+
 class TaskConfigTest(unittest.TestCase):
     def test_the_tools_dgvd_keeps_the_margins_of_the_tasks_config(self):
         """The handover's dgvd keeps configs/handover.toml's inter-arm margin (the one

@@ -294,6 +294,7 @@ fn options(out: PathBuf, spec: ModelSpec, epochs: usize, seed: u64) -> TrainOpti
         patience: epochs,
         learning_rate: 3e-3,
         learning_rate_schedule: LearningRateSchedule::Constant,
+        keep_last_epoch: false,
         batch_episodes: 1,
         validation_fraction: 0.5,
         seed,

@@ -16,9 +16,10 @@ def model_switches(model):
     return {k: metadata[f"dgv.{k}"] for k in ABLATION_SWITCHES if f"dgv.{k}" in metadata}
 
 
-def dgvd_config(namespace, model, urdf, safety=None):
+def dgvd_config(namespace, model, urdf, safety=None, model_settings=None):
     """TOML text merged over dgvd's embedded default: `urdf` is an absolute path, `safety` the
-    task's `[safety]` keys (`dgv_sim.env.safety_config`). Without a `model` dgvd executes the
+    task's `[safety]` keys (`dgv_sim.env.safety_config`), `model_settings` more `[model]` keys
+    (for example `sampling_seed`). Without a `model` dgvd executes the
     proposals on `<namespace>/action_proposal` (the scripted experts, any outside policy)
     through its safety filter and ruckig."""
     tail = f'[robot]\nurdf = "{urdf}"\n'
@@ -27,4 +28,5 @@ def dgvd_config(namespace, model, urdf, safety=None):
     if model is None:
         return f'[daemon]\nnamespace = "{namespace}"\n[planner]\nsource = "proposal"\n' + tail
     switches = "".join(f"{k} = {v}\n" for k, v in model_switches(model).items())
+    switches += "".join(f"{k} = {v!r}\n" for k, v in (model_settings or {}).items())
     return f'[daemon]\nnamespace = "{namespace}"\n[model]\npath = "{model}"\n{switches}' + tail

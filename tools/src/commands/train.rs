@@ -53,6 +53,9 @@ pub struct Args {
     /// down to 0 at --epochs).
     #[arg(long, default_value = "constant")]
     lr_schedule: String,
+    /// Which epoch's weights the model file gets: best (the best validation NLL) or last.
+    #[arg(long, default_value = "best")]
+    checkpoint: String,
     /// Episodes per optimizer step.
     #[arg(long, default_value_t = 4)]
     batch_episodes: usize,
@@ -101,6 +104,11 @@ fn train(args: &Args) -> Result<(), Error> {
             args.lr_schedule
         )
     })?;
+    let keep_last_epoch = match args.checkpoint.as_str() {
+        "best" => false,
+        "last" => true,
+        other => return Err(format!("--checkpoint `{other}` is unknown: allowed best, last").into()),
+    };
     for (name, value, lo, hi) in [
         ("--hidden", args.hidden, 1, 1024),
         ("--layers", args.layers, 1, 8),
@@ -137,6 +145,7 @@ fn train(args: &Args) -> Result<(), Error> {
         patience: args.patience,
         learning_rate: args.learning_rate,
         learning_rate_schedule,
+        keep_last_epoch,
         batch_episodes: args.batch_episodes,
         validation_fraction: args.validation_fraction,
         seed: args.seed,

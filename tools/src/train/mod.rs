@@ -97,6 +97,8 @@ pub struct TrainOptions {
     pub learning_rate: f64,
     /// How the learning rate changes over the epochs.
     pub learning_rate_schedule: LearningRateSchedule,
+    /// Write the last epoch's weights instead of those with the best validation NLL.
+    pub keep_last_epoch: bool,
     /// Episodes per optimizer step.
     pub batch_episodes: usize,
     /// Fraction of episodes held out for validation.
@@ -457,14 +459,18 @@ pub fn train(options: &TrainOptions, episodes: &[Episode]) -> Result<TrainReport
                 record.validation_nll
             )));
         }
-        if record.validation_nll < best.0 {
+        let improved = record.validation_nll < best.0;
+        if improved {
             best = (record.validation_nll, epoch);
+        }
+        if improved || options.keep_last_epoch {
             net.store(&mut best_weights)?;
-            // An interrupted run still leaves its best model.
+            // An interrupted run still leaves its model.
             best_weights
                 .save(&options.out)
                 .map_err(|e| TrainError::Io(options.out.clone(), e))?;
-        } else if epoch - best.1 >= options.patience {
+        }
+        if !improved && epoch - best.1 >= options.patience {
             break;
         }
     }
@@ -520,6 +526,7 @@ fn write_outputs(options: &TrainOptions, report: &TrainReport) -> Result<(), Tra
         "seed": options.seed,
         "learning_rate": options.learning_rate,
         "learning_rate_schedule": format!("{:?}", options.learning_rate_schedule),
+        "checkpoint": if options.keep_last_epoch { "last" } else { "best" },
         "data": options.data.iter().map(|p| p.display().to_string()).collect::<Vec<_>>(),
         "train_episodes": report.train_episodes,
         "validation_episodes": report.validation_episodes,
