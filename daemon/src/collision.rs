@@ -959,8 +959,8 @@ impl CollisionModel {
     /// and this returns false.
     ///
     /// For a caller that knows how far the configurations it queries next lie from that
-    /// query's (a pair's distance changes by at most its two sides' motion, see
-    /// [`SafetyFilter::check_path`](crate::safety::SafetyFilter::check_path)): a pair further
+    /// query's (a pair's distance changes by at most its two sides' motion, as the safety
+    /// filter's path check bounds it): a pair further
     /// than its threshold plus that motion cannot come within the threshold, so it cannot
     /// decide, and computing it again is wasted. Allocates nothing.
     pub fn keep_pairs_within(&mut self, within_m: [f64; 3]) -> bool {

@@ -354,3 +354,53 @@ fn the_same_seed_trains_the_same_weights() {
     let png = std::fs::read(a.with_extension("safetensors.png")).unwrap();
     assert_eq!(&png[1..4], b"PNG");
 }
+
+#[test]
+fn the_last_checkpoint_keeps_the_last_epoch_and_the_best_one_the_best_validation_epoch() {
+    let s = spec(8, 2, 2);
+    let e = episode(&s);
+    // One episode trains, the other (a shorter cut of it) validates: their NLLs part ways.
+    let mut cut = e.clone();
+    let to = cut.len() / 3;
+    for v in [
+        &mut cut.proprio as &mut dyn TruncateRange,
+        &mut cut.measured_rad,
+        &mut cut.step_rad,
+        &mut cut.gripper,
+    ] {
+        v.keep(0, to);
+    }
+    cut.steps.truncate(to);
+    let episodes = vec![cut, e];
+    let epochs = 16;
+    let last_run = |name: &str, epochs: usize, seed: u64| {
+        let path = temp(name);
+        let mut o = options(path.clone(), s, epochs, seed);
+        o.keep_last_epoch = true;
+        let report = train(&o, &episodes).unwrap();
+        assert_eq!(ModelWeights::load(&path).unwrap(), report.weights);
+        report.weights
+    };
+    // A seed whose validation NLL is best before the last epoch (the training keeps fitting).
+    let (seed, best) = (1..=8)
+        .map(|seed| {
+            let o = options(temp("checkpoint_best.safetensors"), s, epochs, seed);
+            (seed, train(&o, &episodes).unwrap())
+        })
+        .find(|(_, best)| best.best_epoch < epochs)
+        .expect("a run whose best validation epoch is not its last");
+    let best_weights = ModelWeights::load(&temp("checkpoint_best.safetensors")).unwrap();
+    assert_eq!(best_weights, best.weights);
+    // The best file is what training with the last checkpoint writes after the best epoch …
+    assert_eq!(
+        last_run("checkpoint_to_best.safetensors", best.best_epoch, seed),
+        best_weights
+    );
+    // … and after all the epochs it writes their last.
+    assert_ne!(
+        last_run("checkpoint_last.safetensors", epochs, seed),
+        best_weights,
+        "best epoch {} of {epochs}",
+        best.best_epoch
+    );
+}
