@@ -10,7 +10,7 @@
 //! recording and weights.
 //!
 //! ```text
-//! cargo run --release -p dgv-rt-tests --bin bench-cycle [-- --recording FILE --model FILE --repeats 5 --out DIR]
+//! cargo run --release -p dgv-rt-tests --bin bench-cycle [-- --recording FILE --model FILE --repeats 5 --out DIR --coverage-periods P]
 //! ```
 //!
 //! The last line printed is one JSON object:
@@ -68,7 +68,15 @@ fn main() {
     });
     let recording = Recording::open(Path::new(&recording_path))
         .unwrap_or_else(|e| fail(format!("{recording_path}: {e}")));
-    let config = Config::from_toml_str(&format!("[model]\npath = \"{model}\"\n"), None)
+    // `output.coverage_periods` for the replay (the embedded config's when absent): how many
+    // planning periods each message covers, so how many chunk steps ruckig plans per cycle.
+    let coverage = opt("--coverage-periods").map_or(String::new(), |p| {
+        let periods: f64 = p
+            .parse()
+            .unwrap_or_else(|_| fail(format!("--coverage-periods {p}: a number")));
+        format!("[output]\ncoverage_periods = {periods:?}\n")
+    });
+    let config = Config::from_toml_str(&format!("[model]\npath = \"{model}\"\n{coverage}"), None)
         .unwrap_or_else(|e| fail(format!("config: {e}")));
 
     let mut main_pass = Pass::default();
