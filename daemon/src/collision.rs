@@ -1019,24 +1019,6 @@ impl CollisionModel {
         self.culling = false;
     }
 
-    /// Pairs computed per query of every class: all of them, or while culling those kept.
-    pub fn active_pair_count(&self) -> usize {
-        if self.culling {
-            let k = &self.kept;
-            k.self_pairs.len()
-                + k.inter_arm_pairs.len()
-                + k.self_fixed_pairs.len()
-                + k.inter_arm_fixed_pairs.len()
-                + k.object_pairs.len()
-        } else {
-            self.self_pairs.len()
-                + self.inter_arm_pairs.len()
-                + self.self_fixed_pairs.len()
-                + self.inter_arm_fixed_pairs.len()
-                + self.capsules.iter().filter(|c| c.objects).count() * self.max_objects
-        }
-    }
-
     /// Per joint, how far from its axis any of the arms' own geometry (link capsules, shapes
     /// fixed to links) can lie ([`Kinematics::bound_lever_arms`]); carried objects are not
     /// included.

@@ -402,27 +402,24 @@ impl SafetyFilter {
                 break;
             }
             skipper.checked(q, &now, &clearance, margins);
-            if !culling && k + 1 < path.len() {
-                culling = self.cull_pairs_beyond(reach_m(&skipper, q, &path[k + 1..]), margins);
+            if self.pair_culling && !culling && k + 1 < path.len() {
+                let reach = reach_m(&skipper, q, &path[k + 1..]);
+                culling = self.cull_pairs_beyond(reach, self.decision_exact_within_m(margins));
             }
         }
         self.collision.keep_all_pairs();
         found
     }
 
-    /// After a full query, leaves out of the next queries every pair that was further from
-    /// its class's threshold there than `reach_m` (the most the configurations queried next
-    /// lie from it in motion, [`reach_m`]): such a pair cannot come within the threshold
-    /// there, so it cannot decide. Returns whether pairs are culled (until
-    /// [`CollisionModel::keep_all_pairs`]).
-    fn cull_pairs_beyond(&mut self, reach_m: [f64; 3], margins: CollisionMargins) -> bool {
-        if !self.pair_culling {
-            return false;
-        }
-        // Beyond the exact distance every threshold lies below, plus the tolerance for rounding.
-        let beyond_m = self.decision_exact_within_m(margins) + SKIP_TOLERANCE_M;
+    /// After a full query, leaves out of the next queries every pair that was further there
+    /// than `beyond_m` (a distance no answer of theirs depends on beyond: the exact distance
+    /// every threshold lies below, or a probe's) plus `reach_m` (the most the configurations
+    /// queried next lie from it in motion, [`reach_m`]) plus the tolerance for rounding: such
+    /// a pair cannot come within `beyond_m` there, so it cannot decide. Returns whether pairs
+    /// are culled (until [`CollisionModel::keep_all_pairs`]).
+    fn cull_pairs_beyond(&mut self, reach_m: [f64; 3], beyond_m: f64) -> bool {
         self.collision
-            .keep_pairs_within(reach_m.map(|reach| beyond_m + reach))
+            .keep_pairs_within(reach_m.map(|reach| beyond_m + SKIP_TOLERANCE_M + reach))
     }
 
     /// A [`Skipper`] with nothing checked yet, its lever arms raised for the carried objects.
@@ -564,8 +561,10 @@ impl SafetyFilter {
         let mut skipper = self.skipper(objects);
         skipper.checked(measured_rad, &now, &now, self.margins);
         // The pairs out of the chunk's reach from the measured configuration are not queried.
-        let reach = reach_m(&skipper, measured_rad, &self.out.targets_rad[..steps]);
-        self.cull_pairs_beyond(reach, self.margins);
+        if self.pair_culling && steps > 0 {
+            let reach = reach_m(&skipper, measured_rad, &self.out.targets_rad[..steps]);
+            self.cull_pairs_beyond(reach, self.decision_exact_within_m(self.margins));
+        }
         let mut safe_steps = steps;
         for k in 0..steps {
             let target = self.out.targets_rad[k];
@@ -644,21 +643,18 @@ impl SafetyFilter {
                 // d_start + the slack, bit for bit as with the wide setting, and a pair further
                 // than that plus the probe's motion at start cannot be the nearest.
                 let within = self.exact_within_m.min(d_start + DECISION_EXACT_SLACK_M);
+                let probes: [[f64; JOINT_COUNT]; JOINT_COUNT] = core::array::from_fn(|j| {
+                    let mut probe = *start;
+                    probe[j] += GRADIENT_STEP_RAD;
+                    probe
+                });
                 if self.pair_culling {
-                    let mut probes = [*start; JOINT_COUNT];
-                    for (j, probe) in probes.iter_mut().enumerate() {
-                        probe[j] += GRADIENT_STEP_RAD;
-                    }
-                    let skipper = self.skipper(objects);
-                    let reach = reach_m(&skipper, start, &probes);
-                    self.collision
-                        .keep_pairs_within(reach.map(|r| within + SKIP_TOLERANCE_M + r));
+                    let reach = reach_m(&self.skipper(objects), start, &probes);
+                    self.cull_pairs_beyond(reach, within);
                 }
                 gradient = [0.0; JOINT_COUNT];
                 for j in (0..JOINT_COUNT).filter(|&j| moving[j]) {
-                    let mut probe = *start;
-                    probe[j] += GRADIENT_STEP_RAD;
-                    let probed = self.clearance_within(&probe, objects, within, class_of(reason));
+                    let probed = self.clearance_within(&probes[j], objects, within, class_of(reason));
                     gradient[j] = (class_distance(&probed, reason, margins).0 - d_start) / GRADIENT_STEP_RAD;
                 }
                 self.collision.keep_all_pairs();
