@@ -9,7 +9,7 @@ use dgv_daemon::inputs::{InputLimits, InputTracker};
 use dgv_daemon::pipeline::CycleContext;
 use dgv_daemon::runtime::build_pipeline;
 use dgv_ipc::{ActionIncrements, ActionProposal, PlannerStatus, Topic};
-use dgv_rt_tests::replay::offer_recorded_input;
+use dgv_rt_tests::replay::{offer_recorded_input, plan_recorded_cycles};
 use dgv_tools::recording::Recording;
 
 const FIXTURE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/fixtures/lift_expert_seed3.mcap");
@@ -46,28 +46,22 @@ fn replay_with(recording: &Recording, model: &Path, pair_culling: bool) -> ((Vec
     let mut out = Box::new(ActionIncrements::zeroed());
     let mut published = Vec::new();
     let mut planned = 0;
-    for (cycle, m) in recording.messages.iter().enumerate() {
-        // Time is the recording's own (log time), so the replay does not depend on the clock.
-        let now = m.log_time_ns;
-        let offered =
-            offer_recorded_input(&mut inputs, m).unwrap_or_else(|t| panic!("a {t} that does not decode"));
-        if offered != Some(Topic::JointState) {
-            continue;
-        }
-        *out = ActionIncrements::zeroed();
-        let report = pipeline.plan(
-            &CycleContext {
-                cycle_sequence: cycle as u64,
-                t0_ns: now,
-                now_ns: now,
-            },
-            &inputs,
-            &mut out,
-        );
-        planned += (report.status == dgv_ipc::PlannerStatus::Planning) as usize;
-        intervened += report.safety_interventions.iter().any(|&n| n > 0) as usize;
-        published.push(bytes(&out).to_vec());
-    }
+    // Time is the recording's own (log time), so the replay does not depend on the clock.
+    plan_recorded_cycles(
+        recording,
+        &mut pipeline,
+        &mut inputs,
+        false,
+        &mut out,
+        |report, out, _| {
+            planned += (report.status == PlannerStatus::Planning) as usize;
+            intervened += report.safety_interventions.iter().any(|&n| n > 0) as usize;
+            published.push(bytes(out).to_vec());
+            // Each cycle plans into a zeroed message: nothing of the last one can carry over.
+            *out = ActionIncrements::zeroed();
+        },
+    )
+    .unwrap_or_else(|t| panic!("a {t} that does not decode"));
     ((published, planned), intervened)
 }
 

@@ -6,10 +6,10 @@ use std::path::Path;
 
 use dgv_daemon::config::Config;
 use dgv_daemon::inputs::{InputLimits, InputTracker};
-use dgv_daemon::pipeline::{CycleContext, CycleWorkBound, PlanReport};
+use dgv_daemon::pipeline::{CycleWorkBound, PlanReport};
 use dgv_daemon::runtime::build_pipeline;
-use dgv_ipc::{ActionIncrements, ActionProposal, PlannerStatus, Topic};
-use dgv_rt_tests::replay::offer_recorded_input;
+use dgv_ipc::{ActionIncrements, PlannerStatus};
+use dgv_rt_tests::replay::plan_recorded_cycles;
 use dgv_tools::recording::Recording;
 
 const CONTACT_FIXTURE: &str = concat!(
@@ -30,23 +30,15 @@ fn replay(fixture: &str, config: &str) -> (CycleWorkBound, Vec<PlanReport>) {
     let mut inputs = InputTracker::new(InputLimits::new(&config, limits));
     let mut out = Box::new(ActionIncrements::zeroed());
     let mut reports = Vec::new();
-    for (cycle, m) in recording.messages.iter().enumerate() {
-        let now = m.log_time_ns;
-        let offered =
-            offer_recorded_input(&mut inputs, m).unwrap_or_else(|t| panic!("a {t} that does not decode"));
-        if m.topic == Topic::ActionProposal {
-            let _ = inputs.offer_proposal(&m.decode::<ActionProposal>().unwrap(), now);
-        }
-        if offered != Some(Topic::JointState) {
-            continue;
-        }
-        let cycle = CycleContext {
-            cycle_sequence: cycle as u64,
-            t0_ns: now,
-            now_ns: now,
-        };
-        reports.push(pipeline.plan(&cycle, &inputs, &mut out));
-    }
+    plan_recorded_cycles(
+        &recording,
+        &mut pipeline,
+        &mut inputs,
+        true,
+        &mut out,
+        |report, _, _| reports.push(*report),
+    )
+    .unwrap_or_else(|t| panic!("a {t} that does not decode"));
     (pipeline.work_bound(), reports)
 }
 

@@ -21,6 +21,19 @@ from dgv_sim import daemon_config  # noqa: E402
 NO_STG = ROOT / "configs" / "models" / "ablation" / "dgv_handover_no_stg.safetensors"
 
 
+def assert_dgvd_starts(test, model, settings=None, why="dgvd runs"):
+    """Starts dgvd as the benchmark does (Handover, opposed), checks it is still running, then
+    stops it and removes its config."""
+    proc, cfg = benchmark.start_dgvd(str(model), f"bench_test_{uuid.uuid4().hex[:8]}", "TwoArmHandover", "opposed",
+                                     settings)
+    try:
+        test.assertIsNone(proc.poll(), why)
+    finally:
+        proc.terminate()
+        proc.wait(timeout=10)
+        os.unlink(cfg)
+
+
 class ModelSwitchesTest(unittest.TestCase):
     def test_an_ablation_models_switches_are_read_from_its_metadata(self):
         self.assertEqual(daemon_config.model_switches(NO_STG),
@@ -28,13 +41,7 @@ class ModelSwitchesTest(unittest.TestCase):
 
     def test_dgvd_runs_an_ablation_model_with_its_switches_and_refuses_it_without(self):
         urdf = "robots/dual_panda_handover.urdf"
-        proc, cfg = benchmark.start_dgvd(str(NO_STG), f"bench_test_{uuid.uuid4().hex[:8]}", "TwoArmHandover", "opposed")
-        try:
-            self.assertIsNone(proc.poll(), "dgvd runs the w/o STG model")
-        finally:
-            proc.terminate()
-            proc.wait(timeout=10)
-            os.unlink(cfg)
+        assert_dgvd_starts(self, NO_STG, why="dgvd runs the w/o STG model")
         with tempfile.NamedTemporaryFile("w", suffix=".toml", delete=False) as f:
             f.write(f'[daemon]\nnamespace = "bench_test_{uuid.uuid4().hex[:8]}"\n[model]\npath = "{NO_STG}"\n'
                     f'[robot]\nurdf = "{ROOT / "configs" / urdf}"\n')
@@ -55,14 +62,7 @@ class ModelSettingsTest(unittest.TestCase):
                                          model_settings=row["settings"])
         model_table = text.split("[model]\n", 1)[1].split("[robot]", 1)[0]
         self.assertIn("sampling_seed = 7\n", model_table)
-        proc, cfg = benchmark.start_dgvd(row["model"], f"bench_test_{uuid.uuid4().hex[:8]}", "TwoArmHandover",
-                                         "opposed", row["settings"])
-        try:
-            self.assertIsNone(proc.poll(), "dgvd runs with the sampling seed")
-        finally:
-            proc.terminate()
-            proc.wait(timeout=10)
-            os.unlink(cfg)
+        assert_dgvd_starts(self, row["model"], row["settings"], why="dgvd runs with the sampling seed")
         for bad, names in ((";temperature=2", "sampling_seed=VALUE"), (";sampling_seed=x", "sampling_seed")):
             with self.assertRaises(SystemExit) as refused:
                 benchmark.parse_config(f"bad={NO_STG}{bad}")

@@ -20,14 +20,12 @@
 
 use std::path::Path;
 
-use dgv_daemon::clock::monotonic_ns;
 use dgv_daemon::config::Config;
 use dgv_daemon::inputs::{InputLimits, InputTracker};
-use dgv_daemon::pipeline::CycleContext;
 use dgv_daemon::runtime::build_pipeline;
-use dgv_ipc::{ActionIncrements, PlannerStatus, Stage, Topic};
+use dgv_ipc::{ActionIncrements, PlannerStatus, Stage};
 use dgv_rt_tests::reference::tick_against_candle;
-use dgv_rt_tests::replay::offer_recorded_input;
+use dgv_rt_tests::replay::plan_recorded_cycles;
 use dgv_rt_tests::LatencySummary;
 use dgv_tools::recording::Recording;
 
@@ -194,34 +192,28 @@ fn replay(recording: &Recording, config: &Config, culling: bool, pass: &mut Pass
     let mut inputs = InputTracker::new(InputLimits::new(config, limits));
     let mut out = Box::new(ActionIncrements::zeroed());
     pass.stage_ns.resize(Stage::ALL.len(), Vec::new());
-    for (cycle, m) in recording.messages.iter().enumerate() {
-        let now = m.log_time_ns;
-        let started = monotonic_ns();
-        if offer_recorded_input(&mut inputs, m) != Ok(Some(Topic::JointState)) {
-            continue;
-        }
-        let report = pipeline.plan(
-            &CycleContext {
-                cycle_sequence: cycle as u64,
-                t0_ns: now,
-                now_ns: now,
-            },
-            &inputs,
-            &mut out,
-        );
-        pass.cycle_ns.push(monotonic_ns() - started);
-        for (samples, ns) in pass.stage_ns.iter_mut().zip(report.stage_compute_ns) {
-            samples.push(ns);
-        }
-        if report.status == PlannerStatus::Planning {
-            pass.kinds.planning += 1;
-        } else {
-            pass.kinds.stops += 1;
-        }
-        pass.kinds.with_interventions += report.safety_interventions.iter().any(|&n| n > 0) as usize;
-        pass.queries.push(report.clearance_queries);
-        pass.calculations.push(report.ruckig_calculations);
-    }
+    plan_recorded_cycles(
+        recording,
+        &mut pipeline,
+        &mut inputs,
+        false,
+        &mut out,
+        |report, _, elapsed_ns| {
+            pass.cycle_ns.push(elapsed_ns);
+            for (samples, ns) in pass.stage_ns.iter_mut().zip(report.stage_compute_ns) {
+                samples.push(ns);
+            }
+            if report.status == PlannerStatus::Planning {
+                pass.kinds.planning += 1;
+            } else {
+                pass.kinds.stops += 1;
+            }
+            pass.kinds.with_interventions += report.safety_interventions.iter().any(|&n| n > 0) as usize;
+            pass.queries.push(report.clearance_queries);
+            pass.calculations.push(report.ruckig_calculations);
+        },
+    )
+    .unwrap_or_else(|topic| fail(format!("a recorded {topic} that does not decode")));
 }
 
 fn format_work(w: &serde_json::Value) -> String {
