@@ -104,10 +104,10 @@ def worker(jobs, results, worker_id, common):
             c = job["config"]
             # One task and layout per run, so one daemon per model (model None: the expert's
             # proposals).
-            daemon = (c["model"], tuple(sorted(c.get("settings", {}).items())))
+            daemon = (c["model"], tuple(sorted(c["settings"].items())))
             if daemon not in daemons:
                 namespace = f"bench{os.getpid()}_{len(daemons)}"
-                daemons[daemon] = start_dgvd(c["model"], namespace, job["task"], job["layout"], c.get("settings"))
+                daemons[daemon] = start_dgvd(c["model"], namespace, job["task"], job["layout"], c["settings"])
                 ports[daemon] = bridge.Ports(namespace)
             args = bridge.episode_args(job["task"], job["layout"], c["driver"], perturb=job["perturb"],
                                        obstacle=job["obstacle"], max_steps=common["max_steps"], noise_m=common["noise_m"])
