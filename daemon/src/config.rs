@@ -186,6 +186,11 @@ pub struct ModelSection {
     pub joint_velocity: bool,
     /// 0: most likely mode; otherwise the seed of mode sampling.
     pub sampling_seed: u64,
+    /// Temporal ensembling: the last this many chunks are blended per period (1: off; at
+    /// most the model's horizon).
+    pub ensemble_chunks: usize,
+    /// Weight `exp(−ensemble_decay · a)` of a chunk `a` cycles old (0: equal weights).
+    pub ensemble_decay: f64,
 }
 
 /// `[robot]`
@@ -525,6 +530,20 @@ impl Config {
         if let Some(path) = &self.model.path {
             check_file("model.path", path)?;
         }
+        check_range(
+            "model.ensemble_chunks",
+            self.model.ensemble_chunks,
+            1,
+            64,
+            "1..=64 (chunks; at most the model's horizon)",
+        )?;
+        check_range(
+            "model.ensemble_decay",
+            self.model.ensemble_decay,
+            0.0,
+            10.0,
+            "0..=10 (per cycle of age)",
+        )?;
         check_file("robot.urdf", &self.robot.urdf)?;
         let o = &self.output;
         check_range(

@@ -605,8 +605,8 @@ impl Pipeline {
         report
     }
 
-    /// graph window → perturbation + local update → GNN (or the newest proposal) → safety
-    /// filter → ruckig.
+    /// graph window → perturbation + local update → GNN (its chunk blended with the earlier
+    /// ones where `model.ensemble_chunks` > 1; or the newest proposal) → safety filter → ruckig.
     fn plan_motion(
         &mut self,
         cycle: &CycleContext,
@@ -630,16 +630,16 @@ impl Pipeline {
                 let step = planner.window().step(0);
                 report.perturbed_node_count = (step.perturbed_count() + step.vanished) as u32;
                 report.object_count = step.object_count as u32;
-                let chunk = planner.infer(state, true);
+                let actions = planner.infer_blended(state, cycle.cycle_sequence);
                 let t2 = monotonic_ns();
                 for (k, increment) in self.increments.iter_mut().enumerate() {
-                    let step = &chunk.actions[k * ACTION_DIMS..k * ACTION_DIMS + JOINT_COUNT];
+                    let step = &actions[k * ACTION_DIMS..k * ACTION_DIMS + JOINT_COUNT];
                     for (inc, a) in increment.iter_mut().zip(step) {
                         *inc = *a as f64;
                     }
                 }
                 for arm in 0..ARM_COUNT {
-                    out.gripper_command[arm] = (chunk.actions[JOINT_COUNT + arm] as f64).clamp(0.0, 1.0);
+                    out.gripper_command[arm] = (actions[JOINT_COUNT + arm] as f64).clamp(0.0, 1.0);
                 }
                 let subgraph_ns = planner.network().last_gat_ns();
                 report.stage_compute_ns[Stage::GraphWindow as usize] = t1 - t0;

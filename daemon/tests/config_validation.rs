@@ -31,6 +31,8 @@ fn out_of_range_values_name_the_key_and_the_allowed_range() {
         ("[safety]\ncollision_margin_m = 1.0", "`safety.collision_margin_m` = 1 is out of range: allowed 0..=0.5 (m)"),
         ("[safety]\ninter_arm_margin_m = 0.6", "`safety.inter_arm_margin_m` = 0.6 is out of range: allowed 0..=0.5 (m)"),
         ("[safety]\nself_collision_margin_m = -0.01", "`safety.self_collision_margin_m` = -0.01 is out of range: allowed 0..=0.5 (m)"),
+        ("[model]\nensemble_chunks = 0", "`model.ensemble_chunks` = 0 is out of range: allowed 1..=64 (chunks; at most the model's horizon)"),
+        ("[model]\nensemble_decay = -0.5", "`model.ensemble_decay` = -0.5 is out of range: allowed 0..=10 (per cycle of age)"),
         ("[realtime]\npriority = 100", "`realtime.priority` = 100 is out of range: allowed 0..=99"),
         ("[realtime]\ncpu_affinity = [0, 5000]", "`realtime.cpu_affinity[1]` = 5000 is out of range"),
         ("[realtime]\ncpu_dma_latency_us = -2", "`realtime.cpu_dma_latency_us` = -2 is out of range: allowed -1..=1000000"),

@@ -424,3 +424,41 @@ fn a_model_file_without_the_joint_velocity_key_was_trained_with_velocities() {
     .to_bytes();
     assert!(!ModelWeights::from_bytes(&off).unwrap().spec.joint_velocity);
 }
+
+#[test]
+fn the_ensembled_plan_is_the_mean_of_what_the_last_chunks_proposed_for_each_period() {
+    let (h, dims) = (spec().horizon, 16);
+    let mut plain = planner(spec(), settings(), 8);
+    let mut blended = planner(spec(), settings(), 8);
+    blended.set_ensemble(h, 0.0);
+    let mut chunks: Vec<Vec<f32>> = Vec::new();
+    for k in 1..=6u64 {
+        let p = priors(k);
+        chunks.push(plain.tick(&state(k), Some(&p), true).actions.clone());
+        blended.push(&state(k), Some(&p));
+        let got = blended.infer_blended(&state(k), k).to_vec();
+        for step in 0..h {
+            let ages = (0..h - step).filter(|&a| a < chunks.len());
+            let n = ages.clone().count() as f32;
+            for c in 0..dims {
+                let want: f32 = ages
+                    .clone()
+                    .map(|a| chunks[chunks.len() - 1 - a][(step + a) * dims + c])
+                    .sum::<f32>()
+                    / n;
+                let value = got[step * dims + c];
+                assert!(
+                    (value - want).abs() <= 1e-5 * want.abs().max(1.0),
+                    "cycle {k} step {step} value {c}: {value} against {want}"
+                );
+            }
+        }
+    }
+    // A reset (new task) forgets the kept chunks: the plan is the newest chunk again.
+    blended.reset();
+    plain.reset();
+    let p = priors(7);
+    let newest = plain.tick(&state(7), Some(&p), true).actions.clone();
+    blended.push(&state(7), Some(&p));
+    assert_eq!(blended.infer_blended(&state(7), 7), &newest[..]);
+}

@@ -223,6 +223,24 @@ fn a_model_file_that_disagrees_with_the_config_is_refused_naming_the_key() {
         "{err}"
     );
 
+    let horizon = spec().horizon;
+    let err = build_pipeline(
+        &config_with(
+            &no_stg,
+            &format!("temporal = false\nensemble_chunks = {}", horizon + 1),
+        )
+        .unwrap(),
+    )
+    .err()
+    .expect("refused");
+    assert!(
+        err.to_string().contains(&format!(
+            "`model.ensemble_chunks` = {} is out of range: allowed 1..={horizon} (the model's horizon",
+            horizon + 1
+        )),
+        "{err}"
+    );
+
     let corrupt = std::env::temp_dir().join(format!("dgv-{}-corrupt.safetensors", std::process::id()));
     std::fs::write(&corrupt, b"\x10\x00\x00\x00\x00\x00\x00\x00{not json at all}").unwrap();
     let err = build_pipeline(&config_with(&corrupt, "").unwrap())

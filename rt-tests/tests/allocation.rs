@@ -273,6 +273,16 @@ fn mlp_bc_inference_allocates_nothing_over_10000_ticks() {
 
 #[test]
 fn the_planning_pipeline_with_a_model_allocates_nothing_over_10000_cycles() {
+    assert_model_pipeline_allocates_nothing("");
+}
+
+#[test]
+fn the_planning_pipeline_with_temporal_ensembling_allocates_nothing_over_10000_cycles() {
+    assert_model_pipeline_allocates_nothing("ensemble_chunks = 8\nensemble_decay = 0.3\n");
+}
+
+/// 10,000 planning cycles of a random model (horizon 8), `model_keys` added to `[model]`.
+fn assert_model_pipeline_allocates_nothing(model_keys: &str) {
     use dgv_daemon::dgv::model::{Architecture, ModelSpec};
     let spec = ModelSpec {
         architecture: Architecture::Dgv,
@@ -287,8 +297,18 @@ fn the_planning_pipeline_with_a_model_allocates_nothing_over_10000_cycles() {
         joint_object_edges: true,
         joint_velocity: true,
     };
-    let path = dgv_rt_tests::random_model_file(spec, 9, 0.01, "alloc");
-    let config = Config::from_toml_str(&format!("[model]\npath = \"{}\"\n", path.display()), None).unwrap();
+    // Each test its own file: they run in parallel.
+    let tag = if model_keys.is_empty() {
+        "alloc"
+    } else {
+        "alloc-ensemble"
+    };
+    let path = dgv_rt_tests::random_model_file(spec, 9, 0.01, tag);
+    let config = Config::from_toml_str(
+        &format!("[model]\npath = \"{}\"\n{model_keys}", path.display()),
+        None,
+    )
+    .unwrap();
     let (mut pipeline, limits) = dgv_daemon::runtime::build_pipeline(&config).unwrap();
     let mut inputs = InputTracker::new(InputLimits::new(&config, limits));
     let mut out = Box::new(ActionIncrements::zeroed());

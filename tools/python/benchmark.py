@@ -37,14 +37,15 @@ from dgv_sim.daemon_config import dgvd_config  # noqa: E402
 from dgv_sim.lifetime import die_with_parent, linked  # noqa: E402
 
 
-MODEL_SETTINGS = {"sampling_seed": int}
+MODEL_SETTINGS = {"sampling_seed": int, "ensemble_chunks": int, "ensemble_decay": float}
 
 
 def parse_config(text):
     """`NAME=MODEL_PATH` (dgvd drives with that model) or `expert` (the scripted expert proposes,
     dgvd executes: the row is named `expert-via-dgvd`). `NAME=MODEL_PATH;sampling_seed=N` adds
     that `[model]` setting to the row's dgvd config (N > 0: dgvd samples the GMM mode instead of
-    taking the most likely one)."""
+    taking the most likely one); so do `ensemble_chunks=K` and `ensemble_decay=M` (temporal
+    ensembling of the last K chunks)."""
     if text in ("expert", "expert-via-dgvd"):
         return dict(name="expert-via-dgvd", driver="expert", model=None, settings={})
     name, _, rest = text.partition("=")

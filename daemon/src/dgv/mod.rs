@@ -18,6 +18,7 @@
 //! assert_eq!(chunk.actions.len(), 4 * 16);
 //! ```
 
+pub mod ensemble;
 pub mod graph;
 pub mod linalg;
 pub mod model;
@@ -29,6 +30,7 @@ use nalgebra::Isometry3;
 
 use crate::config::{Config, ConfigError};
 use crate::robot::RobotModel;
+use ensemble::ChunkEnsemble;
 use graph::{GraphSettings, GraphWindow};
 use model::{ModelWeights, PROPRIO_DIMS};
 use network::{ActionChunk, DgvNetwork};
@@ -103,11 +105,12 @@ pub fn proprioception(state: &JointState) -> [f32; PROPRIO_DIMS] {
     proprio
 }
 
-/// Graph stage + network.
+/// Graph stage + network (+ the temporal ensemble of its chunks).
 pub struct DgvPlanner {
     graph: GraphStage,
     network: DgvNetwork,
     sampling: Option<u64>,
+    ensemble: ChunkEnsemble,
 }
 
 impl DgvPlanner {
@@ -119,11 +122,19 @@ impl DgvPlanner {
         settings: GraphSettings,
         robot: RobotModel,
     ) -> Self {
+        let horizon = weights.spec.horizon;
         Self {
             graph: GraphStage::new(window, max_objects, settings, robot),
             network: DgvNetwork::new(weights, window, max_objects),
             sampling: None,
+            ensemble: ChunkEnsemble::new(horizon, model::ACTION_DIMS, 1, 0.0),
         }
+    }
+
+    /// Blend the last `chunks` chunks (1: none), a chunk `a` cycles old weighted by
+    /// `exp(−decay · a)` (see [`ensemble`]).
+    pub fn set_ensemble(&mut self, chunks: usize, decay: f64) {
+        self.ensemble = ChunkEnsemble::new(self.network.spec().horizon, model::ACTION_DIMS, chunks, decay);
     }
 
     /// Seeded sampling of the GMM mode instead of the most likely one.
@@ -146,9 +157,10 @@ impl DgvPlanner {
         self.graph.robot()
     }
 
-    /// Forgets the window (task reset).
+    /// Forgets the window and the kept chunks (task reset).
     pub fn reset(&mut self) {
         self.graph.reset();
+        self.ensemble.reset();
     }
 
     /// A planner as the config asks for it, after checking that the config's ablation
@@ -198,7 +210,18 @@ impl DgvPlanner {
             settings,
             robot,
         );
+        if m.ensemble_chunks > spec.horizon {
+            return Err(ConfigError::OutOfRange {
+                key: "model.ensemble_chunks".into(),
+                value: m.ensemble_chunks.to_string(),
+                allowed: format!(
+                    "1..={} (the model's horizon: an older chunk proposes nothing for the period now)",
+                    spec.horizon
+                ),
+            });
+        }
         planner.set_sampling_seed((m.sampling_seed != 0).then_some(m.sampling_seed));
+        planner.set_ensemble(m.ensemble_chunks, m.ensemble_decay);
         Ok(planner)
     }
 
@@ -219,6 +242,20 @@ impl DgvPlanner {
         let proprio = proprioception(state);
         self.network
             .infer(self.graph.window(), &proprio, self.sampling.as_mut())
+    }
+
+    /// [`infer`](Self::infer) for cycle `cycle`, then the plan blended with the chunks of the
+    /// cycles before it (`[H × 16]`; the newest chunk itself when the ensemble keeps one).
+    pub fn infer_blended(&mut self, state: &JointState, cycle: u64) -> &[f32] {
+        if self.ensemble.kept() == 1 {
+            return &self.infer(state, true).actions;
+        }
+        self.network.encode_newest(self.graph.window());
+        let proprio = proprioception(state);
+        let chunk = self
+            .network
+            .infer(self.graph.window(), &proprio, self.sampling.as_mut());
+        self.ensemble.blend(cycle, &chunk.actions)
     }
 
     /// One cycle: [`push`](Self::push) then [`infer`](Self::infer). `priors`: None for no
