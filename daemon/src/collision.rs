@@ -35,6 +35,7 @@
 
 use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
 use parry3d_f64::math::{Pose, Rot3, Vector};
+use parry3d_f64::query::closest_points::closest_points_segment_segment_with_locations_nD;
 use parry3d_f64::query::details::distance_segment_segment;
 use parry3d_f64::query::epa::EPA;
 use parry3d_f64::query::gjk::{self, CsoPoint, GJKResult, VoronoiSimplex};
@@ -339,6 +340,37 @@ impl CapsuleBoxQuery {
         }
     }
 
+    /// The closest points of a capsule (world) and a convex shape at `pose`, and the unit
+    /// vector that moving the capsule along grows their signed distance: from the shape's
+    /// point to the capsule's when apart, back along EPA's penetration when they meet.
+    /// `None` where GJK or EPA find no direction (touching exactly).
+    fn witness<S: SupportMap>(
+        &mut self,
+        capsule: &Capsule,
+        pose: &Pose,
+        shape: &S,
+    ) -> Option<(Vector, Vector, Vector)> {
+        let dir = -pose.translation;
+        let dir = if dir.length_squared() > 1e-18 {
+            dir.normalize()
+        } else {
+            Vector::X
+        };
+        self.simplex
+            .reset(CsoPoint::from_shapes(pose, capsule, shape, dir));
+        let (p1, p2, towards) =
+            match gjk::closest_points(pose, capsule, shape, f64::MAX, true, &mut self.simplex) {
+                GJKResult::ClosestPoints(p1, p2, _) => (p1, p2, p1 - p2),
+                GJKResult::Intersection => {
+                    let (p1, p2, _) = self.epa.closest_points(pose, capsule, shape, &self.simplex)?;
+                    (p1, p2, p2 - p1)
+                }
+                GJKResult::NoIntersection(_) | GJKResult::Proximity(_) => return None,
+            };
+        let length = towards.length();
+        (length > 1e-12).then(|| (p1, p2, towards / length))
+    }
+
     /// Signed distance (`depth`: EPA's penetration depth where they meet, else 0 there).
     fn capsule_convex<S: SupportMap>(
         &mut self,
@@ -403,6 +435,35 @@ impl Classes {
         inter_arm_m: true,
         object_m: true,
     };
+}
+
+/// The class a pair of a [`Clearance`] comes from, for [`CollisionModel::witness`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PairClass {
+    /// A self or inter-arm pair: two capsules, or a capsule and a shape fixed to a link
+    /// (`Clearance::self_pair`, `Clearance::inter_arm_pair`).
+    Robot,
+    /// A capsule and an object (`Clearance::object_pair`).
+    Object,
+}
+
+/// Where one pair is closest, and the direction its signed distance grows in: what the
+/// clearance gradient is taken from ([`CollisionModel::witness`]). The distance's rate for a
+/// joint is `normal · (v_a − v_b)`, with `v` the rates of the two points, each moving with its
+/// frame ([`Kinematics::add_point_gradient`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Witness {
+    /// The closest point of the pair's first part (a link capsule), world frame.
+    pub point_a: Point3<f64>,
+    /// The FK frame that part is fixed to.
+    pub frame_a: usize,
+    /// The closest point of the second part, world frame.
+    pub point_b: Point3<f64>,
+    /// The FK frame the second part is fixed to (a link, a carrying hand); `None` for an
+    /// object standing in the world.
+    pub frame_b: Option<usize>,
+    /// Unit vector, world frame: moving the first part along it grows the signed distance.
+    pub normal: Vector3<f64>,
 }
 
 /// Link capsules, the pairs to check, and the query scratch.
@@ -1017,6 +1078,73 @@ impl CollisionModel {
     /// Ends [`keep_pairs_within`](Self::keep_pairs_within): queries compute every pair again.
     pub fn keep_all_pairs(&mut self) {
         self.culling = false;
+    }
+
+    /// The closest points of `pair` (of `class`, as a [`Clearance`] names it) at the
+    /// configuration whose FK frames are `frames`, against `objects`. Capsule pairs take them
+    /// from the segment–segment closest points (the signed distance is their distance less the
+    /// radii, so the same normal holds in penetration); a capsule and a box or cylinder from
+    /// GJK, or EPA where they meet. `None` where the pair has no direction (two axes that
+    /// cross, shapes that touch exactly) or names no pair of the model. Allocates nothing.
+    pub fn witness(
+        &mut self,
+        frames: &[Isometry3<f64>],
+        objects: &[ObjectBox],
+        class: PairClass,
+        pair: (usize, usize),
+    ) -> Option<Witness> {
+        let point = |v: Vector| Point3::new(v.x, v.y, v.z);
+        let (c, other) = pair;
+        let capsule = self.capsules.get(c)?;
+        let pose_a = &frames[capsule.frame];
+        let (a0, a1) = (to_parry(&(pose_a * capsule.a)), to_parry(&(pose_a * capsule.b)));
+        let world_capsule = Capsule::new(a0, a1, capsule.radius);
+        let frame_a = capsule.frame;
+        let (p1, p2, normal, frame_b) = match class {
+            PairClass::Robot if other < self.capsules.len() => {
+                let b = &self.capsules[other];
+                let pose_b = &frames[b.frame];
+                let (b0, b1) = (to_parry(&(pose_b * b.a)), to_parry(&(pose_b * b.b)));
+                let (la, lb) = closest_points_segment_segment_with_locations_nD((&a0, &a1), (&b0, &b1));
+                let (pa, pb) = (
+                    Segment::new(a0, a1).point_at(&la),
+                    Segment::new(b0, b1).point_at(&lb),
+                );
+                let length = (pa - pb).length();
+                if length <= 1e-12 {
+                    return None;
+                }
+                (pa, pb, (pa - pb) / length, Some(b.frame))
+            }
+            PairClass::Robot => {
+                let fixed = self.fixed_shapes.get(other - self.capsules.len())?;
+                let pose = pose_to_parry(&(frames[fixed.frame] * fixed.pose));
+                let (p1, p2, n) = match &fixed.geometry {
+                    FixedGeometry::Cuboid(shape) => self.boxes.witness(&world_capsule, &pose, shape)?,
+                    FixedGeometry::Cylinder(shape) => self.boxes.witness(&world_capsule, &pose, shape)?,
+                };
+                (p1, p2, n, Some(fixed.frame))
+            }
+            PairClass::Object => {
+                let object = objects.get(other)?;
+                let pose = object
+                    .carried
+                    .map_or(object.pose, |c| frames[c.frame] * c.in_hand);
+                let he = object.half_extents;
+                let cuboid = Cuboid::new(Vector::new(he.x, he.y, he.z));
+                let (p1, p2, n) = self
+                    .boxes
+                    .witness(&world_capsule, &pose_to_parry(&pose), &cuboid)?;
+                (p1, p2, n, object.carried.map(|c| c.frame))
+            }
+        };
+        Some(Witness {
+            point_a: point(p1),
+            frame_a,
+            point_b: point(p2),
+            frame_b,
+            normal: Vector3::new(normal.x, normal.y, normal.z),
+        })
     }
 
     /// Per joint, how far from its axis any of the arms' own geometry (link capsules, shapes

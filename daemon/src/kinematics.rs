@@ -14,7 +14,7 @@
 //! assert!((link1.translation.z - (0.912 + 0.333)).abs() < 1e-12);
 //! ```
 
-use nalgebra::{Isometry3, Translation3, Unit, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Point3, Translation3, Unit, UnitQuaternion, Vector3};
 
 use dgv_ipc::limits::{ARM_COUNT, JOINTS_PER_ARM, JOINT_COUNT};
 
@@ -163,6 +163,38 @@ impl Kinematics {
                 lever_arm_m[j] = lever_arm_m[j].max(length_m);
             }
             length_m += step.origin.translation.vector.norm();
+            match step.parent {
+                Some(parent) => frame = parent,
+                None => break,
+            }
+        }
+    }
+
+    /// Adds `scale` × the rate at which `point` (world, fixed to `frame`) moves along
+    /// `direction` per unit rate of each revolute joint on the chain to `frame`, at the
+    /// configuration whose poses are `frames`: `out[j] += scale · direction · (axis_j × (point −
+    /// origin_j))`, axis and origin in the world frame. The other joints are left alone. With
+    /// a pair's witness points and normal this is the gradient of its distance (m/rad).
+    pub fn add_point_gradient(
+        &self,
+        frames: &[Isometry3<f64>],
+        frame: usize,
+        point: &Point3<f64>,
+        direction: &Vector3<f64>,
+        scale: f64,
+        out: &mut [f64; JOINT_COUNT],
+    ) {
+        let mut frame = frame;
+        loop {
+            let step = &self.steps[frame];
+            if let Some((axis, j)) = step.revolute {
+                // The joint turns frame `frame` about `axis` in its own coordinates, which
+                // the turn leaves where it is.
+                let pose = &frames[frame];
+                let axis_world = pose.rotation * axis.into_inner();
+                let lever = point - Point3::from(pose.translation.vector);
+                out[j] += scale * direction.dot(&axis_world.cross(&lever));
+            }
             match step.parent {
                 Some(parent) => frame = parent,
                 None => break,

@@ -195,16 +195,17 @@ pub struct PlanReport {
 /// plan lengths tried, P the path check's capacity (a message's samples and the longest
 /// brake, every [`PATH_CHECK_STRIDE_S`]) and J = 14 joints:
 ///
-/// - clearance queries ≤ (1 + H) filtering + (S·(J + 2) + 1) sliding (S =
-///   [`SLIDE_ITERATIONS`](crate::safety::SLIDE_ITERATIONS)) + C·P checking the plans tried
+/// - clearance queries ≤ (1 + H) filtering + (2·S + 1) sliding (S =
+///   [`SLIDE_ITERATIONS`](crate::safety::SLIDE_ITERATIONS) projections, each checked, each
+///   new class's gradient taken at the start, then the last check) + C·P checking the plans tried
 ///   + 2·(1 + P) for the stop that follows a refused plan (a hold's return, then its brake);
 /// - ruckig calculations ≤ (C + 2) for the longest plan (C periods, the brake after them, the
 ///   brake from the takeover point) + 2·(C − 1) for the shorter ones (each keeps the longest
 ///   plan's periods and plans its two brakes) + 3 for the stop.
 ///
 /// The graph stage adds one arm–object pass of its own. With the embedded default config
-/// (P = 52) and a model of horizon 4: 264 clearance queries and 9 ruckig calculations; with
-/// proposals (H = 32) 292. Replaying the committed contact-rich episode, the busiest cycle
+/// (P = 52) and a model of horizon 4: 222 clearance queries and 9 ruckig calculations; with
+/// proposals (H = 32) 250. Replaying the committed contact-rich episode, the busiest cycle
 /// did 44 and 7 (`rt-tests/tests/work_bound.rs`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct CycleWorkBound {
@@ -455,7 +456,7 @@ impl Pipeline {
         let h = self.increments.len();
         let c = self.coverage_steps;
         let p = self.path_check.path.len();
-        let slide = crate::safety::SLIDE_ITERATIONS * (JOINT_COUNT + 2) + 1;
+        let slide = crate::safety::SLIDE_ITERATIONS * 2 + 1;
         CycleWorkBound {
             clearance_queries: (1 + h + slide + c * p + 2 * (1 + p)) as u32,
             ruckig_calculations: ((c + 2) + 2 * c.saturating_sub(1) + 3) as u32,

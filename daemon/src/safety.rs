@@ -18,7 +18,7 @@ use dgv_ipc::limits::{JOINTS_PER_ARM, JOINT_COUNT, SAFETY_REASON_COUNT};
 use dgv_ipc::SafetyReason;
 use nalgebra::Isometry3;
 
-use crate::collision::{Classes, Clearance, CollisionModel, ObjectBox};
+use crate::collision::{Classes, Clearance, CollisionModel, ObjectBox, PairClass};
 use crate::kinematics::Kinematics;
 use crate::robot::JointLimits;
 
@@ -31,11 +31,8 @@ pub const IMPROVEMENT_M: f64 = 1e-4;
 pub const SLIDE_CLEARANCE_M: f64 = 5e-4;
 /// Projections tried before a step that cannot be slid is held.
 pub const SLIDE_ITERATIONS: usize = 3;
-/// Finite-difference step of the clearance gradient (rad).
-const GRADIENT_STEP_RAD: f64 = 1e-4;
 /// A yes/no check (does a configuration cross a margin?) computes distances exactly only up
-/// to the largest margin plus [`IMPROVEMENT_M`] plus this (m), a slide's gradient probe up to
-/// the distance at its start plus this: beyond it the bounding spheres' lower bound decides
+/// to the largest margin plus [`IMPROVEMENT_M`] plus this (m): beyond it the bounding spheres' lower bound decides
 /// the same way, for a fraction of the cost.
 const DECISION_EXACT_SLACK_M: f64 = 0.01;
 /// [`SafetyFilter::check_path`] skips a configuration only when the motion bound from the
@@ -134,18 +131,6 @@ fn class_distance(c: &Clearance, reason: SafetyReason, margins: CollisionMargins
         SafetyReason::SelfCollision => (c.self_m, margins.self_m),
         SafetyReason::InterArmCollision => (c.inter_arm_m, margins.inter_arm_m),
         _ => (c.object_m, margins.object_m),
-    }
-}
-
-/// The one collision class `reason` names (see [`class_distance`]).
-fn class_of(reason: SafetyReason) -> Classes {
-    Classes {
-        self_m: reason == SafetyReason::SelfCollision,
-        inter_arm_m: reason == SafetyReason::InterArmCollision,
-        object_m: !matches!(
-            reason,
-            SafetyReason::SelfCollision | SafetyReason::InterArmCollision
-        ),
     }
 }
 
@@ -586,9 +571,7 @@ impl SafetyFilter {
             let moving: [bool; JOINT_COUNT] =
                 core::array::from_fn(|j| increments_rad[..steps].iter().any(|inc| inc[j] != 0.0));
             let first = self.out.targets_rad[0];
-            if let Some(slid) =
-                self.slide_along_margin(&start, measured_rad, &first, &now, &moving, dt, objects)
-            {
+            if let Some(slid) = self.slide_along_margin(&start, &first, &now, &moving, dt, objects) {
                 self.out.targets_rad[0] = slid;
                 safe_steps = 1;
             }
@@ -598,17 +581,16 @@ impl SafetyFilter {
     }
 
     /// `first` with the part of its motion from `start` that would cross a margin removed:
-    /// while a class is violated, the step is moved along the finite-difference gradient of
-    /// that class's distance at `start` (over the `moving` joints only) by the distance still
+    /// while a class is violated, the step is moved along the gradient of that class's
+    /// distance at `start` (over the `moving` joints only; from the witness points of its
+    /// closest pair there, [`CollisionModel::witness`], and the joint axes) by the distance still
     /// missing, towards the boundary just outside the margin — or, where the measured
     /// configuration is already inside it, onto not coming any closer. The result is checked exactly for every class
     /// and kept within the position and per-step velocity limits; `None` when no such step is
     /// found within [`SLIDE_ITERATIONS`] (the caller holds).
-    #[allow(clippy::too_many_arguments)]
     fn slide_along_margin(
         &mut self,
         start: &[f64; JOINT_COUNT],
-        measured: &[f64; JOINT_COUNT],
         first: &[f64; JOINT_COUNT],
         now: &Clearance,
         moving: &[bool; JOINT_COUNT],
@@ -628,36 +610,41 @@ impl SafetyFilter {
             };
             let (d_now, margin) = class_distance(now, reason, margins);
             if gradient_of != Some(reason) {
-                // `now` is the measured configuration's; the differences are taken at `start`,
-                // which is that configuration clamped into the position box. `now` is exact
-                // where it decides only: a larger distance is measured again.
-                // (With pair culling the query at start is made anyway: the probes then query
-                // only the pairs it found near; the distance is the same either way.)
-                let decided_exactly = d_now <= self.decision_exact_within_m(margins);
-                let d_start = if start == measured && decided_exactly && !self.pair_culling {
-                    d_now
-                } else {
-                    class_distance(&self.clearance_exact_at(start, objects), reason, margins).0
+                // The gradient of the class's distance at `start` (the measured configuration
+                // clamped into the position box), over the `moving` joints: from the witness
+                // points of the class's closest pair there and the joint axes.
+                let at_start = self.clearance_exact_at(start, objects);
+                let (class, pair) = match reason {
+                    SafetyReason::SelfCollision => (PairClass::Robot, at_start.self_pair),
+                    SafetyReason::InterArmCollision => (PairClass::Robot, at_start.inter_arm_pair),
+                    _ => (PairClass::Object, at_start.object_pair),
                 };
-                // A probe moves no point by more than ~0.2 mm: its distance is exact within
-                // d_start + the slack, bit for bit as with the wide setting, and a pair further
-                // than that plus the probe's motion at start cannot be the nearest.
-                let within = self.exact_within_m.min(d_start + DECISION_EXACT_SLACK_M);
-                let probes: [[f64; JOINT_COUNT]; JOINT_COUNT] = core::array::from_fn(|j| {
-                    let mut probe = *start;
-                    probe[j] += GRADIENT_STEP_RAD;
-                    probe
-                });
-                if self.pair_culling {
-                    let reach = reach_m(&self.skipper(objects), start, &probes);
-                    self.cull_pairs_beyond(reach, within);
-                }
+                let witness = self.collision.witness(&self.frames, objects, class, pair)?;
                 gradient = [0.0; JOINT_COUNT];
-                for j in (0..JOINT_COUNT).filter(|&j| moving[j]) {
-                    let probed = self.clearance_within(&probes[j], objects, within, class_of(reason));
-                    gradient[j] = (class_distance(&probed, reason, margins).0 - d_start) / GRADIENT_STEP_RAD;
+                let fk = &self.fk;
+                fk.add_point_gradient(
+                    &self.frames,
+                    witness.frame_a,
+                    &witness.point_a,
+                    &witness.normal,
+                    1.0,
+                    &mut gradient,
+                );
+                if let Some(frame_b) = witness.frame_b {
+                    fk.add_point_gradient(
+                        &self.frames,
+                        frame_b,
+                        &witness.point_b,
+                        &witness.normal,
+                        -1.0,
+                        &mut gradient,
+                    );
                 }
-                self.collision.keep_all_pairs();
+                for (g, &m) in gradient.iter_mut().zip(moving) {
+                    if !m {
+                        *g = 0.0;
+                    }
+                }
                 gradient_of = Some(reason);
             }
             let norm2: f64 = gradient.iter().map(|g| g * g).sum();

@@ -1,7 +1,7 @@
 //! Collision distances against analytic cases, and the arm model's self / inter-arm /
 //! object classes on configurations whose answer is known.
 
-use dgv_daemon::collision::{capsule_capsule_m, CapsuleBoxQuery, CollisionModel, ObjectBox};
+use dgv_daemon::collision::{capsule_capsule_m, CapsuleBoxQuery, CollisionModel, ObjectBox, PairClass};
 use dgv_daemon::kinematics::Kinematics;
 use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
 
@@ -319,4 +319,161 @@ fn a_held_object_is_not_counted_against_the_links_next_to_its_hand_and_moves_wit
             );
         }
     }
+}
+
+/// The gradient of a class's distance (m/rad) from the witness of its closest pair, against
+/// central differences of the class's distance itself, at `q`.
+fn assert_witness_gradient_matches_differences(
+    fk: &Kinematics,
+    model: &mut CollisionModel,
+    q: [f64; 14],
+    objects: &[ObjectBox],
+    class: PairClass,
+    case: &str,
+    apart: bool,
+) {
+    let inter_arm = case.starts_with("arms");
+    model.set_exact_within_m(10.0);
+    let mut frames = fk.frame_buffer();
+    let distance = |model: &mut CollisionModel, frames: &mut Vec<Isometry3<f64>>, q: &[f64; 14]| {
+        fk.compute(q, frames);
+        let c = model.clearance(frames, objects);
+        match (class, inter_arm) {
+            (PairClass::Object, _) => (c.object_m, c.object_pair),
+            (PairClass::Robot, false) => (c.self_m, c.self_pair),
+            (PairClass::Robot, true) => (c.inter_arm_m, c.inter_arm_pair),
+        }
+    };
+    let (d, pair) = distance(model, &mut frames, &q);
+    assert_eq!(d > 0.0, apart, "{case}: d = {d} m");
+    let w = model.witness(&frames, objects, class, pair).expect("a witness");
+    let mut analytic = [0.0; 14];
+    fk.add_point_gradient(&frames, w.frame_a, &w.point_a, &w.normal, 1.0, &mut analytic);
+    if let Some(frame_b) = w.frame_b {
+        fk.add_point_gradient(&frames, frame_b, &w.point_b, &w.normal, -1.0, &mut analytic);
+    }
+    let h = 1e-6;
+    let mut moved = false;
+    for j in 0..14 {
+        let (mut up, mut down) = (q, q);
+        up[j] += h;
+        down[j] -= h;
+        let (d_up, pair_up) = distance(model, &mut frames, &up);
+        let (d_down, pair_down) = distance(model, &mut frames, &down);
+        assert_eq!(
+            (pair_up, pair_down),
+            (pair, pair),
+            "{case}: the closest pair stays"
+        );
+        let differences = (d_up - d_down) / (2.0 * h);
+        assert!(
+            (analytic[j] - differences).abs() <= 1e-5 + 1e-3 * differences.abs(),
+            "{case} (d = {d:.4} m), joint {j}: {:.6} from the witness, {differences:.6} by differences",
+            analytic[j]
+        );
+        moved |= differences.abs() > 1e-3;
+    }
+    assert!(moved, "{case}: some joint moves the distance");
+}
+
+#[test]
+fn the_witness_gradient_of_each_kind_of_pair_is_the_distances_rate_of_change() {
+    let (fk, mut model) = model();
+    // Two capsules of one arm, in penetration: the fully folded elbow.
+    let mut folded = both(HOME);
+    folded[..7].copy_from_slice(&[0.0, 0.0, 0.0, -3.05, 0.0, 0.5, 0.0]);
+    assert_witness_gradient_matches_differences(
+        &fk,
+        &mut model,
+        folded,
+        &[],
+        PairClass::Robot,
+        "folded elbow",
+        false,
+    );
+    // Two arms, apart and in penetration: a fifth and all of the way from home to reaching
+    // across the table for each other.
+    let reach = [0.0, 1.5, 0.0, -0.1, 0.0, 1.6, 0.0];
+    let reaching: [f64; 14] = core::array::from_fn(|i| {
+        HOME[i % 7] + 0.2 * (reach[i % 7] - HOME[i % 7]) + if i == 7 { 0.05 } else { 0.0 }
+    });
+    assert_witness_gradient_matches_differences(
+        &fk,
+        &mut model,
+        reaching,
+        &[],
+        PairClass::Robot,
+        "arms apart",
+        true,
+    );
+    let mut crossing = both(reach);
+    crossing[7] = 0.05;
+    assert_witness_gradient_matches_differences(
+        &fk,
+        &mut model,
+        crossing,
+        &[],
+        PairClass::Robot,
+        "arms crossing",
+        false,
+    );
+    // A capsule and the pedestal fixed to the arm's base.
+    let mut beside_base = both(HOME);
+    beside_base[..7].copy_from_slice(&[0.0, 1.2, 0.0, -2.5, 0.0, 2.5, 0.785]);
+    assert_witness_gradient_matches_differences(
+        &fk,
+        &mut model,
+        beside_base,
+        &[],
+        PairClass::Robot,
+        "pedestal",
+        false,
+    );
+    // A box in the world, apart from the hand and in it.
+    let q = both(HOME);
+    let mut frames = fk.frame_buffer();
+    fk.compute(&q, &mut frames);
+    let grasp = frames[fk.frame_index("arm0_link7").unwrap()].translation.vector;
+    let near = cuboid(
+        [grasp.x + 0.12, grasp.y + 0.03, grasp.z - 0.02],
+        0.3,
+        [0.03, 0.04, 0.02],
+    );
+    assert_witness_gradient_matches_differences(
+        &fk,
+        &mut model,
+        q,
+        &[near],
+        PairClass::Object,
+        "box apart",
+        true,
+    );
+    let inside = cuboid([grasp.x + 0.01, grasp.y, grasp.z], 0.3, [0.03, 0.04, 0.05]);
+    assert_witness_gradient_matches_differences(
+        &fk,
+        &mut model,
+        q,
+        &[inside],
+        PairClass::Object,
+        "box met",
+        false,
+    );
+    // A box the other arm's hand carries: both sides move.
+    let mut carried = cuboid(
+        [grasp.x + 0.12, grasp.y + 0.03, grasp.z - 0.02],
+        0.3,
+        [0.03, 0.04, 0.02],
+    );
+    carried.held_by = Some(1);
+    model.carry(&frames, core::slice::from_mut(&mut carried));
+    assert!(carried.carried.is_some(), "the box is carried");
+    assert_witness_gradient_matches_differences(
+        &fk,
+        &mut model,
+        q,
+        &[carried],
+        PairClass::Object,
+        "carried box",
+        true,
+    );
 }

@@ -102,7 +102,7 @@ fn the_default_configs_bound_is_the_one_the_docs_state() {
     assert_eq!(
         pipeline.work_bound(),
         CycleWorkBound {
-            clearance_queries: 264,
+            clearance_queries: 222,
             ruckig_calculations: 9
         }
     );
