@@ -206,7 +206,7 @@ pub struct PlanReport {
 /// The graph stage adds one arm–object pass of its own. With the embedded default config
 /// (P = 52) and a model of horizon 4: 222 clearance queries and 9 ruckig calculations; with
 /// proposals (H = 32) 250. Replaying the committed contact-rich episode, the busiest cycle
-/// did 44 and 7 (`rt-tests/tests/work_bound.rs`).
+/// did 36 and 7 (`rt-tests/tests/work_bound.rs`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct CycleWorkBound {
     /// Clearance queries (see [`PlanReport::clearance_queries`]).
