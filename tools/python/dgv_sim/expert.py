@@ -62,10 +62,10 @@ def eef_mat(env, i):
     return np.array(env.sim.data.site_xmat[env.robots[i].eef_site_id["right"]]).reshape(3, 3)
 
 
-def finger_turn(mat, direction_xy):
-    """The smaller turn about world z (rad, in [-π/2, π/2]) that makes the fingers, which close
-    along the eef x axis of `mat`, close along the horizontal `direction_xy`. The fingers are
-    symmetric, so a half turn is never needed."""
+def fingers_along(mat, direction_xy):
+    """`mat` turned about world z by the smaller turn that makes the fingers, which close along
+    the eef x axis, close along the horizontal `direction_xy`. The fingers are symmetric, so a
+    half turn is never needed."""
     direction = direction_xy / (np.linalg.norm(direction_xy) + 1e-9)
     finger = mat[:2, 0] / (np.linalg.norm(mat[:2, 0]) + 1e-9)
     angle = np.arctan2(finger[0] * direction[1] - finger[1] * direction[0], finger @ direction)
@@ -73,40 +73,8 @@ def finger_turn(mat, direction_xy):
         angle -= np.pi
     elif angle < -np.pi / 2:
         angle += np.pi
-    return angle
-
-
-def turned_by(mat, angle):
-    """`mat` turned about world z by `angle` (rad)."""
     c, s = np.cos(angle), np.sin(angle)
     return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]]) @ mat
-
-
-def fingers_along(mat, direction_xy):
-    """`mat` turned about world z by the smaller turn that makes the fingers close along the
-    horizontal `direction_xy` ([`finger_turn`])."""
-    return turned_by(mat, finger_turn(mat, direction_xy))
-
-
-def fingers_along_wrist_mid_range(env, i, direction_xy):
-    """Robot `i`'s eef turned about world z so the fingers close along `direction_xy`, by
-    whichever of the two turns that do (the fingers are symmetric: the smaller one, or the
-    other way round) leaves the last joint nearer the middle of its range. The smaller turn
-    flips between the two directions where the needed turn is near a quarter turn, a choice
-    no policy of the state can copy near that boundary; and half of those turns take the
-    wrist within 0.3 rad of its limit."""
-    mat = eef_mat(env, i)
-    angle = finger_turn(mat, direction_xy)
-    other = angle - np.pi if angle > 0 else angle + np.pi
-    model, data = env.sim.model._model, env.sim.data._data
-    joint = env.sim.model.joint_name2id(env.robots[i].robot_joints[-1])
-    # Turning the hand about world z by a turns the wrist by about a · sign(its axis · z).
-    axis_z = float(data.xaxis[joint][2])
-    q = float(data.qpos[model.jnt_qposadr[joint]])
-    lo, hi = model.jnt_range[joint]
-    middle = 0.5 * (lo + hi)
-    chosen = min((angle, other), key=lambda a: abs(q + a * np.sign(axis_z) - middle))
-    return turned_by(mat, chosen)
 
 
 def turned_about_z(mat, from_xy, to_xy):
@@ -153,10 +121,9 @@ class LiftExpert:
     def grasp_orientation(self, i, handle):
         """Keep the eef's current tilt and turn it about world z so the fingers, which close
         along the eef x axis, close along the pot-centre → handle direction (across the handle
-        bar), by the turn that keeps the wrist nearer the middle of its range
-        ([`fingers_along_wrist_mid_range`])."""
+        bar). The fingers are symmetric, so the smaller of the two turns is used."""
         centre = np.array(self.env.sim.data.site_xpos[self.env.pot_center_id])
-        return fingers_along_wrist_mid_range(self.env, i, handle[:2] - centre[:2])
+        return fingers_along(eef_mat(self.env, i), handle[:2] - centre[:2])
 
     def _set(self, phase):
         self.phase, self.phase_steps = phase, 0
