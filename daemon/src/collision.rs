@@ -15,7 +15,7 @@
 //! the box GJK with a persistent simplex and EPA (persistent too) for the penetration depth;
 //! capsule–cylinder pairs GJK and EPA. Pairs whose bounding spheres are further apart than
 //! [`CollisionModel::set_exact_within_m`] get that lower bound instead. A sequence of queries
-//! whose configurations lie close together (a path, a chunk's steps, a gradient's probes) can
+//! whose configurations lie close together (a path, a chunk's steps) can
 //! cull the pairs of the last full query that lay out of its reach
 //! ([`CollisionModel::keep_pairs_within`]): the safety filter does, with its motion bound.
 //! Everything is sized at start-up: [`CollisionModel::clearance`] allocates nothing.
