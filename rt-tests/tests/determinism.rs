@@ -5,11 +5,9 @@ use std::path::Path;
 
 use dgv_daemon::config::Config;
 use dgv_daemon::dgv::model::{Architecture, ModelSpec};
-use dgv_daemon::inputs::{InputLimits, InputTracker};
 use dgv_daemon::pipeline::CycleContext;
-use dgv_daemon::runtime::build_pipeline;
 use dgv_ipc::{ActionIncrements, ActionProposal, PlannerStatus, Topic};
-use dgv_rt_tests::replay::{offer_recorded_input, plan_recorded_cycles};
+use dgv_rt_tests::replay::{offer_recorded_input, Replay};
 use dgv_tools::recording::Recording;
 
 const FIXTURE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/fixtures/lift_expert_seed3.mcap");
@@ -39,29 +37,21 @@ fn replay(recording: &Recording, model: &Path) -> (Vec<Vec<u8>>, usize) {
 /// The published increments (and how many planned), and the cycles with a safety intervention.
 fn replay_with(recording: &Recording, model: &Path, pair_culling: bool) -> ((Vec<Vec<u8>>, usize), usize) {
     let config = Config::from_toml_str(&format!("[model]\npath = \"{}\"\n", model.display()), None).unwrap();
-    let (mut pipeline, limits) = build_pipeline(&config).unwrap();
-    pipeline.set_pair_culling(pair_culling);
+    let mut replay = Replay::new(&config).unwrap();
+    replay.pipeline.set_pair_culling(pair_culling);
     let mut intervened = 0;
-    let mut inputs = InputTracker::new(InputLimits::new(&config, limits));
-    let mut out = Box::new(ActionIncrements::zeroed());
     let mut published = Vec::new();
     let mut planned = 0;
     // Time is the recording's own (log time), so the replay does not depend on the clock.
-    plan_recorded_cycles(
-        recording,
-        &mut pipeline,
-        &mut inputs,
-        false,
-        &mut out,
-        |report, out, _| {
+    replay
+        .plan_recorded_cycles(recording, false, |report, out, _| {
             planned += (report.status == PlannerStatus::Planning) as usize;
             intervened += report.safety_interventions.iter().any(|&n| n > 0) as usize;
             published.push(bytes(out).to_vec());
             // Each cycle plans into a zeroed message: nothing of the last one can carry over.
             *out = ActionIncrements::zeroed();
-        },
-    )
-    .unwrap_or_else(|t| panic!("a {t} that does not decode"));
+        })
+        .unwrap_or_else(|t| panic!("a {t} that does not decode"));
     ((published, planned), intervened)
 }
 
@@ -119,9 +109,11 @@ fn a_recorded_proposal_replayed_through_the_proposal_path_reproduces_the_recorde
     // the proposals, the joint states with the driver's commanded point, and dgvd's plans.
     let recording = Recording::open(Path::new(FIXTURE)).unwrap();
     let config = Config::from_toml_str("[planner]\nsource = \"proposal\"\n", None).unwrap();
-    let (mut pipeline, limits) = build_pipeline(&config).unwrap();
-    let mut inputs = InputTracker::new(InputLimits::new(&config, limits));
-    let mut out = Box::new(ActionIncrements::zeroed());
+    let Replay {
+        mut pipeline,
+        mut inputs,
+        mut out,
+    } = Replay::new(&config).unwrap();
     let (mut compared, mut recorded_plans) = (0, 0);
     for m in &recording.messages {
         let now = m.log_time_ns;

@@ -5,11 +5,10 @@
 use std::path::Path;
 
 use dgv_daemon::config::Config;
-use dgv_daemon::inputs::{InputLimits, InputTracker};
 use dgv_daemon::pipeline::{CycleWorkBound, PlanReport};
 use dgv_daemon::runtime::build_pipeline;
-use dgv_ipc::{ActionIncrements, PlannerStatus};
-use dgv_rt_tests::replay::plan_recorded_cycles;
+use dgv_ipc::PlannerStatus;
+use dgv_rt_tests::replay::Replay;
 use dgv_tools::recording::Recording;
 
 const CONTACT_FIXTURE: &str = concat!(
@@ -26,20 +25,12 @@ const MODEL: &str = concat!(
 fn replay(fixture: &str, config: &str) -> (CycleWorkBound, Vec<PlanReport>) {
     let recording = Recording::open(Path::new(fixture)).unwrap();
     let config = Config::from_toml_str(config, None).unwrap();
-    let (mut pipeline, limits) = build_pipeline(&config).unwrap();
-    let mut inputs = InputTracker::new(InputLimits::new(&config, limits));
-    let mut out = Box::new(ActionIncrements::zeroed());
+    let mut replay = Replay::new(&config).unwrap();
     let mut reports = Vec::new();
-    plan_recorded_cycles(
-        &recording,
-        &mut pipeline,
-        &mut inputs,
-        true,
-        &mut out,
-        |report, _, _| reports.push(*report),
-    )
-    .unwrap_or_else(|t| panic!("a {t} that does not decode"));
-    (pipeline.work_bound(), reports)
+    replay
+        .plan_recorded_cycles(&recording, true, |report, _, _| reports.push(*report))
+        .unwrap_or_else(|t| panic!("a {t} that does not decode"));
+    (replay.pipeline.work_bound(), reports)
 }
 
 /// Checks every cycle against the bound, and that the busiest did at least `least` (queries,

@@ -21,11 +21,9 @@
 use std::path::Path;
 
 use dgv_daemon::config::Config;
-use dgv_daemon::inputs::{InputLimits, InputTracker};
-use dgv_daemon::runtime::build_pipeline;
-use dgv_ipc::{ActionIncrements, PlannerStatus, Stage};
+use dgv_ipc::{PlannerStatus, Stage};
 use dgv_rt_tests::reference::tick_against_candle;
-use dgv_rt_tests::replay::plan_recorded_cycles;
+use dgv_rt_tests::replay::Replay;
 use dgv_rt_tests::LatencySummary;
 use dgv_tools::recording::Recording;
 
@@ -187,18 +185,11 @@ struct Pass {
 
 /// Replays `recording` once through a fresh pipeline (pair culling `culling`) into `pass`.
 fn replay(recording: &Recording, config: &Config, culling: bool, pass: &mut Pass) {
-    let (mut pipeline, limits) = build_pipeline(config).unwrap_or_else(|e| fail(format!("pipeline: {e}")));
-    pipeline.set_pair_culling(culling);
-    let mut inputs = InputTracker::new(InputLimits::new(config, limits));
-    let mut out = Box::new(ActionIncrements::zeroed());
+    let mut replay = Replay::new(config).unwrap_or_else(|e| fail(format!("pipeline: {e}")));
+    replay.pipeline.set_pair_culling(culling);
     pass.stage_ns.resize(Stage::ALL.len(), Vec::new());
-    plan_recorded_cycles(
-        recording,
-        &mut pipeline,
-        &mut inputs,
-        false,
-        &mut out,
-        |report, _, elapsed_ns| {
+    replay
+        .plan_recorded_cycles(recording, false, |report, _, elapsed_ns| {
             pass.cycle_ns.push(elapsed_ns);
             for (samples, ns) in pass.stage_ns.iter_mut().zip(report.stage_compute_ns) {
                 samples.push(ns);
@@ -211,9 +202,8 @@ fn replay(recording: &Recording, config: &Config, culling: bool, pass: &mut Pass
             pass.kinds.with_interventions += report.safety_interventions.iter().any(|&n| n > 0) as usize;
             pass.queries.push(report.clearance_queries);
             pass.calculations.push(report.ruckig_calculations);
-        },
-    )
-    .unwrap_or_else(|topic| fail(format!("a recorded {topic} that does not decode")));
+        })
+        .unwrap_or_else(|topic| fail(format!("a recorded {topic} that does not decode")));
 }
 
 fn format_work(w: &serde_json::Value) -> String {
