@@ -340,6 +340,20 @@ impl CapsuleBoxQuery {
         }
     }
 
+    /// GJK between a capsule (world) and a convex shape at `pose`, its simplex started from
+    /// the direction between them; the simplex is left for EPA.
+    fn gjk<S: SupportMap>(&mut self, capsule: &Capsule, pose: &Pose, shape: &S) -> GJKResult {
+        let dir = -pose.translation;
+        let dir = if dir.length_squared() > 1e-18 {
+            dir.normalize()
+        } else {
+            Vector::X
+        };
+        self.simplex
+            .reset(CsoPoint::from_shapes(pose, capsule, shape, dir));
+        gjk::closest_points(pose, capsule, shape, f64::MAX, true, &mut self.simplex)
+    }
+
     /// The closest points of a capsule (world) and a convex shape at `pose`, and the unit
     /// vector that moving the capsule along grows their signed distance: from the shape's
     /// point to the capsule's when apart, back along EPA's penetration when they meet.
@@ -350,23 +364,14 @@ impl CapsuleBoxQuery {
         pose: &Pose,
         shape: &S,
     ) -> Option<(Vector, Vector, Vector)> {
-        let dir = -pose.translation;
-        let dir = if dir.length_squared() > 1e-18 {
-            dir.normalize()
-        } else {
-            Vector::X
+        let (p1, p2, towards) = match self.gjk(capsule, pose, shape) {
+            GJKResult::ClosestPoints(p1, p2, _) => (p1, p2, p1 - p2),
+            GJKResult::Intersection => {
+                let (p1, p2, _) = self.epa.closest_points(pose, capsule, shape, &self.simplex)?;
+                (p1, p2, p2 - p1)
+            }
+            GJKResult::NoIntersection(_) | GJKResult::Proximity(_) => return None,
         };
-        self.simplex
-            .reset(CsoPoint::from_shapes(pose, capsule, shape, dir));
-        let (p1, p2, towards) =
-            match gjk::closest_points(pose, capsule, shape, f64::MAX, true, &mut self.simplex) {
-                GJKResult::ClosestPoints(p1, p2, _) => (p1, p2, p1 - p2),
-                GJKResult::Intersection => {
-                    let (p1, p2, _) = self.epa.closest_points(pose, capsule, shape, &self.simplex)?;
-                    (p1, p2, p2 - p1)
-                }
-                GJKResult::NoIntersection(_) | GJKResult::Proximity(_) => return None,
-            };
         let length = towards.length();
         (length > 1e-12).then(|| (p1, p2, towards / length))
     }
@@ -379,15 +384,7 @@ impl CapsuleBoxQuery {
         shape: &S,
         depth: bool,
     ) -> f64 {
-        let dir = -pose.translation;
-        let dir = if dir.length_squared() > 1e-18 {
-            dir.normalize()
-        } else {
-            Vector::X
-        };
-        self.simplex
-            .reset(CsoPoint::from_shapes(pose, capsule, shape, dir));
-        match gjk::closest_points(pose, capsule, shape, f64::MAX, true, &mut self.simplex) {
+        match self.gjk(capsule, pose, shape) {
             GJKResult::ClosestPoints(p1, p2, _) => (p1 - p2).length(),
             GJKResult::Intersection if !depth => 0.0,
             GJKResult::Intersection => match self.epa.closest_points(pose, capsule, shape, &self.simplex) {
@@ -448,9 +445,8 @@ pub enum PairClass {
 }
 
 /// Where one pair is closest, and the direction its signed distance grows in: what the
-/// clearance gradient is taken from ([`CollisionModel::witness`]). The distance's rate for a
-/// joint is `normal · (v_a − v_b)`, with `v` the rates of the two points, each moving with its
-/// frame ([`Kinematics::add_point_gradient`]).
+/// clearance gradient is taken from ([`CollisionModel::witness`],
+/// [`Witness::distance_gradient`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Witness {
     /// The closest point of the pair's first part (a link capsule), world frame.
@@ -464,6 +460,27 @@ pub struct Witness {
     pub frame_b: Option<usize>,
     /// Unit vector, world frame: moving the first part along it grows the signed distance.
     pub normal: Vector3<f64>,
+}
+
+impl Witness {
+    /// The gradient of the pair's signed distance over the 14 joints (m/rad) at the
+    /// configuration whose FK frames are `frames` (those the witness was taken at):
+    /// `normal · (v_a − v_b)`, each point's rates from [`Kinematics::add_point_gradient`].
+    pub fn distance_gradient(&self, fk: &Kinematics, frames: &[Isometry3<f64>]) -> [f64; JOINT_COUNT] {
+        let mut gradient = [0.0; JOINT_COUNT];
+        fk.add_point_gradient(
+            frames,
+            self.frame_a,
+            &self.point_a,
+            &self.normal,
+            1.0,
+            &mut gradient,
+        );
+        if let Some(frame_b) = self.frame_b {
+            fk.add_point_gradient(frames, frame_b, &self.point_b, &self.normal, -1.0, &mut gradient);
+        }
+        gradient
+    }
 }
 
 /// Link capsules, the pairs to check, and the query scratch.

@@ -620,26 +620,7 @@ impl SafetyFilter {
                     _ => (PairClass::Object, at_start.object_pair),
                 };
                 let witness = self.collision.witness(&self.frames, objects, class, pair)?;
-                gradient = [0.0; JOINT_COUNT];
-                let fk = &self.fk;
-                fk.add_point_gradient(
-                    &self.frames,
-                    witness.frame_a,
-                    &witness.point_a,
-                    &witness.normal,
-                    1.0,
-                    &mut gradient,
-                );
-                if let Some(frame_b) = witness.frame_b {
-                    fk.add_point_gradient(
-                        &self.frames,
-                        frame_b,
-                        &witness.point_b,
-                        &witness.normal,
-                        -1.0,
-                        &mut gradient,
-                    );
-                }
+                gradient = witness.distance_gradient(&self.fk, &self.frames);
                 for (g, &m) in gradient.iter_mut().zip(moving) {
                     if !m {
                         *g = 0.0;

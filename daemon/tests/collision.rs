@@ -321,37 +321,43 @@ fn a_held_object_is_not_counted_against_the_links_next_to_its_hand_and_moves_wit
     }
 }
 
+/// Which class's closest pair a witness case is about.
+#[derive(Clone, Copy)]
+enum Class {
+    SelfCollision,
+    InterArm,
+    Object,
+}
+
 /// The gradient of a class's distance (m/rad) from the witness of its closest pair, against
-/// central differences of the class's distance itself, at `q`.
+/// central differences of the class's distance itself, at `q`; `apart`: the distance there is
+/// positive (else a penetration).
 fn assert_witness_gradient_matches_differences(
     fk: &Kinematics,
     model: &mut CollisionModel,
-    q: [f64; 14],
-    objects: &[ObjectBox],
-    class: PairClass,
-    case: &str,
-    apart: bool,
+    (case, q, objects, class, apart): (&str, [f64; 14], Vec<ObjectBox>, Class, bool),
 ) {
-    let inter_arm = case.starts_with("arms");
     model.set_exact_within_m(10.0);
     let mut frames = fk.frame_buffer();
     let distance = |model: &mut CollisionModel, frames: &mut Vec<Isometry3<f64>>, q: &[f64; 14]| {
         fk.compute(q, frames);
-        let c = model.clearance(frames, objects);
-        match (class, inter_arm) {
-            (PairClass::Object, _) => (c.object_m, c.object_pair),
-            (PairClass::Robot, false) => (c.self_m, c.self_pair),
-            (PairClass::Robot, true) => (c.inter_arm_m, c.inter_arm_pair),
+        let c = model.clearance(frames, &objects);
+        match class {
+            Class::SelfCollision => (c.self_m, c.self_pair),
+            Class::InterArm => (c.inter_arm_m, c.inter_arm_pair),
+            Class::Object => (c.object_m, c.object_pair),
         }
     };
     let (d, pair) = distance(model, &mut frames, &q);
     assert_eq!(d > 0.0, apart, "{case}: d = {d} m");
-    let w = model.witness(&frames, objects, class, pair).expect("a witness");
-    let mut analytic = [0.0; 14];
-    fk.add_point_gradient(&frames, w.frame_a, &w.point_a, &w.normal, 1.0, &mut analytic);
-    if let Some(frame_b) = w.frame_b {
-        fk.add_point_gradient(&frames, frame_b, &w.point_b, &w.normal, -1.0, &mut analytic);
-    }
+    let pair_class = match class {
+        Class::Object => PairClass::Object,
+        _ => PairClass::Robot,
+    };
+    let analytic = model
+        .witness(&frames, &objects, pair_class, pair)
+        .expect("a witness")
+        .distance_gradient(fk, &frames);
     let h = 1e-6;
     let mut moved = false;
     for j in 0..14 {
@@ -382,98 +388,42 @@ fn the_witness_gradient_of_each_kind_of_pair_is_the_distances_rate_of_change() {
     // Two capsules of one arm, in penetration: the fully folded elbow.
     let mut folded = both(HOME);
     folded[..7].copy_from_slice(&[0.0, 0.0, 0.0, -3.05, 0.0, 0.5, 0.0]);
-    assert_witness_gradient_matches_differences(
-        &fk,
-        &mut model,
-        folded,
-        &[],
-        PairClass::Robot,
-        "folded elbow",
-        false,
-    );
     // Two arms, apart and in penetration: a fifth and all of the way from home to reaching
     // across the table for each other.
     let reach = [0.0, 1.5, 0.0, -0.1, 0.0, 1.6, 0.0];
     let reaching: [f64; 14] = core::array::from_fn(|i| {
         HOME[i % 7] + 0.2 * (reach[i % 7] - HOME[i % 7]) + if i == 7 { 0.05 } else { 0.0 }
     });
-    assert_witness_gradient_matches_differences(
-        &fk,
-        &mut model,
-        reaching,
-        &[],
-        PairClass::Robot,
-        "arms apart",
-        true,
-    );
     let mut crossing = both(reach);
     crossing[7] = 0.05;
-    assert_witness_gradient_matches_differences(
-        &fk,
-        &mut model,
-        crossing,
-        &[],
-        PairClass::Robot,
-        "arms crossing",
-        false,
-    );
     // A capsule and the pedestal fixed to the arm's base.
     let mut beside_base = both(HOME);
     beside_base[..7].copy_from_slice(&[0.0, 1.2, 0.0, -2.5, 0.0, 2.5, 0.785]);
-    assert_witness_gradient_matches_differences(
-        &fk,
-        &mut model,
-        beside_base,
-        &[],
-        PairClass::Robot,
-        "pedestal",
-        false,
-    );
-    // A box in the world, apart from the hand and in it.
+    // A box in the world, apart from the hand and in it; one the other arm's hand carries (both
+    // sides move).
     let q = both(HOME);
     let mut frames = fk.frame_buffer();
     fk.compute(&q, &mut frames);
-    let grasp = frames[fk.frame_index("arm0_link7").unwrap()].translation.vector;
+    let wrist = frames[fk.frame_index("arm0_link7").unwrap()].translation.vector;
     let near = cuboid(
-        [grasp.x + 0.12, grasp.y + 0.03, grasp.z - 0.02],
+        [wrist.x + 0.12, wrist.y + 0.03, wrist.z - 0.02],
         0.3,
         [0.03, 0.04, 0.02],
     );
-    assert_witness_gradient_matches_differences(
-        &fk,
-        &mut model,
-        q,
-        &[near],
-        PairClass::Object,
-        "box apart",
-        true,
-    );
-    let inside = cuboid([grasp.x + 0.01, grasp.y, grasp.z], 0.3, [0.03, 0.04, 0.05]);
-    assert_witness_gradient_matches_differences(
-        &fk,
-        &mut model,
-        q,
-        &[inside],
-        PairClass::Object,
-        "box met",
-        false,
-    );
-    // A box the other arm's hand carries: both sides move.
-    let mut carried = cuboid(
-        [grasp.x + 0.12, grasp.y + 0.03, grasp.z - 0.02],
-        0.3,
-        [0.03, 0.04, 0.02],
-    );
+    let inside = cuboid([wrist.x + 0.01, wrist.y, wrist.z], 0.3, [0.03, 0.04, 0.05]);
+    let mut carried = near;
     carried.held_by = Some(1);
     model.carry(&frames, core::slice::from_mut(&mut carried));
     assert!(carried.carried.is_some(), "the box is carried");
-    assert_witness_gradient_matches_differences(
-        &fk,
-        &mut model,
-        q,
-        &[carried],
-        PairClass::Object,
-        "carried box",
-        true,
-    );
+    for case in [
+        ("folded elbow", folded, vec![], Class::SelfCollision, false),
+        ("arms apart", reaching, vec![], Class::InterArm, true),
+        ("arms crossing", crossing, vec![], Class::InterArm, false),
+        ("pedestal", beside_base, vec![], Class::SelfCollision, false),
+        ("box apart", q, vec![near], Class::Object, true),
+        ("box met", q, vec![inside], Class::Object, false),
+        ("carried box", q, vec![carried], Class::Object, true),
+    ] {
+        assert_witness_gradient_matches_differences(&fk, &mut model, case);
+    }
 }
