@@ -69,10 +69,6 @@ impl ChunkEnsemble {
         let slot = (cycle % k as u64) as usize;
         self.chunks[slot * len..(slot + 1) * len].copy_from_slice(chunk);
         self.proposed_in[slot] = Some(cycle);
-        if k == 1 {
-            self.blended.copy_from_slice(chunk);
-            return &self.blended;
-        }
         for step in 0..h {
             let out = &mut self.blended[step * d..(step + 1) * d];
             out.fill(0.0);

@@ -247,15 +247,8 @@ impl DgvPlanner {
     /// [`infer`](Self::infer) for cycle `cycle`, then the plan blended with the chunks of the
     /// cycles before it (`[H × 16]`; the newest chunk itself when the ensemble keeps one).
     pub fn infer_blended(&mut self, state: &JointState, cycle: u64) -> &[f32] {
-        if self.ensemble.kept() == 1 {
-            return &self.infer(state, true).actions;
-        }
-        self.network.encode_newest(self.graph.window());
-        let proprio = proprioception(state);
-        let chunk = self
-            .network
-            .infer(self.graph.window(), &proprio, self.sampling.as_mut());
-        self.ensemble.blend(cycle, &chunk.actions)
+        self.infer(state, true);
+        self.ensemble.blend(cycle, &self.network.chunk().actions)
     }
 
     /// One cycle: [`push`](Self::push) then [`infer`](Self::infer). `priors`: None for no

@@ -586,6 +586,11 @@ impl DgvNetwork {
         &self.chunk
     }
 
+    /// The chunk of the last [`infer`](Self::infer).
+    pub fn chunk(&self) -> &ActionChunk {
+        &self.chunk
+    }
+
     /// The newest step's spatio-temporal embeddings (`[nodes × D]`) of the last
     /// [`infer`](Self::infer).
     pub fn embeddings(&self, nodes: usize) -> &[f32] {
