@@ -414,26 +414,6 @@ pub struct Clearance {
     pub object_pair: (usize, usize),
 }
 
-/// Which distances of a [`Clearance`] a query computes ([`CollisionModel::clearance_of`]).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Classes {
-    /// Self pairs (links of one arm, shapes fixed to it).
-    pub self_m: bool,
-    /// Inter-arm pairs.
-    pub inter_arm_m: bool,
-    /// Arm–object pairs.
-    pub object_m: bool,
-}
-
-impl Classes {
-    /// Every class.
-    pub const ALL: Self = Self {
-        self_m: true,
-        inter_arm_m: true,
-        object_m: true,
-    };
-}
-
 /// The class a pair of a [`Clearance`] comes from, for [`CollisionModel::witness`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum PairClass {
@@ -880,17 +860,6 @@ impl CollisionModel {
     /// Distances at the configuration whose FK frames are `frames`, against `objects`
     /// (at most `max_objects`; more are ignored).
     pub fn clearance(&mut self, frames: &[Isometry3<f64>], objects: &[ObjectBox]) -> Clearance {
-        self.clearance_of(frames, objects, Classes::ALL)
-    }
-
-    /// [`clearance`](Self::clearance) for the `classes` asked for only (the others read
-    /// `f64::INFINITY`); each class's distance and pair are those `clearance` finds.
-    pub fn clearance_of(
-        &mut self,
-        frames: &[Isometry3<f64>],
-        objects: &[ObjectBox],
-        classes: Classes,
-    ) -> Clearance {
         self.queries += 1;
         self.place_capsules(frames);
         let mut out = Clearance {
@@ -902,7 +871,7 @@ impl CollisionModel {
             object_pair: (0, 0),
         };
         // A full query records each pair's distance: what `keep_pairs_within` culls from.
-        let record = !self.culling && classes == Classes::ALL;
+        let record = !self.culling;
         let index = self.pair_index();
         for (world, fixed) in self.fixed_shape_world.iter_mut().zip(&self.fixed_shapes) {
             *world = pose_to_parry(&(frames[fixed.frame] * fixed.pose));
@@ -945,19 +914,15 @@ impl CollisionModel {
                 - world[j].radius
         };
         let capsule_classes = [
-            (classes.self_m, self_pairs, 0, &mut out.self_m, &mut out.self_pair),
+            (self_pairs, 0, &mut out.self_m, &mut out.self_pair),
             (
-                classes.inter_arm_m,
                 inter_arm_pairs,
                 index.inter_arm,
                 &mut out.inter_arm_m,
                 &mut out.inter_arm_pair,
             ),
         ];
-        for (wanted, pairs, offset, distance, closest) in capsule_classes {
-            if !wanted {
-                continue;
-            }
+        for (pairs, offset, distance, closest) in capsule_classes {
             for (k, &pair) in pairs.iter().enumerate() {
                 let d = capsule_distance(pair);
                 if record {
@@ -971,24 +936,19 @@ impl CollisionModel {
         let fixed_from = world.len();
         let fixed_classes = [
             (
-                classes.self_m,
                 self_fixed_pairs,
                 index.self_fixed,
                 &mut out.self_m,
                 &mut out.self_pair,
             ),
             (
-                classes.inter_arm_m,
                 inter_arm_fixed_pairs,
                 index.inter_arm_fixed,
                 &mut out.inter_arm_m,
                 &mut out.inter_arm_pair,
             ),
         ];
-        for (wanted, pairs, offset, distance, closest) in fixed_classes {
-            if !wanted {
-                continue;
-            }
+        for (pairs, offset, distance, closest) in fixed_classes {
             for (k, &(c, b)) in pairs.iter().enumerate() {
                 let (capsule, sphere) = (&world[c], spheres[c]);
                 let pose = &fixed_shape_world[b];
@@ -1008,10 +968,7 @@ impl CollisionModel {
                 }
             }
         }
-        if classes.object_m {
-            (out.object_m, out.object_pair) =
-                self.object_pass(frames, objects, self.object_table, true, record);
-        }
+        (out.object_m, out.object_pair) = self.object_pass(frames, objects, self.object_table, true, record);
         self.pair_distances_current = record;
         out
     }
@@ -1030,11 +987,11 @@ impl CollisionModel {
     }
 
     /// Culls the pairs the next queries compute: until [`keep_all_pairs`](Self::keep_all_pairs),
-    /// [`clearance_of`](Self::clearance_of) computes only the pairs whose distance in the last
+    /// [`clearance`](Self::clearance) computes only the pairs whose distance in the last
     /// query was at most `within_m` of their class (self, inter-arm, arm–object); the others
     /// are left out of its minima, and the object table is not filled. That last query must
-    /// have been a full one ([`Classes::ALL`], not itself culled); otherwise nothing is culled
-    /// and this returns false.
+    /// have been a [`clearance`](Self::clearance) not itself culled; otherwise nothing is
+    /// culled and this returns false.
     ///
     /// For a caller that knows how far the configurations it queries next lie from that
     /// query's (a pair's distance changes by at most its two sides' motion, as the safety

@@ -18,7 +18,7 @@ use dgv_ipc::limits::{JOINTS_PER_ARM, JOINT_COUNT, SAFETY_REASON_COUNT};
 use dgv_ipc::SafetyReason;
 use nalgebra::Isometry3;
 
-use crate::collision::{Classes, Clearance, CollisionModel, ObjectBox, PairClass};
+use crate::collision::{Clearance, CollisionModel, ObjectBox, PairClass};
 use crate::kinematics::Kinematics;
 use crate::robot::JointLimits;
 
@@ -296,7 +296,7 @@ impl SafetyFilter {
         objects: &[ObjectBox],
         margins: CollisionMargins,
     ) -> Clearance {
-        self.clearance_within(q, objects, self.decision_exact_within_m(margins), Classes::ALL)
+        self.clearance_within(q, objects, self.decision_exact_within_m(margins))
     }
 
     /// Up to where [`clearance_at`](Self::clearance_at) is exact for `margins` (m).
@@ -305,22 +305,22 @@ impl SafetyFilter {
             .min(margins.largest_m() + IMPROVEMENT_M + DECISION_EXACT_SLACK_M)
     }
 
-    /// The clearance at `q`, exact up to the model's setting (the slide's differences).
+    /// The clearance at `q`, exact up to the model's setting (the slide's start, whose
+    /// closest pairs its gradient is taken from).
     fn clearance_exact_at(&mut self, q: &[f64; JOINT_COUNT], objects: &[ObjectBox]) -> Clearance {
-        self.clearance_within(q, objects, self.exact_within_m, Classes::ALL)
+        self.clearance_within(q, objects, self.exact_within_m)
     }
 
-    /// The `classes` of the clearance at `q`, exact up to `exact_within_m`.
+    /// The clearance at `q`, exact up to `exact_within_m`.
     fn clearance_within(
         &mut self,
         q: &[f64; JOINT_COUNT],
         objects: &[ObjectBox],
         exact_within_m: f64,
-        classes: Classes,
     ) -> Clearance {
         self.fk.compute(q, &mut self.frames);
         self.collision.set_exact_within_m(exact_within_m);
-        self.collision.clearance_of(&self.frames, objects, classes)
+        self.collision.clearance(&self.frames, objects)
     }
 
     /// `q_rad` clamped into the box targets are kept in (the position limits less
@@ -389,22 +389,23 @@ impl SafetyFilter {
             skipper.checked(q, &now, &clearance, margins);
             if self.pair_culling && !culling && k + 1 < path.len() {
                 let reach = reach_m(&skipper, q, &path[k + 1..]);
-                culling = self.cull_pairs_beyond(reach, self.decision_exact_within_m(margins));
+                culling = self.cull_pairs_beyond(reach, margins);
             }
         }
         self.collision.keep_all_pairs();
         found
     }
 
-    /// After a full query, leaves out of the next queries every pair that was further there
-    /// than `beyond_m` (a distance no answer of theirs depends on beyond: the exact distance
-    /// every threshold lies below, or a probe's) plus `reach_m` (the most the configurations
-    /// queried next lie from it in motion, [`reach_m`]) plus the tolerance for rounding: such
-    /// a pair cannot come within `beyond_m` there, so it cannot decide. Returns whether pairs
-    /// are culled (until [`CollisionModel::keep_all_pairs`]).
-    fn cull_pairs_beyond(&mut self, reach_m: [f64; 3], beyond_m: f64) -> bool {
+    /// After a full query, leaves out of the next queries every pair that was further from
+    /// its class's threshold there than `reach_m` (the most the configurations queried next
+    /// lie from it in motion, [`reach_m`]): such a pair cannot come within the threshold
+    /// there, so it cannot decide. Returns whether pairs are culled (until
+    /// [`CollisionModel::keep_all_pairs`]).
+    fn cull_pairs_beyond(&mut self, reach_m: [f64; 3], margins: CollisionMargins) -> bool {
+        // Beyond the exact distance every threshold lies below, plus the tolerance for rounding.
+        let beyond_m = self.decision_exact_within_m(margins) + SKIP_TOLERANCE_M;
         self.collision
-            .keep_pairs_within(reach_m.map(|reach| beyond_m + SKIP_TOLERANCE_M + reach))
+            .keep_pairs_within(reach_m.map(|reach| beyond_m + reach))
     }
 
     /// A [`Skipper`] with nothing checked yet, its lever arms raised for the carried objects.
@@ -548,7 +549,7 @@ impl SafetyFilter {
         // The pairs out of the chunk's reach from the measured configuration are not queried.
         if self.pair_culling && steps > 0 {
             let reach = reach_m(&skipper, measured_rad, &self.out.targets_rad[..steps]);
-            self.cull_pairs_beyond(reach, self.decision_exact_within_m(self.margins));
+            self.cull_pairs_beyond(reach, self.margins);
         }
         let mut safe_steps = steps;
         for k in 0..steps {
