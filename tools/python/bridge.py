@@ -26,7 +26,8 @@ import numpy as np
 import dgv_ipc
 from dgv_sim import env as simenv
 from dgv_sim.driver import TrajectoryDriver, chunk_towards, expert_step, local_message
-from dgv_sim.expert import HandoverExpert, LiftExpert, PegInHoleExpert, TransportExpert, eef_pos
+from dgv_sim.dart import DartNoise
+from dgv_sim.expert import HandoverExpert, LiftExpert, PegInHoleExpert, TransportExpert, eef_pos, joint_ranges
 from dgv_sim.perception import PerceptionEmulator, PerceptionSettings
 from dgv_sim.perturb import ObstacleEvents, displace_target, target_joint
 
@@ -162,13 +163,14 @@ SAFETY_REASONS = ("position_limit", "velocity_limit", "acceleration_limit", "jer
 
 
 def episode_args(task, layout, driver, perturb=False, obstacle=False, max_steps=None, noise_m=0.005,
-                 label_with_expert=False, mix=0.0, increment_timeout_s=0.5, trace=False):
+                 label_with_expert=False, mix=0.0, increment_timeout_s=0.5, trace=False, dart_noise_rad=0.0,
+                 dart_tau_steps=4.0):
     """The settings `run_episode` reads (what this script's command line gives it), for tools
     that run episodes in their own process (benchmark.py, record_demos.py)."""
     return types.SimpleNamespace(task=task, layout=layout, driver=driver, perturb=perturb, obstacle=obstacle,
                                  max_steps=max_steps or simenv.DEFAULT_MAX_STEPS[task], noise_m=noise_m,
                                  label_with_expert=label_with_expert, mix=mix, increment_timeout_s=increment_timeout_s,
-                                 trace=trace)
+                                 trace=trace, dart_noise_rad=dart_noise_rad, dart_tau_steps=dart_tau_steps)
 
 
 def run_episode(args, ports, episode, seed):
@@ -187,6 +189,12 @@ def run_episode(args, ports, episode, seed):
     # its chunk is executed instead on that fraction of the steps (β-mixture).
     labeller = EXPERTS[args.task](env) if getattr(args, "label_with_expert", False) else None
     mix = getattr(args, "mix", 0.0)
+    # DART: the expert's target is proposed with noise, its noise-free step is the label. Its own
+    # generator, so the displacement and the perception noise draw what they draw without it.
+    dart_sigma = getattr(args, "dart_noise_rad", 0.0)
+    dart = (DartNoise(*joint_ranges(env, env.robots), dart_sigma, getattr(args, "dart_tau_steps", 4.0),
+                      np.random.default_rng([seed, 2]))
+            if expert is not None and dart_sigma > 0.0 else None)
     perturb_at = int(rng.integers(15, 35)) if args.perturb else -1
     task_id = seed + 1
     if ports:
@@ -222,6 +230,9 @@ def run_episode(args, ports, episode, seed):
         else:
             if expert is not None:
                 q_target, expert_gripper = expert.act()
+                if dart is not None:
+                    label = (chunk_towards(q_target, start, PROPOSAL_HORIZON, PERIOD_S), expert_gripper)
+                    q_target = dart.perturbed(q_target, expert_gripper)
                 ports.send_proposal(joint_sequence, chunk_towards(q_target, start, PROPOSAL_HORIZON, PERIOD_S),
                                     expert_gripper)
             elif labeller is not None:
@@ -230,7 +241,7 @@ def run_episode(args, ports, episode, seed):
             ports.joint_state.send_copy(joint_state_message(env, joint_sequence, start))
             ports.priors.send_copy(perception.observe())
             inc = ports.wait_increments(joint_sequence, args.increment_timeout_s)
-            if label is not None and rng.random() < mix:
+            if labeller is not None and label is not None and rng.random() < mix:
                 driver.accept(start[0], *local_message(start, label[0], PERIOD_S), 0.001)
                 gripper = label[1]
                 stats["expert_steps"] = stats.get("expert_steps", 0) + 1
@@ -252,7 +263,8 @@ def run_episode(args, ports, episode, seed):
         for stage, now in stages_now.items():
             stages[stage] = stages.get(stage, False) or bool(now)
         if label is not None and getattr(args, "trace", False):
-            stats.setdefault("trace", []).append(trace_row(env, step, labeller, start, label, driver, gripper, stages_now))
+            stats.setdefault("trace", []).append(trace_row(env, step, labeller or expert, start, label, driver, gripper,
+                                                           stages_now))
         stats["steps"] = step + 1
         stats["step_ms"].append((time.monotonic() - t_step) * 1e3)
         if env._check_success():

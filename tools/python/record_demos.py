@@ -16,6 +16,13 @@ the states the model itself reaches:
 
     .venv/bin/python tools/python/record_demos.py --model configs/models/dgv_lift.safetensors \
         --mix 0.5 --first-seed 1000 --episodes 100 --out data/lift_dagger1
+
+DART (`--dart-noise-rad SIGMA`): the expert drives, but its joint target is proposed to dgvd
+with a correlated joint-space offset (standard deviation SIGMA per joint, correlation time
+`--dart-tau-steps`; only on an arm whose gripper is open), and its noise-free step is the label:
+the demonstrations show the expert's corrections from states off its own path:
+
+    .venv/bin/python tools/python/record_demos.py --dart-noise-rad 0.03 --episodes 200 --out data/lift_dart
 """
 import argparse
 import json
@@ -48,7 +55,17 @@ def main():
     p.add_argument("--mix", type=float, default=0.5, help="DAgger: fraction of steps the expert executes")
     p.add_argument("--trace", action="store_true",
                    help="DAgger: also write trace_<seed>.json, each step's executed step beside the expert's label")
+    p.add_argument("--dart-noise-rad", type=float, default=0.0,
+                   help="DART: stationary standard deviation (rad) of the joint offset added to the expert's proposals; "
+                        "the label stays the expert's noise-free step")
+    p.add_argument("--dart-tau-steps", type=float, default=4.0, help="DART: the offset's correlation time (control steps)")
     args = p.parse_args()
+    if args.dart_noise_rad < 0.0 or args.dart_noise_rad > 0.2:
+        p.error(f"--dart-noise-rad {args.dart_noise_rad} is out of range: allowed 0..=0.2 rad")
+    if args.dart_tau_steps < 1.0 or args.dart_tau_steps > 100.0:
+        p.error(f"--dart-tau-steps {args.dart_tau_steps} is out of range: allowed 1..=100 control steps")
+    if args.dart_noise_rad > 0.0 and args.model:
+        p.error("--dart-noise-rad is for expert-driven demonstrations: it cannot be combined with --model")
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     namespace = f"demos{os.getpid()}"
@@ -69,7 +86,7 @@ def main():
         # would be recorded as the expert's failure.
         if dgvd.poll() is not None:
             sys.exit(f"dgvd exited with status {dgvd.returncode} (its log: {log}); no episode recorded from here on")
-    driver = "dagger" if args.model else "expert"
+    driver = "dagger" if args.model else ("expert+dart" if args.dart_noise_rad > 0.0 else "expert")
     import bridge  # robosuite loads here, once for the whole run
 
     ports = bridge.Ports(namespace)
@@ -90,7 +107,8 @@ def main():
         episode = bridge.episode_args(args.task, args.layout, "dgvd" if args.model else "expert",
                                       perturb=not args.no_perturb and args.task in PERTURBED_TASKS,
                                       obstacle=args.obstacle, label_with_expert=bool(args.model), mix=args.mix,
-                                      trace=args.trace)
+                                      trace=args.trace, dart_noise_rad=args.dart_noise_rad,
+                                      dart_tau_steps=args.dart_tau_steps)
         try:
             result, failure = bridge.run_episode(episode, ports, 0, seed), None
         except Exception as e:  # noqa: BLE001 — reported per episode, the run goes on
