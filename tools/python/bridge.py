@@ -241,7 +241,7 @@ def run_episode(args, ports, episode, seed):
             ports.joint_state.send_copy(joint_state_message(env, joint_sequence, start))
             ports.priors.send_copy(perception.observe())
             inc = ports.wait_increments(joint_sequence, args.increment_timeout_s)
-            if labeller is not None and label is not None and rng.random() < mix:
+            if labeller is not None and rng.random() < mix:
                 driver.accept(start[0], *local_message(start, label[0], PERIOD_S), 0.001)
                 gripper = label[1]
                 stats["expert_steps"] = stats.get("expert_steps", 0) + 1

@@ -54,7 +54,7 @@ def main():
     p.add_argument("--model", help="DAgger: dgvd drives with this model, the expert labels")
     p.add_argument("--mix", type=float, default=0.5, help="DAgger: fraction of steps the expert executes")
     p.add_argument("--trace", action="store_true",
-                   help="DAgger: also write trace_<seed>.json, each step's executed step beside the expert's label")
+                   help="DAgger or DART: also write trace_<seed>.json, each step's executed step beside the expert's label")
     p.add_argument("--dart-noise-rad", type=float, default=0.0,
                    help="DART: stationary standard deviation (rad) of the joint offset added to the expert's proposals; "
                         "the label stays the expert's noise-free step")
