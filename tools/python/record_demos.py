@@ -22,7 +22,7 @@ with a correlated joint-space offset (standard deviation SIGMA per joint, correl
 `--dart-tau-steps`; only on an arm whose gripper is open), and its noise-free step is the label:
 the demonstrations show the expert's corrections from states off its own path:
 
-    .venv/bin/python tools/python/record_demos.py --dart-noise-rad 0.03 --episodes 200 --out data/lift_dart
+    .venv/bin/python tools/python/record_demos.py --dart-noise-rad 0.02 --episodes 200 --out data/lift_dart
 """
 import argparse
 import json
