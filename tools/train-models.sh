@@ -19,9 +19,10 @@
 # ablations).
 #
 # With --task lift-state: the state-only Lift learner and its DAgger round (the demo's model,
-# configs/models/dgv_lift_state).
+# configs/models/dgv_lift_state). With --task handover-state: the same recipe on TwoArmHandover
+# (data/handover, configs/models/dgv_handover_state*).
 #
-#   bash tools/train-models.sh [--task lift|lift-state|handover|peg-in-hole|transport] [--ablations] [--epochs N]
+#   bash tools/train-models.sh [--task lift|lift-state|handover|handover-state|peg-in-hole|transport] [--ablations] [--epochs N]
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 cd "$root"
@@ -115,7 +116,29 @@ if [ "$task" = lift-state ]; then
     --hidden 128 --no-joint-velocity --epochs 60 --patience 10 --seed 1 --out configs/models/dgv_lift_state_mlp_bc.safetensors
   exit 0
 fi
-[ "$task" = lift ] || { echo "--task: lift, lift-state, handover, peg-in-hole or transport" >&2; exit 2; }
+if [ "$task" = handover-state ]; then
+  # The state-only recipe of lift-state on TwoArmHandover (configs/handover.toml: its layout's
+  # URDF): round 0 → configs/models/dgv_handover_state_round0, a DAgger round with it driving
+  # (seeds 1000..1049, 2000..2049 → data/handover_dagger_m_{a,b}) → dgv_handover_state, and
+  # MLP-BC with the same inputs and data → dgv_handover_state_mlp_bc.
+  $py tools/python/record_demos.py --task TwoArmHandover --episodes 200 --out data/handover
+  state=(--config configs/handover.toml --variant no-stg --no-joint-velocity --patience 10 --seed 1)
+  m0=configs/models/dgv_handover_state_round0.safetensors
+  target/release/dgv train data/handover "${state[@]}" --epochs 60 --out "$m0"
+  for part in a:1000 b:2000; do
+    $py tools/python/record_demos.py --task TwoArmHandover --model "$m0" --mix 0.5 --first-seed "${part#*:}" \
+      --episodes 50 --out "data/handover_dagger_m_${part%%:*}" &
+  done
+  wait
+  data=(data/handover data/handover_dagger_m_a data/handover_dagger_m_b)
+  target/release/dgv train "${data[@]}" --include-failures "${state[@]}" --epochs 80 \
+    --out configs/models/dgv_handover_state.safetensors
+  target/release/dgv train "${data[@]}" --include-failures --config configs/handover.toml --variant mlp-bc \
+    --hidden 128 --no-joint-velocity --epochs 60 --patience 10 --seed 1 \
+    --out configs/models/dgv_handover_state_mlp_bc.safetensors
+  exit 0
+fi
+[ "$task" = lift ] || { echo "--task: lift, lift-state, handover, handover-state, peg-in-hole or transport" >&2; exit 2; }
 $py tools/python/record_demos.py --task TwoArmLift --episodes 200 --out data/lift
 round0=configs/models/dgv_lift_round0.safetensors
 target/release/dgv train data/lift --epochs "$epochs" --patience 10 --seed 1 --out "$round0"
