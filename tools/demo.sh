@@ -23,7 +23,7 @@ printf '[daemon]\nnamespace = "%s"\n' "$namespace" > "$config"
 if [ -f "$model" ]; then
   printf '[model]\npath = "%s"\n' "$model" >> "$config"
   # dgvd refuses a config whose ablation switches differ from the model's: take them from it.
-  target/release/dgv model info "$model" | grep -oE '(temporal|local_update|joint_object_edges|joint_velocity): (true|false)' \
+  target/release/dgv model info "$model" | grep -oE '(temporal|local_update|joint_object_edges|joint_velocity|grasp_offset): (true|false)' \
     | sed 's/: / = /' >> "$config"
   driver=dgvd
 else

@@ -184,6 +184,9 @@ pub struct ModelSection {
     /// Joint velocities in the joint nodes' features (false: zeroed, a policy that cannot
     /// copy the previous motion from them).
     pub joint_velocity: bool,
+    /// Each grasp node carries its offset to the nearest graspable object (must match the
+    /// model).
+    pub grasp_offset: bool,
     /// 0: most likely mode; otherwise the seed of mode sampling.
     pub sampling_seed: u64,
     /// Temporal ensembling: the last this many chunks are blended per period (1: off; at

@@ -25,6 +25,7 @@ fn spec() -> ModelSpec {
         local_update: true,
         joint_object_edges: true,
         joint_velocity: true,
+        grasp_offset: false,
     }
 }
 
@@ -35,6 +36,7 @@ fn settings() -> GraphSettings {
         local_update: true,
         joint_object_edges: true,
         joint_velocity: true,
+        grasp_offset: false,
         rebuild_period: 10,
     }
 }
@@ -395,23 +397,98 @@ fn without_joint_velocity_the_joint_nodes_carry_no_velocity() {
 }
 
 #[test]
-fn a_model_file_without_the_joint_velocity_key_was_trained_with_velocities() {
-    let bytes = ModelWeights::random(spec(), 3).to_bytes();
-    let key = b"\"dgv.joint_velocity\":\"true\"";
+fn with_grasp_offset_each_grasp_node_holds_its_offset_to_the_nearest_graspable_object() {
+    let s = state(3);
+    let mut pr = priors(3);
+    pr.objects[7].affordance[0] = 0.95; // a second graspable object (id 8)
+    let offsets = |settings: GraphSettings, priors: Option<&PerceptionPriors>| -> Vec<[f32; 2]> {
+        let mut p = planner(spec(), settings, 4);
+        p.push(&s, priors);
+        let step = p.window().step(0);
+        [7, 15]
+            .iter()
+            .map(|node| {
+                [
+                    step.joint_features[node * 12 + 9],
+                    step.joint_features[node * 12 + 10],
+                ]
+            })
+            .collect()
+    };
+    let on = GraphSettings {
+        grasp_offset: true,
+        ..settings()
+    };
+    let mut p = planner(spec(), on, 4);
+    p.push(&s, Some(&pr));
+    let step = p.window().step(0);
+    for (arm, node) in [7usize, 15].into_iter().enumerate() {
+        let hand = &step.joint_features[node * 12..node * 12 + 3];
+        let offset = |o: usize| {
+            let f = step.object(o);
+            let (dx, dy, dz) = (hand[0] - f[0], hand[1] - f[1], hand[2] - f[2]);
+            (
+                (dx * dx + dy * dy + dz * dz).sqrt(),
+                [(dx * dx + dy * dy).sqrt(), dz],
+            )
+        };
+        let graspable: Vec<usize> = (0..step.object_count)
+            .filter(|&o| step.object(o)[13] >= 0.5)
+            .collect();
+        assert_eq!(graspable.len(), 2);
+        let nearest = graspable
+            .iter()
+            .map(|&o| offset(o))
+            .min_by(|a, b| a.0.total_cmp(&b.0))
+            .unwrap()
+            .1;
+        let got = offsets(on, Some(&pr))[arm];
+        assert!(
+            (got[0] - nearest[0]).abs() < 1e-5 && (got[1] - nearest[1]).abs() < 1e-5,
+            "arm {arm}: {got:?} against {nearest:?}"
+        );
+        assert!(got[0] > 0.0 && got[0] < 1.0, "arm {arm}: {got:?}");
+    }
+    // No graspable object in view: the limit; switched off: zero, as before the switch.
+    assert!(offsets(on, None).iter().all(|o| *o == [1.0, 0.0]));
+    assert!(offsets(settings(), Some(&pr)).iter().all(|o| *o == [0.0, 0.0]));
+}
+
+/// `bytes` with the metadata entry `key` blanked. The metadata's order in the JSON header is
+/// not fixed: the entry and the comma that separates it from its neighbour become spaces (same
+/// length, so the offsets stay valid).
+fn without_metadata_entry(bytes: &[u8], key: &[u8]) -> Vec<u8> {
     let at = bytes
         .windows(key.len())
         .position(|w| w == key)
         .expect("metadata entry");
-    // The metadata's order in the JSON header is not fixed: blank the entry and the comma that
-    // separates it from its neighbour (same length, so the offsets stay valid).
     let (start, end) = if bytes[at + key.len()] == b',' {
         (at, at + key.len() + 1)
     } else {
         assert_eq!(bytes[at - 1], b',', "the entry has a neighbour");
         (at - 1, at + key.len())
     };
-    let mut old = bytes.clone();
-    old[start..end].fill(b' ');
+    let mut out = bytes.to_vec();
+    out[start..end].fill(b' ');
+    out
+}
+
+#[test]
+fn a_model_file_without_the_grasp_offset_key_was_trained_without_it() {
+    let on = ModelSpec {
+        grasp_offset: true,
+        ..spec()
+    };
+    let bytes = ModelWeights::random(on, 3).to_bytes();
+    assert!(ModelWeights::from_bytes(&bytes).unwrap().spec.grasp_offset);
+    let old = without_metadata_entry(&bytes, b"\"dgv.grasp_offset\":\"true\"");
+    assert!(!ModelWeights::from_bytes(&old).unwrap().spec.grasp_offset);
+}
+
+#[test]
+fn a_model_file_without_the_joint_velocity_key_was_trained_with_velocities() {
+    let bytes = ModelWeights::random(spec(), 3).to_bytes();
+    let old = without_metadata_entry(&bytes, b"\"dgv.joint_velocity\":\"true\"");
     let weights = ModelWeights::from_bytes(&old).unwrap();
     assert!(weights.spec.joint_velocity);
     let off = ModelWeights::random(

@@ -30,6 +30,7 @@ fn spec() -> ModelSpec {
         local_update: true,
         joint_object_edges: true,
         joint_velocity: true,
+        grasp_offset: false,
     }
 }
 
@@ -212,6 +213,28 @@ fn a_model_file_that_disagrees_with_the_config_is_refused_naming_the_key() {
         "{err}"
     );
     assert!(build_pipeline(&config_with(&no_velocity, "joint_velocity = false").unwrap()).is_ok());
+
+    // The grasp offset is a node feature MLP-BC reads too: refused for either architecture.
+    for architecture in [Architecture::Dgv, Architecture::MlpBc] {
+        let offset = model_file(
+            "offset",
+            ModelSpec {
+                architecture,
+                grasp_offset: true,
+                ..spec()
+            },
+            0.02,
+        );
+        let err = build_pipeline(&config_with(&offset, "").unwrap())
+            .err()
+            .expect("refused");
+        assert!(
+            err.to_string()
+                .contains("`model.grasp_offset` = false is out of range: allowed true only"),
+            "{architecture:?}: {err}"
+        );
+        assert!(build_pipeline(&config_with(&offset, "grasp_offset = true").unwrap()).is_ok());
+    }
 
     let small = model_file("small", ModelSpec { window: 4, ..spec() }, 0.02);
     let err = build_pipeline(&config_with(&small, "").unwrap())

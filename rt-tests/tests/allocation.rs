@@ -236,6 +236,7 @@ fn assert_inference_allocates_nothing(architecture: dgv_daemon::dgv::model::Arch
         local_update: true,
         joint_object_edges: true,
         joint_velocity: true,
+        grasp_offset: false,
     };
     let settings = GraphSettings {
         perturbation_threshold: 0.05,
@@ -243,6 +244,7 @@ fn assert_inference_allocates_nothing(architecture: dgv_daemon::dgv::model::Arch
         local_update: true,
         joint_object_edges: true,
         joint_velocity: true,
+        grasp_offset: false,
         rebuild_period: 10,
     };
     let mut planner = DgvPlanner::new(ModelWeights::random(spec, 5), 8, 32, settings, robot);
@@ -296,6 +298,7 @@ fn assert_model_pipeline_allocates_nothing(model_keys: &str) {
         local_update: true,
         joint_object_edges: true,
         joint_velocity: true,
+        grasp_offset: false,
     };
     // Each test its own file: they run in parallel.
     let tag = if model_keys.is_empty() {

@@ -91,6 +91,7 @@ fn replaying_a_recorded_episode_twice_gives_byte_identical_increments() {
         local_update: true,
         joint_object_edges: true,
         joint_velocity: true,
+        grasp_offset: false,
     };
     let model = dgv_rt_tests::random_model_file(spec, 21, 0.01, "determinism");
     let (first, planned) = replay(&recording, &model);

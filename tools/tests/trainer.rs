@@ -33,6 +33,7 @@ fn spec(hidden: usize, modes: usize, horizon: usize) -> ModelSpec {
         local_update: true,
         joint_object_edges: true,
         joint_velocity: true,
+        grasp_offset: false,
     }
 }
 

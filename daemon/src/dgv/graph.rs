@@ -8,7 +8,9 @@
 //!
 //! Node features (raw; the network normalizes them with the model's statistics):
 //! - joint (12): world pose `[x y z roll pitch yaw]` (f⁴), arm flag f⁵, joint index / 7,
-//!   sin q, cos q, q̇ — for the grasp node: gripper width / 0.08, 0, 0 — and 1 (bias).
+//!   sin q, cos q, q̇ — for the grasp node: gripper width / 0.08 and, with
+//!   [`GraphSettings::grasp_offset`], the horizontal distance and height (m) to the nearest
+//!   graspable object, else 0, 0 — and 1 (bias).
 //! - object (24): position, quaternion `[qx qy qz qw]`, box f¹, affordances f² (8), target
 //!   f³, alignment α, confidence.
 //!
@@ -20,6 +22,7 @@
 // Row-major buffers indexed in parallel: index loops read better than zipped iterators.
 #![allow(clippy::needless_range_loop)]
 
+use dgv_ipc::codes::Affordance;
 use dgv_ipc::limits::{ARM_COUNT, JOINTS_PER_ARM, JOINT_COUNT};
 use dgv_ipc::{JointState, ObjectPrior, PerceptionPriors};
 use nalgebra::Isometry3;
@@ -179,6 +182,9 @@ pub struct GraphSettings {
     pub joint_object_edges: bool,
     /// Joint velocities in the joint nodes' features (off: zeroed).
     pub joint_velocity: bool,
+    /// The grasp nodes' features 9 and 10: horizontal distance and height (m) to the nearest
+    /// graspable object (off: zero).
+    pub grasp_offset: bool,
     /// Steps between full rebuilds when `local_update` is off.
     pub rebuild_period: u64,
 }
@@ -393,6 +399,14 @@ impl GraphWindow {
             }
         }
         next.object_count = count;
+        if s.grasp_offset {
+            for arm in 0..ARM_COUNT {
+                let node = arm * JOINT_NODES_PER_ARM + JOINTS_PER_ARM;
+                let [horizontal_m, height_m] = grasp_offset_m(next, node);
+                next.joint_features[node * JOINT_FEATURES + 9] = horizontal_m;
+                next.joint_features[node * JOINT_FEATURES + 10] = height_m;
+            }
+        }
 
         // Edges.
         self.boxes.clear();
@@ -484,6 +498,34 @@ impl GraphWindow {
         self.pushed += 1;
         &self.steps[slot]
     }
+}
+
+/// Farthest a grasp offset reaches (m): the value without a graspable object in view.
+pub const GRASP_OFFSET_LIMIT_M: f32 = 1.0;
+
+/// The grasp frame of joint node `node` against the nearest object whose `graspable`
+/// affordance is at least 0.5: `[horizontal distance, height above it]` (m), each clamped to
+/// [`GRASP_OFFSET_LIMIT_M`]; `[limit, 0]` without one. Read from the step's joint and object
+/// features (objects already in place).
+fn grasp_offset_m(step: &GraphStep, node: usize) -> [f32; 2] {
+    let hand = &step.joint_features[node * JOINT_FEATURES..node * JOINT_FEATURES + 3];
+    let graspable = 13 + Affordance::Graspable as usize;
+    let mut best = [GRASP_OFFSET_LIMIT_M, 0.0];
+    let mut best_distance = f32::INFINITY;
+    for o in 0..step.object_count {
+        let f = step.object(o);
+        if f[graspable] < 0.5 {
+            continue;
+        }
+        let (dx, dy, dz) = (hand[0] - f[0], hand[1] - f[1], hand[2] - f[2]);
+        let distance = (dx * dx + dy * dy + dz * dz).sqrt();
+        if distance < best_distance {
+            best_distance = distance;
+            let limit = GRASP_OFFSET_LIMIT_M;
+            best = [(dx * dx + dy * dy).sqrt().min(limit), dz.clamp(-limit, limit)];
+        }
+    }
+    best
 }
 
 /// Joint index of the 14 arm joints for joint node `node`, `None` for grasp nodes.

@@ -8,9 +8,11 @@
 //! use dgv_daemon::robot::RobotModel;
 //! let robot = RobotModel::load(concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/robots/dual_panda.urdf").as_ref(), 16).unwrap();
 //! let spec = ModelSpec { architecture: Architecture::Dgv, hidden: 16, layers: 2, window: 4, modes: 3, horizon: 4, decoder_hidden: 32,
-//!                        temporal: true, local_update: true, joint_object_edges: true, joint_velocity: true };
+//!                        temporal: true, local_update: true, joint_object_edges: true, joint_velocity: true,
+//!                        grasp_offset: false };
 //! let settings = GraphSettings { perturbation_threshold: 0.05, operating_distance_m: 0.25,
-//!                                local_update: true, joint_object_edges: true, joint_velocity: true, rebuild_period: 10 };
+//!                                local_update: true, joint_object_edges: true, joint_velocity: true, grasp_offset: false,
+//!                                rebuild_period: 10 };
 //! let mut planner = DgvPlanner::new(ModelWeights::random(spec, 1), 4, 16, settings, robot);
 //! let mut state = dgv_ipc::JointState::zeroed();
 //! state.position_rad = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785, 0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785];
@@ -88,6 +90,7 @@ pub fn graph_settings(config: &Config) -> GraphSettings {
         local_update: config.model.local_update,
         joint_object_edges: config.model.joint_object_edges,
         joint_velocity: config.model.joint_velocity,
+        grasp_offset: config.model.grasp_offset,
         rebuild_period: config.graph.rebuild_period,
     }
 }
@@ -183,8 +186,11 @@ impl DgvPlanner {
                 spec.joint_object_edges,
             ),
             ("model.joint_velocity", m.joint_velocity, spec.joint_velocity),
+            ("model.grasp_offset", m.grasp_offset, spec.grasp_offset),
         ] {
-            if graph_network && configured != trained {
+            // The node features feed MLP-BC too: a grasp-offset model needs them either way.
+            let checked = graph_network || key == "model.grasp_offset";
+            if checked && configured != trained {
                 return Err(ConfigError::OutOfRange {
                     key: key.into(),
                     value: configured.to_string(),

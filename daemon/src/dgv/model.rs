@@ -74,6 +74,10 @@ pub struct ModelSpec {
     /// Joint velocities in the joint nodes' features (off: zeroed). Files without the key
     /// were trained with them.
     pub joint_velocity: bool,
+    /// Each grasp node carries its offset to the nearest graspable object (features 9 and 10:
+    /// horizontal distance and height above it, m). Files without the key were trained
+    /// without it.
+    pub grasp_offset: bool,
 }
 
 impl ModelSpec {
@@ -174,6 +178,7 @@ impl ModelSpec {
         put("local_update", self.local_update.to_string());
         put("joint_object_edges", self.joint_object_edges.to_string());
         put("joint_velocity", self.joint_velocity.to_string());
+        put("grasp_offset", self.grasp_offset.to_string());
         m
     }
 
@@ -235,6 +240,10 @@ impl ModelSpec {
             joint_velocity: match m.get("dgv.joint_velocity") {
                 None => true,
                 Some(_) => flag("joint_velocity")?,
+            },
+            grasp_offset: match m.get("dgv.grasp_offset") {
+                None => false,
+                Some(_) => flag("grasp_offset")?,
             },
         })
     }

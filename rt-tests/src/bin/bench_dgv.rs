@@ -68,6 +68,7 @@ fn measure(window: usize, objects: usize, ticks: usize, hidden: usize, increment
         local_update: true,
         joint_object_edges: true,
         joint_velocity: true,
+        grasp_offset: false,
     };
     let settings = GraphSettings {
         perturbation_threshold: 0.05,
@@ -75,6 +76,7 @@ fn measure(window: usize, objects: usize, ticks: usize, hidden: usize, increment
         local_update: true,
         joint_object_edges: true,
         joint_velocity: true,
+        grasp_offset: false,
         rebuild_period: 10,
     };
     let robot = RobotModel::load(URDF.as_ref(), 64).expect("URDF");

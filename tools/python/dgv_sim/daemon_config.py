@@ -4,7 +4,7 @@ differ from the model's metadata)."""
 import json
 import struct
 
-ABLATION_SWITCHES = ("temporal", "local_update", "joint_object_edges", "joint_velocity")
+ABLATION_SWITCHES = ("temporal", "local_update", "joint_object_edges", "joint_velocity", "grasp_offset")
 
 
 def model_switches(model):

@@ -121,6 +121,7 @@ fn model(action: ModelAction) -> Result<(), Error> {
                 local_update: true,
                 joint_object_edges: true,
                 joint_velocity: true,
+                grasp_offset: false,
             };
             let mut w = ModelWeights::random(spec, seed);
             w.get_mut("norm.action.std").fill(action_std);

@@ -25,6 +25,10 @@ pub struct Args {
     /// current state alone, which cannot copy the previous motion).
     #[arg(long)]
     no_joint_velocity: bool,
+    /// Give each grasp node its horizontal distance and height to the nearest graspable object
+    /// (features 9 and 10; the model's metadata `dgv.grasp_offset`, dgvd's `model.grasp_offset`).
+    #[arg(long)]
+    grasp_offset: bool,
     /// Hidden width D.
     #[arg(long, default_value_t = 32)]
     hidden: usize,
@@ -135,6 +139,7 @@ fn train(args: &Args) -> Result<(), Error> {
         local_update: true,
         joint_object_edges: true,
         joint_velocity: !args.no_joint_velocity,
+        grasp_offset: args.grasp_offset,
     });
     let options = TrainOptions {
         data: args.data.clone(),

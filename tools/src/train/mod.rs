@@ -237,6 +237,7 @@ pub fn config_for_spec(config: &Config, spec: &ModelSpec) -> Config {
     config.model.local_update = spec.local_update;
     config.model.joint_object_edges = spec.joint_object_edges;
     config.model.joint_velocity = spec.joint_velocity;
+    config.model.grasp_offset = spec.grasp_offset;
     config.graph.window = spec.window.min(config.graph.window);
     config
 }
