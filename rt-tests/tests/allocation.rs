@@ -59,6 +59,8 @@ fn priors(k: u64, t_ns: u64) -> PerceptionPriors {
         o.alignment = if i == 0 { 0.9 } else { 0.1 };
         o.confidence = 0.9;
         o.target = (i == 0) as u8;
+        // Two graspable objects: the grasp-offset features search them every cycle.
+        o.affordance[0] = if i < 2 { 0.9 } else { 0.2 };
     }
     p
 }
@@ -236,7 +238,7 @@ fn assert_inference_allocates_nothing(architecture: dgv_daemon::dgv::model::Arch
         local_update: true,
         joint_object_edges: true,
         joint_velocity: true,
-        grasp_offset: false,
+        grasp_offset: true,
     };
     let settings = GraphSettings {
         perturbation_threshold: 0.05,
@@ -244,7 +246,7 @@ fn assert_inference_allocates_nothing(architecture: dgv_daemon::dgv::model::Arch
         local_update: true,
         joint_object_edges: true,
         joint_velocity: true,
-        grasp_offset: false,
+        grasp_offset: true,
         rebuild_period: 10,
     };
     let mut planner = DgvPlanner::new(ModelWeights::random(spec, 5), 8, 32, settings, robot);
