@@ -19,10 +19,11 @@
 # ablations).
 #
 # With --task lift-state: the state-only Lift learner and its DAgger round (the demo's model,
-# configs/models/dgv_lift_state). With --task handover-state: the same recipe on TwoArmHandover
-# (data/handover, configs/models/dgv_handover_state*).
+# configs/models/dgv_lift_state). With --task lift-offset: that recipe with the grasp nodes'
+# offset features (configs/models/dgv_lift_offset*). With --task handover-state: the
+# state-only recipe on TwoArmHandover (data/handover, configs/models/dgv_handover_state*).
 #
-#   bash tools/train-models.sh [--task lift|lift-state|handover|handover-state|peg-in-hole|transport] [--ablations] [--epochs N]
+#   bash tools/train-models.sh [--task lift|lift-state|lift-offset|handover|handover-state|peg-in-hole|transport] [--ablations] [--epochs N]
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 cd "$root"
@@ -116,6 +117,27 @@ if [ "$task" = lift-state ]; then
     --hidden 128 --no-joint-velocity --epochs 60 --patience 10 --seed 1 --out configs/models/dgv_lift_state_mlp_bc.safetensors
   exit 0
 fi
+if [ "$task" = lift-offset ]; then
+  # lift-state's recipe with the grasp nodes' offset features (`--grasp-offset`: each hand's
+  # horizontal distance and height to the nearest graspable object): round 0 →
+  # configs/models/dgv_lift_offset_round0, a DAgger round with it driving (seeds 1000..1049,
+  # 2000..2049 → data/lift_dagger_o_{a,b}) → dgv_lift_offset, MLP-BC on the same → dgv_lift_offset_mlp_bc.
+  [ -d data/lift ] || $py tools/python/record_demos.py --task TwoArmLift --episodes 200 --out data/lift
+  state=(--variant no-stg --no-joint-velocity --grasp-offset --patience 10 --seed 1)
+  m0=configs/models/dgv_lift_offset_round0.safetensors
+  target/release/dgv train data/lift "${state[@]}" --epochs 60 --out "$m0"
+  for part in a:1000 b:2000; do
+    $py tools/python/record_demos.py --model "$m0" --mix 0.5 --first-seed "${part#*:}" --episodes 50 \
+      --out "data/lift_dagger_o_${part%%:*}" &
+  done
+  wait
+  data=(data/lift data/lift_dagger_o_a data/lift_dagger_o_b)
+  target/release/dgv train "${data[@]}" --include-failures "${state[@]}" --epochs 80 \
+    --out configs/models/dgv_lift_offset.safetensors
+  target/release/dgv train "${data[@]}" --include-failures --variant mlp-bc --hidden 128 --no-joint-velocity \
+    --grasp-offset --epochs 60 --patience 10 --seed 1 --out configs/models/dgv_lift_offset_mlp_bc.safetensors
+  exit 0
+fi
 if [ "$task" = handover-state ]; then
   # The state-only recipe of lift-state on TwoArmHandover (configs/handover.toml: its layout's
   # URDF): round 0 → configs/models/dgv_handover_state_round0, a DAgger round with it driving
@@ -138,7 +160,7 @@ if [ "$task" = handover-state ]; then
     --out configs/models/dgv_handover_state_mlp_bc.safetensors
   exit 0
 fi
-[ "$task" = lift ] || { echo "--task: lift, lift-state, handover, handover-state, peg-in-hole or transport" >&2; exit 2; }
+[ "$task" = lift ] || { echo "--task: lift, lift-state, lift-offset, handover, handover-state, peg-in-hole or transport" >&2; exit 2; }
 $py tools/python/record_demos.py --task TwoArmLift --episodes 200 --out data/lift
 round0=configs/models/dgv_lift_round0.safetensors
 target/release/dgv train data/lift --epochs "$epochs" --patience 10 --seed 1 --out "$round0"
