@@ -214,26 +214,42 @@ fn a_model_file_that_disagrees_with_the_config_is_refused_naming_the_key() {
     );
     assert!(build_pipeline(&config_with(&no_velocity, "joint_velocity = false").unwrap()).is_ok());
 
-    // The grasp offset is a node feature MLP-BC reads too: refused for either architecture.
+    // Velocities and the grasp offset are node features MLP-BC reads too: a mismatch is
+    // refused for either architecture.
     for architecture in [Architecture::Dgv, Architecture::MlpBc] {
-        let offset = model_file(
-            "offset",
-            ModelSpec {
-                architecture,
-                grasp_offset: true,
-                ..spec()
-            },
-            0.02,
-        );
-        let err = build_pipeline(&config_with(&offset, "").unwrap())
-            .err()
-            .expect("refused");
-        assert!(
-            err.to_string()
-                .contains("`model.grasp_offset` = false is out of range: allowed true only"),
-            "{architecture:?}: {err}"
-        );
-        assert!(build_pipeline(&config_with(&offset, "grasp_offset = true").unwrap()).is_ok());
+        for (key, trained) in [
+            (
+                "joint_velocity",
+                ModelSpec {
+                    architecture,
+                    joint_velocity: false,
+                    ..spec()
+                },
+            ),
+            (
+                "grasp_offset",
+                ModelSpec {
+                    architecture,
+                    grasp_offset: true,
+                    ..spec()
+                },
+            ),
+        ] {
+            let file = model_file(key, trained, 0.02);
+            let trained_value = key == "grasp_offset";
+            let err = build_pipeline(&config_with(&file, "").unwrap())
+                .err()
+                .expect("refused");
+            assert!(
+                err.to_string().contains(&format!(
+                    "`model.{key}` = {} is out of range: allowed {trained_value} only",
+                    !trained_value
+                )),
+                "{architecture:?}: {err}"
+            );
+            let matching = format!("{key} = {trained_value}");
+            assert!(build_pipeline(&config_with(&file, &matching).unwrap()).is_ok());
+        }
     }
 
     let small = model_file("small", ModelSpec { window: 4, ..spec() }, 0.02);

@@ -188,8 +188,10 @@ impl DgvPlanner {
             ("model.joint_velocity", m.joint_velocity, spec.joint_velocity),
             ("model.grasp_offset", m.grasp_offset, spec.grasp_offset),
         ] {
-            // The node features feed MLP-BC too: a grasp-offset model needs them either way.
-            let checked = graph_network || key == "model.grasp_offset";
+            // The node features feed MLP-BC too: the switches that change them are checked for
+            // either architecture.
+            let feature_switch = matches!(key, "model.joint_velocity" | "model.grasp_offset");
+            let checked = graph_network || feature_switch;
             if checked && configured != trained {
                 return Err(ConfigError::OutOfRange {
                     key: key.into(),
