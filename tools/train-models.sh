@@ -97,67 +97,42 @@ if [ "$task" = transport ]; then
   unperturbed_task TwoArmTransport transport transport.toml
   exit 0
 fi
-if [ "$task" = lift-state ]; then
-  # The state-only Lift learner (configs/models/README.md, "state only, then DAgger"): no
-  # temporal attention, joint velocities zeroed, so it cannot copy its own motion; round 0 on
-  # the 200 demonstrations (→ configs/models/dgv_lift_state_round0), then a DAgger round with
-  # it driving (the expert executes half of the steps and labels all) → configs/models/
-  # dgv_lift_state; the MLP-BC baseline with the same inputs and data →
-  # configs/models/dgv_lift_state_mlp_bc.
-  $py tools/python/record_demos.py --task TwoArmLift --episodes 200 --out data/lift
-  state=(--variant no-stg --no-joint-velocity --patience 10 --seed 1)
-  m0=configs/models/dgv_lift_state_round0.safetensors
-  target/release/dgv train data/lift "${state[@]}" --epochs 60 --out "$m0"
-  $py tools/python/record_demos.py --model "$m0" --mix 0.5 --first-seed 1000 --episodes 50 --out data/lift_dagger_m_a &
-  $py tools/python/record_demos.py --model "$m0" --mix 0.5 --first-seed 2000 --episodes 50 --out data/lift_dagger_m_b
+# The state-only learner (configs/models/README.md, "state only, then DAgger"): no temporal
+# attention, joint velocities zeroed, so it cannot copy its own motion. 200 demonstrations →
+# data/<stem>; round 0 → configs/models/<model>_round0; a DAgger round with it driving (the
+# expert executes half of the steps and labels all; seeds 1000..1049, 2000..2049 →
+# data/<stem>_dagger_<tag>_{a,b}) → configs/models/<model>; the MLP-BC baseline with the same
+# inputs and data → configs/models/<model>_mlp_bc. The flags after the tag go to every training.
+state_recipe() {
+  local robosuite_task=$1 stem=$2 model=$3 tag=$4
+  shift 4
+  local common=("$@" --no-joint-velocity --patience 10 --seed 1)
+  local m0="configs/models/${model}_round0.safetensors"
+  $py tools/python/record_demos.py --task "$robosuite_task" --episodes 200 --out "data/$stem"
+  target/release/dgv train "data/$stem" --variant no-stg "${common[@]}" --epochs 60 --out "$m0"
+  for part in a:1000 b:2000; do
+    $py tools/python/record_demos.py --task "$robosuite_task" --model "$m0" --mix 0.5 --first-seed "${part#*:}" \
+      --episodes 50 --out "data/${stem}_dagger_${tag}_${part%%:*}" &
+  done
   wait
-  target/release/dgv train data/lift data/lift_dagger_m_a data/lift_dagger_m_b --include-failures "${state[@]}" \
-    --epochs 80 --out configs/models/dgv_lift_state.safetensors
-  target/release/dgv train data/lift data/lift_dagger_m_a data/lift_dagger_m_b --include-failures --variant mlp-bc \
-    --hidden 128 --no-joint-velocity --epochs 60 --patience 10 --seed 1 --out configs/models/dgv_lift_state_mlp_bc.safetensors
+  local data=("data/$stem" "data/${stem}_dagger_${tag}_a" "data/${stem}_dagger_${tag}_b")
+  target/release/dgv train "${data[@]}" --include-failures --variant no-stg "${common[@]}" --epochs 80 \
+    --out "configs/models/${model}.safetensors"
+  target/release/dgv train "${data[@]}" --include-failures --variant mlp-bc --hidden 128 "${common[@]}" --epochs 60 \
+    --out "configs/models/${model}_mlp_bc.safetensors"
+}
+if [ "$task" = lift-state ]; then
+  state_recipe TwoArmLift lift dgv_lift_state m   # the demo's model
   exit 0
 fi
 if [ "$task" = lift-offset ]; then
-  # lift-state's recipe with the grasp nodes' offset features (`--grasp-offset`: each hand's
-  # horizontal distance and height to the nearest graspable object): round 0 →
-  # configs/models/dgv_lift_offset_round0, a DAgger round with it driving (seeds 1000..1049,
-  # 2000..2049 → data/lift_dagger_o_{a,b}) → dgv_lift_offset, MLP-BC on the same → dgv_lift_offset_mlp_bc.
-  [ -d data/lift ] || $py tools/python/record_demos.py --task TwoArmLift --episodes 200 --out data/lift
-  state=(--variant no-stg --no-joint-velocity --grasp-offset --patience 10 --seed 1)
-  m0=configs/models/dgv_lift_offset_round0.safetensors
-  target/release/dgv train data/lift "${state[@]}" --epochs 60 --out "$m0"
-  for part in a:1000 b:2000; do
-    $py tools/python/record_demos.py --model "$m0" --mix 0.5 --first-seed "${part#*:}" --episodes 50 \
-      --out "data/lift_dagger_o_${part%%:*}" &
-  done
-  wait
-  data=(data/lift data/lift_dagger_o_a data/lift_dagger_o_b)
-  target/release/dgv train "${data[@]}" --include-failures "${state[@]}" --epochs 80 \
-    --out configs/models/dgv_lift_offset.safetensors
-  target/release/dgv train "${data[@]}" --include-failures --variant mlp-bc --hidden 128 --no-joint-velocity \
-    --grasp-offset --epochs 60 --patience 10 --seed 1 --out configs/models/dgv_lift_offset_mlp_bc.safetensors
+  # With the grasp nodes' offset features: each hand's horizontal distance and height to the
+  # nearest graspable object.
+  state_recipe TwoArmLift lift dgv_lift_offset o --grasp-offset
   exit 0
 fi
 if [ "$task" = handover-state ]; then
-  # The state-only recipe of lift-state on TwoArmHandover (configs/handover.toml: its layout's
-  # URDF): round 0 → configs/models/dgv_handover_state_round0, a DAgger round with it driving
-  # (seeds 1000..1049, 2000..2049 → data/handover_dagger_m_{a,b}) → dgv_handover_state, and
-  # MLP-BC with the same inputs and data → dgv_handover_state_mlp_bc.
-  $py tools/python/record_demos.py --task TwoArmHandover --episodes 200 --out data/handover
-  state=(--config configs/handover.toml --variant no-stg --no-joint-velocity --patience 10 --seed 1)
-  m0=configs/models/dgv_handover_state_round0.safetensors
-  target/release/dgv train data/handover "${state[@]}" --epochs 60 --out "$m0"
-  for part in a:1000 b:2000; do
-    $py tools/python/record_demos.py --task TwoArmHandover --model "$m0" --mix 0.5 --first-seed "${part#*:}" \
-      --episodes 50 --out "data/handover_dagger_m_${part%%:*}" &
-  done
-  wait
-  data=(data/handover data/handover_dagger_m_a data/handover_dagger_m_b)
-  target/release/dgv train "${data[@]}" --include-failures "${state[@]}" --epochs 80 \
-    --out configs/models/dgv_handover_state.safetensors
-  target/release/dgv train "${data[@]}" --include-failures --config configs/handover.toml --variant mlp-bc \
-    --hidden 128 --no-joint-velocity --epochs 60 --patience 10 --seed 1 \
-    --out configs/models/dgv_handover_state_mlp_bc.safetensors
+  state_recipe TwoArmHandover handover dgv_handover_state m --config configs/handover.toml
   exit 0
 fi
 [ "$task" = lift ] || { echo "--task: lift, lift-state, lift-offset, handover, handover-state, peg-in-hole or transport" >&2; exit 2; }
