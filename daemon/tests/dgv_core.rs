@@ -419,6 +419,7 @@ fn with_grasp_offset_each_grasp_node_holds_its_offset_to_the_nearest_graspable_o
         grasp_offset: true,
         ..settings()
     };
+    let got = offsets(on, Some(&pr));
     let mut p = planner(spec(), on, 4);
     p.push(&s, Some(&pr));
     let step = p.window().step(0);
@@ -442,7 +443,7 @@ fn with_grasp_offset_each_grasp_node_holds_its_offset_to_the_nearest_graspable_o
             .min_by(|a, b| a.0.total_cmp(&b.0))
             .unwrap()
             .1;
-        let got = offsets(on, Some(&pr))[arm];
+        let got = got[arm];
         assert!(
             (got[0] - nearest[0]).abs() < 1e-5 && (got[1] - nearest[1]).abs() < 1e-5,
             "arm {arm}: {got:?} against {nearest:?}"

@@ -175,23 +175,31 @@ impl DgvPlanner {
     ) -> Result<Self, ConfigError> {
         let spec = weights.spec;
         let m = &config.model;
-        // The ablation switches are properties of the graph network; MLP-BC has none.
+        // The graph's switches bind only the graph network; the node-feature switches bind
+        // MLP-BC too, which reads the node features.
         let graph_network = spec.architecture == model::Architecture::Dgv;
-        for (key, configured, trained) in [
-            ("model.temporal", m.temporal, spec.temporal),
-            ("model.local_update", m.local_update, spec.local_update),
+        for (key, configured, trained, checked) in [
+            ("model.temporal", m.temporal, spec.temporal, graph_network),
+            (
+                "model.local_update",
+                m.local_update,
+                spec.local_update,
+                graph_network,
+            ),
             (
                 "model.joint_object_edges",
                 m.joint_object_edges,
                 spec.joint_object_edges,
+                graph_network,
             ),
-            ("model.joint_velocity", m.joint_velocity, spec.joint_velocity),
-            ("model.grasp_offset", m.grasp_offset, spec.grasp_offset),
+            (
+                "model.joint_velocity",
+                m.joint_velocity,
+                spec.joint_velocity,
+                true,
+            ),
+            ("model.grasp_offset", m.grasp_offset, spec.grasp_offset, true),
         ] {
-            // The node features feed MLP-BC too: the switches that change them are checked for
-            // either architecture.
-            let feature_switch = matches!(key, "model.joint_velocity" | "model.grasp_offset");
-            let checked = graph_network || feature_switch;
             if checked && configured != trained {
                 return Err(ConfigError::OutOfRange {
                     key: key.into(),
