@@ -26,6 +26,7 @@ fn spec() -> ModelSpec {
         joint_object_edges: true,
         joint_velocity: true,
         grasp_offset: false,
+        hand_geometry: false,
     }
 }
 
@@ -453,6 +454,77 @@ fn with_grasp_offset_each_grasp_node_holds_its_offset_to_the_nearest_graspable_o
     // No graspable object in view: the limit; switched off: zero, as before the switch.
     assert!(offsets(on, None).iter().all(|o| *o == [1.0, 0.0]));
     assert!(offsets(settings(), Some(&pr)).iter().all(|o| *o == [0.0, 0.0]));
+}
+
+#[test]
+fn each_arms_hand_geometry_is_its_nearest_graspable_object_seen_from_its_grasp_frame() {
+    use dgv_daemon::dgv::graph::{HAND_GEOMETRY_PER_ARM, HAND_GEOMETRY_SCALE_M};
+    use nalgebra::{Rotation3, Vector3};
+    let s = state(3);
+    let mut pr = priors(3);
+    pr.objects[7].affordance[0] = 0.95; // a second graspable object (id 8)
+                                        // Turn it 30° about z: its yaw enters the encoding.
+    let half = 15f64.to_radians();
+    pr.objects[7].pose[5] = half.sin();
+    pr.objects[7].pose[6] = half.cos();
+    let mut p = planner(spec(), settings(), 4);
+    p.push(&s, Some(&pr));
+    let step = p.window().step(0).clone();
+    for (arm, node) in [7usize, 15].into_iter().enumerate() {
+        let f = &step.joint_features[node * 12..node * 12 + 6];
+        let hand = Vector3::new(f[0] as f64, f[1] as f64, f[2] as f64);
+        let rotation = Rotation3::from_euler_angles(f[3] as f64, f[4] as f64, f[5] as f64);
+        let g = &step.hand_geometry[arm * HAND_GEOMETRY_PER_ARM..(arm + 1) * HAND_GEOMETRY_PER_ARM];
+        // Back into the world: the hand plus the grasp-frame vector lands on an object ...
+        let seen =
+            hand + rotation * Vector3::new(g[0] as f64, g[1] as f64, g[2] as f64) * HAND_GEOMETRY_SCALE_M;
+        let graspable: Vec<usize> = (0..step.object_count)
+            .filter(|&o| step.object(o)[13] >= 0.5)
+            .collect();
+        assert_eq!(graspable.len(), 2);
+        let distance = |o: usize| {
+            let f = step.object(o);
+            (Vector3::new(f[0] as f64, f[1] as f64, f[2] as f64) - hand).norm()
+        };
+        let nearest = *graspable
+            .iter()
+            .min_by(|a, b| distance(**a).total_cmp(&distance(**b)))
+            .unwrap();
+        let o = step.object(nearest);
+        let object = Vector3::new(o[0] as f64, o[1] as f64, o[2] as f64);
+        assert!(
+            (seen - object).norm() < 1e-5,
+            "arm {arm}: {seen:?} against {object:?}"
+        );
+        // ... and the yaw pair is twice the object's yaw against the grasp frame's x axis.
+        let object_yaw = if nearest == 7 { 2.0 * half } else { 0.0 };
+        let x = rotation * Vector3::x();
+        let relative = object_yaw - x.y.atan2(x.x);
+        assert!(
+            (g[3] as f64 - (2.0 * relative).sin()).abs() < 1e-5,
+            "arm {arm}: {g:?}"
+        );
+        assert!(
+            (g[4] as f64 - (2.0 * relative).cos()).abs() < 1e-5,
+            "arm {arm}: {g:?}"
+        );
+    }
+    // Without a graspable object in view: all zero (no angle gives sin = cos = 0).
+    let mut p = planner(spec(), settings(), 4);
+    p.push(&s, None);
+    assert!(p.window().step(0).hand_geometry.iter().all(|v| *v == 0.0));
+}
+
+#[test]
+fn a_model_file_without_the_hand_geometry_key_was_trained_without_it() {
+    let on = ModelSpec {
+        hand_geometry: true,
+        ..spec()
+    };
+    let bytes = ModelWeights::random(on, 3).to_bytes();
+    assert!(ModelWeights::from_bytes(&bytes).unwrap().spec.hand_geometry);
+    let old = without_metadata_entry(&bytes, b"\"dgv.hand_geometry\":\"true\"");
+    assert!(!ModelWeights::from_bytes(&old).unwrap().spec.hand_geometry);
 }
 
 /// `bytes` with the metadata entry `key` blanked. The metadata's order in the JSON header is

@@ -31,6 +31,7 @@ fn spec() -> ModelSpec {
         joint_object_edges: true,
         joint_velocity: true,
         grasp_offset: false,
+        hand_geometry: false,
     }
 }
 

@@ -60,6 +60,7 @@ pub fn tick_against_candle(model: &Path, recording: &Path, repeats: usize) -> Re
             window.proprio = episode.proprio[from..=t].to_vec();
             window.measured_rad = episode.measured_rad[from..=t].to_vec();
             window.step_rad = episode.step_rad[from..=t].to_vec();
+            window.decision_rad = episode.decision_rad[from..=t].to_vec();
             window.gripper = episode.gripper[from..=t].to_vec();
             let t1 = monotonic_ns();
             let batch =

@@ -239,6 +239,7 @@ fn assert_inference_allocates_nothing(architecture: dgv_daemon::dgv::model::Arch
         joint_object_edges: true,
         joint_velocity: true,
         grasp_offset: true,
+        hand_geometry: true,
     };
     let settings = GraphSettings {
         perturbation_threshold: 0.05,
@@ -301,6 +302,7 @@ fn assert_model_pipeline_allocates_nothing(model_keys: &str) {
         joint_object_edges: true,
         joint_velocity: true,
         grasp_offset: false,
+        hand_geometry: false,
     };
     // Each test its own file: they run in parallel.
     let tag = if model_keys.is_empty() {

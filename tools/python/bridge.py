@@ -79,18 +79,23 @@ class Ports:
             m.gripper_command[a] = float(np.clip(gripper[a], 0.0, 1.0))
         self.proposal.send_copy(m)
 
-    def publish_applied(self, joint_sequence, start, delta, gripper, task_id):
-        """What was executed this control step, the training label: one sample, the ΔΠ step
-        `delta` from the commanded position `start` at the period's start."""
+    def publish_applied(self, joint_sequence, start, steps, gripper, task_id):
+        """This control step's training label from the commanded position `start` at the
+        period's start: `steps` (k × 14 ΔΠ, one row per period) is the expert's decision chunk
+        on a demonstration or a DAgger / DART step (k = the proposal horizon), or the one step
+        the driver executed when no expert labels (k = 1)."""
+        steps = np.atleast_2d(np.asarray(steps, dtype=float))
         m = dgv_ipc.ActionIncrements()
         self.applied_sequence += 1
         m.cycle_sequence, m.joint_state_sequence, m.task_id = self.applied_sequence, joint_sequence, task_id
         m.t0_ns = dgv_ipc.monotonic_ns()
         m.sample_period_ns = int(1e9 / simenv.CONTROL_FREQ)
-        m.sample_count, m.status = 1, 1  # planning
+        m.sample_count, m.status = len(steps), 1  # planning
         for j in range(14):
             m.start_position_rad[j] = float(start[j])
-            m.position_increment_rad[0][j] = float(delta[j])
+        for k, row in enumerate(steps):
+            for j in range(14):
+                m.position_increment_rad[k][j] = float(row[j])
         for a in range(2):
             m.gripper_command[a] = float(np.clip(gripper[a], 0.0, 1.0))
         self.applied.send_copy(m)
@@ -230,14 +235,15 @@ def run_episode(args, ports, episode, seed):
         else:
             if expert is not None:
                 q_target, expert_gripper = expert.act()
+                decision = q_target
+                label = decision_label(q_target, expert_gripper, start)
                 if dart is not None:
-                    label = (chunk_towards(q_target, start, PROPOSAL_HORIZON, PERIOD_S), expert_gripper)
                     q_target = dart.perturbed(q_target, expert_gripper)
-                ports.send_proposal(joint_sequence, chunk_towards(q_target, start, PROPOSAL_HORIZON, PERIOD_S),
+                ports.send_proposal(joint_sequence, chunk_towards(q_target, start[0], PROPOSAL_HORIZON, PERIOD_S),
                                     expert_gripper)
             elif labeller is not None:
-                q_target, label_gripper = labeller.act()
-                label = (chunk_towards(q_target, start, PROPOSAL_HORIZON, PERIOD_S), label_gripper)
+                decision, label_gripper = labeller.act()
+                label = decision_label(decision, label_gripper, start)
             ports.joint_state.send_copy(joint_state_message(env, joint_sequence, start))
             ports.priors.send_copy(perception.observe())
             inc = ports.wait_increments(joint_sequence, args.increment_timeout_s)
@@ -255,7 +261,7 @@ def run_episode(args, ports, episode, seed):
                 gripper = inc["gripper"]
             driver.step(gripper)
             if label is not None:
-                ports.publish_applied(joint_sequence, start[0], label[0][0], label[1], task_id)
+                ports.publish_applied(joint_sequence, start[0], label[0], label[1], task_id)
             else:
                 ports.publish_applied(joint_sequence, start[0], driver.commanded[0] - start[0], gripper, task_id)
             ports.drain_diagnostics()
@@ -264,7 +270,7 @@ def run_episode(args, ports, episode, seed):
             stages[stage] = stages.get(stage, False) or bool(now)
         if label is not None and getattr(args, "trace", False):
             stats.setdefault("trace", []).append(trace_row(env, step, labeller or expert, start, label, driver, gripper,
-                                                           stages_now))
+                                                           stages_now, decision, joint_sequence))
         stats["steps"] = step + 1
         stats["step_ms"].append((time.monotonic() - t_step) * 1e3)
         if env._check_success():
@@ -294,15 +300,25 @@ def run_episode(args, ports, episode, seed):
     return stats
 
 
-def trace_row(env, step, labeller, start, label, driver, gripper, stages_now):
-    """One step of the learner on its own path beside the shadow expert's label (DAgger's
-    diagnostic): the expert's phase, each arm's executed ΔΠ step against the label's (norms,
-    cosine), both gripper commands, the task's stages now, and (Lift) each hand's offset from
-    its handle."""
+def decision_label(q_target, gripper, commanded):
+    """The training label of an expert's decision (joint target `q_target`, gripper command)
+    taken at the driver's commanded point `commanded` = (position, velocity, acceleration): the
+    decision chunk from the commanded position, and the gripper command. Only the position
+    enters, never the velocity of whoever drives (docs/labels.md)."""
+    return chunk_towards(q_target, commanded[0], PROPOSAL_HORIZON, PERIOD_S), np.asarray(gripper, dtype=float)
+
+
+def trace_row(env, step, labeller, start, label, driver, gripper, stages_now, decision, joint_sequence):
+    """One step on the driven path beside the expert's label (DAgger's and DART's diagnostic,
+    and the record a label is reproduced from): the expert's phase and decision (joint target),
+    the joint state it was taken at, each arm's executed ΔΠ step against the label's first step
+    (norms, cosine), both gripper commands, the task's stages now, and (Lift) each hand's
+    offset from its handle."""
     executed = driver.commanded[0] - start[0]
     labelled = np.asarray(label[0][0])
     row = dict(step=step, phase=getattr(labeller, "phase", None), gripper=[float(g) for g in gripper],
-               label_gripper=[float(g) for g in label[1]], arms=[],
+               label_gripper=[float(g) for g in label[1]], arms=[], joint_state_sequence=joint_sequence,
+               decision_rad=[float(v) for v in decision],
                stages={k: bool(v) for k, v in stages_now.items()})
     for arm in range(2):
         e, l = executed[7 * arm:7 * arm + 7], labelled[7 * arm:7 * arm + 7]

@@ -4,8 +4,9 @@ captures everything on the namespace (joint states, priors, task commands, the e
 proposals, the plans dgvd executed from them, the applied actions) while the scripted expert
 drives robosuite through dgvd (`planner.source = "proposal"`), and the episode's outcome (seed,
 success, perturbation) goes into the MCAP metadata. The applied actions, the training labels,
-are the ΔΠ steps the driver executed from dgvd's plans. Resumable: finished episodes are
-skipped.
+are the expert's decisions: each step's decision chunk from the commanded position towards the
+joint target the expert chose (`dgv_sim.driver.chunk_towards`, docs/labels.md), not the motion
+dgvd executed from it. Resumable: finished episodes are skipped.
 
     .venv/bin/python tools/python/record_demos.py --task TwoArmLift --episodes 200 --out data/lift
 
@@ -54,7 +55,8 @@ def main():
     p.add_argument("--model", help="DAgger: dgvd drives with this model, the expert labels")
     p.add_argument("--mix", type=float, default=0.5, help="DAgger: fraction of steps the expert executes")
     p.add_argument("--trace", action="store_true",
-                   help="DAgger or DART: also write trace_<seed>.json, each step's executed step beside the expert's label")
+                   help="also write trace_<seed>.json: each step's expert decision (joint target) and the joint state "
+                        "it was taken at, the executed step beside the label")
     p.add_argument("--dart-noise-rad", type=float, default=0.0,
                    help="DART: stationary standard deviation (rad) of the joint offset added to the expert's proposals; "
                         "the label stays the expert's noise-free step")

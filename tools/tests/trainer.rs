@@ -34,6 +34,7 @@ fn spec(hidden: usize, modes: usize, horizon: usize) -> ModelSpec {
         joint_object_edges: true,
         joint_velocity: true,
         grasp_offset: false,
+        hand_geometry: false,
     }
 }
 
@@ -141,6 +142,21 @@ fn trainer_forward_equals_the_runtime_planner_within_1e_5() {
                 ..spec(32, 3, 4)
             },
         ),
+        (
+            "full + hand geometry",
+            ModelSpec {
+                hand_geometry: true,
+                ..spec(16, 3, 4)
+            },
+        ),
+        (
+            "mlp-bc + hand geometry",
+            ModelSpec {
+                architecture: Architecture::MlpBc,
+                hand_geometry: true,
+                ..spec(32, 3, 4)
+            },
+        ),
     ] {
         let (worst, same_mode, steps) = runtime_vs_trainer(s, 7);
         println!("{name}: {steps} steps, most likely mode equal on {same_mode}, max |ΔΠ_runtime − ΔΠ_trainer| = {worst:.3e} rad");
@@ -189,6 +205,10 @@ fn assert_every_parameter_has_gradient(s: ModelSpec) {
 fn every_parameter_receives_a_nonzero_gradient() {
     assert_every_parameter_has_gradient(spec(16, 3, 4));
     assert_every_parameter_has_gradient(ModelSpec {
+        hand_geometry: true,
+        ..spec(16, 3, 4)
+    });
+    assert_every_parameter_has_gradient(ModelSpec {
         architecture: Architecture::MlpBc,
         ..spec(32, 3, 4)
     });
@@ -213,6 +233,7 @@ fn analytic_gradients_match_finite_differences_on_a_tiny_model() {
         &mut e.proprio as &mut dyn TruncateRange,
         &mut e.measured_rad,
         &mut e.step_rad,
+        &mut e.decision_rad,
         &mut e.gripper,
     ] {
         v.keep(from, to);
@@ -367,6 +388,7 @@ fn the_last_checkpoint_keeps_the_last_epoch_and_the_best_one_the_best_validation
         &mut cut.proprio as &mut dyn TruncateRange,
         &mut cut.measured_rad,
         &mut cut.step_rad,
+        &mut cut.decision_rad,
         &mut cut.gripper,
     ] {
         v.keep(0, to);

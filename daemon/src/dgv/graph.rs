@@ -14,6 +14,11 @@
 //! - object (24): position, quaternion `[qx qy qz qw]`, box f¹, affordances f² (8), target
 //!   f³, alignment α, confidence.
 //!
+//! Hand geometry (every step, [`HAND_GEOMETRY_DIMS`]; the readout reads it when the model was
+//! trained with `hand_geometry`): per arm, the vector from its grasp frame to the nearest
+//! graspable object, in the grasp frame, and that object's yaw against the fingers as a
+//! continuous encoding — see [`hand_geometry`].
+//!
 //! Edges: joint–joint (the chain link1–…–link7–grasp of each arm, both directions, plus the
 //! inter-arm coupling grasp₀–grasp₁), joint–object (capsule–box distance below
 //! `operating_distance_m`, weight `1 − d/d_op`, both directions, typed by direction),
@@ -40,6 +45,16 @@ pub const JOINT_NODES: usize = ARM_COUNT * JOINT_NODES_PER_ARM;
 pub const JOINT_FEATURES: usize = 12;
 /// Object node feature width.
 pub const OBJECT_FEATURES: usize = 24;
+/// Hand-geometry values per arm: the grasp frame → nearest graspable object vector (3, in the
+/// grasp frame, over [`HAND_GEOMETRY_SCALE_M`]), then sin and cos of twice the object's yaw
+/// relative to the grasp frame's x axis (2).
+pub const HAND_GEOMETRY_PER_ARM: usize = 5;
+/// Hand-geometry values of both arms.
+pub const HAND_GEOMETRY_DIMS: usize = ARM_COUNT * HAND_GEOMETRY_PER_ARM;
+/// The hand-geometry vector's unit (m): 1 is 10 cm.
+pub const HAND_GEOMETRY_SCALE_M: f64 = 0.1;
+/// Bound on each hand-geometry vector component (in [`HAND_GEOMETRY_SCALE_M`] units: 1 m).
+pub const HAND_GEOMETRY_LIMIT: f32 = 10.0;
 /// δ_v of an object that appeared or vanished.
 pub const DELTA_APPEARED: f64 = f64::INFINITY;
 
@@ -90,6 +105,8 @@ pub struct GraphStep {
     pub edges: Vec<Edge>,
     /// Objects that vanished since the previous step.
     pub vanished: usize,
+    /// Per arm, the grasp frame against the nearest graspable object (see [`hand_geometry`]).
+    pub hand_geometry: [f32; HAND_GEOMETRY_DIMS],
 }
 
 impl GraphStep {
@@ -103,6 +120,7 @@ impl GraphStep {
             perturbed: vec![false; max_objects],
             edges: Vec::with_capacity(n * n),
             vanished: 0,
+            hand_geometry: [0.0; HAND_GEOMETRY_DIMS],
         }
     }
 
@@ -408,6 +426,13 @@ impl GraphWindow {
             }
         }
 
+        for arm in 0..ARM_COUNT {
+            let grasp = &frames[self.nodes.frame[arm * JOINT_NODES_PER_ARM + JOINTS_PER_ARM]];
+            let geometry = hand_geometry(grasp, next);
+            next.hand_geometry[arm * HAND_GEOMETRY_PER_ARM..(arm + 1) * HAND_GEOMETRY_PER_ARM]
+                .copy_from_slice(&geometry);
+        }
+
         // Edges.
         self.boxes.clear();
         for o in 0..count {
@@ -526,6 +551,72 @@ fn grasp_offset_m(step: &GraphStep, node: usize) -> [f32; 2] {
         }
     }
     best
+}
+
+/// One arm's hand geometry: the grasp frame `grasp` against the nearest object of `step`
+/// (objects in place) whose `graspable` affordance is at least 0.5, by centre distance.
+/// `[x, y, z]`: the object's centre in the grasp frame over [`HAND_GEOMETRY_SCALE_M`], each
+/// clamped to ±[`HAND_GEOMETRY_LIMIT`]; then `sin 2Δψ, cos 2Δψ`, Δψ the yaw (about world z)
+/// of the object's x axis minus that of the grasp frame's x axis. Doubling the angle makes the
+/// encoding continuous and blind to half turns, which neither a box nor the two fingers can
+/// tell apart. All zero without a graspable object (a pair `sin, cos = 0, 0` no angle gives).
+///
+/// ```
+/// use dgv_daemon::dgv::graph::hand_geometry_of;
+/// use nalgebra::{Isometry3, Translation3, UnitQuaternion};
+/// // A hand 10 cm above an object turned 90° from it: straight below, 2Δψ = 180°.
+/// let hand = Isometry3::from_parts(Translation3::new(0.0, 0.0, 0.1), UnitQuaternion::identity());
+/// let g = hand_geometry_of(&hand, [0.0, 0.0, 0.0], [0.0, 0.0, 0.7071068, 0.7071068]);
+/// assert!((g[2] + 1.0).abs() < 1e-6 && g[0].abs() < 1e-6);
+/// assert!(g[3].abs() < 1e-6 && (g[4] + 1.0).abs() < 1e-6);
+/// ```
+pub fn hand_geometry(grasp: &Isometry3<f64>, step: &GraphStep) -> [f32; HAND_GEOMETRY_PER_ARM] {
+    let graspable = 13 + Affordance::Graspable as usize;
+    let hand = grasp.translation.vector;
+    let mut nearest = None;
+    let mut best = f64::INFINITY;
+    for o in 0..step.object_count {
+        let f = step.object(o);
+        if f[graspable] < 0.5 {
+            continue;
+        }
+        let d = (0..3).map(|i| (f[i] as f64 - hand[i]).powi(2)).sum::<f64>();
+        if d < best {
+            best = d;
+            nearest = Some(o);
+        }
+    }
+    let Some(o) = nearest else {
+        return [0.0; HAND_GEOMETRY_PER_ARM];
+    };
+    let f = step.object(o);
+    let position = [f[0] as f64, f[1] as f64, f[2] as f64];
+    let quaternion = [f[3] as f64, f[4] as f64, f[5] as f64, f[6] as f64];
+    hand_geometry_of(grasp, position, quaternion)
+}
+
+/// [`hand_geometry`] of one object at `position` (m, world) with orientation `quaternion`
+/// `[qx qy qz qw]`.
+pub fn hand_geometry_of(
+    grasp: &Isometry3<f64>,
+    position: [f64; 3],
+    quaternion: [f64; 4],
+) -> [f32; HAND_GEOMETRY_PER_ARM] {
+    let world = nalgebra::Vector3::from(position) - grasp.translation.vector;
+    let local = grasp.rotation.inverse_transform_vector(&world);
+    let [qx, qy, qz, qw] = quaternion;
+    let object = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(qw, qx, qy, qz));
+    let yaw = |axis: nalgebra::Vector3<f64>| axis.y.atan2(axis.x);
+    let relative = yaw(object * nalgebra::Vector3::x()) - yaw(grasp.rotation * nalgebra::Vector3::x());
+    let limit = HAND_GEOMETRY_LIMIT;
+    let unit = |v: f64| ((v / HAND_GEOMETRY_SCALE_M) as f32).clamp(-limit, limit);
+    [
+        unit(local.x),
+        unit(local.y),
+        unit(local.z),
+        (2.0 * relative).sin() as f32,
+        (2.0 * relative).cos() as f32,
+    ]
 }
 
 /// Joint index of the 14 arm joints for joint node `node`, `None` for grasp nodes.

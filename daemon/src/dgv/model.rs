@@ -17,7 +17,7 @@ use std::collections::{BTreeMap, HashMap};
 use std::fmt;
 use std::path::Path;
 
-use super::graph::{FEATURE_SPEC_VERSION, JOINT_FEATURES, JOINT_NODES, OBJECT_FEATURES};
+use super::graph::{FEATURE_SPEC_VERSION, HAND_GEOMETRY_DIMS, JOINT_FEATURES, JOINT_NODES, OBJECT_FEATURES};
 
 /// Per-step action dimensions: 14 joint increments + 2 gripper commands.
 pub const ACTION_DIMS: usize = 16;
@@ -78,21 +78,35 @@ pub struct ModelSpec {
     /// horizontal distance and height above it, m). Files without the key were trained
     /// without it.
     pub grasp_offset: bool,
+    /// The readout also gets each arm's grasp node in a slot of its own and both hands'
+    /// geometry against their nearest graspable objects
+    /// ([`GraphStep::hand_geometry`](super::graph::GraphStep::hand_geometry)); MLP-BC gets the
+    /// geometry appended to its input. Files without the key were trained without it.
+    pub hand_geometry: bool,
 }
 
 impl ModelSpec {
-    /// Readout width: arm-0 joints, arm-1 joints, pooled objects, proprioception (DGV); the
-    /// last hidden layer (MLP-BC).
+    /// Readout width: arm-0 joints, arm-1 joints, pooled objects, proprioception, and with
+    /// `hand_geometry` the two grasp nodes and the hand geometry (DGV); the last hidden layer
+    /// (MLP-BC).
     pub fn readout(&self) -> usize {
         match self.architecture {
-            Architecture::Dgv => 3 * self.hidden + PROPRIO_DIMS,
+            Architecture::Dgv => {
+                let extra = if self.hand_geometry {
+                    2 * self.hidden + HAND_GEOMETRY_DIMS
+                } else {
+                    0
+                };
+                3 * self.hidden + PROPRIO_DIMS + extra
+            }
             Architecture::MlpBc => self.hidden,
         }
     }
 
     /// Width of the MLP-BC baseline's flattened input.
     pub fn mlp_input(&self) -> usize {
-        JOINT_NODES * JOINT_FEATURES + MLP_OBJECT_SLOTS * OBJECT_FEATURES + PROPRIO_DIMS
+        let geometry = if self.hand_geometry { HAND_GEOMETRY_DIMS } else { 0 };
+        JOINT_NODES * JOINT_FEATURES + MLP_OBJECT_SLOTS * OBJECT_FEATURES + PROPRIO_DIMS + geometry
     }
 
     /// Flattened action chunk length H · 16.
@@ -179,6 +193,7 @@ impl ModelSpec {
         put("joint_object_edges", self.joint_object_edges.to_string());
         put("joint_velocity", self.joint_velocity.to_string());
         put("grasp_offset", self.grasp_offset.to_string());
+        put("hand_geometry", self.hand_geometry.to_string());
         m
     }
 
@@ -244,6 +259,10 @@ impl ModelSpec {
             grasp_offset: match m.get("dgv.grasp_offset") {
                 None => false,
                 Some(_) => flag("grasp_offset")?,
+            },
+            hand_geometry: match m.get("dgv.hand_geometry") {
+                None => false,
+                Some(_) => flag("hand_geometry")?,
             },
         })
     }

@@ -513,6 +513,20 @@ impl DgvNetwork {
                     }
                 }
                 self.readout[3 * d..3 * d + PROPRIO_DIMS].copy_from_slice(proprio);
+                if self.spec.hand_geometry {
+                    // Each arm's grasp node in its own slot, then the hands' geometry.
+                    let from = 3 * d + PROPRIO_DIMS;
+                    for arm in 0..2 {
+                        let node = arm * JOINT_NODES_PER_ARM + JOINT_NODES_PER_ARM - 1;
+                        self.readout[from + arm * d..from + (arm + 1) * d].copy_from_slice(rows(
+                            &self.attended,
+                            d,
+                            node,
+                            1,
+                        ));
+                    }
+                    self.readout[from + 2 * d..].copy_from_slice(&newest.hand_geometry);
+                }
             }
             Body::Mlp(input, hidden) => {
                 let x = &mut self.normalized[..self.spec.mlp_input()];
@@ -600,7 +614,8 @@ impl DgvNetwork {
 
 /// The MLP-BC baseline's flattened input of `step` into `x`: normalized joint features, the
 /// first [`MLP_OBJECT_SLOTS`] objects' normalized features (0 — the training mean — for empty
-/// slots), then the proprioception.
+/// slots), the proprioception, then (when `x` has room for it: a model trained with
+/// `hand_geometry`) the step's hand geometry.
 pub fn mlp_input(
     step: &GraphStep,
     joint_norm: &(Vec<f32>, Vec<f32>),
@@ -620,7 +635,9 @@ pub fn mlp_input(
         let f = i % OBJECT_FEATURES;
         *x = (y - object_norm.0[f]) / object_norm.1[f];
     }
-    tail.copy_from_slice(proprio);
+    let (proprio_slots, geometry) = tail.split_at_mut(PROPRIO_DIMS);
+    proprio_slots.copy_from_slice(proprio);
+    geometry.copy_from_slice(&step.hand_geometry[..geometry.len()]);
 }
 
 /// `y = W₂ · ReLU(W₁ · x + b₁) + b₂` for one input vector.

@@ -69,6 +69,7 @@ fn measure(window: usize, objects: usize, ticks: usize, hidden: usize, increment
         joint_object_edges: true,
         joint_velocity: true,
         grasp_offset: false,
+        hand_geometry: false,
     };
     let settings = GraphSettings {
         perturbation_threshold: 0.05,

@@ -13,10 +13,13 @@ driver goes on through the last message's samples (which end in dgvd's brake), t
 last point, as a real driver does. It reports the point it commands (`commanded`, the
 `JointState.commanded_*` fields) and the tracking error, measured minus commanded position.
 
-`chunk_towards` turns a joint target (what the experts compute) into a ΔΠ chunk (see
-`ActionIncrements` in ipc/src/messages.rs): the path robosuite's soft JOINT_POSITION controller
-(kp 150, critically damped) would have taken towards it, within the Panda's limits, so the
-experts move as they were tuned to, now as an explicit plan that dgvd executes.
+`chunk_towards` turns a joint target (the decision the experts compute each step) into a ΔΠ
+chunk (see `ActionIncrements` in ipc/src/messages.rs): a straight path from the plan's start
+position that covers the offset to the target evenly over `DECISION_PERIODS` periods, each step
+capped at `DECISION_SPEED_FRACTION` of the Panda's velocity limit. It does not depend on the
+velocity of whoever drives: continuity from the commanded velocity is ruckig's job in dgvd (and
+the Hermite segment's in `local_message`), so the chunk, the demonstrations' label, is a
+function of the start position and the decision alone (docs/labels.md).
 """
 import mujoco
 import numpy as np
@@ -130,25 +133,27 @@ class TrajectoryDriver:
         return dict(p50=pick(0.5), p99=pick(0.99), max=float(e[-1]))
 
 
-def chunk_towards(q_target, start, horizon, period_s, kp=simenv.KP, resolution_s=0.001):
-    """ΔΠ (horizon × 14, rad) from the plan start `start` = (position, velocity) towards the joint
-    target `q_target`: the critically damped response of robosuite's JOINT_POSITION controller
-    (stiffness `kp`), with velocity and acceleration kept within 90 % of the Panda's limits."""
-    p = np.array(start[0], dtype=float)
-    v = np.array(start[1], dtype=float)
-    q_target = np.asarray(q_target, dtype=float)
-    kd = 2.0 * np.sqrt(kp)
-    v_max, a_max = 0.9 * VELOCITY_MAX_RAD_S, 0.9 * ACCELERATION_MAX_RAD_S2
-    per_step = max(1, int(round(period_s / resolution_s)))
+# The proposal law (docs/labels.md): the offset to the decided target is covered evenly over
+# this many periods ...
+DECISION_PERIODS = 3
+# ... each step at most this fraction of the velocity limit times the period.
+DECISION_SPEED_FRACTION = 0.6
+
+
+def chunk_towards(q_target, start_rad, horizon, period_s):
+    """ΔΠ (horizon × 14, rad) from the plan's start position `start_rad` towards the joint target
+    `q_target`: per joint, equal steps of (q_target − start) / `DECISION_PERIODS`, each capped at
+    `DECISION_SPEED_FRACTION` · v_max · `period_s`, until the target is reached, then zero. No
+    velocity enters: the same decision from the same start gives the same chunk whoever drives."""
+    offset = np.asarray(q_target, dtype=float) - np.asarray(start_rad, dtype=float)
+    cap = DECISION_SPEED_FRACTION * VELOCITY_MAX_RAD_S * period_s
+    step = np.minimum(np.abs(offset) / DECISION_PERIODS, cap)
+    remaining = np.abs(offset)
     steps = np.zeros((horizon, 14))
-    previous = p.copy()
     for k in range(horizon):
-        for _ in range(per_step):
-            a = np.clip(kp * (q_target - p) - kd * v, -a_max, a_max)
-            v = np.clip(v + a * resolution_s, -v_max, v_max)
-            p = p + v * resolution_s
-        steps[k] = p - previous
-        previous = p.copy()
+        taken = np.minimum(step, remaining)
+        steps[k] = np.sign(offset) * taken
+        remaining = remaining - taken
     return steps
 
 
@@ -173,5 +178,5 @@ def expert_step(driver, expert, horizon=8, period_s=1.0 / simenv.CONTROL_FREQ):
     chunk's first step executed by `driver`."""
     q_target, gripper = expert.act()
     start = driver.commanded
-    driver.accept(start[0], *local_message(start, chunk_towards(q_target, start, horizon, period_s), period_s), 0.001)
+    driver.accept(start[0], *local_message(start, chunk_towards(q_target, start[0], horizon, period_s), period_s), 0.001)
     driver.step(gripper)

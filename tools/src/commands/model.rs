@@ -122,6 +122,7 @@ fn model(action: ModelAction) -> Result<(), Error> {
                 joint_object_edges: true,
                 joint_velocity: true,
                 grasp_offset: false,
+                hand_geometry: false,
             };
             let mut w = ModelWeights::random(spec, seed);
             w.get_mut("norm.action.std").fill(action_std);

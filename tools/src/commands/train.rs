@@ -29,6 +29,12 @@ pub struct Args {
     /// (features 9 and 10; the model's metadata `dgv.grasp_offset`, dgvd's `model.grasp_offset`).
     #[arg(long)]
     grasp_offset: bool,
+    /// Give the readout each arm's grasp node in a slot of its own and both hands' geometry
+    /// against their nearest graspable objects: the vector in the grasp frame and the relative
+    /// yaw, continuously encoded (the model's metadata `dgv.hand_geometry`; dgvd reads it from
+    /// the model file, no config key).
+    #[arg(long)]
+    hand_geometry: bool,
     /// Hidden width D.
     #[arg(long, default_value_t = 32)]
     hidden: usize,
@@ -140,6 +146,7 @@ fn train(args: &Args) -> Result<(), Error> {
         joint_object_edges: true,
         joint_velocity: !args.no_joint_velocity,
         grasp_offset: args.grasp_offset,
+        hand_geometry: args.hand_geometry,
     });
     let options = TrainOptions {
         data: args.data.clone(),

@@ -4,14 +4,20 @@
 //!
 //! One training sample per applied action (one per control step): the joint state it was
 //! computed from (matched by sequence), the newest priors received before it, and the action
-//! chunk label. The label of step `t`, position `k` of the chunk, is ΔΠ in the one meaning of
-//! [`dgv_ipc::ActionIncrements`]: the change of the planned joint position over period `t+k`,
-//! as the applied action of that step records it (the commanded position at the period's end
-//! minus at its start: what dgvd's plan commanded and the driver executed; for DAgger data the
-//! shadow expert's planned step from the same start), then its gripper command; past the end
-//! of the episode the arm stays (zero increment, last gripper command). The runtime sums a
-//! chunk from the plan's start and passes through it period by period, so a chunk the trainer
-//! fits is the motion the runtime executes.
+//! chunk label, ΔΠ in the one meaning of [`dgv_ipc::ActionIncrements`] (the change of the
+//! planned joint position over each period from the plan's start), then the gripper command.
+//!
+//! - A demonstration, DAgger or DART step records the expert's **decision chunk** (an applied
+//!   action of two or more samples, docs/labels.md): the label of step `t` is that chunk —
+//!   step `k` is its `k`-th period (zero past its end) with its gripper command. It depends on
+//!   the commanded position at `t` and the expert's decision only, never on the motion of
+//!   whoever drove.
+//! - An older recording (one sample per applied action: the step the driver executed) labels
+//!   step `t`, position `k`, with the step executed over period `t+k` and its gripper command;
+//!   past the end of the episode the arm stays (zero increment, last gripper command).
+//!
+//! The runtime sums a chunk from the plan's start and passes through it period by period, so a
+//! chunk the trainer fits is the plan the runtime executes.
 
 use std::fmt;
 use std::path::{Path, PathBuf};
@@ -36,8 +42,11 @@ pub struct Episode {
     pub proprio: Vec<[f32; PROPRIO_DIMS]>,
     /// Measured joint positions (rad) of every sample.
     pub measured_rad: Vec<[f64; JOINT_COUNT]>,
-    /// The ΔΠ step (rad) applied over the period of every sample.
+    /// The first ΔΠ step (rad) of every sample's applied action.
     pub step_rad: Vec<[f64; JOINT_COUNT]>,
+    /// The expert's decision chunk (rad per period) of every sample; empty where the applied
+    /// action is one executed step (older recordings, or a policy driving without a labeller).
+    pub decision_rad: Vec<Vec<[f64; JOINT_COUNT]>>,
     /// Applied gripper commands in [0, 1] of every sample.
     pub gripper: Vec<[f64; ARM_COUNT]>,
     /// The joint states themselves (for replay through the runtime).
@@ -104,6 +113,7 @@ impl Episode {
             proprio: Vec::new(),
             measured_rad: Vec::new(),
             step_rad: Vec::new(),
+            decision_rad: Vec::new(),
             gripper: Vec::new(),
             joint_states: Vec::new(),
             priors_index: Vec::new(),
@@ -139,6 +149,12 @@ impl Episode {
                     episode.proprio.push(proprioception(state));
                     episode.measured_rad.push(state.position_rad);
                     episode.step_rad.push(applied.position_increment_rad[0]);
+                    let samples = (applied.sample_count as usize).min(applied.position_increment_rad.len());
+                    episode.decision_rad.push(if samples >= 2 {
+                        applied.position_increment_rad[..samples].to_vec()
+                    } else {
+                        Vec::new()
+                    });
                     episode.gripper.push(applied.gripper_command);
                     episode.joint_states.push(*state);
                     episode.priors_index.push(priors);
@@ -158,6 +174,18 @@ impl Episode {
 
     /// The chunk label of sample `t` (`[horizon × 16]`, see the module docs).
     pub fn label(&self, t: usize, horizon: usize, out: &mut [f32]) {
+        if let Some(chunk) = self.decision_rad.get(t).filter(|c| !c.is_empty()) {
+            for k in 0..horizon {
+                let row = &mut out[k * ACTION_DIMS..(k + 1) * ACTION_DIMS];
+                for (j, value) in row[..JOINT_COUNT].iter_mut().enumerate() {
+                    *value = chunk.get(k).map_or(0.0, |step| step[j] as f32);
+                }
+                for a in 0..ARM_COUNT {
+                    row[JOINT_COUNT + a] = self.gripper[t][a] as f32;
+                }
+            }
+            return;
+        }
         let last = self.len() - 1;
         for k in 0..horizon {
             let row = &mut out[k * ACTION_DIMS..(k + 1) * ACTION_DIMS];

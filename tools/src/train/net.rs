@@ -17,7 +17,8 @@ use std::collections::BTreeMap;
 
 use candle_core::{DType, Device, Result, Tensor, Var, D};
 use dgv_daemon::dgv::graph::{
-    GraphStep, EDGE_KINDS, JOINT_FEATURES, JOINT_NODES, JOINT_NODES_PER_ARM, OBJECT_FEATURES,
+    GraphStep, EDGE_KINDS, HAND_GEOMETRY_DIMS, JOINT_FEATURES, JOINT_NODES, JOINT_NODES_PER_ARM,
+    OBJECT_FEATURES,
 };
 use dgv_daemon::dgv::model::{Architecture, ModelSpec, ModelWeights, ACTION_DIMS, PROPRIO_DIMS};
 use dgv_daemon::dgv::network::{mlp_input, GAT_NEGATIVE_SLOPE};
@@ -147,6 +148,8 @@ pub struct Batch {
     object_step: Tensor,
     object_step_ids: Vec<u32>,
     proprio: Tensor,
+    /// Each sample's hand geometry `[S, HAND_GEOMETRY_DIMS]`.
+    hand_geometry: Tensor,
     /// MLP-BC's flattened input `[S, in]` (built by the runtime's own function).
     flat_x: Option<Tensor>,
     /// Normalized chunk labels `[S, H·16]`.
@@ -275,6 +278,7 @@ impl Batch {
         }
 
         let h = spec.horizon;
+        let hand_geometry: Vec<f32> = steps.iter().flat_map(|st| st.hand_geometry).collect();
         let mut proprio = Vec::with_capacity(s * PROPRIO_DIMS);
         let mut targets = Vec::with_capacity(s * h * ACTION_DIMS);
         let mut label = vec![0.0f32; h * ACTION_DIMS];
@@ -336,6 +340,7 @@ impl Batch {
             object_step_ids: object_step.clone(),
             object_step: u(object_step)?,
             proprio: f(proprio, &[s, PROPRIO_DIMS])?,
+            hand_geometry: f(hand_geometry, &[s, HAND_GEOMETRY_DIMS])?,
             targets: f(targets, &[s, h * ACTION_DIMS])?,
             flat_x,
         })
@@ -457,7 +462,7 @@ impl TrainNet {
         self.head(&readout, b.samples)
     }
 
-    /// Encoders → GAT → GCN → temporal attention → readout (`[S, 3D + 16]`).
+    /// Encoders → GAT → GCN → temporal attention → readout (`[S, spec.readout()]`).
     fn graph_readout(&self, b: &Batch) -> Result<Tensor> {
         let spec = &self.spec;
         let (d, n, s) = (spec.hidden, b.nodes, b.samples);
@@ -565,7 +570,14 @@ impl TrainNet {
         } else {
             zeros(s)?
         };
-        Tensor::cat(&[&arms, &pooled, &b.proprio], 1)
+        if !spec.hand_geometry {
+            return Tensor::cat(&[&arms, &pooled, &b.proprio], 1);
+        }
+        // Each arm's grasp node in its own slot, then the hands' geometry.
+        let grasp = joints
+            .narrow(2, JOINT_NODES_PER_ARM - 1, 1)?
+            .reshape((s, 2 * d))?;
+        Tensor::cat(&[&arms, &pooled, &b.proprio, &grasp, &b.hand_geometry], 1)
     }
 
     /// GMM decoder and refinement of the most likely mode.
