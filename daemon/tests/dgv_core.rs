@@ -27,6 +27,7 @@ fn spec() -> ModelSpec {
         joint_velocity: true,
         grasp_offset: false,
         hand_geometry: false,
+        bernoulli_gripper: false,
     }
 }
 
@@ -516,15 +517,26 @@ fn each_arms_hand_geometry_is_its_nearest_graspable_object_seen_from_its_grasp_f
 }
 
 #[test]
-fn a_model_file_without_the_hand_geometry_key_was_trained_without_it() {
+fn a_model_file_without_the_hand_geometry_and_gripper_keys_reads_as_trained_without_them() {
+    // An older file: neither key.
+    let bytes = ModelWeights::random(spec(), 3).to_bytes();
+    let old = without_metadata_entry(&bytes, b"\"dgv.hand_geometry\":\"false\"");
+    let old = without_metadata_entry(&old, b"\"dgv.gripper\":\"gmm\"");
+    let spec_read = ModelWeights::from_bytes(&old).unwrap().spec;
+    assert!(!spec_read.hand_geometry && !spec_read.bernoulli_gripper);
+    // Both on round-trip; a file that claims neither but carries their tensors is refused,
+    // naming the first tensor whose shape gives it away.
     let on = ModelSpec {
         hand_geometry: true,
+        bernoulli_gripper: true,
         ..spec()
     };
     let bytes = ModelWeights::random(on, 3).to_bytes();
-    assert!(ModelWeights::from_bytes(&bytes).unwrap().spec.hand_geometry);
-    let old = without_metadata_entry(&bytes, b"\"dgv.hand_geometry\":\"true\"");
-    assert!(!ModelWeights::from_bytes(&old).unwrap().spec.hand_geometry);
+    let read = ModelWeights::from_bytes(&bytes).unwrap().spec;
+    assert!(read.hand_geometry && read.bernoulli_gripper);
+    let stripped = without_metadata_entry(&bytes, b"\"dgv.hand_geometry\":\"true\"");
+    let e = ModelWeights::from_bytes(&stripped).unwrap_err().to_string();
+    assert!(e.starts_with("model tensor `") && e.contains("expected"), "{e}");
 }
 
 /// `bytes` with the metadata entry `key` blanked. The metadata's order in the JSON header is

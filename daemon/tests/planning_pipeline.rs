@@ -32,6 +32,7 @@ fn spec() -> ModelSpec {
         joint_velocity: true,
         grasp_offset: false,
         hand_geometry: false,
+        bernoulli_gripper: false,
     }
 }
 

@@ -240,6 +240,7 @@ fn assert_inference_allocates_nothing(architecture: dgv_daemon::dgv::model::Arch
         joint_velocity: true,
         grasp_offset: true,
         hand_geometry: true,
+        bernoulli_gripper: true,
     };
     let settings = GraphSettings {
         perturbation_threshold: 0.05,
@@ -303,6 +304,7 @@ fn assert_model_pipeline_allocates_nothing(model_keys: &str) {
         joint_velocity: true,
         grasp_offset: false,
         hand_geometry: false,
+        bernoulli_gripper: false,
     };
     // Each test its own file: they run in parallel.
     let tag = if model_keys.is_empty() {

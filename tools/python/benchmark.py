@@ -38,6 +38,10 @@ from dgv_sim.lifetime import die_with_parent, linked  # noqa: E402
 
 
 MODEL_SETTINGS = {"sampling_seed": int, "ensemble_chunks": int, "ensemble_decay": float}
+# Settings of the bridge, not of dgvd: `oracle_gripper=1` runs a shadow expert beside the
+# model and commands the grippers as the expert decides (the split test: learned arms with an
+# oracle gripper).
+BRIDGE_SETTINGS = {"oracle_gripper": int}
 
 
 def parse_config(text):
@@ -45,28 +49,30 @@ def parse_config(text):
     dgvd executes: the row is named `expert-via-dgvd`). `NAME=MODEL_PATH;sampling_seed=N` adds
     that `[model]` setting to the row's dgvd config (N > 0: dgvd samples the GMM mode instead of
     taking the most likely one); so do `ensemble_chunks=K` and `ensemble_decay=M` (temporal
-    ensembling of the last K chunks)."""
+    ensembling of the last K chunks). `;oracle_gripper=1`: the model drives the arms and a
+    shadow expert the grippers."""
     if text in ("expert", "expert-via-dgvd"):
         return dict(name="expert-via-dgvd", driver="expert", model=None, settings={})
     name, _, rest = text.partition("=")
     model, *pairs = rest.split(";")
     if not model:
         raise SystemExit(f"--config {text!r}: expected NAME=MODEL_PATH or expert")
-    settings = {}
+    settings, bridge_settings = {}, {}
     for pair in pairs:
         k, _, v = pair.partition("=")
-        if k not in MODEL_SETTINGS or not v:
-            raise SystemExit(f"--config {text!r}: setting {pair!r}: allowed {', '.join(f'{n}=VALUE' for n in MODEL_SETTINGS)}")
+        kinds = {**MODEL_SETTINGS, **BRIDGE_SETTINGS}
+        if k not in kinds or not v:
+            raise SystemExit(f"--config {text!r}: setting {pair!r}: allowed {', '.join(f'{n}=VALUE' for n in kinds)}")
         try:
-            settings[k] = MODEL_SETTINGS[k](v)
+            (settings if k in MODEL_SETTINGS else bridge_settings)[k] = kinds[k](v)
         except ValueError:
-            raise SystemExit(f"--config {text!r}: {k} = {v!r} is not a {MODEL_SETTINGS[k].__name__}")
+            raise SystemExit(f"--config {text!r}: {k} = {v!r} is not a {kinds[k].__name__}")
     path = pathlib.Path(model)
     if not path.is_absolute():
         path = ROOT / path
     if not path.exists():
         raise SystemExit(f"--config {text!r}: model file {path} does not exist")
-    return dict(name=name, driver="dgvd", model=str(path), settings=settings)
+    return dict(name=name, driver="dgvd", model=str(path), settings=settings, bridge=bridge_settings)
 
 
 def key(r):
@@ -110,8 +116,10 @@ def worker(jobs, results, worker_id, common):
                 namespace = f"bench{os.getpid()}_{len(daemons)}"
                 daemons[daemon] = start_dgvd(c["model"], namespace, job["task"], job["layout"], c["settings"])
                 ports[daemon] = bridge.Ports(namespace)
+            oracle_gripper = bool(c.get("bridge", {}).get("oracle_gripper", 0))
             args = bridge.episode_args(job["task"], job["layout"], c["driver"], perturb=job["perturb"],
-                                       obstacle=job["obstacle"], max_steps=common["max_steps"], noise_m=common["noise_m"])
+                                       obstacle=job["obstacle"], max_steps=common["max_steps"], noise_m=common["noise_m"],
+                                       label_with_expert=oracle_gripper, oracle_gripper=oracle_gripper)
             p = ports[daemon]
             recorder = None
             if common["record"] and p is not None:

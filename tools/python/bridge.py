@@ -169,13 +169,14 @@ SAFETY_REASONS = ("position_limit", "velocity_limit", "acceleration_limit", "jer
 
 def episode_args(task, layout, driver, perturb=False, obstacle=False, max_steps=None, noise_m=0.005,
                  label_with_expert=False, mix=0.0, increment_timeout_s=0.5, trace=False, dart_noise_rad=0.0,
-                 dart_tau_steps=4.0):
+                 dart_tau_steps=4.0, oracle_gripper=False):
     """The settings `run_episode` reads (what this script's command line gives it), for tools
     that run episodes in their own process (benchmark.py, record_demos.py)."""
     return types.SimpleNamespace(task=task, layout=layout, driver=driver, perturb=perturb, obstacle=obstacle,
                                  max_steps=max_steps or simenv.DEFAULT_MAX_STEPS[task], noise_m=noise_m,
                                  label_with_expert=label_with_expert, mix=mix, increment_timeout_s=increment_timeout_s,
-                                 trace=trace, dart_noise_rad=dart_noise_rad, dart_tau_steps=dart_tau_steps)
+                                 trace=trace, dart_noise_rad=dart_noise_rad, dart_tau_steps=dart_tau_steps,
+                                 oracle_gripper=oracle_gripper)
 
 
 def run_episode(args, ports, episode, seed):
@@ -258,7 +259,8 @@ def run_episode(args, ports, episode, seed):
                 stats["statuses"][key] = stats["statuses"].get(key, 0) + 1
                 stats["planned_from_measured"] += bool(inc["flags"] & dgv_ipc.FLAG_PLAN_FROM_MEASURED)
                 driver.accept(inc["start"], inc["increments"], inc["velocities"], inc["period_ns"] * 1e-9)
-                gripper = inc["gripper"]
+                # The split test's oracle gripper: the shadow expert's decision, not dgvd's.
+                gripper = label[1] if getattr(args, "oracle_gripper", False) and label is not None else inc["gripper"]
             driver.step(gripper)
             if label is not None:
                 ports.publish_applied(joint_sequence, start[0], label[0], label[1], task_id)

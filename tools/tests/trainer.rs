@@ -35,6 +35,7 @@ fn spec(hidden: usize, modes: usize, horizon: usize) -> ModelSpec {
         joint_velocity: true,
         grasp_offset: false,
         hand_geometry: false,
+        bernoulli_gripper: false,
     }
 }
 
@@ -150,6 +151,13 @@ fn trainer_forward_equals_the_runtime_planner_within_1e_5() {
             },
         ),
         (
+            "full + Bernoulli gripper",
+            ModelSpec {
+                bernoulli_gripper: true,
+                ..spec(16, 3, 4)
+            },
+        ),
+        (
             "mlp-bc + hand geometry",
             ModelSpec {
                 architecture: Architecture::MlpBc,
@@ -177,7 +185,7 @@ fn assert_every_parameter_has_gradient(s: ModelSpec) {
     let net = TrainNet::new(&w, DType::F32, &Device::Cpu).unwrap();
     let batch = Batch::new(&[&e], &s, &norm, DType::F32, &Device::Cpu).unwrap();
     let f = net.forward(&batch).unwrap();
-    let l = loss(&f, &batch.targets, s.horizon, LOSS).unwrap();
+    let l = loss(&f, &batch, s.horizon, LOSS).unwrap();
     let grads = l.total.backward().unwrap();
     let mut dead = Vec::new();
     for (name, var) in &net.vars {
@@ -206,6 +214,7 @@ fn every_parameter_receives_a_nonzero_gradient() {
     assert_every_parameter_has_gradient(spec(16, 3, 4));
     assert_every_parameter_has_gradient(ModelSpec {
         hand_geometry: true,
+        bernoulli_gripper: true,
         ..spec(16, 3, 4)
     });
     assert_every_parameter_has_gradient(ModelSpec {
@@ -247,14 +256,14 @@ fn analytic_gradients_match_finite_differences_on_a_tiny_model() {
     assert!(batch.perturbed_objects() > 0);
     let objective = |net: &TrainNet| -> f64 {
         let f = net.forward(&batch).unwrap();
-        loss(&f, &batch.targets, s.horizon, LOSS)
+        loss(&f, &batch, s.horizon, LOSS)
             .unwrap()
             .total
             .to_scalar::<f64>()
             .unwrap()
     };
     let f = net.forward(&batch).unwrap();
-    let grads = loss(&f, &batch.targets, s.horizon, LOSS)
+    let grads = loss(&f, &batch, s.horizon, LOSS)
         .unwrap()
         .total
         .backward()
@@ -426,4 +435,31 @@ fn the_last_checkpoint_keeps_the_last_epoch_and_the_best_one_the_best_validation
         "best epoch {} of {epochs}",
         best.best_epoch
     );
+}
+
+#[test]
+fn a_decision_chunk_labels_its_own_step_and_an_executed_step_labels_the_steps_after_it() {
+    let s = spec(8, 2, 4);
+    let mut e = episode(&s);
+    assert!(
+        e.decision_rad.iter().all(|c| c.is_empty()),
+        "the fixture predates decision chunks"
+    );
+    let h = 4;
+    let mut label = vec![0.0f32; h * 16];
+    // Executed steps: position k of step t's label is the step executed over period t + k.
+    e.label(10, h, &mut label);
+    for k in 0..h {
+        assert_eq!(label[k * 16], e.step_rad[10 + k][0] as f32);
+        assert_eq!(label[k * 16 + 14], e.gripper[10 + k][0] as f32);
+    }
+    // A decision chunk of 3 periods: its own steps, then zero, with its gripper command.
+    let chunk: Vec<[f64; 14]> = (1..=3).map(|k| [0.01 * k as f64; 14]).collect();
+    e.decision_rad[10] = chunk.clone();
+    e.label(10, h, &mut label);
+    for k in 0..h {
+        let want = chunk.get(k).map_or(0.0, |c| c[5] as f32);
+        assert_eq!(label[k * 16 + 5], want, "period {k}");
+        assert_eq!(label[k * 16 + 15], e.gripper[10][1] as f32);
+    }
 }

@@ -83,6 +83,11 @@ pub struct ModelSpec {
     /// ([`GraphStep::hand_geometry`](super::graph::GraphStep::hand_geometry)); MLP-BC gets the
     /// geometry appended to its input. Files without the key were trained without it.
     pub hand_geometry: bool,
+    /// The gripper commands come from a Bernoulli head of their own (`gripper.{weight,bias}`,
+    /// one logit per arm and chunk step, trained with cross-entropy): the command is closed
+    /// (1) where the logit is ≥ 0, else open (0). Off: the GMM's gripper dimensions, clamped
+    /// to [0, 1]. Files without the key (`dgv.gripper`) use the GMM's.
+    pub bernoulli_gripper: bool,
 }
 
 impl ModelSpec {
@@ -112,6 +117,11 @@ impl ModelSpec {
     /// Flattened action chunk length H · 16.
     pub fn action_len(&self) -> usize {
         self.horizon * ACTION_DIMS
+    }
+
+    /// Logits of the Bernoulli gripper head: one per arm and chunk step (`[H × 2]`).
+    pub fn gripper_logits(&self) -> usize {
+        self.horizon * dgv_ipc::limits::ARM_COUNT
     }
 
     /// Decoder output: M logits, M means, M log-std vectors.
@@ -156,6 +166,10 @@ impl ModelSpec {
             t.push(("readout.object_score.weight".into(), vec![1, d]));
         }
         let (r, h, a) = (self.readout(), self.decoder_hidden, self.action_len());
+        if self.bernoulli_gripper {
+            t.push(("gripper.weight".into(), vec![self.gripper_logits(), r]));
+            t.push(("gripper.bias".into(), vec![self.gripper_logits()]));
+        }
         t.push(("decoder.hidden.weight".into(), vec![h, r]));
         t.push(("decoder.hidden.bias".into(), vec![h]));
         t.push(("decoder.output.weight".into(), vec![self.decoder_out(), h]));
@@ -194,6 +208,12 @@ impl ModelSpec {
         put("joint_velocity", self.joint_velocity.to_string());
         put("grasp_offset", self.grasp_offset.to_string());
         put("hand_geometry", self.hand_geometry.to_string());
+        let gripper = if self.bernoulli_gripper {
+            "bernoulli"
+        } else {
+            "gmm"
+        };
+        put("gripper", gripper.to_string());
         m
     }
 
@@ -263,6 +283,16 @@ impl ModelSpec {
             hand_geometry: match m.get("dgv.hand_geometry") {
                 None => false,
                 Some(_) => flag("hand_geometry")?,
+            },
+            bernoulli_gripper: match m.get("dgv.gripper").map(String::as_str) {
+                None | Some("gmm") => false,
+                Some("bernoulli") => true,
+                Some(other) => {
+                    return Err(ModelError::Metadata {
+                        key: "dgv.gripper".into(),
+                        problem: format!("= `{other}` is unknown: allowed gmm, bernoulli"),
+                    })
+                }
             },
         })
     }

@@ -12,6 +12,8 @@
 // Row-major buffers indexed in parallel: index loops read better than zipped iterators.
 #![allow(clippy::needless_range_loop)]
 
+use dgv_ipc::limits::{ARM_COUNT, JOINT_COUNT};
+
 use super::graph::{
     EdgeKind, GraphStep, GraphWindow, EDGE_KINDS, JOINT_FEATURES, JOINT_NODES, JOINT_NODES_PER_ARM,
     OBJECT_FEATURES,
@@ -115,6 +117,8 @@ struct Params {
     decoder_output: Dense,
     refine_hidden: Dense,
     refine_output: Dense,
+    /// The Bernoulli gripper head (models trained with it).
+    gripper: Option<Dense>,
     joint_norm: (Vec<f32>, Vec<f32>),
     object_norm: (Vec<f32>, Vec<f32>),
     action_norm: (Vec<f32>, Vec<f32>),
@@ -167,6 +171,7 @@ impl Params {
             decoder_output: dense("decoder.output", true),
             refine_hidden: dense("refine.hidden", true),
             refine_output: dense("refine.output", true),
+            gripper: w.spec.bernoulli_gripper.then(|| dense("gripper", true)),
             joint_norm: pair("norm.joint", "mean", "std"),
             object_norm: pair("norm.object", "mean", "std"),
             action_norm: pair("norm.action", "mean", "std"),
@@ -204,6 +209,7 @@ pub struct DgvNetwork {
     decoded: Vec<f32>,
     refine_in: Vec<f32>,
     refine_out: Vec<f32>,
+    gripper_logits: Vec<f32>,
     chunk: ActionChunk,
     last_gat_ns: u64,
 }
@@ -261,6 +267,7 @@ impl DgvNetwork {
             decoded: vec![0.0; spec.modes + a],
             refine_in: vec![0.0; spec.readout() + a],
             refine_out: vec![0.0; a],
+            gripper_logits: vec![0.0; spec.gripper_logits()],
             chunk: ActionChunk {
                 actions: vec![0.0; a],
                 mode_weights: vec![0.0; spec.modes],
@@ -583,6 +590,15 @@ impl DgvNetwork {
             let dim = i % ACTION_DIMS;
             let normalized = self.decoded[m + i] + self.refine_out[i];
             self.chunk.actions[i] = normalized * asd[dim] + am[dim];
+        }
+        if let Some(head) = &self.p.gripper {
+            // The Bernoulli head decides: closed where P(closed) ≥ 0.5.
+            head.apply(&self.readout, 1, &mut self.gripper_logits);
+            for (k, logits) in self.gripper_logits.chunks_exact(ARM_COUNT).enumerate() {
+                for (arm, &logit) in logits.iter().enumerate() {
+                    self.chunk.actions[k * ACTION_DIMS + JOINT_COUNT + arm] = (logit >= 0.0) as u8 as f32;
+                }
+            }
         }
     }
 

@@ -70,6 +70,7 @@ fn measure(window: usize, objects: usize, ticks: usize, hidden: usize, increment
         joint_velocity: true,
         grasp_offset: false,
         hand_geometry: false,
+        bernoulli_gripper: false,
     };
     let settings = GraphSettings {
         perturbation_threshold: 0.05,

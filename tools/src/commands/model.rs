@@ -123,6 +123,7 @@ fn model(action: ModelAction) -> Result<(), Error> {
                 joint_velocity: true,
                 grasp_offset: false,
                 hand_geometry: false,
+                bernoulli_gripper: false,
             };
             let mut w = ModelWeights::random(spec, seed);
             w.get_mut("norm.action.std").fill(action_std);

@@ -35,6 +35,11 @@ pub struct Args {
     /// the model file, no config key).
     #[arg(long)]
     hand_geometry: bool,
+    /// Decide each gripper with a Bernoulli head of its own, trained with cross-entropy
+    /// (closed where P ≥ 0.5; the model's metadata `dgv.gripper = bernoulli`), instead of the
+    /// GMM's gripper dimensions.
+    #[arg(long)]
+    bernoulli_gripper: bool,
     /// Hidden width D.
     #[arg(long, default_value_t = 32)]
     hidden: usize,
@@ -147,6 +152,7 @@ fn train(args: &Args) -> Result<(), Error> {
         joint_velocity: !args.no_joint_velocity,
         grasp_offset: args.grasp_offset,
         hand_geometry: args.hand_geometry,
+        bernoulli_gripper: args.bernoulli_gripper,
     });
     let options = TrainOptions {
         data: args.data.clone(),

@@ -22,6 +22,7 @@ use dgv_daemon::dgv::graph::{
 };
 use dgv_daemon::dgv::model::{Architecture, ModelSpec, ModelWeights, ACTION_DIMS, PROPRIO_DIMS};
 use dgv_daemon::dgv::network::{mlp_input, GAT_NEGATIVE_SLOPE};
+use dgv_ipc::limits::{ARM_COUNT, JOINT_COUNT};
 
 use super::dataset::Episode;
 
@@ -154,6 +155,8 @@ pub struct Batch {
     flat_x: Option<Tensor>,
     /// Normalized chunk labels `[S, H·16]`.
     pub targets: Tensor,
+    /// The labels' gripper commands in [0, 1], `[S, H·2]` (the Bernoulli head's targets).
+    pub gripper_targets: Tensor,
 }
 
 /// Mask value for a lag where the node did not exist.
@@ -281,6 +284,7 @@ impl Batch {
         let hand_geometry: Vec<f32> = steps.iter().flat_map(|st| st.hand_geometry).collect();
         let mut proprio = Vec::with_capacity(s * PROPRIO_DIMS);
         let mut targets = Vec::with_capacity(s * h * ACTION_DIMS);
+        let mut gripper_targets = Vec::with_capacity(s * h * ARM_COUNT);
         let mut label = vec![0.0f32; h * ACTION_DIMS];
         for e in episodes {
             for t in 0..e.len() {
@@ -289,6 +293,9 @@ impl Batch {
                 for (i, y) in label.iter().enumerate() {
                     let dim = i % ACTION_DIMS;
                     targets.push((y - norm.action.0[dim]) / norm.action.1[dim]);
+                    if dim >= JOINT_COUNT {
+                        gripper_targets.push(y.clamp(0.0, 1.0));
+                    }
                 }
             }
         }
@@ -342,6 +349,7 @@ impl Batch {
             proprio: f(proprio, &[s, PROPRIO_DIMS])?,
             hand_geometry: f(hand_geometry, &[s, HAND_GEOMETRY_DIMS])?,
             targets: f(targets, &[s, h * ACTION_DIMS])?,
+            gripper_targets: f(gripper_targets, &[s, h * ARM_COUNT])?,
             flat_x,
         })
     }
@@ -369,6 +377,8 @@ pub struct Forward {
     pub mode: Vec<u32>,
     /// Refined ΔΠ of the most likely mode `[S, A]` (normalized).
     pub refined: Tensor,
+    /// The Bernoulli gripper head's logits `[S, H·2]` (models trained with it).
+    pub gripper_logits: Option<Tensor>,
 }
 
 /// Bound on |log σ| of the mixture components (a smooth squash, only the trainer uses σ).
@@ -629,12 +639,22 @@ impl TrainNet {
                 self.p("refine.output.weight"),
                 Some(self.p("refine.output.bias")),
             )?)?;
+        let gripper_logits = if spec.bernoulli_gripper {
+            Some(linear(
+                readout,
+                self.p("gripper.weight"),
+                Some(self.p("gripper.bias")),
+            )?)
+        } else {
+            None
+        };
         Ok(Forward {
             logits,
             means,
             log_std,
             mode,
             refined,
+            gripper_logits,
         })
     }
 }
@@ -656,12 +676,16 @@ pub struct Loss {
     pub refine: Tensor,
     /// Smoothness L2.
     pub smoothness: Tensor,
-    /// `nll + w_refine · refine + w_smooth · smoothness`.
+    /// Binary cross-entropy of the Bernoulli gripper head (0 without one).
+    pub gripper: Tensor,
+    /// `nll + w_refine · refine + w_smooth · smoothness + gripper`.
     pub total: Tensor,
 }
 
-/// The objective of paper §4.4 for `forward` against the batch labels.
-pub fn loss(forward: &Forward, targets: &Tensor, horizon: usize, weights: LossWeights) -> Result<Loss> {
+/// The objective of paper §4.4 for `forward` against the labels of `batch`, plus the
+/// Bernoulli gripper head's cross-entropy where the model has one.
+pub fn loss(forward: &Forward, batch: &Batch, horizon: usize, weights: LossWeights) -> Result<Loss> {
+    let targets = &batch.targets;
     let (s, _, a) = forward.means.dims3()?;
     let y = targets.unsqueeze(1)?;
     let z = (y.broadcast_sub(&forward.means)? / forward.log_std.exp()?)?;
@@ -679,24 +703,49 @@ pub fn loss(forward: &Forward, targets: &Tensor, horizon: usize, weights: LossWe
     } else {
         Tensor::zeros((), forward.refined.dtype(), forward.refined.device())?
     };
-    let total = ((&nll + (&refine * weights.refine)?)? + (&smoothness * weights.smoothness)?)?;
+    // BCE with logits: softplus(l) − y·l, softplus computed stably as max(l, 0) + ln(1 + e^−|l|).
+    let gripper = match &forward.gripper_logits {
+        Some(l) => {
+            let softplus = (l.relu()? + (l.abs()?.neg()?.exp()? + 1.0)?.log()?)?;
+            (softplus - (l * &batch.gripper_targets)?)?.mean_all()?
+        }
+        None => Tensor::zeros((), forward.refined.dtype(), forward.refined.device())?,
+    };
+    let total = (((&nll + (&refine * weights.refine)?)? + (&smoothness * weights.smoothness)?)? + &gripper)?;
     Ok(Loss {
         nll,
         refine,
         smoothness,
+        gripper,
         total,
     })
 }
 
 /// Denormalized refined ΔΠ of every sample (`[S][H·16]`), as the daemon would output it.
+/// With a Bernoulli gripper head its decisions (1 where the logit is ≥ 0) replace the gripper
+/// dimensions, as in the daemon.
 pub fn denormalized_actions(forward: &Forward, norm: &Normalization) -> Result<Vec<Vec<f32>>> {
     let rows: Vec<Vec<f32>> = forward.refined.to_dtype(DType::F32)?.to_vec2()?;
+    let gripper: Option<Vec<Vec<f32>>> = match &forward.gripper_logits {
+        Some(l) => Some(l.to_dtype(DType::F32)?.to_vec2()?),
+        None => None,
+    };
     Ok(rows
         .into_iter()
-        .map(|r| {
+        .enumerate()
+        .map(|(sample, r)| {
             r.iter()
                 .enumerate()
-                .map(|(i, x)| x * norm.action.1[i % ACTION_DIMS] + norm.action.0[i % ACTION_DIMS])
+                .map(|(i, x)| {
+                    let dim = i % ACTION_DIMS;
+                    match &gripper {
+                        Some(g) if dim >= JOINT_COUNT => {
+                            let logit = g[sample][(i / ACTION_DIMS) * ARM_COUNT + dim - JOINT_COUNT];
+                            (logit >= 0.0) as u8 as f32
+                        }
+                        _ => x * norm.action.1[dim] + norm.action.0[dim],
+                    }
+                })
                 .collect()
         })
         .collect())
