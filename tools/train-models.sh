@@ -23,7 +23,14 @@
 # offset features (configs/models/dgv_lift_offset*). With --task handover-state: the
 # state-only recipe on TwoArmHandover (data/handover, configs/models/dgv_handover_state*).
 #
-#   bash tools/train-models.sh [--task lift|lift-state|lift-offset|handover|handover-state|peg-in-hole|transport] [--ablations] [--epochs N]
+# With --task lift-decision: the learner on the decision labels (docs/labels.md) with the hand
+# geometry and the Bernoulli gripper (configs/models/README.md, "Decision labels"): round 0 on
+# data/lift, a DAgger round with it driving (seeds 1000..1049, 2000..2049 →
+# data/lift_dagger_g_{a,b}), round 1 on all of it, into results/lift_decision/ (measured, not
+# shipped). The other recipes record data/lift as well: since the decision labels, they no
+# longer reproduce the models shipped before them.
+#
+#   bash tools/train-models.sh [--task lift|lift-state|lift-offset|lift-decision|handover|handover-state|peg-in-hole|transport] [--ablations] [--epochs N]
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 cd "$root"
@@ -135,7 +142,22 @@ if [ "$task" = handover-state ]; then
   state_recipe TwoArmHandover handover dgv_handover_state m --config configs/handover.toml
   exit 0
 fi
-[ "$task" = lift ] || { echo "--task: lift, lift-state, lift-offset, handover, handover-state, peg-in-hole or transport" >&2; exit 2; }
+if [ "$task" = lift-decision ]; then
+  out=results/lift_decision
+  mkdir -p "$out"
+  flags=(--variant no-stg --no-joint-velocity --hand-geometry --bernoulli-gripper --seed 1)
+  $py tools/python/record_demos.py --task TwoArmLift --episodes 200 --out data/lift
+  target/release/dgv train data/lift "${flags[@]}" --epochs 60 --patience 10 --out "$out/round0.safetensors"
+  for part in a:1000 b:2000; do
+    $py tools/python/record_demos.py --task TwoArmLift --model "$out/round0.safetensors" --mix 0.5 --first-seed "${part#*:}" \
+      --episodes 50 --out "data/lift_dagger_g_${part%%:*}" &
+  done
+  wait
+  target/release/dgv train data/lift data/lift_dagger_g_a data/lift_dagger_g_b --include-failures "${flags[@]}" --epochs 100 \
+    --lr-schedule cosine --batch-episodes 2 --patience 100 --out "$out/round1.safetensors"
+  exit 0
+fi
+[ "$task" = lift ] || { echo "--task: lift, lift-state, lift-offset, lift-decision, handover, handover-state, peg-in-hole or transport" >&2; exit 2; }
 $py tools/python/record_demos.py --task TwoArmLift --episodes 200 --out data/lift
 round0=configs/models/dgv_lift_round0.safetensors
 target/release/dgv train data/lift --epochs "$epochs" --patience 10 --seed 1 --out "$round0"

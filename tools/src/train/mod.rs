@@ -417,7 +417,7 @@ pub fn train(options: &TrainOptions, episodes: &[Episode]) -> Result<TrainReport
         let (mut v_nll, mut v_refine, mut v_n) = (0.0, 0.0, 0usize);
         for batch in &validation_batches {
             let forward = net.forward(batch)?;
-            let l = loss(&forward, &batch, spec.horizon, options.loss_weights)?;
+            let l = loss(&forward, batch, spec.horizon, options.loss_weights)?;
             v_nll += scalar(&l.nll)? * batch.samples as f64;
             v_refine += scalar(&l.refine)? * batch.samples as f64;
             v_n += batch.samples;
