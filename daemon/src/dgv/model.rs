@@ -8,7 +8,8 @@
 //! object_object}.weight`, `gcn.{l}.bias`, `temporal.{query,key,value,output}.weight`,
 //! `temporal.lag` (`[W, D]`), `readout.object_score.weight` (`[1, D]`),
 //! `decoder.hidden.{weight,bias}`, `decoder.output.{weight,bias}`,
-//! `refine.hidden.{weight,bias}`, `refine.output.{weight,bias}`, and the normalization
+//! `refine.hidden.{weight,bias}`, `refine.output.{weight,bias}`, the Bernoulli gripper head
+//! `gripper.{weight,bias}` (`dgv.gripper = bernoulli` only), and the normalization
 //! statistics `norm.{joint,object,action}.{mean,std}`. The MLP-BC baseline
 //! (`dgv.architecture = mlp_bc`) has `mlp.input.{weight,bias}` and `mlp.hidden.{weight,bias}`
 //! instead of the graph network's tensors.
