@@ -42,6 +42,7 @@ MODEL_SETTINGS = {"sampling_seed": int, "ensemble_chunks": int, "ensemble_decay"
 # model and commands the grippers as the expert decides (the split test: learned arms with an
 # oracle gripper).
 BRIDGE_SETTINGS = {"oracle_gripper": int}
+ROW_SETTINGS = {**MODEL_SETTINGS, **BRIDGE_SETTINGS}
 
 
 def parse_config(text):
@@ -60,13 +61,12 @@ def parse_config(text):
     settings, bridge_settings = {}, {}
     for pair in pairs:
         k, _, v = pair.partition("=")
-        kinds = {**MODEL_SETTINGS, **BRIDGE_SETTINGS}
-        if k not in kinds or not v:
-            raise SystemExit(f"--config {text!r}: setting {pair!r}: allowed {', '.join(f'{n}=VALUE' for n in kinds)}")
+        if k not in ROW_SETTINGS or not v:
+            raise SystemExit(f"--config {text!r}: setting {pair!r}: allowed {', '.join(f'{n}=VALUE' for n in ROW_SETTINGS)}")
         try:
-            (settings if k in MODEL_SETTINGS else bridge_settings)[k] = kinds[k](v)
+            (settings if k in MODEL_SETTINGS else bridge_settings)[k] = ROW_SETTINGS[k](v)
         except ValueError:
-            raise SystemExit(f"--config {text!r}: {k} = {v!r} is not a {kinds[k].__name__}")
+            raise SystemExit(f"--config {text!r}: {k} = {v!r} is not a {ROW_SETTINGS[k].__name__}")
     path = pathlib.Path(model)
     if not path.is_absolute():
         path = ROOT / path

@@ -235,13 +235,12 @@ def run_episode(args, ports, episode, seed):
             expert_step(driver, expert, PROPOSAL_HORIZON, PERIOD_S)
         else:
             if expert is not None:
-                q_target, expert_gripper = expert.act()
-                decision = q_target
-                label = decision_label(q_target, expert_gripper, start)
-                if dart is not None:
-                    q_target = dart.perturbed(q_target, expert_gripper)
-                ports.send_proposal(joint_sequence, chunk_towards(q_target, start[0], PROPOSAL_HORIZON, PERIOD_S),
-                                    expert_gripper)
+                decision, expert_gripper = expert.act()
+                label = decision_label(decision, expert_gripper, start)
+                # The proposal is the label, unless DART proposes a noisy target instead.
+                proposal = label[0] if dart is None else chunk_towards(
+                    dart.perturbed(decision, expert_gripper), start[0], PROPOSAL_HORIZON, PERIOD_S)
+                ports.send_proposal(joint_sequence, proposal, expert_gripper)
             elif labeller is not None:
                 decision, label_gripper = labeller.act()
                 label = decision_label(decision, label_gripper, start)

@@ -534,9 +534,21 @@ pub const GRASP_OFFSET_LIMIT_M: f32 = 1.0;
 /// features (objects already in place).
 fn grasp_offset_m(step: &GraphStep, node: usize) -> [f32; 2] {
     let hand = &step.joint_features[node * JOINT_FEATURES..node * JOINT_FEATURES + 3];
+    let Some(o) = nearest_graspable(step, [hand[0], hand[1], hand[2]]) else {
+        return [GRASP_OFFSET_LIMIT_M, 0.0];
+    };
+    let f = step.object(o);
+    let (dx, dy, dz) = (hand[0] - f[0], hand[1] - f[1], hand[2] - f[2]);
+    let limit = GRASP_OFFSET_LIMIT_M;
+    [(dx * dx + dy * dy).sqrt().min(limit), dz.clamp(-limit, limit)]
+}
+
+/// The object of `step` (objects in place) nearest `hand` (m, world) by centre distance among
+/// those whose `graspable` affordance is at least 0.5; the first of equals.
+fn nearest_graspable(step: &GraphStep, hand: [f32; 3]) -> Option<usize> {
     let graspable = 13 + Affordance::Graspable as usize;
-    let mut best = [GRASP_OFFSET_LIMIT_M, 0.0];
-    let mut best_distance = f32::INFINITY;
+    let mut nearest = None;
+    let mut best = f32::INFINITY;
     for o in 0..step.object_count {
         let f = step.object(o);
         if f[graspable] < 0.5 {
@@ -544,13 +556,12 @@ fn grasp_offset_m(step: &GraphStep, node: usize) -> [f32; 2] {
         }
         let (dx, dy, dz) = (hand[0] - f[0], hand[1] - f[1], hand[2] - f[2]);
         let distance = (dx * dx + dy * dy + dz * dz).sqrt();
-        if distance < best_distance {
-            best_distance = distance;
-            let limit = GRASP_OFFSET_LIMIT_M;
-            best = [(dx * dx + dy * dy).sqrt().min(limit), dz.clamp(-limit, limit)];
+        if distance < best {
+            best = distance;
+            nearest = Some(o);
         }
     }
-    best
+    nearest
 }
 
 /// One arm's hand geometry: the grasp frame `grasp` against the nearest object of `step`
@@ -571,22 +582,8 @@ fn grasp_offset_m(step: &GraphStep, node: usize) -> [f32; 2] {
 /// assert!(g[3].abs() < 1e-6 && (g[4] + 1.0).abs() < 1e-6);
 /// ```
 pub fn hand_geometry(grasp: &Isometry3<f64>, step: &GraphStep) -> [f32; HAND_GEOMETRY_PER_ARM] {
-    let graspable = 13 + Affordance::Graspable as usize;
-    let hand = grasp.translation.vector;
-    let mut nearest = None;
-    let mut best = f64::INFINITY;
-    for o in 0..step.object_count {
-        let f = step.object(o);
-        if f[graspable] < 0.5 {
-            continue;
-        }
-        let d = (0..3).map(|i| (f[i] as f64 - hand[i]).powi(2)).sum::<f64>();
-        if d < best {
-            best = d;
-            nearest = Some(o);
-        }
-    }
-    let Some(o) = nearest else {
+    let hand = grasp.translation.vector.map(|v| v as f32);
+    let Some(o) = nearest_graspable(step, [hand.x, hand.y, hand.z]) else {
         return [0.0; HAND_GEOMETRY_PER_ARM];
     };
     let f = step.object(o);
