@@ -104,7 +104,7 @@ if [ "$task" = transport ]; then
   unperturbed_task TwoArmTransport transport transport.toml
   exit 0
 fi
-# The state-only learner (configs/models/README.md, "state only, then DAgger"): no temporal
+# The state-only learner (configs/models/README.md, "Shipped models": `dgv_lift_state`): no temporal
 # attention, joint velocities zeroed, so it cannot copy its own motion. 200 demonstrations →
 # data/<stem>; round 0 → configs/models/<model>_round0; a DAgger round with it driving (the
 # expert executes half of the steps and labels all; seeds 1000..1049, 2000..2049 →
