@@ -30,18 +30,26 @@
 # shipped). The other recipes record data/lift as well: since the decision labels, they no
 # longer reproduce the models shipped before them.
 #
-#   bash tools/train-models.sh [--task lift|lift-state|lift-offset|lift-decision|handover|handover-state|peg-in-hole|transport] [--ablations] [--epochs N]
+# With --task lerobot-act-lift or lerobot-dp-lift: the LeRobot baselines (configs/models/README.md,
+# "LeRobot baselines"): data/lift exported as a LeRobot dataset (results/lerobot/lift_ds), then
+# ACT or Diffusion Policy trained on it with lerobot-train on the CPU, sized for 2 cores, into
+# results/lerobot/{act,dp}_lift (`--steps N` overrides the steps; the policy is
+# checkpoints/last/pretrained_model there).
+#
+#   bash tools/train-models.sh [--task lift|lift-state|lift-offset|lift-decision|lerobot-act-lift|lerobot-dp-lift|handover|handover-state|peg-in-hole|transport] [--ablations] [--epochs N] [--steps N]
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 cd "$root"
 ablations=0
 epochs=60
 task=lift
+steps=
 while [ $# -gt 0 ]; do
   case "$1" in
     --ablations) ablations=1 ;;
     --task) task=$2; shift ;;
     --epochs) epochs=$2; shift ;;
+    --steps) steps=$2; shift ;;
     *) echo "unknown option $1" >&2; exit 2 ;;
   esac
   shift
@@ -49,6 +57,32 @@ done
 bash tools/setup-python.sh
 cargo build --release --quiet -p dgv-daemon -p dgv-tools
 py=.venv/bin/python
+case "$task" in
+  lerobot-act-*|lerobot-dp-*)
+    bash tools/setup-lerobot.sh
+    name=${task#lerobot-}   # act-lift
+    policy=${name%%-*}      # act | dp
+    demos=${name#*-}        # lift
+    $py tools/python/record_demos.py --task TwoArmLift --episodes 200 --out "data/$demos"
+    ds="results/lerobot/${demos}_ds"
+    [ -d "$ds" ] || target/release/dgv export --lerobot "data/$demos" "$ds" --urdf configs/robots/dual_panda.urdf
+    common=(--dataset.repo_id="local/${demos}_ds" --dataset.root="$ds" --policy.device=cpu --policy.push_to_hub=false
+            --wandb.enable=false --num_workers=0 --eval_freq=0 --log_freq=200 --batch_size=64 --seed=1
+            --output_dir="results/lerobot/${policy}_${demos}")
+    if [ "$policy" = act ]; then
+      # ACT at a quarter of its width (256 → 128 … ), 1 s chunks executed half open loop.
+      OMP_NUM_THREADS=1 .venv-lerobot/bin/lerobot-train "${common[@]}" --policy.type=act --policy.dim_model=128 \
+        --policy.n_heads=4 --policy.dim_feedforward=512 --policy.n_encoder_layers=2 --policy.n_vae_encoder_layers=2 \
+        --policy.chunk_size=20 --policy.n_action_steps=10 --policy.optimizer_lr=1e-4 --steps="${steps:-10000}" \
+        --save_freq=2500
+    else
+      # Diffusion Policy's U-Net at 128/256/512 (the low-dim recipe's is 256/512/1024), DDIM with 10 steps at inference.
+      OMP_NUM_THREADS=1 .venv-lerobot/bin/lerobot-train "${common[@]}" --policy.type=diffusion \
+        --policy.down_dims='[128,256,512]' --policy.noise_scheduler_type=DDIM --policy.num_inference_steps=10 \
+        --steps="${steps:-6000}" --save_freq=2000
+    fi
+    exit 0 ;;
+esac
 if [ "$task" = handover ]; then
   $py tools/python/record_demos.py --task TwoArmHandover --episodes 200 --out data/handover
   cfg=(--config configs/handover.toml)

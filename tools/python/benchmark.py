@@ -51,10 +51,17 @@ def parse_config(text):
     that `[model]` setting to the row's dgvd config (N > 0: dgvd samples the GMM mode instead of
     taking the most likely one); so do `ensemble_chunks=K` and `ensemble_decay=M` (temporal
     ensembling of the last K chunks). `;oracle_gripper=1`: the model drives the arms and a
-    shadow expert the grippers."""
+    shadow expert the grippers. `NAME=lerobot:DIR`: a trained LeRobot policy (DIR its
+    `pretrained_model`) proposes through `lerobot_policy.py` and dgvd executes."""
     if text in ("expert", "expert-via-dgvd"):
         return dict(name="expert-via-dgvd", driver="expert", model=None, settings={})
     name, _, rest = text.partition("=")
+    if rest.startswith("lerobot:"):
+        path = pathlib.Path(rest.removeprefix("lerobot:"))
+        path = path if path.is_absolute() else ROOT / path
+        if not (path / "config.json").is_file():
+            raise SystemExit(f"--config {text!r}: {path} is not a LeRobot pretrained_model directory (no config.json)")
+        return dict(name=name, driver="dgvd", model=None, lerobot=str(path), settings={})
     model, *pairs = rest.split(";")
     if not model:
         raise SystemExit(f"--config {text!r}: expected NAME=MODEL_PATH or expert")
@@ -99,6 +106,24 @@ def start_dgvd(model, namespace, task, layout, settings=None):
     return proc, cfg.name
 
 
+def start_lerobot_policy(policy, namespace, task, layout):
+    """`lerobot_policy.py` proposing on `namespace`, in the LeRobot environment
+    (`DGV_LEROBOT_PYTHON`, default .venv-lerobot); returns once the policy is loaded."""
+    python = os.environ.get("DGV_LEROBOT_PYTHON", str(ROOT / ".venv-lerobot" / "bin" / "python"))
+    argv = [python, str(ROOT / "tools" / "python" / "lerobot_policy.py"), "--policy", policy, "--namespace", namespace,
+            "--urdf", str(ROOT / "configs" / simenv.robot_urdf(task, layout)), "--dgv", str(DGVD.parent / "dgv")]
+    log = tempfile.NamedTemporaryFile("w+", suffix=".log", prefix=f"lerobot_{namespace}_", delete=False)
+    proc = subprocess.Popen(linked(argv), stdout=subprocess.DEVNULL, stderr=log, text=True)
+    deadline = time.monotonic() + 120
+    while "proposing" not in pathlib.Path(log.name).read_text():
+        if proc.poll() is not None or time.monotonic() > deadline:
+            proc.kill()
+            raise RuntimeError(f"lerobot_policy.py did not start: {pathlib.Path(log.name).read_text()}")
+        time.sleep(0.1)
+    os.unlink(log.name)  # the open file still takes what the runner writes
+    return proc
+
+
 def worker(jobs, results, worker_id, common):
     # A killed run must not leave this worker taking queued episodes (and recording them).
     die_with_parent(common["parent_pid"])
@@ -106,16 +131,19 @@ def worker(jobs, results, worker_id, common):
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     daemons = {}
     ports = {}
+    policies = []
     try:
         for job in iter(jobs.get, None):
             c = job["config"]
             # One task and layout per run, so one daemon per model (model None: the expert's
             # proposals).
-            daemon = (c["model"], tuple(sorted(c["settings"].items())))
+            daemon = (c["model"], c.get("lerobot"), tuple(sorted(c["settings"].items())))
             if daemon not in daemons:
                 namespace = f"bench{os.getpid()}_{len(daemons)}"
                 daemons[daemon] = start_dgvd(c["model"], namespace, job["task"], job["layout"], c["settings"])
                 ports[daemon] = bridge.Ports(namespace)
+                if c.get("lerobot"):
+                    policies.append(start_lerobot_policy(c["lerobot"], namespace, job["task"], job["layout"]))
             oracle_gripper = bool(c.get("bridge", {}).get("oracle_gripper", 0))
             args = bridge.episode_args(job["task"], job["layout"], c["driver"], perturb=job["perturb"],
                                        obstacle=job["obstacle"], max_steps=common["max_steps"], noise_m=common["noise_m"],
@@ -145,10 +173,13 @@ def worker(jobs, results, worker_id, common):
                                             stderr=subprocess.PIPE, text=True)
                     if export.returncode != 0:
                         print(f"dgv export --foxglove {path}: {export.stderr.strip()}", file=sys.stderr, flush=True)
-            r.update(config=c["name"], model=c["model"], perturb=job["perturb"], obstacle=job["obstacle"], group=job["group"],
+            r.update(config=c["name"], model=c["model"] or c.get("lerobot"), perturb=job["perturb"], obstacle=job["obstacle"], group=job["group"],
                      wall_s=time.monotonic() - t0, worker=worker_id)
             results.put(r)
     finally:
+        for proc in policies:
+            proc.send_signal(signal.SIGTERM)
+            proc.wait(timeout=10)
         for proc, cfg in daemons.values():
             proc.send_signal(signal.SIGTERM)
             proc.wait(timeout=10)

@@ -5,6 +5,7 @@
 //! determinism and safety-invariant checks share, and the [`foxglove`] form of dgv's messages.
 
 pub mod foxglove;
+pub mod lerobot;
 pub mod plot;
 pub mod recording;
 pub mod train;

@@ -65,9 +65,13 @@ enum Command {
     Train(commands::train::Args),
     /// Live cycle statistics from the daemon's diagnostics.
     Top(commands::top::Args),
-    /// A recording in the form Foxglove decodes (`--foxglove IN OUT`): link frames, robot
-    /// shapes, object boxes, measured / commanded / planned joints, plan status, diagnostics.
+    /// Recordings in another tool's form: `--foxglove IN OUT` (link frames, robot shapes,
+    /// object boxes, measured / commanded / planned joints, plan status, diagnostics) or
+    /// `--lerobot REC… OUT` (episodes as a LeRobot v3 dataset).
     Export(commands::export::Args),
+    /// The observation a LeRobot policy sees, live: one JSON line per joint state (`state`,
+    /// `environment_state`, as `dgv export --lerobot` writes them).
+    Observe(commands::observe::Args),
     /// Serve a running dgvd's topics live to Foxglove (WebSocket, 127.0.0.1:8765 by default).
     Foxglove(commands::foxglove::Args),
 }
@@ -100,6 +104,7 @@ fn run(cli: Cli) -> Result<(), Error> {
         Command::Train(args) => commands::train::exec(&args),
         Command::Top(args) => commands::top::exec(&names()?, &access, &args),
         Command::Export(args) => commands::export::exec(&args),
+        Command::Observe(args) => commands::observe::exec(&names()?, &access, &args),
         Command::Foxglove(args) => {
             owner_only("foxglove")?;
             commands::foxglove::exec(&names()?, &args)

@@ -9,6 +9,7 @@ pub mod echo;
 pub mod export;
 pub mod foxglove;
 pub mod model;
+pub mod observe;
 pub mod publish;
 pub mod record;
 pub mod replay;

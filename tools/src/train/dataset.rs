@@ -27,7 +27,7 @@ use dgv_daemon::dgv::model::{ACTION_DIMS, PROPRIO_DIMS};
 use dgv_daemon::dgv::{proprioception, GraphStage};
 use dgv_daemon::robot::RobotModel;
 use dgv_ipc::limits::{ARM_COUNT, JOINT_COUNT};
-use dgv_ipc::{ActionIncrements, JointState, PerceptionPriors, Topic};
+use dgv_ipc::{ActionIncrements, JointState, PerceptionPriors, TaskCommand, TaskCommandKind, Topic};
 
 use crate::recording::{Recording, RecordingError};
 
@@ -57,6 +57,8 @@ pub struct Episode {
     pub priors_messages: Vec<PerceptionPriors>,
     /// Robosuite's success check at the end of the episode.
     pub success: bool,
+    /// The instruction of the episode's first task start (empty without one).
+    pub instruction: String,
 }
 
 /// An episode that cannot be used.
@@ -119,6 +121,7 @@ impl Episode {
             priors_index: Vec::new(),
             priors_messages: Vec::new(),
             success,
+            instruction: String::new(),
         };
         for message in &recording.messages {
             match message.topic {
@@ -130,6 +133,14 @@ impl Episode {
                 Topic::PerceptionPriors => {
                     if let Some(p) = message.decode::<PerceptionPriors>() {
                         priors_messages.push(p);
+                    }
+                }
+                Topic::TaskCommand if episode.instruction.is_empty() => {
+                    if let Some(c) = message
+                        .decode::<TaskCommand>()
+                        .filter(|c| c.command == TaskCommandKind::Start.as_u32())
+                    {
+                        episode.instruction = String::from_utf8_lossy(c.instruction_bytes()).into_owned();
                     }
                 }
                 Topic::AppliedActions => {
