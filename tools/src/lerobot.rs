@@ -185,3 +185,90 @@ pub fn episode_frames(episode: &Episode, objects: usize) -> EpisodeFrames {
     }
     frames
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use dgv_daemon::config::Config;
+    use dgv_daemon::dgv::{graph_settings, GraphStage};
+    use dgv_daemon::robot::RobotModel;
+
+    fn stage() -> GraphStage {
+        let config = Config::embedded_default().unwrap();
+        let robot = RobotModel::load(&config.robot.urdf, config.graph.max_objects).unwrap();
+        GraphStage::new(1, config.graph.max_objects, graph_settings(&config), robot)
+    }
+
+    fn handle(id: u32, x: f64, qw: f64) -> ObjectPrior {
+        let mut o = ObjectPrior::zeroed();
+        o.id = id;
+        o.class_id = 2;
+        o.pose = [x, 0.1, 0.9, 0.0, 0.0, qw.signum() * (1.0 - qw * qw).sqrt(), qw];
+        o.affordance[Affordance::Graspable as usize] = 0.95;
+        o.confidence = 0.8;
+        o
+    }
+
+    #[test]
+    fn every_value_has_a_name() {
+        assert_eq!(state_names().len(), STATE_DIMS);
+        assert_eq!(environment_names(3).len(), environment_dims(3));
+        assert_eq!(action_names().len(), ACTION_DIMS);
+    }
+
+    #[test]
+    fn the_state_holds_the_joints_the_widths_and_orthonormal_grasp_frames() {
+        let mut js = JointState::zeroed();
+        js.position_rad = [
+            0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785, 0.1, -0.6, 0.0, -2.2, 0.0, 1.6, 0.7,
+        ];
+        js.gripper_width_m = [0.08, 0.02];
+        let mut stage = stage();
+        let step = stage.push(&js, None);
+        let mut state = [0.0; STATE_DIMS];
+        observation_state(&js, step, &mut state);
+        for j in 0..JOINT_COUNT {
+            assert_eq!(state[j], js.position_rad[j] as f32);
+        }
+        assert_eq!(&state[JOINT_COUNT..JOINT_COUNT + 2], &[0.08, 0.02]);
+        for arm in 0..ARM_COUNT {
+            let pose = &state[JOINT_COUNT + ARM_COUNT + arm * HAND_POSE_DIMS..][..HAND_POSE_DIMS];
+            let (x, y) = (&pose[3..6], &pose[6..9]);
+            let dot = |a: &[f32], b: &[f32]| a.iter().zip(b).map(|(p, q)| p * q).sum::<f32>();
+            assert!(
+                (dot(x, x) - 1.0).abs() < 1e-5 && (dot(y, y) - 1.0).abs() < 1e-5 && dot(x, y).abs() < 1e-5
+            );
+        }
+        // The two arms' hands are apart.
+        let (a, b) = (&state[16..19], &state[25..28]);
+        assert!(a.iter().zip(b).map(|(p, q)| (p - q).powi(2)).sum::<f32>().sqrt() > 0.2);
+    }
+
+    #[test]
+    fn objects_fill_their_slots_in_order_with_a_canonical_quaternion_then_the_hand_geometry() {
+        let mut priors = PerceptionPriors::zeroed();
+        priors.object_count = 3;
+        priors.objects[0] = handle(1, 0.0, 0.6);
+        priors.objects[1] = handle(2, 0.2, -0.6); // the same rotation as +q
+        priors.objects[2] = handle(3, 0.4, 1.0);
+        let mut js = JointState::zeroed();
+        js.position_rad[3] = -2.0;
+        js.position_rad[10] = -2.0;
+        let mut stage = stage();
+        let step = stage.push(&js, Some(&priors));
+        let mut env = vec![1.0; environment_dims(2)];
+        environment_state(Some(&priors), step, &mut env);
+        assert_eq!(&env[..3], &[1.0, 2.0, 0.0]);
+        assert_eq!(env[3], 0.0);
+        assert_eq!(env[OBJECT_DIMS + 3], 0.2);
+        // q and −q: one encoding.
+        assert_eq!(&env[6..10], &env[OBJECT_DIMS + 6..OBJECT_DIMS + 10]);
+        assert!(env[OBJECT_DIMS + 9] > 0.0);
+        assert_eq!(&env[2 * OBJECT_DIMS..], &step.hand_geometry[..]);
+        assert!(step.hand_geometry.iter().any(|&v| v != 0.0));
+        // Fewer objects than slots: zero rows.
+        let mut wide = vec![1.0; environment_dims(5)];
+        environment_state(Some(&priors), step, &mut wide);
+        assert!(wide[3 * OBJECT_DIMS..5 * OBJECT_DIMS].iter().all(|&v| v == 0.0));
+    }
+}
