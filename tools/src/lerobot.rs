@@ -227,8 +227,8 @@ mod tests {
         let step = stage.push(&js, None);
         let mut state = [0.0; STATE_DIMS];
         observation_state(&js, step, &mut state);
-        for j in 0..JOINT_COUNT {
-            assert_eq!(state[j], js.position_rad[j] as f32);
+        for (value, q) in state.iter().zip(js.position_rad) {
+            assert_eq!(*value, q as f32);
         }
         assert_eq!(&state[JOINT_COUNT..JOINT_COUNT + 2], &[0.08, 0.02]);
         for arm in 0..ARM_COUNT {
