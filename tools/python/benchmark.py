@@ -93,7 +93,7 @@ def perturbation_label(row):
 
 
 def start_dgvd(model, namespace, task, layout, settings=None):
-    cfg = tempfile.NamedTemporaryFile("w", suffix=".toml", delete=False)
+    cfg = tempfile.NamedTemporaryFile("w", prefix=f"dgvd_{namespace}_", suffix=".toml", delete=False)
     cfg.write(dgvd_config(namespace, model, ROOT / "configs" / simenv.robot_urdf(task, layout),
                           simenv.safety_config(task, ROOT / "configs"), model_settings=settings))
     cfg.close()
@@ -124,67 +124,162 @@ def start_lerobot_policy(policy, namespace, task, layout):
     return proc
 
 
+class RowDaemon:
+    """The processes a row's episodes run on, on `namespace`: dgvd with the row's model (none:
+    it executes proposals) and, for a `lerobot:` row, the LeRobot runner proposing to it."""
+
+    def __init__(self, bridge, config, task, layout, namespace):
+        self.dgvd, self.config_file = start_dgvd(config["model"], namespace, task, layout, config["settings"])
+        self.policy = start_lerobot_policy(config["lerobot"], namespace, task, layout) if config.get("lerobot") else None
+        self.ports = bridge.Ports(namespace, daemon=self.dgvd)
+
+    def stop(self):
+        """Stops the runner and dgvd by pid."""
+        for proc in (self.policy, self.dgvd):
+            if proc is not None and proc.poll() is None:
+                proc.send_signal(signal.SIGTERM)
+                proc.wait(timeout=10)
+        os.unlink(self.config_file)
+
+
+def run_job(bridge, job, common, daemon, record_dir):
+    """One episode of `job` on `daemon`, recorded into `record_dir` (with its Foxglove form when
+    `common["foxglove"]`) when given: the episode's row and the files it wrote."""
+    c = job["config"]
+    oracle_gripper = bool(c.get("bridge", {}).get("oracle_gripper", 0))
+    args = bridge.episode_args(job["task"], job["layout"], c["driver"], perturb=job["perturb"],
+                               obstacle=job["obstacle"], max_steps=common["max_steps"], noise_m=common["noise_m"],
+                               label_with_expert=oracle_gripper, oracle_gripper=oracle_gripper)
+    p = daemon.ports
+    recorder, files = None, []
+    if record_dir:
+        # Every topic of the episode, for `dgv check-recording` (safety invariants).
+        path = pathlib.Path(record_dir) / f"{c['name']}_{job['task']}_{job['seed']}.mcap"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        recorder = subprocess.Popen(linked([str(DGVD.parent / "dgv"), "-n", p.namespace, "record", "--out",
+                                            str(path), "--meta", f"config={c['name']}",
+                                            "--meta", f"seed={job['seed']}"]),
+                                    stderr=subprocess.DEVNULL)
+        time.sleep(0.3)
+    t0 = time.monotonic()
+    try:
+        r = bridge.run_episode(args, p, job["index"], job["seed"])
+    finally:
+        if recorder is not None:
+            time.sleep(0.2)
+            recorder.send_signal(signal.SIGINT)
+            recorder.wait(timeout=30)
+    if recorder is not None:
+        files.append(path)
+        if common["foxglove"]:
+            # Beside it, the form Foxglove opens (README, "Look at an episode").
+            urdf = ROOT / "configs" / simenv.robot_urdf(job["task"], job["layout"])
+            export = subprocess.run(linked([str(DGVD.parent / "dgv"), "export", "--urdf", str(urdf), "--foxglove",
+                                            str(path), str(path.with_suffix(".foxglove.mcap"))]),
+                                    stderr=subprocess.PIPE, text=True)
+            if export.returncode != 0:
+                print(f"dgv export --foxglove {path}: {export.stderr.strip()}", file=sys.stderr, flush=True)
+            else:
+                files.append(path.with_suffix(".foxglove.mcap"))
+    r.update(config=c["name"], model=c["model"] or c.get("lerobot"), perturb=job["perturb"], obstacle=job["obstacle"],
+             group=job["group"], wall_s=time.monotonic() - t0)
+    return r, files
+
+
+def error_row(job, error):
+    """The row of an episode that could not run (its dgvd or node lost): not a policy failure."""
+    c = job["config"]
+    return dict(config=c["name"], model=c["model"] or c.get("lerobot"), task=job["task"], layout=job["layout"],
+                perturb=job["perturb"], obstacle=job["obstacle"], group=job["group"], episode=job["index"],
+                seed=job["seed"], success=None, error=error)
+
+
 def worker(jobs, results, worker_id, common):
     # A killed run must not leave this worker taking queued episodes (and recording them).
     die_with_parent(common["parent_pid"])
     import bridge  # robosuite is imported here, once per worker
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     daemons = {}
-    ports = {}
-    policies = []
     try:
         for job in iter(jobs.get, None):
             c = job["config"]
-            # One task and layout per run, so one daemon per model (model None: the expert's
-            # proposals).
-            daemon = (c["model"], c.get("lerobot"), tuple(sorted(c["settings"].items())))
-            if daemon not in daemons:
+            # One task and layout per run, so one daemon per model (model None: proposals).
+            key_ = (c["model"], c.get("lerobot"), tuple(sorted(c["settings"].items())))
+            if key_ not in daemons:
                 namespace = f"bench{os.getpid()}_{len(daemons)}"
-                daemons[daemon] = start_dgvd(c["model"], namespace, job["task"], job["layout"], c["settings"])
-                ports[daemon] = bridge.Ports(namespace)
-                if c.get("lerobot"):
-                    policies.append(start_lerobot_policy(c["lerobot"], namespace, job["task"], job["layout"]))
-            oracle_gripper = bool(c.get("bridge", {}).get("oracle_gripper", 0))
-            args = bridge.episode_args(job["task"], job["layout"], c["driver"], perturb=job["perturb"],
-                                       obstacle=job["obstacle"], max_steps=common["max_steps"], noise_m=common["noise_m"],
-                                       label_with_expert=oracle_gripper, oracle_gripper=oracle_gripper)
-            p = ports[daemon]
-            recorder = None
-            if common["record"] and p is not None:
-                # Every topic of the episode, for `dgv check-recording` (safety invariants).
-                path = pathlib.Path(common["record"]) / f"{c['name']}_{job['task']}_{job['seed']}.mcap"
-                path.parent.mkdir(parents=True, exist_ok=True)
-                recorder = subprocess.Popen(linked([str(DGVD.parent / "dgv"), "-n", p.namespace, "record", "--out",
-                                                    str(path), "--meta", f"config={c['name']}",
-                                                    "--meta", f"seed={job['seed']}"]),
-                                            stderr=subprocess.DEVNULL)
-                time.sleep(0.3)
-            t0 = time.monotonic()
-            r = bridge.run_episode(args, p, job["index"], job["seed"])
-            if recorder is not None:
-                time.sleep(0.2)
-                recorder.send_signal(signal.SIGINT)
-                recorder.wait(timeout=30)
-                if common["foxglove"]:
-                    # Beside it, the form Foxglove opens (README, "Look at an episode").
-                    urdf = ROOT / "configs" / simenv.robot_urdf(job["task"], job["layout"])
-                    export = subprocess.run(linked([str(DGVD.parent / "dgv"), "export", "--urdf", str(urdf), "--foxglove",
-                                                    str(path), str(path.with_suffix(".foxglove.mcap"))]),
-                                            stderr=subprocess.PIPE, text=True)
-                    if export.returncode != 0:
-                        print(f"dgv export --foxglove {path}: {export.stderr.strip()}", file=sys.stderr, flush=True)
-            r.update(config=c["name"], model=c["model"] or c.get("lerobot"), perturb=job["perturb"], obstacle=job["obstacle"], group=job["group"],
-                     wall_s=time.monotonic() - t0, worker=worker_id)
+                daemons[key_] = RowDaemon(bridge, c, job["task"], job["layout"], namespace)
+            try:
+                r, _ = run_job(bridge, job, common, daemons[key_], common["record"])
+            except bridge.DaemonLost as e:
+                daemons.pop(key_).stop()  # the next episode of the row starts a new one
+                r = error_row(job, str(e))
+            r["worker"] = worker_id
             results.put(r)
     finally:
-        for proc in policies:
-            proc.send_signal(signal.SIGTERM)
-            proc.wait(timeout=10)
-        for proc, cfg in daemons.values():
-            proc.send_signal(signal.SIGTERM)
-            proc.wait(timeout=10)
-            os.unlink(cfg)
+        for daemon in daemons.values():
+            daemon.stop()
         results.put(("done", worker_id))
+
+
+def ray_episode(job, common):
+    """An episode as a Ray task: its own dgvd (and runner) on a namespace of its own on the node
+    it runs on, stopped by pid at the end; the row and the files it wrote (name → bytes) go
+    back to the driver. A lost dgvd raises, so Ray retries the task once."""
+    import bridge  # robosuite: once per Ray worker process
+
+    from dgv_sim import cluster
+
+    niceness = cluster.prepare_task()
+    namespace = f"ray{job['seed']}_{os.getpid()}_{time.monotonic_ns() % 1_000_000}"
+    with tempfile.TemporaryDirectory(prefix=f"{namespace}_") as tmp:
+        daemon = RowDaemon(bridge, job["config"], job["task"], job["layout"], namespace)
+        try:
+            r, files = run_job(bridge, job, common, daemon, tmp if common["record"] else None)
+        finally:
+            daemon.stop()
+        r.update(worker=f"ray:{os.uname().nodename}", worker_niceness=niceness)
+        return r, {f.name: f.read_bytes() for f in files}
+
+
+def run_local(jobs, common, workers, on_row):
+    """`jobs` on `workers` local worker processes; `on_row(row)` for each finished episode."""
+    ctx = mp.get_context("spawn")
+    q_jobs, q_results = ctx.Queue(), ctx.Queue()
+    for j in jobs:
+        q_jobs.put(j)
+    n = max(1, min(workers, len(jobs)))
+    for _ in range(n):
+        q_jobs.put(None)
+    procs = [ctx.Process(target=worker, args=(q_jobs, q_results, k, common)) for k in range(n)]
+    for pr in procs:
+        pr.start()
+    alive = n
+    while alive:
+        r = q_results.get()
+        if isinstance(r, tuple):
+            alive -= 1
+            continue
+        on_row(r)
+    for pr in procs:
+        pr.join()
+
+
+def run_on_ray(jobs, common, address, on_row):
+    """`jobs` as Ray tasks on the cluster at `address` (docs/cluster.md); the files each task
+    wrote are written under `common["record"]` here."""
+    from dgv_sim import cluster
+
+    def finished(job, value, error):
+        if error is not None:
+            on_row(error_row(job, error))
+            return
+        r, files = value
+        for name, data in files.items():
+            pathlib.Path(common["record"], name).write_bytes(data)
+        on_row(r)
+    if common["record"]:
+        pathlib.Path(common["record"]).mkdir(parents=True, exist_ok=True)
+    cluster.run_tasks(address, ray_episode, [(job, common) for job in jobs], jobs, finished)
 
 
 def mean_std(xs):
@@ -201,7 +296,14 @@ def row_key(row):
 
 def report(out, records, kept_rows=()):
     """The table over `records`, plus the rows of `kept_rows` (an earlier table's) for the
-    conditions `records` do not cover."""
+    conditions `records` do not cover. Error rows (an episode whose dgvd or node was lost) are
+    no episodes of the policy: they are counted apart, and a rerun of the seed replaces them."""
+    ran = {key(r) for r in records if not r.get("error")}
+    errors = {}
+    for r in records:
+        if r.get("error") and key(r) not in ran:
+            errors[key(r)[:5]] = errors.get(key(r)[:5], 0) + 1
+    records = [r for r in records if not r.get("error")]
     groups = {}
     for r in records:
         groups.setdefault((r["config"], r["task"], r["layout"], bool(r["perturb"]), bool(r.get("obstacle", False))),
@@ -233,7 +335,8 @@ def report(out, records, kept_rows=()):
                          stages_reached_pct=stages_pct, episodes_with_stages=len(with_stages),
                          mean_steps_when_successful=(sum(steps) / len(steps)) if steps else None,
                          safety_interventions=interventions, missed_increments=missed,
-                         brakes_replaced_by_hold=sum(replaced) if replaced else None))
+                         brakes_replaced_by_hold=sum(replaced) if replaced else None,
+                         episodes_not_run=errors.get((config, task, layout, perturb, obstacle), 0)))
     measured = {row_key(r) for r in rows}
     rows = sorted(rows + [r for r in kept_rows if row_key(r) not in measured], key=row_key)
     (out / "results.json").write_text(json.dumps(rows, indent=2))
@@ -248,6 +351,10 @@ def report(out, records, kept_rows=()):
         lines.append(f"| {r['config']} | {r['task']} | {r['layout']} | {perturbation_label(r)} | "
                      f"{r['seed_groups']} × {per} | {r['success_mean_pct']:.1f} ± {r['success_std_pct']:.1f} | {steps} | "
                      f"{r['safety_interventions']} | {r['missed_increments']} | {tracking} |")
+    not_run = sum(errors.values())
+    if not_run:
+        lines += ["", f"Not run: {not_run} episodes lost their dgvd or node twice (error rows in episodes.jsonl; "
+                      "a rerun of the table runs them)."]
     lines += ["", "Tracking error: measured − commanded position of the simulated driver, the largest joint per "
               "physics substep; p50 and p99 are the medians over episodes of each episode's percentile, max the "
               "largest of any episode."]
@@ -300,6 +407,9 @@ def main():
     p.add_argument("--seeds", type=int, default=5, help="seed groups")
     p.add_argument("--episodes", type=int, default=50, help="episodes per seed group")
     p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--ray", nargs="?", const="auto", default=None, metavar="ADDRESS",
+                   help="run each episode as a Ray task on the cluster at ADDRESS (default: the running local one; "
+                        "docs/cluster.md) instead of --workers local processes")
     p.add_argument("--max-steps", type=int, help="control steps per episode (default: the task's)")
     p.add_argument("--noise-m", type=float, default=0.005)
     p.add_argument("--only-seeds", help="comma-separated episode seeds of the table to run (e.g. 103016,104007: "
@@ -344,7 +454,7 @@ def main():
     records = [json.loads(l) for l in log.read_text().splitlines() if l.strip()] if log.exists() else []
     if not args.report_only:
         configs = [parse_config(c) for c in args.config] or [parse_config("expert")]
-        done = {key(r) for r in records}
+        done = {key(r) for r in records if not r.get("error")}
         jobs = []
         for c in configs:
             for g in range(args.seeds):
@@ -357,39 +467,27 @@ def main():
         total = len(jobs)
         print(f"{total} episodes to run ({len(records)} already in {log})", file=sys.stderr, flush=True)
         if total:
-            ctx = mp.get_context("spawn")
-            q_jobs, q_results = ctx.Queue(), ctx.Queue()
-            for j in jobs:
-                q_jobs.put(j)
-            n = max(1, min(args.workers, total))
-            for _ in range(n):
-                q_jobs.put(None)
             common = dict(max_steps=args.max_steps, noise_m=args.noise_m, record=args.record and str(args.record),
                           foxglove=args.foxglove, parent_pid=os.getpid())
-            procs = [ctx.Process(target=worker, args=(q_jobs, q_results, k, common)) for k in range(n)]
-            for pr in procs:
-                pr.start()
-            finished, t0, wins = 0, time.monotonic(), {}
-            alive = n
+            t0, wins = time.monotonic(), {}
             with log.open("a") as f:
-                while alive:
-                    r = q_results.get()
-                    if isinstance(r, tuple):
-                        alive -= 1
-                        continue
+                def on_row(r):
                     f.write(json.dumps(r) + "\n")
                     f.flush()
                     records.append(r)
-                    finished += 1
                     w = wins.setdefault(r["config"], [0, 0])
                     w[0] += bool(r["success"])
                     w[1] += 1
+                    finished = sum(v[1] for v in wins.values())
                     eta = (time.monotonic() - t0) / finished * (total - finished)
                     rates = ", ".join(f"{k} {v[0]}/{v[1]}" for k, v in wins.items())
-                    print(f"[{finished}/{total}] {r['config']} seed {r['seed']}: {'success' if r['success'] else 'failure'} "
-                          f"({rates}; eta {eta / 60:.0f} min)", file=sys.stderr, flush=True)
-            for pr in procs:
-                pr.join()
+                    outcome = f"error: {r['error']}" if r.get("error") else ("success" if r["success"] else "failure")
+                    print(f"[{finished}/{total}] {r['config']} seed {r['seed']}: {outcome} ({rates}; eta {eta / 60:.0f} min)",
+                          file=sys.stderr, flush=True)
+                if args.ray is not None:
+                    run_on_ray(jobs, common, args.ray, on_row)
+                else:
+                    run_local(jobs, common, args.workers, on_row)
     report(args.out, records, kept_rows)
 
 

@@ -40,11 +40,20 @@ EXPERT_SOURCE_ID = 1
 PERIOD_S = 1.0 / simenv.CONTROL_FREQ
 
 
+class DaemonLost(RuntimeError):
+    """The dgvd of an episode exited while the episode ran: the episode says nothing about
+    the policy (a benchmark reports it as an error, never as the policy's failure)."""
+
+
 class Ports:
-    def __init__(self, namespace):
+    def __init__(self, namespace, daemon=None):
+        """The bridge's ports on `namespace`; `daemon` (a `subprocess.Popen` of its dgvd, if
+        the caller started it) makes a missed increment end the episode with
+        :class:`DaemonLost` once that dgvd has exited."""
         import iceoryx2 as iox
 
         self.namespace = namespace
+        self.daemon = daemon
         iox.set_log_level_from_env_or(iox.LogLevel.Error)
         self.node = dgv_ipc.node()
         self.joint_state = dgv_ipc.publisher(self.node, namespace, dgv_ipc.JointState)
@@ -252,6 +261,8 @@ def run_episode(args, ports, episode, seed):
                 gripper = label[1]
                 stats["expert_steps"] = stats.get("expert_steps", 0) + 1
             elif inc is None:
+                if ports.daemon is not None and ports.daemon.poll() is not None:
+                    raise DaemonLost(f"dgvd on {ports.namespace} exited with status {ports.daemon.returncode} at step {step}")
                 stats["missed_increments"] += 1
             else:
                 key = f"{inc['status']}/{inc['reason']}"

@@ -1,0 +1,41 @@
+"""A Ray cluster of this machine alone (head only, bound to 127.0.0.1), for the cluster test and
+benchmark (docs/cluster.md): its own token file and temp directory, workers at nice 0."""
+import os
+import pathlib
+import secrets
+import shutil
+import socket
+import subprocess
+import tempfile
+
+RAY = pathlib.Path(__file__).resolve().parents[3] / ".venv" / "bin" / "ray"
+
+
+class LocalCluster:
+    """`with LocalCluster(cpus=2) as c:` — `c.address` to pass to `--ray`, `c.env` the
+    environment the clients need (the token file)."""
+
+    def __init__(self, cpus=2):
+        self.cpus = cpus
+        self.dir = pathlib.Path(tempfile.mkdtemp(prefix="dgv_ray_"))
+        token = self.dir / "auth_token"
+        token.write_text(secrets.token_hex(32))
+        token.chmod(0o600)
+        with socket.socket() as s:
+            s.bind(("127.0.0.1", 0))
+            self.port = s.getsockname()[1]
+        self.address = f"127.0.0.1:{self.port}"
+        self.env = dict(os.environ, RAY_AUTH_TOKEN_PATH=str(token))
+
+    def __enter__(self):
+        run = subprocess.run([str(RAY), "start", "--head", "--node-ip-address=127.0.0.1", f"--port={self.port}",
+                              f"--num-cpus={self.cpus}", "--include-dashboard=false", "--disable-usage-stats",
+                              f"--temp-dir={self.dir / 'ray'}"],
+                             env=dict(self.env, RAY_worker_niceness="0"), capture_output=True, text=True, timeout=120)
+        if run.returncode != 0:
+            raise RuntimeError(f"ray start failed: {run.stderr[-2000:]}")
+        return self
+
+    def __exit__(self, *exc):
+        subprocess.run([str(RAY), "stop", "--force"], env=self.env, capture_output=True, timeout=120)
+        shutil.rmtree(self.dir, ignore_errors=True)
