@@ -21,10 +21,8 @@ model="$root/configs/models/dgv_lift_state.safetensors"
 trap 'rm -f "$config"; kill $dgvd_pid 2>/dev/null || true' EXIT
 printf '[daemon]\nnamespace = "%s"\n' "$namespace" > "$config"
 if [ -f "$model" ]; then
+  # The ablation switches come from the model file itself.
   printf '[model]\npath = "%s"\n' "$model" >> "$config"
-  # dgvd refuses a config whose ablation switches differ from the model's: take them from it.
-  target/release/dgv model info "$model" | grep -oE '(temporal|local_update|joint_object_edges|joint_velocity|grasp_offset): (true|false)' \
-    | sed 's/: / = /' >> "$config"
   driver=dgvd
 else
   echo "demo: no trained model in configs/models/: the scripted expert proposes, dgvd executes"

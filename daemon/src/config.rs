@@ -175,18 +175,23 @@ pub struct ModelSection {
     /// Model weights; `None` when the config says `""`.
     #[serde(deserialize_with = "empty_is_none")]
     pub path: Option<PathBuf>,
-    /// Temporal attention (false: w/o STG).
-    pub temporal: bool,
-    /// GAT local subgraph update (false: w/o DSG).
-    pub local_update: bool,
-    /// Joint–object edges (false: w/o JOC).
-    pub joint_object_edges: bool,
+    /// Temporal attention (false: w/o STG). Unset (`None`): as the model file was trained.
+    #[serde(default)]
+    pub temporal: Option<bool>,
+    /// GAT local subgraph update (false: w/o DSG). Unset: as the model file was trained.
+    #[serde(default)]
+    pub local_update: Option<bool>,
+    /// Joint–object edges (false: w/o JOC). Unset: as the model file was trained.
+    #[serde(default)]
+    pub joint_object_edges: Option<bool>,
     /// Joint velocities in the joint nodes' features (false: zeroed, a policy that cannot
-    /// copy the previous motion from them).
-    pub joint_velocity: bool,
-    /// Each grasp node carries its offset to the nearest graspable object (must match the
-    /// model).
-    pub grasp_offset: bool,
+    /// copy the previous motion from them). Unset: as the model file was trained.
+    #[serde(default)]
+    pub joint_velocity: Option<bool>,
+    /// Each grasp node carries its offset to the nearest graspable object. Unset: as the
+    /// model file was trained.
+    #[serde(default)]
+    pub grasp_offset: Option<bool>,
     /// 0: most likely mode; otherwise the seed of mode sampling.
     pub sampling_seed: u64,
     /// Temporal ensembling: the last this many chunks are blended per period (1: off; at
@@ -194,6 +199,46 @@ pub struct ModelSection {
     pub ensemble_chunks: usize,
     /// Weight `exp(−ensemble_decay · a)` of a chunk `a` cycles old (0: equal weights).
     pub ensemble_decay: f64,
+}
+
+/// The ablation switches a planner runs with: the config's where it sets them, the model
+/// file's (its metadata `dgv.<switch>`) elsewhere.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct AblationSwitches {
+    /// Temporal attention (false: w/o STG).
+    pub temporal: bool,
+    /// GAT local subgraph update (false: w/o DSG).
+    pub local_update: bool,
+    /// Joint–object edges (false: w/o JOC).
+    pub joint_object_edges: bool,
+    /// Joint velocities in the joint nodes' features.
+    pub joint_velocity: bool,
+    /// Grasp nodes carry their offset to the nearest graspable object.
+    pub grasp_offset: bool,
+}
+
+impl AblationSwitches {
+    /// The full DGV: what an unset switch means without a model file.
+    pub const FULL: Self = Self {
+        temporal: true,
+        local_update: true,
+        joint_object_edges: true,
+        joint_velocity: true,
+        grasp_offset: false,
+    };
+}
+
+impl ModelSection {
+    /// The switches this section sets, the others taken from `trained`.
+    pub fn switches_over(&self, trained: AblationSwitches) -> AblationSwitches {
+        AblationSwitches {
+            temporal: self.temporal.unwrap_or(trained.temporal),
+            local_update: self.local_update.unwrap_or(trained.local_update),
+            joint_object_edges: self.joint_object_edges.unwrap_or(trained.joint_object_edges),
+            joint_velocity: self.joint_velocity.unwrap_or(trained.joint_velocity),
+            grasp_offset: self.grasp_offset.unwrap_or(trained.grasp_offset),
+        }
+    }
 }
 
 /// `[robot]`
@@ -304,6 +349,16 @@ fn type_name(value: &toml::Value) -> &'static str {
 /// Merges `user` over `base`, refusing keys `base` lacks and values of another type. An
 /// integer is accepted where the default is a float. Array elements take the type of the
 /// default's first element when it has one.
+/// Keys the embedded default leaves unset (their meaning then comes from elsewhere: the ablation
+/// switches from the model file), all booleans.
+const OPTIONAL_BOOLEAN_KEYS: [&str; 5] = [
+    "model.temporal",
+    "model.local_update",
+    "model.joint_object_edges",
+    "model.joint_velocity",
+    "model.grasp_offset",
+];
+
 fn merge(base: &mut toml::Table, user: toml::Table, prefix: &str) -> Result<(), ConfigError> {
     for (key, value) in user {
         let dotted = if prefix.is_empty() {
@@ -311,11 +366,25 @@ fn merge(base: &mut toml::Table, user: toml::Table, prefix: &str) -> Result<(), 
         } else {
             format!("{prefix}.{key}")
         };
+        if !base.contains_key(&key) && OPTIONAL_BOOLEAN_KEYS.contains(&dotted.as_str()) {
+            if !value.is_bool() {
+                return Err(ConfigError::WrongType {
+                    key: dotted,
+                    expected: "boolean",
+                });
+            }
+            base.insert(key, value);
+            continue;
+        }
         let Some(slot) = base.get_mut(&key) else {
-            return Err(ConfigError::UnknownKey {
-                key: dotted,
-                allowed: base.keys().cloned().collect(),
-            });
+            let optional = OPTIONAL_BOOLEAN_KEYS
+                .iter()
+                .filter_map(|k| k.strip_prefix(prefix)?.strip_prefix('.'))
+                .filter(|k| !base.contains_key(*k))
+                .map(String::from);
+            let mut allowed: Vec<String> = base.keys().cloned().chain(optional).collect();
+            allowed.sort();
+            return Err(ConfigError::UnknownKey { key: dotted, allowed });
         };
         match (slot, value) {
             (toml::Value::Table(b), toml::Value::Table(u)) => merge(b, u, &dotted)?,

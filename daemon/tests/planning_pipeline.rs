@@ -4,7 +4,7 @@
 // Joint-indexed loops over parallel limit arrays read better than zipped iterators here.
 #![allow(clippy::needless_range_loop)]
 
-use dgv_daemon::config::Config;
+use dgv_daemon::config::{AblationSwitches, Config};
 use dgv_daemon::dgv::model::{Architecture, ModelSpec, ModelWeights};
 use dgv_daemon::inputs::{InputLimits, InputTracker};
 use dgv_daemon::pipeline::{CycleContext, Pipeline};
@@ -178,6 +178,36 @@ fn a_single_arm_task_leaves_the_other_arm_still() {
 }
 
 #[test]
+fn a_config_that_leaves_the_ablation_switches_unset_runs_the_model_as_it_was_trained() {
+    let trained = ModelSpec {
+        temporal: false,
+        joint_velocity: false,
+        grasp_offset: true,
+        ..spec()
+    };
+    let file = model_file("unset", trained, 0.02);
+    let config = config_with(&file, "").unwrap();
+    assert_eq!(config.model.temporal, None);
+    assert!(
+        build_pipeline(&config).is_ok(),
+        "the switches come from the model file"
+    );
+    // The graph is built as the model was trained: no velocities, the grasp offset on.
+    let switches = config.model.switches_over(AblationSwitches {
+        temporal: trained.temporal,
+        local_update: trained.local_update,
+        joint_object_edges: trained.joint_object_edges,
+        joint_velocity: trained.joint_velocity,
+        grasp_offset: trained.grasp_offset,
+    });
+    let settings = dgv_daemon::dgv::graph_settings_with(&config, switches);
+    assert!(!settings.joint_velocity && settings.grasp_offset);
+    // A switch that is set must still be a boolean.
+    let err = config_with(&file, "temporal = 1").expect_err("refused");
+    assert!(err.to_string().contains("`model.temporal`"), "{err}");
+}
+
+#[test]
 fn a_model_file_that_disagrees_with_the_config_is_refused_naming_the_key() {
     let no_stg = model_file(
         "nostg",
@@ -187,7 +217,7 @@ fn a_model_file_that_disagrees_with_the_config_is_refused_naming_the_key() {
         },
         0.02,
     );
-    let err = build_pipeline(&config_with(&no_stg, "").unwrap())
+    let err = build_pipeline(&config_with(&no_stg, "temporal = true").unwrap())
         .err()
         .expect("refused");
     assert_eq!(err.exit_code(), 2);
@@ -206,7 +236,7 @@ fn a_model_file_that_disagrees_with_the_config_is_refused_naming_the_key() {
         },
         0.02,
     );
-    let err = build_pipeline(&config_with(&no_velocity, "").unwrap())
+    let err = build_pipeline(&config_with(&no_velocity, "joint_velocity = true").unwrap())
         .err()
         .expect("refused");
     assert!(
@@ -239,7 +269,8 @@ fn a_model_file_that_disagrees_with_the_config_is_refused_naming_the_key() {
         ] {
             let file = model_file(key, trained, 0.02);
             let trained_value = key == "grasp_offset";
-            let err = build_pipeline(&config_with(&file, "").unwrap())
+            let contrary = format!("{key} = {}", !trained_value);
+            let err = build_pipeline(&config_with(&file, &contrary).unwrap())
                 .err()
                 .expect("refused");
             assert!(

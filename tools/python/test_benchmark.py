@@ -1,6 +1,6 @@
-"""The benchmark starts dgvd with each model's ablation switches: dgvd refuses a config whose
-`[model]` switches differ from the model's metadata, so an ablation model (here w/o STG) only
-runs because benchmark.py (and record_demos.py) copy them over (`dgv_sim.daemon_config`).
+"""The benchmark starts dgvd on each model as it was trained: dgvd takes the ablation switches
+from the model's metadata (the config the tools write leaves them out, `dgv_sim.daemon_config`)
+and refuses a config that sets one against the model.
 
     .venv/bin/python -m unittest tools/python/test_benchmark.py
 """
@@ -35,16 +35,14 @@ def assert_dgvd_starts(test, model, settings=None, why="dgvd runs"):
 
 
 class ModelSwitchesTest(unittest.TestCase):
-    def test_an_ablation_models_switches_are_read_from_its_metadata(self):
-        self.assertEqual(daemon_config.model_switches(NO_STG),
-                         {"temporal": "false", "local_update": "true", "joint_object_edges": "true"})
-
-    def test_dgvd_runs_an_ablation_model_with_its_switches_and_refuses_it_without(self):
+    def test_dgvd_runs_an_ablation_model_with_its_own_switches_and_refuses_a_contrary_one(self):
         urdf = "robots/dual_panda_handover.urdf"
-        assert_dgvd_starts(self, NO_STG, why="dgvd runs the w/o STG model")
+        text = daemon_config.dgvd_config("bench_test_cfg", NO_STG, ROOT / "configs" / urdf)
+        self.assertNotIn("temporal", text)
+        assert_dgvd_starts(self, NO_STG, why="dgvd runs the w/o STG model with the switches of its file")
         with tempfile.NamedTemporaryFile("w", suffix=".toml", delete=False) as f:
             f.write(f'[daemon]\nnamespace = "bench_test_{uuid.uuid4().hex[:8]}"\n[model]\npath = "{NO_STG}"\n'
-                    f'[robot]\nurdf = "{ROOT / "configs" / urdf}"\n')
+                    f'temporal = true\n[robot]\nurdf = "{ROOT / "configs" / urdf}"\n')
         try:
             run = subprocess.run([str(benchmark.DGVD), "--config", f.name], capture_output=True, text=True,
                                  timeout=30, env=dict(os.environ, DGV_CONFIG_DIR=str(ROOT / "configs")))

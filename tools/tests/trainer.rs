@@ -49,8 +49,8 @@ fn robot(config: &Config) -> RobotModel {
 
 fn episode(spec: &ModelSpec) -> Episode {
     let mut c = config();
-    c.model.local_update = spec.local_update;
-    c.model.joint_object_edges = spec.joint_object_edges;
+    c.model.local_update = Some(spec.local_update);
+    c.model.joint_object_edges = Some(spec.joint_object_edges);
     Episode::load(
         Path::new(FIXTURE),
         robot(&c),

@@ -31,7 +31,7 @@ use dgv_ipc::limits::{ARM_COUNT, JOINT_COUNT};
 use dgv_ipc::{JointState, PerceptionPriors};
 use nalgebra::Isometry3;
 
-use crate::config::{Config, ConfigError};
+use crate::config::{AblationSwitches, Config, ConfigError};
 use crate::robot::RobotModel;
 use ensemble::ChunkEnsemble;
 use graph::{GraphSettings, GraphWindow};
@@ -83,15 +83,21 @@ impl GraphStage {
     }
 }
 
-/// The graph settings the config asks for.
+/// The graph settings the config asks for, its unset ablation switches those of the full
+/// DGV ([`AblationSwitches::FULL`]).
 pub fn graph_settings(config: &Config) -> GraphSettings {
+    graph_settings_with(config, config.model.switches_over(AblationSwitches::FULL))
+}
+
+/// The graph settings of the config with the ablation switches `switches`.
+pub fn graph_settings_with(config: &Config, switches: AblationSwitches) -> GraphSettings {
     GraphSettings {
         perturbation_threshold: config.graph.perturbation_threshold,
         operating_distance_m: config.graph.operating_distance_m,
-        local_update: config.model.local_update,
-        joint_object_edges: config.model.joint_object_edges,
-        joint_velocity: config.model.joint_velocity,
-        grasp_offset: config.model.grasp_offset,
+        local_update: switches.local_update,
+        joint_object_edges: switches.joint_object_edges,
+        joint_velocity: switches.joint_velocity,
+        grasp_offset: switches.grasp_offset,
         rebuild_period: config.graph.rebuild_period,
     }
 }
@@ -167,8 +173,8 @@ impl DgvPlanner {
         self.ensemble.reset();
     }
 
-    /// A planner as the config asks for it, after checking that the config's ablation
-    /// switches and window agree with the model file.
+    /// A planner as the config asks for it: the ablation switches the config leaves unset are
+    /// the model file's, and one it sets must agree with the model file, as the window must.
     pub fn from_config(
         config: &Config,
         weights: ModelWeights,
@@ -201,17 +207,24 @@ impl DgvPlanner {
             ),
             ("model.grasp_offset", m.grasp_offset, spec.grasp_offset, true),
         ] {
-            if checked && configured != trained {
+            if let Some(configured) = configured.filter(|&c| checked && c != trained) {
                 return Err(ConfigError::OutOfRange {
                     key: key.into(),
                     value: configured.to_string(),
                     allowed: format!(
-                        "{trained} only: the model file was trained with {} = {trained}",
+                        "{trained} only: the model file was trained with {} = {trained} (leave the key unset to take the model's)",
                         key.trim_start_matches("model.")
                     ),
                 });
             }
         }
+        let trained = AblationSwitches {
+            temporal: spec.temporal,
+            local_update: spec.local_update,
+            joint_object_edges: spec.joint_object_edges,
+            joint_velocity: spec.joint_velocity,
+            grasp_offset: spec.grasp_offset,
+        };
         if config.graph.window > spec.window {
             return Err(ConfigError::OutOfRange {
                 key: "graph.window".into(),
@@ -219,7 +232,7 @@ impl DgvPlanner {
                 allowed: format!("1..={} (the model's temporal lag table)", spec.window),
             });
         }
-        let settings = graph_settings(config);
+        let settings = graph_settings_with(config, m.switches_over(trained));
         let mut planner = Self::new(
             weights,
             config.graph.window,

@@ -233,11 +233,11 @@ pub struct TrainReport {
 /// `config` as dgvd runs a model of `spec`: its ablation switches and (at most) its window.
 pub fn config_for_spec(config: &Config, spec: &ModelSpec) -> Config {
     let mut config = config.clone();
-    config.model.temporal = spec.temporal;
-    config.model.local_update = spec.local_update;
-    config.model.joint_object_edges = spec.joint_object_edges;
-    config.model.joint_velocity = spec.joint_velocity;
-    config.model.grasp_offset = spec.grasp_offset;
+    config.model.temporal = Some(spec.temporal);
+    config.model.local_update = Some(spec.local_update);
+    config.model.joint_object_edges = Some(spec.joint_object_edges);
+    config.model.joint_velocity = Some(spec.joint_velocity);
+    config.model.grasp_offset = Some(spec.grasp_offset);
     config.graph.window = spec.window.min(config.graph.window);
     config
 }
