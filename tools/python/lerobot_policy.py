@@ -4,12 +4,15 @@
 It sees what dgvd sees: `dgv observe` (started here) subscribes to `<namespace>/joint_state`
 and `<namespace>/perception_priors` and turns each joint state into the observation the
 policy was trained on (`dgv export --lerobot`, docs/lerobot.md). The policy runs with its own
-pre- and post-processors and LeRobot's own chunking (`select_action`: ACT and Diffusion
-Policy infer a chunk, then execute `n_action_steps` of it before the next inference). On each
-joint state the runner publishes the rest of the current chunk as an `ActionProposal` on
-`<namespace>/action_proposal`; dgvd, started with `planner.source = "proposal"`, executes it
-through its safety filter and ruckig. The gripper command is the current step's, closed at
-≥ 0.5. A new task id (a task start) resets the policy.
+pre- and post-processors and LeRobot's chunking: it infers a chunk (`predict_action_chunk`;
+Diffusion Policy over its last `n_obs_steps` observations) and executes `n_action_steps`
+periods of it before it infers again, from the newest observation (one that arrived while it
+inferred is skipped). The chunk goes to `<namespace>/action_proposal` as an `ActionProposal`
+computed from its joint state; dgvd, started with `planner.source = "proposal"`, skips the
+periods already elapsed and executes the rest through its safety filter and ruckig, so an
+inference that takes several periods costs no steps. Between inferences the runner publishes
+the same chunk with the gripper command of the current period (closed at ≥ 0.5). A new task
+id (a task start) resets the policy.
 
     .venv-lerobot/bin/python tools/python/lerobot_policy.py --policy DIR/pretrained_model \\
         --namespace dgv --urdf configs/robots/dual_panda.urdf
@@ -22,6 +25,7 @@ import json
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -49,12 +53,31 @@ def load_policy(path: Path):
     return policy, pre, post
 
 
-def queued_actions(policy):
-    """The actions LeRobot's `select_action` keeps for the next steps (normalized)."""
-    if hasattr(policy, "_action_queue"):  # ACT
-        return list(policy._action_queue)
-    queues = getattr(policy, "_queues", None)  # Diffusion Policy
-    return list(queues["action"]) if queues and "action" in queues else []
+class NewestLine:
+    """The newest JSON line of a stream, read by a thread of its own: `get()` waits for a line
+    newer than the last one it returned and gives it with the number of lines skipped since
+    (None at the end of the stream)."""
+
+    def __init__(self, stream):
+        self.cond, self.line, self.count, self.taken, self.ended = threading.Condition(), None, 0, 0, False
+        threading.Thread(target=self._read, args=(stream,), daemon=True).start()
+
+    def _read(self, stream):
+        for text in stream:
+            with self.cond:
+                self.line, self.count = text, self.count + 1
+                self.cond.notify()
+        with self.cond:
+            self.ended = True
+            self.cond.notify()
+
+    def get(self):
+        with self.cond:
+            self.cond.wait_for(lambda: self.count > self.taken or self.ended)
+            if self.count == self.taken:
+                return None
+            missed, self.taken = self.count - self.taken - 1, self.count
+            return json.loads(self.line), missed
 
 
 def object_slots(policy) -> int:
@@ -77,6 +100,7 @@ def main() -> int:
     p.add_argument("--timeout-s", type=float, default=None)
     args = p.parse_args()
     import torch
+    from lerobot.policies.utils import populate_queues
 
     policy, pre, post = load_policy(args.policy)
     observe = [str(args.dgv), "--namespace", args.namespace, "observe", f"--objects={object_slots(policy)}"]
@@ -86,36 +110,47 @@ def main() -> int:
         observe.append(f"--timeout-s={args.timeout_s}")
     observer = subprocess.Popen(observe, stdout=subprocess.PIPE, text=True, bufsize=1)
     signal.signal(signal.SIGTERM, lambda *_: observer.terminate())
+    newest = NewestLine(observer.stdout)
     node = dgv_ipc.node()
     proposals = dgv_ipc.publisher(node, args.namespace, dgv_ipc.ActionProposal)
     period_ns = int(round(1e9 / args.rate_hz))
-    task_id, sequence, inference_ms = None, 0, []
+    execute = policy.config.n_action_steps
+    task_id, sequence, inference_ms, skipped = None, 0, [], 0
+    chunk, origin = None, None  # the current chunk (T × 16) and the joint state it was computed from
     print(f"lerobot_policy: {policy.config.type} from {args.policy}, proposing on {args.namespace}/action_proposal",
           file=sys.stderr, flush=True)
     try:
-        for line in observer.stdout:
-            seen = json.loads(line)
+        while (line := newest.get()) is not None:
+            seen, missed = line
+            skipped += missed
             if seen["task_id"] != task_id:
-                task_id = seen["task_id"]
+                task_id, chunk = seen["task_id"], None
                 policy.reset()
-            t0 = time.monotonic()
             batch = pre({
                 "observation.state": torch.tensor(seen["state"], dtype=torch.float32),
                 "observation.environment_state": torch.tensor(seen["environment_state"], dtype=torch.float32),
                 "task": seen["task"],
             })
-            with torch.no_grad():
-                now = policy.select_action(batch)
-                chunk = [post(a).reshape(-1) for a in [now, *queued_actions(policy)]]
-            chunk = chunk[:dgv_ipc.MAX_PROPOSAL_STEPS]
-            inference_ms.append((time.monotonic() - t0) * 1e3)
+            # The pre-processor adds empty transition keys (an `action` among them).
+            batch = {key: value for key, value in batch.items() if key.startswith("observation.")}
+            if hasattr(policy, "_queues"):  # Diffusion Policy: its window of observations
+                policy._queues = populate_queues(policy._queues, batch)
+            k = None if chunk is None else seen["joint_state_sequence"] - origin
+            if k is None or k >= execute:
+                t0 = time.monotonic()
+                with torch.no_grad():
+                    chunk = post(policy.predict_action_chunk(batch)).reshape(-1, dgv_ipc.JOINT_COUNT + 2)
+                chunk = chunk[:dgv_ipc.MAX_PROPOSAL_STEPS].numpy()
+                origin, k = seen["joint_state_sequence"], 0
+                inference_ms.append((time.monotonic() - t0) * 1e3)
             sequence += 1
             m = dgv_ipc.ActionProposal()
             m.sequence, m.timestamp_ns = sequence, dgv_ipc.monotonic_ns()
-            m.joint_state_sequence, m.source_id, m.step_period_ns = seen["joint_state_sequence"], SOURCE_ID, period_ns
-            m.set_steps([a[:dgv_ipc.JOINT_COUNT].tolist() for a in chunk])
+            m.joint_state_sequence, m.source_id, m.step_period_ns = origin, SOURCE_ID, period_ns
+            m.set_steps(chunk[:, :dgv_ipc.JOINT_COUNT])
+            now = chunk[min(k, len(chunk) - 1)]
             for arm in range(dgv_ipc.ARM_COUNT):
-                m.gripper_command[arm] = 1.0 if float(chunk[0][dgv_ipc.JOINT_COUNT + arm]) >= 0.5 else 0.0
+                m.gripper_command[arm] = 1.0 if float(now[dgv_ipc.JOINT_COUNT + arm]) >= 0.5 else 0.0
             proposals.send_copy(m)
     except KeyboardInterrupt:
         pass
@@ -124,8 +159,8 @@ def main() -> int:
         observer.wait()
     if inference_ms:
         ms = sorted(inference_ms)
-        print(f"lerobot_policy: {len(ms)} proposals, inference p50 {ms[len(ms) // 2]:.1f} ms, "
-              f"p99 {ms[int(round((len(ms) - 1) * 0.99))]:.1f} ms", file=sys.stderr)
+        print(f"lerobot_policy: {sequence} proposals, {len(ms)} inferences, inference p50 {ms[len(ms) // 2]:.1f} ms, "
+              f"p99 {ms[int(round((len(ms) - 1) * 0.99))]:.1f} ms, {skipped} observations skipped", file=sys.stderr)
     return 0
 
 

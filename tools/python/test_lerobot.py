@@ -164,16 +164,20 @@ class LeRobotExportTest(unittest.TestCase):
         self.assertGreater(episode["statuses"].get("planning/none", 0), 30, episode["statuses"])
         self.assertGreater(episode["joint_travel_rad"], 0.01)
         recording, = (tmp / "rec").glob("*.mcap")
-        horizons = []
+        horizons, origins = [], []
         with open(recording, "rb") as f:
             for _, channel, message in make_reader(f).iter_messages():
                 if channel.topic.rsplit("/", 1)[-1] == "action_proposal":
                     p = dgv_ipc.ActionProposal.from_buffer_copy(message.data)
                     self.assertEqual(p.source_id, 0x4C52)
                     horizons.append(p.horizon)
+                    origins.append(p.joint_state_sequence)
         self.assertGreater(len(horizons), 30)
-        # The rest of ACT's chunk: its 5 executed steps at an inference, one fewer each step after.
-        self.assertEqual(set(horizons), {1, 2, 3, 4, 5})
+        # ACT's whole chunk (10 steps), inferred anew every 5 periods (its n_action_steps) from
+        # the joint state then: dgvd skips the periods elapsed since.
+        self.assertEqual(set(horizons), {10})
+        gaps = np.diff(sorted(set(origins)))
+        self.assertTrue(len(gaps) > 5 and np.median(gaps) == 5 and gaps.min() >= 5, gaps)
         check = subprocess.run([str(DGV), "check-recording", str(recording)], capture_output=True, text=True,
                                timeout=300)
         self.assertEqual(check.returncode, 0, check.stderr[-2000:])
