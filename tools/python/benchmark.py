@@ -92,10 +92,18 @@ def perturbation_label(row):
     return " + ".join(parts) or "no"
 
 
-def start_dgvd(model, namespace, task, layout, settings=None):
+# dgvd's `[inputs]` for a LeRobot row: its chunk may be this old (ms), and come from a joint
+# state this much older than the newest. Diffusion Policy's inference takes 0.25 s on one idle
+# core here and more beside other episodes, and the runner publishes nothing while it infers;
+# dgvd skips the periods elapsed since. (dgvd's defaults, 250 and 300 ms, suit policies that
+# answer within a period.)
+LEROBOT_INPUTS = dict(proposal_max_age_ms=1000.0, proposal_joint_state_max_age_ms=1000.0)
+
+
+def start_dgvd(model, namespace, task, layout, settings=None, inputs=None):
     cfg = tempfile.NamedTemporaryFile("w", prefix=f"dgvd_{namespace}_", suffix=".toml", delete=False)
     cfg.write(dgvd_config(namespace, model, ROOT / "configs" / simenv.robot_urdf(task, layout),
-                          simenv.safety_config(task, ROOT / "configs"), model_settings=settings))
+                          simenv.safety_config(task, ROOT / "configs"), model_settings=settings, inputs=inputs))
     cfg.close()
     env = dict(os.environ, DGV_CONFIG_DIR=str(ROOT / "configs"))
     proc = subprocess.Popen(linked([str(DGVD), "--config", cfg.name]), env=env, stdout=subprocess.DEVNULL,
@@ -129,7 +137,8 @@ class RowDaemon:
     it executes proposals) and, for a `lerobot:` row, the LeRobot runner proposing to it."""
 
     def __init__(self, bridge, config, task, layout, namespace):
-        self.dgvd, self.config_file = start_dgvd(config["model"], namespace, task, layout, config["settings"])
+        inputs = LEROBOT_INPUTS if config.get("lerobot") else None
+        self.dgvd, self.config_file = start_dgvd(config["model"], namespace, task, layout, config["settings"], inputs)
         self.policy = start_lerobot_policy(config["lerobot"], namespace, task, layout) if config.get("lerobot") else None
         self.ports = bridge.Ports(namespace, daemon=self.dgvd)
 

@@ -10,7 +10,8 @@ periods of it before it infers again, from the newest observation (one that arri
 inferred is skipped). The chunk goes to `<namespace>/action_proposal` as an `ActionProposal`
 computed from its joint state; dgvd, started with `planner.source = "proposal"`, skips the
 periods already elapsed and executes the rest through its safety filter and ruckig, so an
-inference that takes several periods costs no steps. Between inferences the runner publishes
+inference that takes several periods costs no steps (Diffusion Policy proposes its whole
+trained horizon, executing its `n_action_steps` of it). Between inferences the runner publishes
 the same chunk with the gripper command of the current period (closed at ≥ 0.5). A new task
 id (a task start) resets the policy.
 
@@ -115,6 +116,11 @@ def main() -> int:
     proposals = dgv_ipc.publisher(node, args.namespace, dgv_ipc.ActionProposal)
     period_ns = int(round(1e9 / args.rate_hz))
     execute = policy.config.n_action_steps
+    if policy.config.type == "diffusion":
+        # Propose the whole horizon the model was trained on (from the newest observation on):
+        # an inference that takes longer than the executed steps (about 0.25 s here) still
+        # leaves dgvd steps to execute until the next chunk arrives.
+        policy.config.n_action_steps = policy.config.horizon - policy.config.n_obs_steps + 1
     task_id, sequence, inference_ms, skipped = None, 0, [], 0
     chunk, origin = None, None  # the current chunk (T × 16) and the joint state it was computed from
     print(f"lerobot_policy: {policy.config.type} from {args.policy}, proposing on {args.namespace}/action_proposal",
