@@ -22,6 +22,7 @@ import numpy as np
 import multiprocessing as mp
 import os
 import pathlib
+import select
 import signal
 import subprocess
 import sys
@@ -108,9 +109,13 @@ def start_dgvd(model, namespace, task, layout, settings=None, inputs=None):
     env = dict(os.environ, DGV_CONFIG_DIR=str(ROOT / "configs"))
     proc = subprocess.Popen(linked([str(DGVD), "--config", cfg.name]), env=env, stdout=subprocess.DEVNULL,
                             stderr=subprocess.PIPE, text=True)
-    time.sleep(0.5)
+    # dgvd says "dgvd: running at …" once its loop runs (at most 10 s: then as before).
+    fd, said, deadline = proc.stderr.fileno(), b"", time.monotonic() + 10.0
+    while b"running at" not in said and proc.poll() is None and time.monotonic() < deadline:
+        if select.select([fd], [], [], 0.05)[0]:
+            said += os.read(fd, 4096) or b""
     if proc.poll() is not None:
-        raise RuntimeError(f"dgvd exited at start-up: {proc.stderr.read()}")
+        raise RuntimeError(f"dgvd exited at start-up: {said.decode(errors='replace')}{proc.stderr.read()}")
     return proc, cfg.name
 
 
