@@ -1,10 +1,12 @@
 #!/usr/bin/env bash
-# Creates (or completes) the project's Python environment in .venv from the pinned
-# requirements. Idempotent: a complete environment is left as it is.
+# Creates (or completes) a Python environment from pinned requirements: by default the
+# project's .venv from tools/python/requirements.txt; `setup-python.sh VENV REQUIREMENTS`
+# (paths relative to the checkout) for another one (tools/setup-lerobot.sh). Idempotent: a
+# complete environment, made from the same requirements file, is left as it is.
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
-venv="$root/.venv"
-req="$root/tools/python/requirements.txt"
+venv="$root/${1:-.venv}"
+req="$root/${2:-tools/python/requirements.txt}"
 stamp="$venv/.requirements.sha256"
 want=$(sha256sum "$req" | cut -d' ' -f1)
 if [ -x "$venv/bin/python" ] && [ -f "$stamp" ] && [ "$(cat "$stamp")" = "$want" ]; then

@@ -7,29 +7,12 @@ output directory. Prints both rates, their ratio (Ray / local) and whether the r
     .venv/bin/python tools/python/bench_cluster.py --episodes 20
 """
 import argparse
-import json
 import pathlib
-import subprocess
 import sys
 import tempfile
-import time
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
-from dgv_sim.local_cluster import LocalCluster  # noqa: E402
-
-BENCHMARK = pathlib.Path(__file__).resolve().parent / "benchmark.py"
-
-
-def timed(out, episodes, extra, env=None):
-    t0 = time.monotonic()
-    run = subprocess.run([sys.executable, str(BENCHMARK), "--out", str(out), "--config", "expert", "--task", "TwoArmLift",
-                          "--perturb", "--seeds", "1", "--episodes", str(episodes), *extra],
-                         capture_output=True, text=True, env=env)
-    wall_s = time.monotonic() - t0
-    if run.returncode != 0:
-        sys.exit(f"benchmark.py {' '.join(extra)} failed: {run.stderr[-2000:]}")
-    rows = {r["seed"]: r for r in map(json.loads, (out / "episodes.jsonl").read_text().splitlines())}
-    return wall_s, rows
+from dgv_sim.local_cluster import LocalCluster, expert_lift_rows  # noqa: E402
 
 
 def main():
@@ -40,9 +23,12 @@ def main():
     args = p.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         tmp = pathlib.Path(tmp)
-        local_s, local = timed(tmp / "local", args.episodes, ["--workers", str(args.workers)])
-        with LocalCluster(cpus=args.cpus) as cluster:
-            ray_s, on_ray = timed(tmp / "ray", args.episodes, ["--ray", cluster.address], env=cluster.env)
+        try:
+            local_s, local = expert_lift_rows(tmp / "local", args.episodes, ["--workers", str(args.workers)])
+            with LocalCluster(cpus=args.cpus) as cluster:
+                ray_s, on_ray = expert_lift_rows(tmp / "ray", args.episodes, ["--ray", cluster.address], env=cluster.env)
+        except RuntimeError as e:
+            sys.exit(str(e))
     same = all({k: on_ray[s][k] for k in ("success", "steps")} == {k: r[k] for k in ("success", "steps")}
                for s, r in local.items())
     local_rate, ray_rate = 60 * args.episodes / local_s, 60 * args.episodes / ray_s

@@ -22,7 +22,6 @@ import numpy as np
 import multiprocessing as mp
 import os
 import pathlib
-import select
 import signal
 import subprocess
 import sys
@@ -35,7 +34,7 @@ DGVD = pathlib.Path(os.environ.get("DGV_BIN_DIR", ROOT / "target" / "release")) 
 sys.path.insert(0, str(ROOT / "tools" / "python"))
 from dgv_sim import env as simenv  # noqa: E402  (numpy only; robosuite loads in the workers)
 from dgv_sim.daemon_config import dgvd_config  # noqa: E402
-from dgv_sim.lifetime import die_with_parent, linked  # noqa: E402
+from dgv_sim.lifetime import die_with_parent, linked, wait_until_said  # noqa: E402
 
 
 MODEL_SETTINGS = {"sampling_seed": int, "ensemble_chunks": int, "ensemble_decay": float}
@@ -107,15 +106,12 @@ def start_dgvd(model, namespace, task, layout, settings=None, inputs=None):
                           simenv.safety_config(task, ROOT / "configs"), model_settings=settings, inputs=inputs))
     cfg.close()
     env = dict(os.environ, DGV_CONFIG_DIR=str(ROOT / "configs"))
-    proc = subprocess.Popen(linked([str(DGVD), "--config", cfg.name]), env=env, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.PIPE, text=True)
-    # dgvd says "dgvd: running at …" once its loop runs (at most 10 s: then as before).
-    fd, said, deadline = proc.stderr.fileno(), b"", time.monotonic() + 10.0
-    while b"running at" not in said and proc.poll() is None and time.monotonic() < deadline:
-        if select.select([fd], [], [], 0.05)[0]:
-            said += os.read(fd, 4096) or b""
+    log = tempfile.NamedTemporaryFile("w", prefix=f"dgvd_{namespace}_", suffix=".log", delete=False)
+    proc = subprocess.Popen(linked([str(DGVD), "--config", cfg.name]), env=env, stdout=subprocess.DEVNULL, stderr=log)
+    said = wait_until_said(proc, log.name, "running at", timeout_s=10.0)
+    os.unlink(log.name)  # the open file still takes what dgvd writes
     if proc.poll() is not None:
-        raise RuntimeError(f"dgvd exited at start-up: {said.decode(errors='replace')}{proc.stderr.read()}")
+        raise RuntimeError(f"dgvd exited at start-up: {said}")
     return proc, cfg.name
 
 
@@ -125,15 +121,13 @@ def start_lerobot_policy(policy, namespace, task, layout):
     python = os.environ.get("DGV_LEROBOT_PYTHON", str(ROOT / ".venv-lerobot" / "bin" / "python"))
     argv = [python, str(ROOT / "tools" / "python" / "lerobot_policy.py"), "--policy", policy, "--namespace", namespace,
             "--urdf", str(ROOT / "configs" / simenv.robot_urdf(task, layout)), "--dgv", str(DGVD.parent / "dgv")]
-    log = tempfile.NamedTemporaryFile("w+", suffix=".log", prefix=f"lerobot_{namespace}_", delete=False)
-    proc = subprocess.Popen(linked(argv), stdout=subprocess.DEVNULL, stderr=log, text=True)
-    deadline = time.monotonic() + 120
-    while "proposing" not in pathlib.Path(log.name).read_text():
-        if proc.poll() is not None or time.monotonic() > deadline:
-            proc.kill()
-            raise RuntimeError(f"lerobot_policy.py did not start: {pathlib.Path(log.name).read_text()}")
-        time.sleep(0.1)
+    log = tempfile.NamedTemporaryFile("w", suffix=".log", prefix=f"lerobot_{namespace}_", delete=False)
+    proc = subprocess.Popen(linked(argv), stdout=subprocess.DEVNULL, stderr=log)
+    said = wait_until_said(proc, log.name, "proposing", timeout_s=120.0)
     os.unlink(log.name)  # the open file still takes what the runner writes
+    if "proposing" not in said:
+        proc.kill()
+        raise RuntimeError(f"lerobot_policy.py did not start: {said}")
     return proc
 
 

@@ -40,7 +40,7 @@ DGV = ROOT / "target" / "release" / "dgv"
 sys.path.insert(0, str(ROOT / "tools" / "python"))
 from dgv_sim import env as simenv  # noqa: E402  (numpy only)
 from dgv_sim.daemon_config import dgvd_config  # noqa: E402
-from dgv_sim.lifetime import linked  # noqa: E402
+from dgv_sim.lifetime import linked, wait_until_said  # noqa: E402
 from dgv_sim.perturb import PERTURBED_TASKS  # noqa: E402
 
 
@@ -132,7 +132,7 @@ def start_dgvd(args, namespace, directory):
     with open(log, "wb") as log_file:
         dgvd = subprocess.Popen(linked([str(DGV.parent / "dgvd"), "--config", str(config)]), stderr=log_file,
                                 env=dict(os.environ, DGV_CONFIG_DIR=str(ROOT / "configs")))
-    time.sleep(0.5)
+    wait_until_said(dgvd, log, "running at", timeout_s=10.0)
     return dgvd, config, log
 
 

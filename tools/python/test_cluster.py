@@ -6,28 +6,18 @@ import json
 import os
 import pathlib
 import signal
-import subprocess
-import sys
 import tempfile
 import threading
 import time
 import unittest
 
-from dgv_sim.local_cluster import LocalCluster
+from dgv_sim.local_cluster import LocalCluster, expert_lift_rows
 
-ROOT = pathlib.Path(__file__).resolve().parents[2]
-BENCHMARK = ROOT / "tools" / "python" / "benchmark.py"
 COMPARED = ("success", "steps", "stages_reached")
 
 
 def benchmark(out, *extra, env=None, episodes=4):
-    run = subprocess.run([sys.executable, str(BENCHMARK), "--out", str(out), "--config", "expert", "--task",
-                          "TwoArmLift", "--perturb", "--seeds", "1", "--episodes", str(episodes), *extra],
-                         capture_output=True, text=True, timeout=900, env=env)
-    if run.returncode != 0:
-        raise AssertionError(f"benchmark.py {' '.join(extra)} failed: {run.stderr[-3000:]}")
-    rows = [json.loads(line) for line in (out / "episodes.jsonl").read_text().splitlines()]
-    return {r["seed"]: r for r in rows}
+    return expert_lift_rows(out, episodes, extra, env=env, timeout_s=900)[1]
 
 
 def dgvd_pids(seed):

@@ -1,9 +1,12 @@
 """Processes that end with their parent (Linux `prctl(PR_SET_PDEATHSIG)`): a benchmark or
 recording run that is killed must not leave workers behind that keep taking queued episodes,
-nor daemons and recorders that keep writing into its output directories."""
+nor daemons and recorders that keep writing into its output directories. And a started
+process waited for until it says it is ready (`wait_until_said`)."""
 import ctypes
 import os
+import pathlib
 import signal
+import time
 
 PR_SET_PDEATHSIG = 1
 
@@ -23,3 +26,15 @@ def linked(argv, sig="TERM"):
     `setpriv --pdeathsig`, which sets the same flag and execs `argv` (a `preexec_fn` would
     run Python between fork and exec, which can deadlock in a threaded parent)."""
     return ["setpriv", "--pdeathsig", sig, "--", *argv]
+
+
+def wait_until_said(proc, log, text, timeout_s):
+    """Waits until `proc` has written `text` into its log file `log` (dgvd: "running at" once
+    its loop runs; the LeRobot runner: "proposing" once its policy is loaded), until it exits,
+    or for `timeout_s`; returns what the log holds then."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        said = pathlib.Path(log).read_text(errors="replace")
+        if text in said or proc.poll() is not None or time.monotonic() > deadline:
+            return said
+        time.sleep(0.02)

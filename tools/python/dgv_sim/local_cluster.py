@@ -1,14 +1,35 @@
 """A Ray cluster of this machine alone (head only, bound to 127.0.0.1), for the cluster test and
-benchmark (docs/cluster.md): its own token file and temp directory, workers at nice 0."""
+benchmark (docs/cluster.md): its own token file and temp directory, workers at nice 0. And the
+table both run on it and on local workers: the expert through dgvd on displaced TwoArmLift."""
+import json
 import os
 import pathlib
 import secrets
 import shutil
 import socket
 import subprocess
+import sys
 import tempfile
+import time
 
-RAY = pathlib.Path(__file__).resolve().parents[3] / ".venv" / "bin" / "ray"
+TOOLS_PYTHON = pathlib.Path(__file__).resolve().parents[1]
+RAY = TOOLS_PYTHON.parents[1] / ".venv" / "bin" / "ray"
+
+
+def expert_lift_rows(out, episodes, extra, env=None, timeout_s=None):
+    """`benchmark.py` on the expert through dgvd, displaced TwoArmLift, one seed group of
+    `episodes` into `out`, with the further arguments `extra` (`--workers N` or `--ray ADDRESS`):
+    its wall time (s) and its rows by seed (the newest row of a seed where a resumed run added
+    one)."""
+    t0 = time.monotonic()
+    run = subprocess.run([sys.executable, str(TOOLS_PYTHON / "benchmark.py"), "--out", str(out), "--config", "expert",
+                          "--task", "TwoArmLift", "--perturb", "--seeds", "1", "--episodes", str(episodes), *extra],
+                         capture_output=True, text=True, timeout=timeout_s, env=env)
+    wall_s = time.monotonic() - t0
+    if run.returncode != 0:
+        raise RuntimeError(f"benchmark.py {' '.join(extra)} failed: {run.stderr[-3000:]}")
+    rows = [json.loads(line) for line in (pathlib.Path(out) / "episodes.jsonl").read_text().splitlines()]
+    return wall_s, {r["seed"]: r for r in rows}
 
 
 class LocalCluster:
