@@ -52,16 +52,24 @@ def parse_config(text):
     taking the most likely one); so do `ensemble_chunks=K` and `ensemble_decay=M` (temporal
     ensembling of the last K chunks). `;oracle_gripper=1`: the model drives the arms and a
     shadow expert the grippers. `NAME=lerobot:DIR`: a trained LeRobot policy (DIR its
-    `pretrained_model`) proposes through `lerobot_policy.py` and dgvd executes."""
+    `pretrained_model`) proposes through `lerobot_policy.py` and dgvd executes;
+    `NAME=lerobot:DIR;execute_steps=K` infers every K periods instead of its `n_action_steps`."""
     if text in ("expert", "expert-via-dgvd"):
         return dict(name="expert-via-dgvd", driver="expert", model=None, settings={})
     name, _, rest = text.partition("=")
     if rest.startswith("lerobot:"):
-        path = pathlib.Path(rest.removeprefix("lerobot:"))
+        directory, *pairs = rest.removeprefix("lerobot:").split(";")
+        path = pathlib.Path(directory)
         path = path if path.is_absolute() else ROOT / path
         if not (path / "config.json").is_file():
             raise SystemExit(f"--config {text!r}: {path} is not a LeRobot pretrained_model directory (no config.json)")
-        return dict(name=name, driver="dgvd", model=None, lerobot=str(path), settings={})
+        runner = {}
+        for pair in pairs:
+            k, _, v = pair.partition("=")
+            if k != "execute_steps" or not v.isdigit() or int(v) < 1:
+                raise SystemExit(f"--config {text!r}: setting {pair!r}: allowed execute_steps=K (K ≥ 1)")
+            runner[k] = int(v)
+        return dict(name=name, driver="dgvd", model=None, lerobot=str(path), settings={}, runner=runner)
     model, *pairs = rest.split(";")
     if not model:
         raise SystemExit(f"--config {text!r}: expected NAME=MODEL_PATH or expert")
@@ -115,12 +123,14 @@ def start_dgvd(model, namespace, task, layout, settings=None, inputs=None):
     return proc, cfg.name
 
 
-def start_lerobot_policy(policy, namespace, task, layout):
+def start_lerobot_policy(policy, namespace, task, layout, execute_steps=None):
     """`lerobot_policy.py` proposing on `namespace`, in the LeRobot environment
     (`DGV_LEROBOT_PYTHON`, default .venv-lerobot); returns once the policy is loaded."""
     python = os.environ.get("DGV_LEROBOT_PYTHON", str(ROOT / ".venv-lerobot" / "bin" / "python"))
     argv = [python, str(ROOT / "tools" / "python" / "lerobot_policy.py"), "--policy", policy, "--namespace", namespace,
             "--urdf", str(ROOT / "configs" / simenv.robot_urdf(task, layout)), "--dgv", str(DGVD.parent / "dgv")]
+    if execute_steps:
+        argv.append(f"--execute-steps={execute_steps}")
     log = tempfile.NamedTemporaryFile("w", suffix=".log", prefix=f"lerobot_{namespace}_", delete=False)
     proc = subprocess.Popen(linked(argv), stdout=subprocess.DEVNULL, stderr=log)
     said = wait_until_said(proc, log.name, "proposing", timeout_s=120.0)
@@ -138,7 +148,9 @@ class RowDaemon:
     def __init__(self, bridge, config, task, layout, namespace):
         inputs = LEROBOT_INPUTS if config.get("lerobot") else None
         self.dgvd, self.config_file = start_dgvd(config["model"], namespace, task, layout, config["settings"], inputs)
-        self.policy = start_lerobot_policy(config["lerobot"], namespace, task, layout) if config.get("lerobot") else None
+        self.policy = (start_lerobot_policy(config["lerobot"], namespace, task, layout,
+                                            config["runner"].get("execute_steps"))
+                       if config.get("lerobot") else None)
         self.ports = bridge.Ports(namespace, daemon=self.dgvd)
 
     def stop(self):
@@ -212,7 +224,8 @@ def worker(jobs, results, worker_id, common):
         for job in iter(jobs.get, None):
             c = job["config"]
             # One task and layout per run, so one daemon per model (model None: proposals).
-            key_ = (c["model"], c.get("lerobot"), tuple(sorted(c["settings"].items())))
+            key_ = (c["model"], c.get("lerobot"), tuple(sorted(c["settings"].items())),
+                    tuple(sorted(c.get("runner", {}).items())))
             if key_ not in daemons:
                 namespace = f"bench{os.getpid()}_{len(daemons)}"
                 daemons[key_] = RowDaemon(bridge, c, job["task"], job["layout"], namespace)

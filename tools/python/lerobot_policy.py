@@ -99,6 +99,8 @@ def main() -> int:
     p.add_argument("--rate-hz", type=float, default=20.0, help="dgvd's daemon.rate_hz (the step period)")
     p.add_argument("--dgv", type=Path, default=ROOT / "target" / "release" / "dgv")
     p.add_argument("--timeout-s", type=float, default=None)
+    p.add_argument("--execute-steps", type=int, default=None,
+                   help="periods of each chunk executed before the next inference (default: the policy's n_action_steps)")
     args = p.parse_args()
     import torch
     from lerobot.policies.utils import populate_queues
@@ -115,7 +117,9 @@ def main() -> int:
     node = dgv_ipc.node()
     proposals = dgv_ipc.publisher(node, args.namespace, dgv_ipc.ActionProposal)
     period_ns = int(round(1e9 / args.rate_hz))
-    execute = policy.config.n_action_steps
+    execute = args.execute_steps or policy.config.n_action_steps
+    if execute < 1:
+        p.error(f"--execute-steps {execute}: allowed 1 or more")
     if policy.config.type == "diffusion":
         # Propose the whole horizon the model was trained on (from the newest observation on):
         # an inference that takes longer than the executed steps (about 0.25 s here) still

@@ -329,6 +329,7 @@ fn options(out: PathBuf, spec: ModelSpec, epochs: usize, seed: u64) -> TrainOpti
         batch_episodes: 1,
         validation_fraction: 0.5,
         seed,
+        next_step_labels: false,
         include_failures: false,
         loss_weights: LOSS,
         clip_norm: 5.0,

@@ -40,6 +40,11 @@ pub struct Args {
     /// GMM's gripper dimensions.
     #[arg(long)]
     bernoulli_gripper: bool,
+    /// What step k of a chunk label is: `decision` (step k of the expert's decision chunk at
+    /// t, docs/labels.md) or `next-steps` (the first step of the decision at t + k: the path
+    /// the expert went on to follow, as the LeRobot baselines are labelled).
+    #[arg(long, default_value = "decision")]
+    labels: String,
     /// Hidden width D.
     #[arg(long, default_value_t = 32)]
     hidden: usize,
@@ -119,6 +124,11 @@ fn train(args: &Args) -> Result<(), Error> {
             args.lr_schedule
         )
     })?;
+    let next_step_labels = match args.labels.as_str() {
+        "decision" => false,
+        "next-steps" => true,
+        other => return Err(format!("--labels `{other}` is unknown: allowed decision, next-steps").into()),
+    };
     let keep_last_epoch = match args.checkpoint.as_str() {
         "best" => false,
         "last" => true,
@@ -168,6 +178,7 @@ fn train(args: &Args) -> Result<(), Error> {
         validation_fraction: args.validation_fraction,
         seed: args.seed,
         include_failures: args.include_failures,
+        next_step_labels,
         loss_weights: LossWeights {
             refine: args.refine_weight,
             smoothness: args.smoothness_weight,
@@ -176,12 +187,15 @@ fn train(args: &Args) -> Result<(), Error> {
         progress: !args.quiet,
     };
     let t_load = std::time::Instant::now();
-    let episodes = t::load_episodes(
+    let mut episodes = t::load_episodes(
         &options.data,
         &options.config,
         &options.spec,
         options.include_failures,
     )?;
+    if next_step_labels {
+        episodes.iter_mut().for_each(|e| e.label_with_next_steps());
+    }
     let samples: usize = episodes.iter().map(|e| e.len()).sum();
     eprintln!(
         "dgv train: {} episodes, {samples} samples, graphs built in {:.1} s; {spec:?}",

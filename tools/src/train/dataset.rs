@@ -183,6 +183,14 @@ impl Episode {
         Ok(episode)
     }
 
+    /// Labels step `k` of every chunk with the first step of the decision taken `k` periods
+    /// later (the path the expert went on to follow, as LeRobot's ACT and Diffusion Policy
+    /// are labelled) instead of the decision chunk of step `t`: drops the decision chunks, so
+    /// [`label`](Self::label) takes the older recordings' branch.
+    pub fn label_with_next_steps(&mut self) {
+        self.decision_rad.iter_mut().for_each(Vec::clear);
+    }
+
     /// The chunk label of sample `t` (`[horizon × 16]`, see the module docs).
     pub fn label(&self, t: usize, horizon: usize, out: &mut [f32]) {
         if let Some(chunk) = self.decision_rad.get(t).filter(|c| !c.is_empty()) {

@@ -107,6 +107,10 @@ pub struct TrainOptions {
     pub seed: u64,
     /// Also train on failed episodes.
     pub include_failures: bool,
+    /// The episodes' labels are the next steps' decisions
+    /// ([`Episode::label_with_next_steps`]), not each step's decision chunk (recorded in the
+    /// summary).
+    pub next_step_labels: bool,
     /// Objective weights.
     pub loss_weights: LossWeights,
     /// Global gradient-norm clip.
@@ -528,6 +532,7 @@ fn write_outputs(options: &TrainOptions, report: &TrainReport) -> Result<(), Tra
         "learning_rate": options.learning_rate,
         "learning_rate_schedule": format!("{:?}", options.learning_rate_schedule),
         "checkpoint": if options.keep_last_epoch { "last" } else { "best" },
+        "labels": if options.next_step_labels { "next-steps" } else { "decision" },
         "data": options.data.iter().map(|p| p.display().to_string()).collect::<Vec<_>>(),
         "train_episodes": report.train_episodes,
         "validation_episodes": report.validation_episodes,
