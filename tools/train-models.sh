@@ -30,13 +30,19 @@
 # shipped). The other recipes record data/lift as well: since the decision labels, they no
 # longer reproduce the models shipped before them.
 #
+# With --task lift-long: the same inputs trained ten times longer (configs/models/README.md,
+# "The decision-label chain"): MLP-BC round 0 (600 epochs), DGV state only (400) and DGV full
+# without joint velocities (150) on data/lift, a DAgger round with MLP-BC driving (seeds
+# 1000..1049, 2000..2049 → data/lift_dagger_m_{a,b}), MLP-BC round 1 on all of it, into
+# results/lift_long/ (measured, not shipped).
+#
 # With --task lerobot-act-lift or lerobot-dp-lift: the LeRobot baselines (configs/models/README.md,
 # "LeRobot baselines"): data/lift exported as a LeRobot dataset (results/lerobot/lift_ds), then
 # ACT or Diffusion Policy trained on it with lerobot-train on the CPU, sized for 2 cores, into
 # results/lerobot/{act,dp}_lift (`--steps N` overrides the steps; the policy is
 # checkpoints/last/pretrained_model there).
 #
-#   bash tools/train-models.sh [--task lift|lift-state|lift-offset|lift-decision|lerobot-act-lift|lerobot-dp-lift|handover|handover-state|peg-in-hole|transport] [--ablations] [--epochs N] [--steps N]
+#   bash tools/train-models.sh [--task lift|lift-state|lift-offset|lift-decision|lift-long|lerobot-act-lift|lerobot-dp-lift|handover|handover-state|peg-in-hole|transport] [--ablations] [--epochs N] [--steps N]
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 cd "$root"
@@ -191,7 +197,28 @@ if [ "$task" = lift-decision ]; then
     --lr-schedule cosine --batch-episodes 2 --patience 100 --out "$out/round1.safetensors"
   exit 0
 fi
-[ "$task" = lift ] || { echo "--task: lift, lift-state, lift-offset, lift-decision, handover, handover-state, peg-in-hole or transport" >&2; exit 2; }
+if [ "$task" = lift-long ]; then
+  out=results/lift_long
+  mkdir -p "$out"
+  common=(--no-joint-velocity --hand-geometry --bernoulli-gripper --modes 1 --lr-schedule cosine --seed 1)
+  mlp=(--variant mlp-bc --hidden 128 --epochs 600 --patience 600 "${common[@]}")
+  $py tools/python/record_demos.py --task TwoArmLift --episodes 200 --out data/lift
+  target/release/dgv train data/lift "${mlp[@]}" --out "$out/mlp_round0.safetensors"
+  target/release/dgv train data/lift --variant no-stg --epochs 400 --patience 400 "${common[@]}" \
+    --out "$out/dgv_state_round0.safetensors" &
+  target/release/dgv train data/lift --variant full --epochs 150 --patience 150 "${common[@]}" \
+    --out "$out/dgv_full_round0.safetensors" &
+  wait
+  for part in a:1000 b:2000; do
+    $py tools/python/record_demos.py --task TwoArmLift --model "$out/mlp_round0.safetensors" --mix 0.5 --first-seed "${part#*:}" \
+      --episodes 50 --out "data/lift_dagger_m_${part%%:*}" &
+  done
+  wait
+  target/release/dgv train data/lift data/lift_dagger_m_a data/lift_dagger_m_b --include-failures "${mlp[@]}" \
+    --out "$out/mlp_round1.safetensors"
+  exit 0
+fi
+[ "$task" = lift ] || { echo "--task: lift, lift-state, lift-offset, lift-decision, lift-long, handover, handover-state, peg-in-hole or transport" >&2; exit 2; }
 $py tools/python/record_demos.py --task TwoArmLift --episodes 200 --out data/lift
 round0=configs/models/dgv_lift_round0.safetensors
 target/release/dgv train data/lift --epochs "$epochs" --patience 10 --seed 1 --out "$round0"

@@ -67,6 +67,19 @@ class ModelSettingsTest(unittest.TestCase):
             self.assertIn(names, str(refused.exception))
 
 
+class LeRobotRowTest(unittest.TestCase):
+    def test_a_lerobot_rows_execute_steps_reaches_its_runner_and_a_bad_value_is_refused(self):
+        with tempfile.TemporaryDirectory() as policy:
+            (pathlib.Path(policy) / "config.json").write_text("{}")
+            row = benchmark.parse_config(f"act=lerobot:{policy};execute_steps=3")
+            self.assertEqual((row["lerobot"], row["runner"]), (policy, {"execute_steps": 3}))
+            self.assertEqual(benchmark.parse_config(f"act=lerobot:{policy}")["runner"], {})
+            for bad in (";execute_steps=0", ";execute_steps=x", ";temperature=2"):
+                with self.assertRaises(SystemExit) as refused:
+                    benchmark.parse_config(f"act=lerobot:{policy}{bad}")
+                self.assertIn("execute_steps=K", str(refused.exception))
+
+
 class TaskConfigTest(unittest.TestCase):
     def test_the_tools_dgvd_keeps_the_margins_of_the_tasks_config(self):
         """The handover's dgvd keeps configs/handover.toml's inter-arm margin (the one

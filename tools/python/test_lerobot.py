@@ -181,6 +181,27 @@ class LeRobotExportTest(unittest.TestCase):
         check = subprocess.run([str(DGV), "check-recording", str(recording)], capture_output=True, text=True,
                                timeout=300)
         self.assertEqual(check.returncode, 0, check.stderr[-2000:])
+        # `;execute_steps=K` infers every K periods instead of every n_action_steps.
+        run = subprocess.run([sys.executable, str(ROOT / "tools/python/benchmark.py"), "--out", str(tmp / "bench2"),
+                              "--config", f"ACT-test=lerobot:{policy};execute_steps=2", "--task", "TwoArmLift",
+                              "--seeds", "1", "--episodes", "1", "--workers", "1", "--max-steps", "40",
+                              "--record", str(tmp / "rec2")], capture_output=True, text=True, timeout=600)
+        self.assertEqual(run.returncode, 0, run.stderr[-3000:])
+        recording, = (tmp / "rec2").glob("*.mcap")
+        with open(recording, "rb") as f:
+            origins = sorted({dgv_ipc.ActionProposal.from_buffer_copy(m.data).joint_state_sequence
+                              for _, c, m in make_reader(f).iter_messages()
+                              if c.topic.rsplit("/", 1)[-1] == "action_proposal"})
+        gaps = np.diff(origins)
+        self.assertTrue(len(gaps) > 5 and np.median(gaps) == 2 and gaps.min() >= 2, gaps)
+        # The open-loop check reads every frame of the dataset through the policy.
+        evaluated = subprocess.run([str(LEROBOT_PYTHON), str(ROOT / "tools/python/lerobot_eval.py"), "--policy",
+                                    str(policy), "--dataset", str(self.dataset_dir)], capture_output=True, text=True,
+                                   timeout=600)
+        self.assertEqual(evaluated.returncode, 0, evaluated.stderr[-2000:])
+        said = evaluated.stdout.strip()
+        self.assertRegex(said, r": \d+ frames: joint increment R² -?\d+\.\d+, cosine per arm")
+        self.assertIn(f": {len(self.dataset['episode_index'])} frames:", said)
 
 
 if __name__ == "__main__":

@@ -464,3 +464,23 @@ fn a_decision_chunk_labels_its_own_step_and_an_executed_step_labels_the_steps_af
         assert_eq!(label[k * 16 + 15], e.gripper[10][1] as f32);
     }
 }
+
+#[test]
+fn next_step_labels_take_each_later_steps_first_decision_step_instead_of_the_chunk() {
+    let s = spec(8, 2, 4);
+    let mut e = episode(&s);
+    let h = 4;
+    for t in 0..e.len() {
+        e.decision_rad[t] = vec![[0.5 + t as f64; 14], [9.0; 14]];
+        e.step_rad[t] = e.decision_rad[t][0];
+    }
+    let mut label = vec![0.0f32; h * 16];
+    e.label(10, h, &mut label);
+    assert_eq!(label[16], 9.0, "a decision chunk labels its own second period");
+    e.label_with_next_steps();
+    e.label(10, h, &mut label);
+    for k in 0..h {
+        assert_eq!(label[k * 16 + 3], (0.5 + (10 + k) as f64) as f32, "period {k}");
+        assert_eq!(label[k * 16 + 14], e.gripper[10 + k][0] as f32);
+    }
+}
