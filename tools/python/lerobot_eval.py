@@ -16,7 +16,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import dgv_ipc  # noqa: E402
-from lerobot_policy import load_policy  # noqa: E402
+from lerobot_policy import infer_chunk, load_policy, observation_batch  # noqa: E402
 
 
 def agreement(labels, predicted):
@@ -40,7 +40,6 @@ def main() -> int:
     p.add_argument("--policy", type=Path, required=True, help="a trained policy's pretrained_model directory")
     p.add_argument("--dataset", type=Path, required=True, help="a dataset written by `dgv export --lerobot`")
     args = p.parse_args()
-    import torch
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     policy, pre, post = load_policy(args.policy)
@@ -51,12 +50,11 @@ def main() -> int:
         if frame["episode_index"] != episode:
             episode = frame["episode_index"]
             policy.reset()
-        batch = pre({key: frame[key] for key in ("observation.state", "observation.environment_state", "task")})
-        batch = {key: value for key, value in batch.items() if key.startswith("observation.")}
-        with torch.no_grad():
-            chunk = post(policy.predict_action_chunk(batch)).reshape(-1, dgv_ipc.JOINT_COUNT + dgv_ipc.ARM_COUNT)
+        batch = observation_batch(policy, pre, frame["observation.state"], frame["observation.environment_state"],
+                                  frame["task"])
+        chunk = infer_chunk(policy, post, batch)
         labels.append(frame["action"].numpy()[:dgv_ipc.JOINT_COUNT])
-        predicted.append(chunk[0, :dgv_ipc.JOINT_COUNT].numpy())
+        predicted.append(chunk[0, :dgv_ipc.JOINT_COUNT])
     r2, cosines = agreement(labels, predicted)
     print(f"{args.policy}: {len(labels)} frames: joint increment R² {r2:.3f}, "
           f"cosine per arm {cosines[0]:.3f} / {cosines[1]:.3f}")

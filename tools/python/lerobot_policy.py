@@ -54,6 +54,35 @@ def load_policy(path: Path):
     return policy, pre, post
 
 
+def observation_batch(policy, pre, state, environment_state, task):
+    """One observation (`observation.state`, `observation.environment_state` as lists, the
+    instruction) as the policy's pre-processed batch; a Diffusion Policy's window of
+    observations takes it in as well."""
+    import torch
+    from lerobot.policies.utils import populate_queues
+
+    batch = pre({
+        "observation.state": torch.as_tensor(state, dtype=torch.float32),
+        "observation.environment_state": torch.as_tensor(environment_state, dtype=torch.float32),
+        "task": task,
+    })
+    # The pre-processor adds empty transition keys (an `action` among them).
+    batch = {key: value for key, value in batch.items() if key.startswith("observation.")}
+    if hasattr(policy, "_queues"):  # Diffusion Policy: its window of observations
+        policy._queues = populate_queues(policy._queues, batch)
+    return batch
+
+
+def infer_chunk(policy, post, batch):
+    """The chunk the policy infers from `batch` (`observation_batch`), post-processed:
+    `[T × 16]` numpy, per step the 14 joint increments (rad) and the 2 gripper commands."""
+    import torch
+
+    with torch.no_grad():
+        chunk = post(policy.predict_action_chunk(batch))
+    return chunk.reshape(-1, dgv_ipc.JOINT_COUNT + dgv_ipc.ARM_COUNT).numpy()
+
+
 class NewestLine:
     """The newest JSON line of a stream, read by a thread of its own: `get()` waits for a line
     newer than the last one it returned and gives it with the number of lines skipped since
@@ -102,9 +131,8 @@ def main() -> int:
     p.add_argument("--execute-steps", type=int, default=None,
                    help="periods of each chunk executed before the next inference (default: the policy's n_action_steps)")
     args = p.parse_args()
-    import torch
-    from lerobot.policies.utils import populate_queues
-
+    if args.execute_steps is not None and args.execute_steps < 1:
+        p.error(f"--execute-steps {args.execute_steps}: allowed 1 or more")
     policy, pre, post = load_policy(args.policy)
     observe = [str(args.dgv), "--namespace", args.namespace, "observe", f"--objects={object_slots(policy)}"]
     if args.urdf:
@@ -117,9 +145,7 @@ def main() -> int:
     node = dgv_ipc.node()
     proposals = dgv_ipc.publisher(node, args.namespace, dgv_ipc.ActionProposal)
     period_ns = int(round(1e9 / args.rate_hz))
-    execute = args.execute_steps or policy.config.n_action_steps
-    if execute < 1:
-        p.error(f"--execute-steps {execute}: allowed 1 or more")
+    execute = policy.config.n_action_steps if args.execute_steps is None else args.execute_steps
     if policy.config.type == "diffusion":
         # Propose the whole horizon the model was trained on (from the newest observation on):
         # an inference that takes longer than the executed steps (about 0.25 s here) still
@@ -136,21 +162,11 @@ def main() -> int:
             if seen["task_id"] != task_id:
                 task_id, chunk = seen["task_id"], None
                 policy.reset()
-            batch = pre({
-                "observation.state": torch.tensor(seen["state"], dtype=torch.float32),
-                "observation.environment_state": torch.tensor(seen["environment_state"], dtype=torch.float32),
-                "task": seen["task"],
-            })
-            # The pre-processor adds empty transition keys (an `action` among them).
-            batch = {key: value for key, value in batch.items() if key.startswith("observation.")}
-            if hasattr(policy, "_queues"):  # Diffusion Policy: its window of observations
-                policy._queues = populate_queues(policy._queues, batch)
+            batch = observation_batch(policy, pre, seen["state"], seen["environment_state"], seen["task"])
             k = None if chunk is None else seen["joint_state_sequence"] - origin
             if k is None or k >= execute:
                 t0 = time.monotonic()
-                with torch.no_grad():
-                    chunk = post(policy.predict_action_chunk(batch)).reshape(-1, dgv_ipc.JOINT_COUNT + 2)
-                chunk = chunk[:dgv_ipc.MAX_PROPOSAL_STEPS].numpy()
+                chunk = infer_chunk(policy, post, batch)[:dgv_ipc.MAX_PROPOSAL_STEPS]
                 origin, k = seen["joint_state_sequence"], 0
                 inference_ms.append((time.monotonic() - t0) * 1e3)
             sequence += 1
