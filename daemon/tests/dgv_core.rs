@@ -28,6 +28,7 @@ fn spec() -> ModelSpec {
         grasp_offset: false,
         hand_geometry: false,
         bernoulli_gripper: false,
+        readout_layers: 0,
     }
 }
 
@@ -537,6 +538,33 @@ fn a_model_file_without_the_hand_geometry_and_gripper_keys_reads_as_trained_with
     let stripped = without_metadata_entry(&bytes, b"\"dgv.hand_geometry\":\"true\"");
     let e = ModelWeights::from_bytes(&stripped).unwrap_err().to_string();
     assert!(e.starts_with("model tensor `") && e.contains("expected"), "{e}");
+}
+
+#[test]
+fn readout_layers_round_trip_and_a_file_without_the_key_has_none() {
+    let with = ModelSpec {
+        readout_layers: 2,
+        ..spec()
+    };
+    let bytes = ModelWeights::random(with, 3).to_bytes();
+    assert_eq!(ModelWeights::from_bytes(&bytes).unwrap().spec.readout_layers, 2);
+    let plain = ModelWeights::random(spec(), 3).to_bytes();
+    let old = without_metadata_entry(&plain, b"\"dgv.readout_layers\":\"0\"");
+    assert_eq!(ModelWeights::from_bytes(&old).unwrap().spec.readout_layers, 0);
+    // A file that claims none but carries the layers is refused, naming a layer's tensor.
+    let stripped = without_metadata_entry(&bytes, b"\"dgv.readout_layers\":\"2\"");
+    let e = ModelWeights::from_bytes(&stripped).unwrap_err().to_string();
+    assert!(e.starts_with("model tensor `readout.mlp."), "{e}");
+    // Out of range: the key and the allowed range are named.
+    let key = b"\"dgv.readout_layers\":\"2\"";
+    let at = bytes
+        .windows(key.len())
+        .position(|w| w == key)
+        .expect("metadata entry");
+    let mut too_many = bytes.clone();
+    too_many[at + key.len() - 2] = b'9';
+    let e = ModelWeights::from_bytes(&too_many).unwrap_err().to_string();
+    assert_eq!(e, "model metadata `dgv.readout_layers` = 9 is out of range 0..=4");
 }
 
 /// `bytes` with the metadata entry `key` blanked. The metadata's order in the JSON header is

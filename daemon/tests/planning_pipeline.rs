@@ -33,6 +33,7 @@ fn spec() -> ModelSpec {
         grasp_offset: false,
         hand_geometry: false,
         bernoulli_gripper: false,
+        readout_layers: 0,
     }
 }
 

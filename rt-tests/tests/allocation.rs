@@ -241,6 +241,7 @@ fn assert_inference_allocates_nothing(architecture: dgv_daemon::dgv::model::Arch
         grasp_offset: true,
         hand_geometry: true,
         bernoulli_gripper: true,
+        readout_layers: 2,
     };
     let settings = GraphSettings {
         perturbation_threshold: 0.05,
@@ -305,6 +306,7 @@ fn assert_model_pipeline_allocates_nothing(model_keys: &str) {
         grasp_offset: false,
         hand_geometry: false,
         bernoulli_gripper: false,
+        readout_layers: 0,
     };
     // Each test its own file: they run in parallel.
     let tag = if model_keys.is_empty() {

@@ -94,6 +94,7 @@ fn replaying_a_recorded_episode_twice_gives_byte_identical_increments() {
         grasp_offset: false,
         hand_geometry: false,
         bernoulli_gripper: false,
+        readout_layers: 0,
     };
     let model = dgv_rt_tests::random_model_file(spec, 21, 0.01, "determinism");
     let (first, planned) = replay(&recording, &model);

@@ -36,6 +36,7 @@ fn spec(hidden: usize, modes: usize, horizon: usize) -> ModelSpec {
         grasp_offset: false,
         hand_geometry: false,
         bernoulli_gripper: false,
+        readout_layers: 0,
     }
 }
 
@@ -158,6 +159,15 @@ fn trainer_forward_equals_the_runtime_planner_within_1e_5() {
             },
         ),
         (
+            "full + hand geometry + 2 readout layers",
+            ModelSpec {
+                hand_geometry: true,
+                bernoulli_gripper: true,
+                readout_layers: 2,
+                ..spec(16, 3, 4)
+            },
+        ),
+        (
             "mlp-bc + hand geometry",
             ModelSpec {
                 architecture: Architecture::MlpBc,
@@ -215,6 +225,7 @@ fn every_parameter_receives_a_nonzero_gradient() {
     assert_every_parameter_has_gradient(ModelSpec {
         hand_geometry: true,
         bernoulli_gripper: true,
+        readout_layers: 2,
         ..spec(16, 3, 4)
     });
     assert_every_parameter_has_gradient(ModelSpec {

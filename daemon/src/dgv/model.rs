@@ -89,13 +89,31 @@ pub struct ModelSpec {
     /// (1) where the logit is ≥ 0, else open (0). Off: the GMM's gripper dimensions, clamped
     /// to [0, 1]. Files without the key (`dgv.gripper`) use the GMM's.
     pub bernoulli_gripper: bool,
+    /// ReLU layers of width `decoder_hidden` between the DGV graph readout and the heads
+    /// (`readout.mlp.{i}.{weight,bias}`); 0 feeds the concatenated readout to the heads
+    /// directly. MLP-BC has its own two layers and takes 0. Files without the key
+    /// (`dgv.readout_layers`) have none.
+    pub readout_layers: usize,
 }
 
+/// Most readout layers a model file may declare.
+pub const MAX_READOUT_LAYERS: usize = 4;
+
 impl ModelSpec {
-    /// Readout width: arm-0 joints, arm-1 joints, pooled objects, proprioception, and with
-    /// `hand_geometry` the two grasp nodes and the hand geometry (DGV); the last hidden layer
-    /// (MLP-BC).
+    /// Width of what the heads read: the graph readout ([`Self::graph_readout`]) or, with
+    /// readout layers, the last of them (DGV); the last hidden layer (MLP-BC).
     pub fn readout(&self) -> usize {
+        match self.architecture {
+            Architecture::Dgv if self.readout_layers > 0 => self.decoder_hidden,
+            Architecture::Dgv => self.graph_readout(),
+            Architecture::MlpBc => self.hidden,
+        }
+    }
+
+    /// Width of the DGV graph readout before the readout layers: arm-0 joints, arm-1 joints,
+    /// pooled objects, proprioception, and with `hand_geometry` the two grasp nodes and the
+    /// hand geometry (0 for MLP-BC).
+    pub fn graph_readout(&self) -> usize {
         match self.architecture {
             Architecture::Dgv => {
                 let extra = if self.hand_geometry {
@@ -105,7 +123,7 @@ impl ModelSpec {
                 };
                 3 * self.hidden + PROPRIO_DIMS + extra
             }
-            Architecture::MlpBc => self.hidden,
+            Architecture::MlpBc => 0,
         }
     }
 
@@ -165,6 +183,18 @@ impl ModelSpec {
             }
             t.push(("temporal.lag".into(), vec![self.window, d]));
             t.push(("readout.object_score.weight".into(), vec![1, d]));
+            for i in 0..self.readout_layers {
+                let input = if i == 0 {
+                    self.graph_readout()
+                } else {
+                    self.decoder_hidden
+                };
+                t.push((
+                    format!("readout.mlp.{i}.weight"),
+                    vec![self.decoder_hidden, input],
+                ));
+                t.push((format!("readout.mlp.{i}.bias"), vec![self.decoder_hidden]));
+            }
         }
         let (r, h, a) = (self.readout(), self.decoder_hidden, self.action_len());
         if self.bernoulli_gripper {
@@ -215,6 +245,7 @@ impl ModelSpec {
             "gmm"
         };
         put("gripper", gripper.to_string());
+        put("readout_layers", self.readout_layers.to_string());
         m
     }
 
@@ -294,6 +325,11 @@ impl ModelSpec {
                         problem: format!("= `{other}` is unknown: allowed gmm, bernoulli"),
                     })
                 }
+            },
+            readout_layers: match (m.get("dgv.readout_layers"), architecture) {
+                (None, _) => 0,
+                (Some(_), Architecture::Dgv) => number("readout_layers", 0, MAX_READOUT_LAYERS)?,
+                (Some(_), Architecture::MlpBc) => number("readout_layers", 0, 0)?,
             },
         })
     }

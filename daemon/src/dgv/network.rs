@@ -101,6 +101,8 @@ struct GraphParams {
     value: Dense,
     output: Dense,
     object_score: Vec<f32>,
+    /// ReLU layers between the graph readout and the heads (`readout.mlp.{i}`).
+    readout_layers: Vec<Dense>,
 }
 
 /// What computes the readout.
@@ -163,6 +165,9 @@ impl Params {
                 value: dense("temporal.value", false),
                 output: dense("temporal.output", false),
                 object_score: t("readout.object_score.weight"),
+                readout_layers: (0..w.spec.readout_layers)
+                    .map(|i| dense(&format!("readout.mlp.{i}"), true))
+                    .collect(),
             })),
         };
         Self {
@@ -203,6 +208,10 @@ pub struct DgvNetwork {
     attended: Vec<f32>,
     lag_scores: Vec<f32>,
     lag_slots: Vec<(usize, usize, usize)>,
+    /// The graph readout before the readout layers (DGV).
+    graph_readout: Vec<f32>,
+    /// Between two readout layers (`[decoder_hidden]`).
+    readout_scratch: Vec<f32>,
     readout: Vec<f32>,
     hidden: Vec<f32>,
     /// The mode logits, then the chosen mode's means (`[M + H·16]`).
@@ -262,6 +271,8 @@ impl DgvNetwork {
             attended: vec![0.0; n * d],
             lag_scores: vec![0.0; window],
             lag_slots: vec![(0, 0, 0); window],
+            graph_readout: vec![0.0; spec.graph_readout()],
+            readout_scratch: vec![0.0; spec.decoder_hidden],
             readout: vec![0.0; spec.readout()],
             hidden: vec![0.0; spec.decoder_hidden],
             decoded: vec![0.0; spec.modes + a],
@@ -495,13 +506,13 @@ impl DgvNetwork {
             Body::Graph(g) => {
                 // Readout: mean of each arm's joint nodes, attention-pooled objects,
                 // proprioception.
-                self.readout.fill(0.0);
+                let out = &mut self.graph_readout;
+                out.fill(0.0);
                 for arm in 0..2 {
                     for j in 0..JOINT_NODES_PER_ARM {
                         let node = arm * JOINT_NODES_PER_ARM + j;
                         for c in 0..d {
-                            self.readout[arm * d + c] +=
-                                self.attended[node * d + c] / JOINT_NODES_PER_ARM as f32;
+                            out[arm * d + c] += self.attended[node * d + c] / JOINT_NODES_PER_ARM as f32;
                         }
                     }
                 }
@@ -514,26 +525,31 @@ impl DgvNetwork {
                     softmax(&mut self.gat_scores[..objects]);
                     for o in 0..objects {
                         for c in 0..d {
-                            self.readout[2 * d + c] +=
-                                self.gat_scores[o] * self.attended[(JOINT_NODES + o) * d + c];
+                            out[2 * d + c] += self.gat_scores[o] * self.attended[(JOINT_NODES + o) * d + c];
                         }
                     }
                 }
-                self.readout[3 * d..3 * d + PROPRIO_DIMS].copy_from_slice(proprio);
+                out[3 * d..3 * d + PROPRIO_DIMS].copy_from_slice(proprio);
                 if self.spec.hand_geometry {
                     // Each arm's grasp node in its own slot, then the hands' geometry.
                     let from = 3 * d + PROPRIO_DIMS;
                     for arm in 0..2 {
                         let node = arm * JOINT_NODES_PER_ARM + JOINT_NODES_PER_ARM - 1;
-                        self.readout[from + arm * d..from + (arm + 1) * d].copy_from_slice(rows(
+                        out[from + arm * d..from + (arm + 1) * d].copy_from_slice(rows(
                             &self.attended,
                             d,
                             node,
                             1,
                         ));
                     }
-                    self.readout[from + 2 * d..].copy_from_slice(&newest.hand_geometry);
+                    out[from + 2 * d..].copy_from_slice(&newest.hand_geometry);
                 }
+                readout_layers(
+                    &g.readout_layers,
+                    &self.graph_readout,
+                    &mut self.readout_scratch,
+                    &mut self.readout,
+                );
             }
             Body::Mlp(input, hidden) => {
                 let x = &mut self.normalized[..self.spec.mlp_input()];
@@ -657,6 +673,22 @@ pub fn mlp_input(
 }
 
 /// `y = W₂ · ReLU(W₁ · x + b₁) + b₂` for one input vector.
+/// `y` = the ReLU layers `layers` applied to `x` in turn (`y` = `x` without layers); `scratch`
+/// holds each layer's input after the first.
+fn readout_layers(layers: &[Dense], x: &[f32], scratch: &mut [f32], y: &mut [f32]) {
+    let Some((first, rest)) = layers.split_first() else {
+        y.copy_from_slice(x);
+        return;
+    };
+    first.apply(x, 1, y);
+    relu(y);
+    for layer in rest {
+        scratch.copy_from_slice(y);
+        layer.apply(scratch, 1, y);
+        relu(y);
+    }
+}
+
 fn two_layer_mlp(x: &[f32], first: &Dense, second: &Dense, hidden: &mut [f32], y: &mut [f32]) {
     first.apply(x, 1, hidden);
     relu(hidden);

@@ -71,6 +71,7 @@ fn measure(window: usize, objects: usize, ticks: usize, hidden: usize, increment
         grasp_offset: false,
         hand_geometry: false,
         bernoulli_gripper: false,
+        readout_layers: 0,
     };
     let settings = GraphSettings {
         perturbation_threshold: 0.05,

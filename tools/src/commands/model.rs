@@ -124,6 +124,7 @@ fn model(action: ModelAction) -> Result<(), Error> {
                 grasp_offset: false,
                 hand_geometry: false,
                 bernoulli_gripper: false,
+                readout_layers: 0,
             };
             let mut w = ModelWeights::random(spec, seed);
             w.get_mut("norm.action.std").fill(action_std);

@@ -60,6 +60,10 @@ pub struct Args {
     /// Hidden width of the decoder and refinement MLPs.
     #[arg(long, default_value_t = 128)]
     decoder_hidden: usize,
+    /// ReLU layers of width `--decoder-hidden` between the DGV graph readout and the heads
+    /// (the model's metadata `dgv.readout_layers`; 0 for MLP-BC, which has its own two).
+    #[arg(long, default_value_t = 0)]
+    readout_layers: usize,
     /// Most epochs.
     #[arg(long, default_value_t = 60)]
     epochs: usize,
@@ -106,7 +110,7 @@ pub fn exec(args: &Args) -> Result<(), Error> {
 }
 
 fn train(args: &Args) -> Result<(), Error> {
-    use dgv_daemon::dgv::model::{Architecture, ModelSpec};
+    use dgv_daemon::dgv::model::{Architecture, ModelSpec, MAX_READOUT_LAYERS};
     use dgv_tools::train::{self as t, net::LossWeights, TrainOptions, Variant};
     let config = match &args.config {
         Some(path) => Config::from_file(path)?,
@@ -143,6 +147,7 @@ fn train(args: &Args) -> Result<(), Error> {
         ("--epochs", args.epochs, 1, 100_000),
         ("--patience", args.patience, 1, 100_000),
         ("--batch-episodes", args.batch_episodes, 1, 100_000),
+        ("--readout-layers", args.readout_layers, 0, MAX_READOUT_LAYERS),
     ] {
         if !(lo..=hi).contains(&value) {
             return Err(format!("{name} = {value} is out of range: allowed {lo}..={hi}").into());
@@ -163,7 +168,15 @@ fn train(args: &Args) -> Result<(), Error> {
         grasp_offset: args.grasp_offset,
         hand_geometry: args.hand_geometry,
         bernoulli_gripper: args.bernoulli_gripper,
+        readout_layers: args.readout_layers,
     });
+    if spec.architecture == Architecture::MlpBc && spec.readout_layers > 0 {
+        return Err(format!(
+            "--readout-layers = {} is out of range for --variant mlp-bc: allowed 0 (MLP-BC has its own two layers)",
+            spec.readout_layers
+        )
+        .into());
+    }
     let options = TrainOptions {
         data: args.data.clone(),
         out: args.out.clone(),

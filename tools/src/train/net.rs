@@ -580,14 +580,24 @@ impl TrainNet {
         } else {
             zeros(s)?
         };
-        if !spec.hand_geometry {
-            return Tensor::cat(&[&arms, &pooled, &b.proprio], 1);
+        let mut readout = if spec.hand_geometry {
+            // Each arm's grasp node in its own slot, then the hands' geometry.
+            let grasp = joints
+                .narrow(2, JOINT_NODES_PER_ARM - 1, 1)?
+                .reshape((s, 2 * d))?;
+            Tensor::cat(&[&arms, &pooled, &b.proprio, &grasp, &b.hand_geometry], 1)?
+        } else {
+            Tensor::cat(&[&arms, &pooled, &b.proprio], 1)?
+        };
+        for i in 0..spec.readout_layers {
+            readout = linear(
+                &readout,
+                self.p(&format!("readout.mlp.{i}.weight")),
+                Some(self.p(&format!("readout.mlp.{i}.bias"))),
+            )?
+            .relu()?;
         }
-        // Each arm's grasp node in its own slot, then the hands' geometry.
-        let grasp = joints
-            .narrow(2, JOINT_NODES_PER_ARM - 1, 1)?
-            .reshape((s, 2 * d))?;
-        Tensor::cat(&[&arms, &pooled, &b.proprio, &grasp, &b.hand_geometry], 1)
+        Ok(readout)
     }
 
     /// GMM decoder and refinement of the most likely mode.
