@@ -172,6 +172,7 @@ def joint_state_message(env, sequence, commanded=None):
     return msg
 
 
+# Diagnostics.safety_interventions_total's order (`codes.safety_reason` in `dgv schema --json`).
 SAFETY_REASONS = ("position_limit", "velocity_limit", "acceleration_limit", "jerk_limit", "self_collision",
                   "inter_arm_collision", "object_collision", "non_finite_output")
 

@@ -1,5 +1,6 @@
 """The Python mirror has exactly the Rust layout: sizes, alignment, field names, offsets,
-element types and array shapes, compared with `dgv schema --json`.
+element types and array shapes, and the same constants (limits, QoS, codes, flags, dgvd's
+gripper width and joint-limit margin), compared with `dgv schema --json`.
 
     python3 -m unittest discover -s tools/python -p 'test_*.py'
 """
@@ -53,6 +54,36 @@ class MirrorLayoutTest(unittest.TestCase):
                     self.assertEqual(shape, f["shape"], name)
                     expected = ELEMENTS.get(f["element"]) or mirrors[f["element"]]
                     self.assertIs(element, expected, name)
+
+    def test_every_mirrored_constant_equals_the_schemas(self):
+        c = self.schema["constants"]
+        for group in ("limits", "qos"):
+            for name, value in c[group].items():
+                with self.subTest(constant=name):
+                    self.assertEqual(getattr(dgv_ipc, name), value)
+        codes = c["codes"]
+        self.assertEqual(dgv_ipc.PLANNER_STATUS, {v: k for k, v in codes["planner_status"].items()})
+        self.assertEqual(dgv_ipc.STATUS_REASON, {v: k for k, v in codes["status_reason"].items()})
+        self.assertEqual(dgv_ipc.AFFORDANCES, sorted(codes["affordance"], key=codes["affordance"].get))
+        self.assertEqual(
+            (dgv_ipc.TASK_START, dgv_ipc.TASK_STOP, dgv_ipc.TASK_HOLD, dgv_ipc.TASK_RESET),
+            tuple(codes["task_command"][k] for k in ("start", "stop", "hold", "reset")),
+        )
+        self.assertEqual((dgv_ipc.ARM_LEFT, dgv_ipc.ARM_RIGHT, dgv_ipc.ARM_BOTH),
+                         (c["arms"]["left"], c["arms"]["right"], c["arms"]["both"]))
+        self.assertEqual(dgv_ipc.FLAG_PLAN_FROM_MEASURED, c["input_flags"]["plan_from_measured"])
+        self.assertEqual(dgv_ipc.GLOBAL_MANAGEMENT_SEGMENT_BYTES, c["management"]["global_segment_bytes"])
+
+    def test_the_simulation_and_tools_copies_equal_the_schemas(self):
+        import bridge
+        from dgv_sim import env, expert
+
+        c = self.schema["constants"]
+        safety = c["codes"]["safety_reason"]
+        self.assertEqual(list(bridge.SAFETY_REASONS), sorted(safety, key=safety.get))
+        self.assertEqual(env.GRIPPER_OPEN_WIDTH_M, c["dgvd"]["gripper_open_width_m"])
+        self.assertEqual(expert.DGVD_POSITION_MARGIN_RAD, c["dgvd"]["position_margin_rad"])
+        self.assertGreaterEqual(expert.LIMIT_MARGIN_RAD, c["dgvd"]["position_margin_rad"])
 
 
 if __name__ == "__main__":

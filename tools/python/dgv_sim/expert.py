@@ -8,7 +8,12 @@ from . import env as simenv
 
 MAX_JOINT_STEP_RAD = 0.08  # per control step (1.6 rad/s at 20 Hz), inside Panda limits
 DAMPING = 0.05
-LIMIT_MARGIN_RAD = 0.02  # targets stay this far inside the joint range (dgvd clamps at it)
+# dgvd's safety filter keeps every commanded joint this far inside its URDF range
+# (`position_margin_rad` in `dgv schema --json`; test_layout.py checks this copy).
+DGVD_POSITION_MARGIN_RAD = 0.01
+# The experts' targets stay a further 0.01 rad inside dgvd's margin, so that tracking error
+# around a target never makes the safety filter clamp the expert's own plan.
+LIMIT_MARGIN_RAD = DGVD_POSITION_MARGIN_RAD + 0.01
 
 
 def inside_joint_limits(env, q_target):
