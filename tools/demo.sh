@@ -23,17 +23,17 @@ printf '[daemon]\nnamespace = "%s"\n' "$namespace" > "$config"
 if [ -f "$model" ]; then
   # The ablation switches come from the model file itself.
   printf '[model]\npath = "%s"\n' "$model" >> "$config"
-  driver=dgvd
+  planner=dgvd
 else
   echo "demo: no trained model in configs/models/: the scripted expert proposes, dgvd executes"
   printf '[planner]\nsource = "proposal"\n' >> "$config"
-  driver=expert
+  planner=expert
 fi
 DGV_CONFIG_DIR="$root/configs" target/release/dgvd --config "$config" &
 dgvd_pid=$!
 sleep 0.5
 log=$(mktemp)
-if ! (cd tools/python && "$root/.venv/bin/python" bridge.py --driver "$driver" --namespace "$namespace" \
+if ! (cd tools/python && "$root/.venv/bin/python" bridge.py --planner "$planner" --namespace "$namespace" \
   --task TwoArmLift --layout opposed --perturb --seed "$seed" --summary 2>"$log"); then
   echo "demo: the bridge failed:" >&2
   tail -20 "$log" >&2

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Task-success benchmark in robosuite with dgvd in the loop (real process, real shared memory).
 
-Each configuration (driver + model) runs `--seeds` seed groups × `--episodes` episodes on a
+Each configuration (planner + model) runs `--seeds` seed groups × `--episodes` episodes on a
 task; success is robosuite's `_check_success()`. Episodes run in `--workers` parallel worker
 processes, each with its own dgvd (own namespace) per model. Every finished episode is appended
 to `<out>/episodes.jsonl`, so an interrupted run resumes where it stopped. At the end (or with
@@ -55,7 +55,7 @@ def parse_config(text):
     `pretrained_model`) proposes through `lerobot_policy.py` and dgvd executes;
     `NAME=lerobot:DIR;execute_steps=K` infers every K periods instead of its `n_action_steps`."""
     if text in ("expert", "expert-via-dgvd"):
-        return dict(name="expert-via-dgvd", driver="expert", model=None, settings={})
+        return dict(name="expert-via-dgvd", planner="expert", model=None, settings={})
     name, _, rest = text.partition("=")
     if rest.startswith("lerobot:"):
         directory, *pairs = rest.removeprefix("lerobot:").split(";")
@@ -69,7 +69,7 @@ def parse_config(text):
             if k != "execute_steps" or not v.isdigit() or int(v) < 1:
                 raise SystemExit(f"--config {text!r}: setting {pair!r}: allowed execute_steps=K (K ≥ 1)")
             runner[k] = int(v)
-        return dict(name=name, driver="dgvd", model=None, lerobot=str(path), settings={}, runner=runner)
+        return dict(name=name, planner="dgvd", model=None, lerobot=str(path), settings={}, runner=runner)
     model, *pairs = rest.split(";")
     if not model:
         raise SystemExit(f"--config {text!r}: expected NAME=MODEL_PATH or expert")
@@ -87,7 +87,7 @@ def parse_config(text):
         path = ROOT / path
     if not path.exists():
         raise SystemExit(f"--config {text!r}: model file {path} does not exist")
-    return dict(name=name, driver="dgvd", model=str(path), settings=settings, bridge=bridge_settings)
+    return dict(name=name, planner="dgvd", model=str(path), settings=settings, bridge=bridge_settings)
 
 
 def key(r):
@@ -167,7 +167,7 @@ def run_job(bridge, job, common, daemon, record_dir):
     `common["foxglove"]`) when given: the episode's row and the files it wrote."""
     c = job["config"]
     oracle_gripper = bool(c.get("bridge", {}).get("oracle_gripper", 0))
-    args = bridge.episode_args(job["task"], job["layout"], c["driver"], perturb=job["perturb"],
+    args = bridge.episode_args(job["task"], job["layout"], c["planner"], perturb=job["perturb"],
                                obstacle=job["obstacle"], max_steps=common["max_steps"], noise_m=common["noise_m"],
                                label_with_expert=oracle_gripper, oracle_gripper=oracle_gripper)
     p = daemon.ports

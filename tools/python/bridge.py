@@ -3,13 +3,13 @@
 the point the simulated driver commands) and the perception emulator's PerceptionPriors over
 iceoryx2, takes the ActionIncrements dgvd computed from that very joint state (matched by
 sequence number) and executes them with the simulated arm driver (dgv_sim.driver: the 1 kHz
-trajectory tracked at every physics substep with computed torque). `--driver expert` lets the
+trajectory tracked at every physics substep with computed torque). `--planner expert` lets the
 scripted expert plan instead: it publishes each step's ΔΠ chunk as an ActionProposal, and dgvd
 (started with `planner.source = "proposal"`) executes it through the same safety filter and
 ruckig as its own model's output — the demonstrations are what dgvd executed.
 
-    .venv/bin/python tools/python/bridge.py --driver dgvd --episodes 1 --perturb
-    .venv/bin/python tools/python/bridge.py --driver expert --episodes 5 --json results.jsonl
+    .venv/bin/python tools/python/bridge.py --planner dgvd --episodes 1 --perturb
+    .venv/bin/python tools/python/bridge.py --planner expert --episodes 5 --json results.jsonl
 
 Success is robosuite's own `_check_success()`. Missed or late increments are counted (the
 driver then goes on through the last message, which ends in a brake), never hidden; the
@@ -177,12 +177,12 @@ SAFETY_REASONS = ("position_limit", "velocity_limit", "acceleration_limit", "jer
                   "inter_arm_collision", "object_collision", "non_finite_output")
 
 
-def episode_args(task, layout, driver, perturb=False, obstacle=False, max_steps=None, noise_m=0.005,
+def episode_args(task, layout, planner, perturb=False, obstacle=False, max_steps=None, noise_m=0.005,
                  label_with_expert=False, mix=0.0, increment_timeout_s=0.5, trace=False, dart_noise_rad=0.0,
                  dart_tau_steps=4.0, oracle_gripper=False):
     """The settings `run_episode` reads (what this script's command line gives it), for tools
     that run episodes in their own process (benchmark.py, record_demos.py)."""
-    return types.SimpleNamespace(task=task, layout=layout, driver=driver, perturb=perturb, obstacle=obstacle,
+    return types.SimpleNamespace(task=task, layout=layout, planner=planner, perturb=perturb, obstacle=obstacle,
                                  max_steps=max_steps or simenv.DEFAULT_MAX_STEPS[task], noise_m=noise_m,
                                  label_with_expert=label_with_expert, mix=mix, increment_timeout_s=increment_timeout_s,
                                  trace=trace, dart_noise_rad=dart_noise_rad, dart_tau_steps=dart_tau_steps,
@@ -199,7 +199,7 @@ def run_episode(args, ports, episode, seed):
     # Its own generator: episodes without the obstacle draw what they drew before it existed.
     obstacle = ObstacleEvents(env, args.task, np.random.default_rng([seed, 1])) if with_obstacle else None
     perception = PerceptionEmulator(env, args.task, PerceptionSettings(position_noise_m=args.noise_m), seed=seed)
-    expert = EXPERTS[args.task](env) if args.driver == "expert" else None
+    expert = EXPERTS[args.task](env) if args.planner == "expert" else None
     # DAgger labelling: a shadow expert follows the states dgvd drives the arms into; its ΔΠ
     # step is what gets published as the applied action (the training label). With `mix` > 0
     # its chunk is executed instead on that fraction of the steps (β-mixture).
@@ -219,7 +219,7 @@ def run_episode(args, ports, episode, seed):
         ports.drain_diagnostics()
         safety_before = (ports.last_diagnostics or {}).get("safety", [0] * 8)
         brakes_before = (ports.last_diagnostics or {}).get("brakes_replaced", 0)
-    stats = dict(episode=episode, seed=seed, task=args.task, layout=args.layout, driver=args.driver, success=False,
+    stats = dict(episode=episode, seed=seed, task=args.task, layout=args.layout, planner=args.planner, success=False,
                  steps=0, perturbation_m=None, missed_increments=0, statuses={}, step_ms=[], planned_from_measured=0)
     if obstacle is not None:
         stats["obstacle"] = dict(appear_step=obstacle.appear_step, vanish_step=obstacle.vanish_step, events={})
@@ -369,7 +369,8 @@ def summary(r):
 
 def main():
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--driver", choices=["dgvd", "expert"], default="dgvd")
+    p.add_argument("--planner", choices=["dgvd", "expert"], default="dgvd",
+                   help="who plans: dgvd (its model) or the scripted expert (its proposals, executed by dgvd)")
     p.add_argument("--task", choices=simenv.TASKS, default="TwoArmLift")
     p.add_argument("--layout", choices=simenv.LAYOUTS, default="opposed")
     p.add_argument("--episodes", type=int, default=1)
@@ -391,8 +392,8 @@ def main():
     p.add_argument("--summary", action="store_true", help="print a readable summary per episode instead of JSON")
     args = p.parse_args()
     args.max_steps = args.max_steps or simenv.DEFAULT_MAX_STEPS[args.task]
-    if args.driver == "dgvd" and args.no_ipc:
-        p.error("--driver dgvd needs shared memory")
+    if args.planner == "dgvd" and args.no_ipc:
+        p.error("--planner dgvd needs shared memory")
     ports = None if args.no_ipc else Ports(args.namespace)
     results = []
     for e in range(args.episodes):
@@ -403,7 +404,7 @@ def main():
             with open(args.json, "a") as f:
                 f.write(json.dumps(r) + "\n")
     wins = sum(r["success"] for r in results)
-    print(f"{args.driver} on {args.task}/{args.layout}: {wins}/{len(results)} successful", file=sys.stderr)
+    print(f"{args.planner} on {args.task}/{args.layout}: {wins}/{len(results)} successful", file=sys.stderr)
     return 0
 
 

@@ -147,13 +147,13 @@ def record_episode(args, seed, ports, out, bridge):
     """Records episode `seed` on `ports`' namespace into `out` (episode_<seed>.mcap, and
     trace_<seed>.json with --trace); its result, or None when the bridge failed. Raises
     `bridge.DaemonLost` (nothing kept) when dgvd exits during the episode."""
-    driver = "dagger" if args.model else ("expert+dart" if args.dart_noise_rad > 0.0 else "expert")
+    planner = "dagger" if args.model else ("expert+dart" if args.dart_noise_rad > 0.0 else "expert")
     path = out / f"episode_{seed:05d}.mcap"
     outcome = out / f".episode_{seed:05d}.json"
     partial = out / f".episode_{seed:05d}.mcap.partial"
     recorder = subprocess.Popen(linked([str(DGV), "-n", ports.namespace, "record", "--out", str(partial), "--meta-file",
                                         str(outcome), "--meta", f"task={args.task}", "--meta", f"layout={args.layout}",
-                                        "--meta", f"driver={driver}"]),
+                                        "--meta", f"planner={planner}"]),
                                 stderr=subprocess.DEVNULL)
     time.sleep(0.3)
     episode = bridge.episode_args(args.task, args.layout, "dgvd" if args.model else "expert",

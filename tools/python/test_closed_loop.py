@@ -39,7 +39,7 @@ class ClosedLoopTest(unittest.TestCase):
             )
             dgvd = subprocess.Popen([str(BIN / "dgvd"), "--config", str(config)], stderr=subprocess.PIPE, text=True)
             try:
-                out, episodes = bridge("--driver", "dgvd", "--namespace", namespace, "--max-steps", "20", "--task", task,
+                out, episodes = bridge("--planner", "dgvd", "--namespace", namespace, "--max-steps", "20", "--task", task,
                                        *bridge_args)
             finally:
                 dgvd.send_signal(signal.SIGTERM)
@@ -66,7 +66,7 @@ class ClosedLoopTest(unittest.TestCase):
         self.closed_loop("TwoArmTransport")
 
     def test_the_scripted_expert_lifts_the_pot_after_a_perturbation(self):
-        out, episodes = bridge("--driver", "expert", "--no-ipc", "--perturb", "--seed", "3")
+        out, episodes = bridge("--planner", "expert", "--no-ipc", "--perturb", "--seed", "3")
         self.assertEqual(out.returncode, 0, out.stderr[-2000:])
         (episode,) = episodes
         self.assertIsNotNone(episode["perturbation_m"])

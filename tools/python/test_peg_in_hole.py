@@ -87,7 +87,7 @@ class PegInHoleTest(unittest.TestCase):
 
     def test_a_perturbed_episode_is_refused_naming_the_task(self):
         args = types.SimpleNamespace(task="TwoArmPegInHole", layout="opposed", max_steps=5, noise_m=0.0,
-                                     perturb=True, driver="expert", increment_timeout_s=0.1)
+                                     perturb=True, planner="expert", increment_timeout_s=0.1)
         with self.assertRaisesRegex(ValueError, "TwoArmPegInHole"):
             bridge.run_episode(args, None, 0, 1)
 
