@@ -12,7 +12,7 @@ pub mod hold;
 pub mod inputs;
 pub mod invariants;
 pub mod kinematics;
-pub mod master_lock;
+pub mod namespace_lock;
 pub mod pipeline;
 pub mod robot;
 pub mod robot_description;

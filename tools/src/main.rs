@@ -11,6 +11,7 @@
 //! ```
 
 mod commands;
+mod describe;
 mod json;
 
 use std::process::ExitCode;

@@ -5,7 +5,7 @@ use std::process::ExitCode;
 
 use clap::Parser;
 use dgv_daemon::config::Config;
-use dgv_daemon::master_lock::MasterLock;
+use dgv_daemon::namespace_lock::NamespaceLock;
 use dgv_daemon::rt_pool::RtPoolAllocator;
 use dgv_daemon::runtime::{termination_flag, Daemon};
 use dgv_ipc::access::{Access, WithService};
@@ -71,10 +71,10 @@ fn main() -> ExitCode {
     }
     // One planner per namespace: held until dgvd exits, dropped by the kernel if it dies.
     let lock = match &access {
-        Access::Owner => MasterLock::acquire(&config.daemon.namespace),
-        Access::Group(dir) => MasterLock::acquire_in(dir, &config.daemon.namespace),
+        Access::Owner => NamespaceLock::acquire(&config.daemon.namespace),
+        Access::Group(dir) => NamespaceLock::acquire_in(dir, &config.daemon.namespace),
     };
-    let _master = match lock {
+    let _namespace_lock = match lock {
         Ok(lock) => lock,
         Err(e) => {
             eprintln!("dgvd: {e}");

@@ -4,7 +4,6 @@
 pub mod check_config;
 pub mod check_recording;
 pub mod cycle_report;
-pub mod describe;
 pub mod echo;
 pub mod export;
 pub mod foxglove;

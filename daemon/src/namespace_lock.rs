@@ -9,11 +9,11 @@
 //!
 //! ```
 //! let ns = format!("doc-lock-{}", std::process::id());
-//! let first = dgv_daemon::master_lock::MasterLock::acquire(&ns).unwrap();
-//! let second = dgv_daemon::master_lock::MasterLock::acquire(&ns).unwrap_err();
+//! let first = dgv_daemon::namespace_lock::NamespaceLock::acquire(&ns).unwrap();
+//! let second = dgv_daemon::namespace_lock::NamespaceLock::acquire(&ns).unwrap_err();
 //! assert!(second.to_string().contains(&format!("pid {}", std::process::id())));
 //! drop(first);
-//! assert!(dgv_daemon::master_lock::MasterLock::acquire(&ns).is_ok());
+//! assert!(dgv_daemon::namespace_lock::NamespaceLock::acquire(&ns).is_ok());
 //! ```
 
 use std::fmt;
@@ -23,14 +23,14 @@ use std::path::PathBuf;
 
 /// The lock of one namespace, held until dropped.
 #[derive(Debug)]
-pub struct MasterLock {
+pub struct NamespaceLock {
     _file: File,
     path: PathBuf,
 }
 
 /// Why a dgvd may not plan on a namespace.
 #[derive(Debug)]
-pub enum MasterLockError {
+pub enum NamespaceLockError {
     /// Another live process holds the namespace.
     Held {
         /// The namespace.
@@ -49,10 +49,10 @@ pub enum MasterLockError {
     },
 }
 
-impl fmt::Display for MasterLockError {
+impl fmt::Display for NamespaceLockError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
-            MasterLockError::Held {
+            NamespaceLockError::Held {
                 namespace,
                 path,
                 holder_pid,
@@ -69,7 +69,7 @@ impl fmt::Display for MasterLockError {
                     path.display()
                 )
             }
-            MasterLockError::Io { path, error } => {
+            NamespaceLockError::Io { path, error } => {
                 write!(
                     f,
                     "cannot lock {} (one planner per namespace): {error}",
@@ -80,7 +80,7 @@ impl fmt::Display for MasterLockError {
     }
 }
 
-impl std::error::Error for MasterLockError {}
+impl std::error::Error for NamespaceLockError {}
 
 /// The lock file of `namespace` (its `/` written as `%`) for the owner access model.
 pub fn lock_path(namespace: &str) -> PathBuf {
@@ -93,19 +93,19 @@ pub fn lock_path_in(dir: &std::path::Path, namespace: &str) -> PathBuf {
     dir.join(format!("dgvd-{}.lock", namespace.replace('/', "%")))
 }
 
-impl MasterLock {
+impl NamespaceLock {
     /// Takes the namespace, or says who has it.
-    pub fn acquire(namespace: &str) -> Result<Self, MasterLockError> {
+    pub fn acquire(namespace: &str) -> Result<Self, NamespaceLockError> {
         Self::acquire_at(lock_path(namespace), namespace)
     }
 
     /// Takes the namespace with the lock file in `dir`, or says who has it.
-    pub fn acquire_in(dir: &std::path::Path, namespace: &str) -> Result<Self, MasterLockError> {
+    pub fn acquire_in(dir: &std::path::Path, namespace: &str) -> Result<Self, NamespaceLockError> {
         Self::acquire_at(lock_path_in(dir, namespace), namespace)
     }
 
-    fn acquire_at(path: PathBuf, namespace: &str) -> Result<Self, MasterLockError> {
-        let io = |error| MasterLockError::Io {
+    fn acquire_at(path: PathBuf, namespace: &str) -> Result<Self, NamespaceLockError> {
+        let io = |error| NamespaceLockError::Io {
             path: path.clone(),
             error,
         };
@@ -124,7 +124,7 @@ impl MasterLock {
             Err(std::fs::TryLockError::WouldBlock) => {
                 let mut text = String::new();
                 let _ = file.read_to_string(&mut text);
-                return Err(MasterLockError::Held {
+                return Err(NamespaceLockError::Held {
                     namespace: namespace.to_owned(),
                     path,
                     holder_pid: text.trim().parse().ok(),
