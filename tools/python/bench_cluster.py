@@ -11,8 +11,7 @@ import pathlib
 import sys
 import tempfile
 
-sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
-from dgv_sim.local_cluster import LocalCluster, expert_lift_rows  # noqa: E402
+from dgv_sim.local_cluster import LocalCluster, expert_lift_rows
 
 
 def main():

@@ -17,8 +17,6 @@ Episode seeds are 100000 + 1000·group + index: never the demonstration seeds (0
 """
 import argparse
 import json
-
-import numpy as np
 import multiprocessing as mp
 import os
 import pathlib
@@ -28,14 +26,15 @@ import sys
 import tempfile
 import time
 
+import numpy as np
+
+from dgv_sim import env as simenv  # numpy only; robosuite loads in the workers
+from dgv_sim.daemon_config import dgvd_config
+from dgv_sim.lifetime import die_with_parent, linked, wait_until_said
+
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 # DGV_BIN_DIR: run dgvd and dgv from a copy (a long run is then not disturbed by a rebuild).
 DGVD = pathlib.Path(os.environ.get("DGV_BIN_DIR", ROOT / "target" / "release")) / "dgvd"
-sys.path.insert(0, str(ROOT / "tools" / "python"))
-from dgv_sim import env as simenv  # noqa: E402  (numpy only; robosuite loads in the workers)
-from dgv_sim.daemon_config import dgvd_config  # noqa: E402
-from dgv_sim.lifetime import die_with_parent, linked, wait_until_said  # noqa: E402
-
 
 MODEL_SETTINGS = {"sampling_seed": int, "ensemble_chunks": int, "ensemble_decay": float}
 # Settings of the bridge, not of dgvd: `oracle_gripper=1` runs a shadow expert beside the
@@ -81,7 +80,7 @@ def parse_config(text):
         try:
             (settings if k in MODEL_SETTINGS else bridge_settings)[k] = ROW_SETTINGS[k](v)
         except ValueError:
-            raise SystemExit(f"--config {text!r}: {k} = {v!r} is not a {ROW_SETTINGS[k].__name__}")
+            raise SystemExit(f"--config {text!r}: {k} = {v!r} is not a {ROW_SETTINGS[k].__name__}") from None
     path = pathlib.Path(model)
     if not path.is_absolute():
         path = ROOT / path
@@ -247,7 +246,6 @@ def ray_episode(job, common):
     it runs on, stopped by pid at the end; the row and the files it wrote (name → bytes) go
     back to the driver. A lost dgvd raises, so Ray retries the task once."""
     import bridge  # robosuite: once per Ray worker process
-
     from dgv_sim import cluster
 
     niceness = cluster.prepare_task()
@@ -472,7 +470,7 @@ def main():
             p.error(f"--keep-rows {args.keep_rows}: not a results.json of this benchmark ({e})")
     args.out.mkdir(parents=True, exist_ok=True)
     log = args.out / "episodes.jsonl"
-    records = [json.loads(l) for l in log.read_text().splitlines() if l.strip()] if log.exists() else []
+    records = [json.loads(line) for line in log.read_text().splitlines() if line.strip()] if log.exists() else []
     if not args.report_only:
         configs = [parse_config(c) for c in args.config] or [parse_config("expert")]
         done = {key(r) for r in records if not r.get("error")}
@@ -503,7 +501,8 @@ def main():
                     eta = (time.monotonic() - t0) / finished * (total - finished)
                     rates = ", ".join(f"{k} {v[0]}/{v[1]}" for k, v in wins.items())
                     outcome = f"error: {r['error']}" if r.get("error") else ("success" if r["success"] else "failure")
-                    print(f"[{finished}/{total}] {r['config']} seed {r['seed']}: {outcome} ({rates}; eta {eta / 60:.0f} min)",
+                    print(f"[{finished}/{total}] {r['config']} seed {r['seed']}: "
+                          f"{outcome} ({rates}; eta {eta / 60:.0f} min)",
                           file=sys.stderr, flush=True)
                 if args.ray is not None:
                     run_on_ray(jobs, common, args.ray, on_row)

@@ -25,8 +25,8 @@ import numpy as np
 
 import dgv_ipc
 from dgv_sim import env as simenv
-from dgv_sim.driver import TrajectoryDriver, chunk_towards, expert_step, local_message
 from dgv_sim.dart import DartNoise
+from dgv_sim.driver import TrajectoryDriver, chunk_towards, expert_step, local_message
 from dgv_sim.expert import HandoverExpert, LiftExpert, PegInHoleExpert, TransportExpert, eef_pos, joint_ranges
 from dgv_sim.perception import PerceptionEmulator, PerceptionSettings
 from dgv_sim.perturb import ObstacleEvents, displace_target, target_joint
@@ -263,7 +263,8 @@ def run_episode(args, ports, episode, seed):
                 stats["expert_steps"] = stats.get("expert_steps", 0) + 1
             elif inc is None:
                 if ports.daemon is not None and ports.daemon.poll() is not None:
-                    raise DaemonLost(f"dgvd on {ports.namespace} exited with status {ports.daemon.returncode} at step {step}")
+                    raise DaemonLost(f"dgvd on {ports.namespace} exited with status {ports.daemon.returncode} "
+                                     f"at step {step}")
                 stats["missed_increments"] += 1
             else:
                 key = f"{inc['status']}/{inc['reason']}"
@@ -301,7 +302,8 @@ def run_episode(args, ports, episode, seed):
         stats["brakes_replaced_by_hold"] = int(d.get("brakes_replaced", 0) - brakes_before)
         lat = sorted(ports.wake_latencies)
         comp = sorted(ports.computes)
-        pct = lambda xs, p: float(xs[int(round((len(xs) - 1) * p))]) if xs else float("nan")
+        def pct(xs, p):
+            return float(xs[int(round((len(xs) - 1) * p))]) if xs else float("nan")
         stats["dgvd_wake_latency_us"] = dict(p50=pct(lat, 0.5), p99=pct(lat, 0.99), max=lat[-1] if lat else float("nan"))
         stats["dgvd_cycle_compute_us"] = dict(p50=pct(comp, 0.5), p99=pct(comp, 0.99))
         stats["dgvd_deadline_misses_total"] = d.get("misses")
@@ -334,9 +336,9 @@ def trace_row(env, step, labeller, start, label, driver, gripper, stages_now, de
                decision_rad=[float(v) for v in decision],
                stages={k: bool(v) for k, v in stages_now.items()})
     for arm in range(2):
-        e, l = executed[7 * arm:7 * arm + 7], labelled[7 * arm:7 * arm + 7]
-        ne, nl = float(np.linalg.norm(e)), float(np.linalg.norm(l))
-        row["arms"].append(dict(step_rad=ne, label_rad=nl, cosine=float(e @ l / (ne * nl)) if ne * nl > 0 else None))
+        e, lab = executed[7 * arm:7 * arm + 7], labelled[7 * arm:7 * arm + 7]
+        ne, nl = float(np.linalg.norm(e)), float(np.linalg.norm(lab))
+        row["arms"].append(dict(step_rad=ne, label_rad=nl, cosine=float(e @ lab / (ne * nl)) if ne * nl > 0 else None))
     if isinstance(labeller, LiftExpert):
         row["hand_to_handle_m"] = [[float(v) for v in eef_pos(env, i) - handle]
                                    for i, handle in enumerate(labeller.handles())]
@@ -359,10 +361,13 @@ def summary(r):
                      f"torque-saturated substeps {r.get('torque_saturated_substeps', 0)}")
     if "dgvd_wake_latency_us" in r:
         w, c = r["dgvd_wake_latency_us"], r["dgvd_cycle_compute_us"]
-        lines.append(f"  dgvd cycle: wake-up latency p50 {w['p50']:.0f} us, p99 {w['p99']:.0f} us, max {w['max']:.0f} us; "
-                     f"compute p50 {c['p50']:.0f} us, p99 {c['p99']:.0f} us; deadline misses {r['dgvd_deadline_misses_total']}")
+        lines.append(f"  dgvd cycle: wake-up latency p50 {w['p50']:.0f} us, p99 {w['p99']:.0f} us, "
+                     f"max {w['max']:.0f} us; "
+                     f"compute p50 {c['p50']:.0f} us, p99 {c['p99']:.0f} us; "
+                     f"deadline misses {r['dgvd_deadline_misses_total']}")
         lines.append(f"  safety interventions: {r['safety_interventions']} {r.get('safety_by_reason') or ''} "
-                     f"(brakes replaced by a hold: {r.get('brakes_replaced_by_hold', 0)}); missed increments: {r['missed_increments']}; "
+                     f"(brakes replaced by a hold: {r.get('brakes_replaced_by_hold', 0)}); "
+                     f"missed increments: {r['missed_increments']}; "
                      f"statuses {r['statuses'] or '(expert drove)'}")
     return "\n".join(lines)
 
@@ -383,7 +388,8 @@ def main():
     p.add_argument("--noise-m", type=float, default=0.005, help="perception position noise (m)")
     p.add_argument("--namespace", default="dgv")
     p.add_argument("--no-ipc", action="store_true",
-                   help="expert only, without dgvd (its chunks executed directly, no safety filter): for developing an expert")
+                   help="expert only, without dgvd (its chunks executed directly, no safety filter): "
+                        "for developing an expert")
     p.add_argument("--increment-timeout-s", type=float, default=0.5)
     p.add_argument("--label-with-expert", action="store_true",
                    help="DAgger: publish a shadow expert's action as applied_actions (the training label)")

@@ -8,7 +8,6 @@ states at 100 Hz, starts a task, and reads the action increments dgvd publishes 
 Exits non-zero when no increments arrived (so it doubles as a smoke test).
 """
 import argparse
-import ctypes
 import sys
 import time
 

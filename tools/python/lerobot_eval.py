@@ -14,9 +14,8 @@ import argparse
 import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import dgv_ipc  # noqa: E402
-from lerobot_policy import infer_chunk, load_policy, observation_batch  # noqa: E402
+import dgv_ipc
+from lerobot_policy import infer_chunk, load_policy, observation_batch
 
 
 def agreement(labels, predicted):

@@ -30,8 +30,7 @@ import threading
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import dgv_ipc  # noqa: E402
+import dgv_ipc
 
 ROOT = Path(__file__).resolve().parents[2]
 # ActionProposal.source_id of a LeRobot policy.

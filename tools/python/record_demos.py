@@ -35,13 +35,13 @@ import sys
 import tempfile
 import time
 
+from dgv_sim import env as simenv  # numpy only
+from dgv_sim.daemon_config import dgvd_config
+from dgv_sim.lifetime import linked, wait_until_said
+from dgv_sim.perturb import PERTURBED_TASKS
+
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 DGV = ROOT / "target" / "release" / "dgv"
-sys.path.insert(0, str(ROOT / "tools" / "python"))
-from dgv_sim import env as simenv  # noqa: E402  (numpy only)
-from dgv_sim.daemon_config import dgvd_config  # noqa: E402
-from dgv_sim.lifetime import linked, wait_until_said  # noqa: E402
-from dgv_sim.perturb import PERTURBED_TASKS  # noqa: E402
 
 
 def main():
@@ -112,7 +112,8 @@ def main():
             continue
         done += 1
         successes += result["success"]
-        print(f"[{done}/{args.episodes}] seed {seed}: {'success' if result['success'] else 'failure'} in {result['steps']} steps", flush=True)
+        print(f"[{done}/{args.episodes}] seed {seed}: {'success' if result['success'] else 'failure'} "
+              f"in {result['steps']} steps", flush=True)
     dgvd.send_signal(signal.SIGTERM)
     dgvd.wait(timeout=10)
     config.unlink(missing_ok=True)
@@ -171,7 +172,8 @@ def record_episode(args, seed, ports, out, bridge):
     if result is not None:
         if "trace" in result:
             (out / f"trace_{seed:05d}.json").write_text(json.dumps(result.pop("trace")))
-        outcome.write_text(json.dumps({"seed": str(seed), "success": str(result["success"]).lower(), "steps": str(result["steps"]),
+        outcome.write_text(json.dumps({"seed": str(seed), "success": str(result["success"]).lower(),
+                                       "steps": str(result["steps"]),
                                        "perturbation_m": str(result["perturbation_m"]),
                                        "obstacle": json.dumps(result.get("obstacle"))}))
     time.sleep(0.2)
@@ -193,7 +195,6 @@ def ray_episode(options, seed):
     on, stopped by pid; the files (trace, then the recording) go back to the driver. A lost
     dgvd raises, so Ray retries the task once."""
     import bridge  # robosuite: once per Ray worker process
-
     from dgv_sim import cluster
 
     cluster.prepare_task()

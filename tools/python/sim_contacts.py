@@ -17,9 +17,8 @@ import sys
 
 import numpy as np
 
-sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
-import dgv_ipc  # noqa: E402
-from dgv_sim import env as simenv  # noqa: E402
+import dgv_ipc
+from dgv_sim import env as simenv
 
 # Body-name prefixes of what is listed (everything else, the task's objects, is not).
 OWNERS = (("robot0_", "arm0"), ("gripper0_", "arm0"), ("robot1_", "arm1"), ("gripper1_", "arm1"),

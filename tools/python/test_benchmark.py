@@ -13,10 +13,10 @@ import tempfile
 import unittest
 import uuid
 
+import benchmark
+from dgv_sim import daemon_config
+
 ROOT = pathlib.Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(ROOT / "tools" / "python"))
-import benchmark  # noqa: E402
-from dgv_sim import daemon_config  # noqa: E402
 
 NO_STG = ROOT / "configs" / "models" / "ablation" / "dgv_handover_no_stg.safetensors"
 
@@ -87,7 +87,8 @@ class TaskConfigTest(unittest.TestCase):
         safety = benchmark.simenv.safety_config("TwoArmHandover", ROOT / "configs")
         self.assertEqual(safety, {"inter_arm_margin_m": 0.01})
         self.assertEqual(benchmark.simenv.safety_config("TwoArmLift", ROOT / "configs"), {})
-        text = daemon_config.dgvd_config("bench_test_cfg", None, ROOT / "configs" / "robots/dual_panda_handover.urdf", safety)
+        text = daemon_config.dgvd_config("bench_test_cfg", None, ROOT / "configs" / "robots/dual_panda_handover.urdf",
+                                         safety)
         self.assertIn("[safety]\ninter_arm_margin_m = 0.01\n", text)
         with tempfile.NamedTemporaryFile("w", suffix=".toml", delete=False) as f:
             f.write(text.replace("0.01", "0.9"))
@@ -135,7 +136,8 @@ class KeepRowsTest(unittest.TestCase):
             out = pathlib.Path(d)
             (out / "episodes.jsonl").write_text(json.dumps(episode) + "\n")
             run = subprocess.run([sys.executable, str(ROOT / "tools" / "python" / "benchmark.py"), "--out", str(out),
-                                  "--report-only", "--keep-rows", str(ROOT / "configs" / "models" / "benchmark_expert_via_dgvd.json")],
+                                  "--report-only", "--keep-rows",
+                                  str(ROOT / "configs" / "models" / "benchmark_expert_via_dgvd.json")],
                                  capture_output=True, text=True, timeout=120)
             self.assertEqual(run.returncode, 0, run.stderr[-2000:])
             rows = json.loads((out / "results.json").read_text())

@@ -19,7 +19,7 @@ def mount_points(task, layout):
     cylinder, and `fixed_mount*_controller_box_col`, a box), in each arm's base frame:
     {(robot, geom): N×3}."""
     import numpy as np
-    sys.path.insert(0, str(ROOT / "tools" / "python"))
+
     from dgv_sim.env import make_env
 
     env = make_env(task, layout=layout)
@@ -71,7 +71,7 @@ def simulated_finger_points(widths_m):
     MuJoCo places them: {(width, robot): N×3}."""
     import mujoco
     import numpy as np
-    sys.path.insert(0, str(ROOT / "tools" / "python"))
+
     from dgv_sim.env import make_env
 
     env = make_env("TwoArmHandover", layout="opposed")

@@ -18,8 +18,9 @@ BIN = ROOT / "target" / "release"
 
 
 def bridge(*args):
-    out = subprocess.run([sys.executable, str(ROOT / "tools/python/bridge.py"), *args], capture_output=True, text=True, timeout=600)
-    lines = [json.loads(l) for l in out.stdout.splitlines() if l.startswith("{")]
+    out = subprocess.run([sys.executable, str(ROOT / "tools/python/bridge.py"), *args], capture_output=True, text=True,
+                         timeout=600)
+    lines = [json.loads(line) for line in out.stdout.splitlines() if line.startswith("{")]
     return out, lines
 
 
@@ -30,7 +31,8 @@ class ClosedLoopTest(unittest.TestCase):
         namespace = f"loop{os.getpid()}"
         with tempfile.TemporaryDirectory() as tmp:
             model = pathlib.Path(tmp) / "random.safetensors"
-            subprocess.run([str(BIN / "dgv"), "model", "init", "--out", str(model), "--hidden", "16", "--action-std", "0.01"], check=True, capture_output=True)
+            subprocess.run([str(BIN / "dgv"), "model", "init", "--out", str(model), "--hidden", "16",
+                            "--action-std", "0.01"], check=True, capture_output=True)
             config = pathlib.Path(tmp) / "dgvd.toml"
             config.write_text(
                 f'[daemon]\nnamespace = "{namespace}"\n[model]\npath = "{model}"\n'

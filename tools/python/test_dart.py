@@ -18,9 +18,10 @@ from dgv_sim.expert import LIMIT_MARGIN_RAD
 LOWER = np.full(14, -2.0)
 UPPER = np.full(14, 2.0)
 OPEN = np.zeros(2)
+ZERO_Q = np.zeros(14)
 
 
-def offsets(noise, steps, gripper=OPEN, q=np.zeros(14)):
+def offsets(noise, steps, gripper=OPEN, q=ZERO_Q):
     return np.array([noise.perturbed(q, gripper) - q for _ in range(steps)])
 
 

@@ -18,7 +18,7 @@ class HandoverTest(unittest.TestCase):
         env.reset()
         expert = HandoverExpert(env)
         driver = TrajectoryDriver(env)
-        for step in range(300):
+        for _step in range(300):
             expert_step(driver, expert)
             if env._check_success():
                 break

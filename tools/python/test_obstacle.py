@@ -39,7 +39,8 @@ class ObstacleTest(unittest.TestCase):
                         np.testing.assert_allclose(list(obstacle.pose[:3]), events.position, atol=1e-6)
                         np.testing.assert_allclose(list(obstacle.box_m[3:6]), simenv.OBSTACLE_HALF_M)
                         target = np.array(env.sim.data.get_joint_qpos(target_joint(env, task))[:2])
-                        self.assertGreaterEqual(np.linalg.norm(events.position[:2] - target), ObstacleEvents.TARGET_CLEARANCE_M)
+                        self.assertGreaterEqual(np.linalg.norm(events.position[:2] - target),
+                                                ObstacleEvents.TARGET_CLEARANCE_M)
                         for arm in range(2):
                             self.assertGreaterEqual(np.linalg.norm(events.position[:2] - eef_pos(env, arm)[:2]),
                                                     ObstacleEvents.HAND_CLEARANCE_M)

@@ -54,7 +54,8 @@ class TransportTest(unittest.TestCase):
                 held_lifting.append((objects[4].held_by, objects[5].held_by, objects[2].held_by))
         self.assertEqual(held_before, set(), "nothing is held before a hand closes on it")
         self.assertTrue(held_lifting, "the expert carries the lid aside within 120 steps")
-        self.assertTrue(all(h == (1, 1, 0) for h in held_lifting), f"lid and its handle held by arm 0, hammer free: {held_lifting}")
+        self.assertTrue(all(h == (1, 1, 0) for h in held_lifting),
+                        f"lid and its handle held by arm 0, hammer free: {held_lifting}")
         env.close()
 
     def test_priors_carry_payload_lid_trash_bins_and_tables_where_the_simulator_has_them(self):

@@ -129,7 +129,8 @@ class TrajectoryDriver:
         if not self.errors_rad:
             return dict(p50=float("nan"), p99=float("nan"), max=float("nan"))
         e = np.sort(np.array(self.errors_rad))
-        pick = lambda p: float(e[int(round((len(e) - 1) * p))])
+        def pick(p):
+            return float(e[int(round((len(e) - 1) * p))])
         return dict(p50=pick(0.5), p99=pick(0.99), max=float(e[-1]))
 
 

@@ -703,7 +703,8 @@ class TransportExpert:
         """Of a cube's two horizontal face normals, the one across the arm's reach (the axis
         the hand leans about, so the fingers stay on two faces)."""
         out = (cube - self.bases[arm])[:2]
-        return face if abs(face @ out) < 0.7071 * np.linalg.norm(out) * np.linalg.norm(face) else np.array([-face[1], face[0]])
+        return (face if abs(face @ out) < 0.7071 * np.linalg.norm(out) * np.linalg.norm(face)
+                else np.array([-face[1], face[0]]))
 
     def _over_part(self, arm, part, across, errors, n, next_phase):
         """Approach of a part in a bin: at carrying height until over it, then down to

@@ -1,8 +1,8 @@
 """The perception emulator: plays the VLM's role (paper §4.1) from privileged simulator state.
 Ground-truth poses and boxes with configurable noise, dropout, latency and false detections;
 affordances, target flag and alignment α derived from the task instruction."""
-from dataclasses import dataclass
 from collections import deque
+from dataclasses import dataclass
 
 import mujoco
 import numpy as np
@@ -90,7 +90,8 @@ class PerceptionEmulator:
             objects.append(dict(id=1, class_id=1, pos=pot_pos, quat=pot_quat, half=h, target=1, alpha=0.9,
                                 aff={"liftable": 0.95, "graspable": 0.3, "support": 0.2}))
             for i, handle in enumerate([env._handle0_xpos, env._handle1_xpos]):
-                objects.append(dict(id=2 + i, class_id=2, pos=np.array(handle), quat=pot_quat, half=np.array([0.045, 0.012, 0.012]),
+                objects.append(dict(id=2 + i, class_id=2, pos=np.array(handle), quat=pot_quat,
+                                    half=np.array([0.045, 0.012, 0.012]),
                                     target=1, alpha=0.85, aff={"graspable": 0.95, "liftable": 0.6}))
         elif self.task == "TwoArmHandover":
             handle = dict(target=1, alpha=0.9, aff={"graspable": 0.95, "hand_over": 0.9, "liftable": 0.5})
@@ -98,7 +99,8 @@ class PerceptionEmulator:
             for oid, (geom, extra) in enumerate([("hammer_handle", handle), ("hammer_head", head)], start=2):
                 g = sim.model.geom_name2id(geom)
                 objects.append(dict(id=oid, class_id=oid + 1, pos=np.array(sim.data.geom_xpos[g]),
-                                    quat=_mat_quat_xyzw(sim.data.geom_xmat[g]), half=np.array(sim.model.geom_size[g]), **extra))
+                                    quat=_mat_quat_xyzw(sim.data.geom_xmat[g]), half=np.array(sim.model.geom_size[g]),
+                                    **extra))
         elif self.task == "TwoArmPegInHole":
             # The peg (a cylinder along its body z, fixed to arm 0's hand) and the plate with the
             # hole (fixed to arm 1's hand; one box over its four bars, centred on the hole), each
@@ -146,14 +148,16 @@ class PerceptionEmulator:
         bin_half = np.array(env.bin_size) / 2  # the lid covers the bin
         lid_held = self._held_by("lid", t.lid)
         lid = sim.model.body_name2id(t.lid.root_body)
-        objects.append(dict(id=4, class_id=6, pos=np.array(sim.data.body_xpos[lid]), quat=_quat_xyzw(sim.data.body_xquat[lid]),
+        objects.append(dict(id=4, class_id=6, pos=np.array(sim.data.body_xpos[lid]),
+                            quat=_quat_xyzw(sim.data.body_xquat[lid]),
                             half=np.array([bin_half[0], bin_half[1], 0.005]), target=1, alpha=0.7, held_by=lid_held,
                             aff={"liftable": 0.8, "obstacle": 0.4}))
         handle = t.lid_handle_geom_ids[0]
         objects.append(dict(id=5, class_id=7, pos=np.array(sim.data.geom_xpos[handle]),
                             quat=_mat_quat_xyzw(sim.data.geom_xmat[handle]), half=np.array(sim.model.geom_size[handle]),
                             target=1, alpha=0.8, held_by=lid_held, aff={"graspable": 0.95, "liftable": 0.6}))
-        objects.append(dict(id=6, class_id=8, pos=np.array(t.trash_pos), quat=_quat_xyzw(sim.data.body_xquat[t.trash_body_id]),
+        objects.append(dict(id=6, class_id=8, pos=np.array(t.trash_pos),
+                            quat=_quat_xyzw(sim.data.body_xquat[t.trash_body_id]),
                             half=np.array([0.02, 0.02, 0.02]), target=1, alpha=0.8, held_by=self._held_by("trash", t.trash),
                             aff={"graspable": 0.9, "pushable": 0.5}))
         # A bin is its floor and four walls (the colliding boxes MuJoCo has), not one solid box:

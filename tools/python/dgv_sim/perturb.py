@@ -2,7 +2,6 @@
 joint (zero velocity, re-forwarded), before the arms have grasped it."""
 import numpy as np
 
-
 # The free object on the table each task's target displacement moves.
 _TARGETS = {"TwoArmLift": lambda env: env.pot, "TwoArmHandover": lambda env: env.hammer}
 # Tasks with a target displacement.
