@@ -346,7 +346,7 @@ def trace_row(env, step, labeller, start, label, driver, gripper, stages_now, de
 
 
 def summary(r):
-    lines = [f"{r['task']} ({r['layout']}), driver {r['driver']}, seed {r['seed']}: "
+    lines = [f"{r['task']} ({r['layout']}), planner {r['planner']}, seed {r['seed']}: "
              f"{'SUCCESS' if r['success'] else 'failure'} after {r['steps']} steps (robosuite _check_success)"]
     if r.get("stages_reached"):
         lines.append("  stages reached: " + ", ".join(f"{k} {'yes' if v else 'no'}" for k, v in r["stages_reached"].items()))

@@ -73,6 +73,10 @@ class ClosedLoopTest(unittest.TestCase):
         (episode,) = episodes
         self.assertIsNotNone(episode["perturbation_m"])
         self.assertTrue(episode["success"], episode)
+        # The demo's --summary form of the same episode.
+        import bridge as bridge_module
+
+        self.assertIn("(opposed), planner expert, seed 3: SUCCESS after", bridge_module.summary(episode))
 
 
 if __name__ == "__main__":
