@@ -221,6 +221,11 @@ class HandoverExpert:
     NEAR_BASE_M = 0.30
     NEAR_BASE_SPAN_M = 0.08  # the full lean this much closer
     NEAR_BASE_LEAN_RAD = 0.65
+    # While arm 0 carries the hammer in, arm 1 waits this much further back (towards its own
+    # side) above its grasp point, and comes in once arm 0's hand is within CARRY_SETTLED_M of
+    # the handover point: arms moving in together stall at dgvd's inter-arm margin.
+    CARRY_STANDOFF_M = 0.12
+    CARRY_SETTLED_M = 0.03
 
     def __init__(self, env):
         self.env = env
@@ -244,6 +249,7 @@ class HandoverExpert:
         self.retreat_from = None
         self.carry_mat = None
         self.near_base_shift_m = 0.0
+        self.arm0_settled = False
 
     def handle_frame(self):
         """Handle centre, the unit vector along the handle and its horizontal part (unit),
@@ -334,6 +340,8 @@ class HandoverExpert:
         elif p == "carry":
             targets[0] = self.handover_point()
             targets[1] = g1 + up
+            if not self.arm0_settled:
+                targets[1] = targets[1] + self.CARRY_STANDOFF_M * self.towards_arm1
             mats[0] = self.carry_mat
             grip[0] = 1.0
         elif p == "receive":
@@ -371,6 +379,8 @@ class HandoverExpert:
             q_target[7 * i : 7 * i + 7] += dq
             errors.append(e)
         held = self.holds(0)
+        settled_now = errors[0] < self.CARRY_SETTLED_M
+        self.arm0_settled = p in ("carry", "receive", "take") and (self.arm0_settled or settled_now)
         if p == "approach" and (errors[0] < 0.01 or self.phase_steps > 80):
             self._set("descend")
         elif p == "descend" and (errors[0] < 0.008 or self.phase_steps > 40):
