@@ -29,6 +29,7 @@ fn spec() -> ModelSpec {
         hand_geometry: false,
         bernoulli_gripper: false,
         readout_layers: 0,
+        object_slots: false,
     }
 }
 
@@ -538,6 +539,35 @@ fn a_model_file_without_the_hand_geometry_and_gripper_keys_reads_as_trained_with
     let stripped = without_metadata_entry(&bytes, b"\"dgv.hand_geometry\":\"true\"");
     let e = ModelWeights::from_bytes(&stripped).unwrap_err().to_string();
     assert!(e.starts_with("model tensor `") && e.contains("expected"), "{e}");
+}
+
+#[test]
+fn object_slots_round_trip_a_file_without_the_key_has_none_and_mlp_bc_refuses_them() {
+    let with = ModelSpec {
+        object_slots: true,
+        ..spec()
+    };
+    let bytes = ModelWeights::random(with, 3).to_bytes();
+    assert!(ModelWeights::from_bytes(&bytes).unwrap().spec.object_slots);
+    let old = without_metadata_entry(
+        &ModelWeights::random(spec(), 3).to_bytes(),
+        b"\"dgv.object_slots\":\"false\"",
+    );
+    assert!(!ModelWeights::from_bytes(&old).unwrap().spec.object_slots);
+    // The readout is wider with the slots: a file that hides them is refused by shape.
+    let stripped = without_metadata_entry(&bytes, b"\"dgv.object_slots\":\"true\"");
+    let e = ModelWeights::from_bytes(&stripped).unwrap_err().to_string();
+    assert!(e.starts_with("model tensor `"), "{e}");
+    let mlp = ModelSpec {
+        architecture: Architecture::MlpBc,
+        object_slots: true,
+        ..spec()
+    };
+    let e = ModelWeights::from_bytes(&ModelWeights::random(mlp, 3).to_bytes()).unwrap_err();
+    assert_eq!(
+        e.to_string(),
+        "model metadata `dgv.object_slots` must be false for architecture mlp_bc"
+    );
 }
 
 #[test]

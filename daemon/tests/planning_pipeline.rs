@@ -34,6 +34,7 @@ fn spec() -> ModelSpec {
         hand_geometry: false,
         bernoulli_gripper: false,
         readout_layers: 0,
+        object_slots: false,
     }
 }
 

@@ -242,6 +242,7 @@ fn assert_inference_allocates_nothing(architecture: dgv_daemon::dgv::model::Arch
         hand_geometry: true,
         bernoulli_gripper: true,
         readout_layers: 2,
+        object_slots: true,
     };
     let settings = GraphSettings {
         perturbation_threshold: 0.05,
@@ -307,6 +308,7 @@ fn assert_model_pipeline_allocates_nothing(model_keys: &str) {
         hand_geometry: false,
         bernoulli_gripper: false,
         readout_layers: 0,
+        object_slots: false,
     };
     // Each test its own file: they run in parallel.
     let tag = if model_keys.is_empty() {

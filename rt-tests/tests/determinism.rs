@@ -95,6 +95,7 @@ fn replaying_a_recorded_episode_twice_gives_byte_identical_increments() {
         hand_geometry: false,
         bernoulli_gripper: false,
         readout_layers: 0,
+        object_slots: false,
     };
     let model = dgv_rt_tests::random_model_file(spec, 21, 0.01, "determinism");
     let (first, planned) = replay(&recording, &model);

@@ -37,6 +37,7 @@ fn spec(hidden: usize, modes: usize, horizon: usize) -> ModelSpec {
         hand_geometry: false,
         bernoulli_gripper: false,
         readout_layers: 0,
+        object_slots: false,
     }
 }
 
@@ -159,6 +160,22 @@ fn trainer_forward_equals_the_runtime_planner_within_1e_5() {
             },
         ),
         (
+            "no-stg + hand geometry + object slots",
+            ModelSpec {
+                temporal: false,
+                hand_geometry: true,
+                object_slots: true,
+                ..spec(16, 3, 4)
+            },
+        ),
+        (
+            "full + object slots, no hand geometry",
+            ModelSpec {
+                object_slots: true,
+                ..spec(16, 3, 4)
+            },
+        ),
+        (
             "full + hand geometry + 2 readout layers",
             ModelSpec {
                 hand_geometry: true,
@@ -185,6 +202,18 @@ fn trainer_forward_equals_the_runtime_planner_within_1e_5() {
         );
         assert!(worst <= 1e-5, "{name}: runtime and trainer differ by {worst:e}");
     }
+}
+
+#[test]
+fn the_fixture_episode_gives_both_arms_a_graspable_object_for_the_object_slots() {
+    // Else the object-slot parity cases above would compare zeros only.
+    let e = episode(&spec(16, 3, 4));
+    let both = e
+        .steps
+        .iter()
+        .filter(|st| st.hand_objects.iter().all(Option::is_some))
+        .count();
+    assert!(both * 2 >= e.len(), "{both} of {} steps", e.len());
 }
 
 fn assert_every_parameter_has_gradient(s: ModelSpec) {
@@ -226,6 +255,7 @@ fn every_parameter_receives_a_nonzero_gradient() {
         hand_geometry: true,
         bernoulli_gripper: true,
         readout_layers: 2,
+        object_slots: true,
         ..spec(16, 3, 4)
     });
     assert_every_parameter_has_gradient(ModelSpec {

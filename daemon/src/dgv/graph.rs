@@ -107,6 +107,9 @@ pub struct GraphStep {
     pub vanished: usize,
     /// Per arm, the grasp frame against the nearest graspable object (see [`hand_geometry`]).
     pub hand_geometry: [f32; HAND_GEOMETRY_DIMS],
+    /// Per arm, that nearest graspable object (its index among this step's objects), `None`
+    /// without one.
+    pub hand_objects: [Option<usize>; ARM_COUNT],
 }
 
 impl GraphStep {
@@ -121,6 +124,7 @@ impl GraphStep {
             edges: Vec::with_capacity(n * n),
             vanished: 0,
             hand_geometry: [0.0; HAND_GEOMETRY_DIMS],
+            hand_objects: [None; ARM_COUNT],
         }
     }
 
@@ -428,6 +432,8 @@ impl GraphWindow {
 
         for arm in 0..ARM_COUNT {
             let grasp = &frames[self.nodes.frame[arm * JOINT_NODES_PER_ARM + JOINTS_PER_ARM]];
+            let hand = grasp.translation.vector.map(|v| v as f32);
+            next.hand_objects[arm] = nearest_graspable(next, [hand.x, hand.y, hand.z]);
             let geometry = hand_geometry(grasp, next);
             next.hand_geometry[arm * HAND_GEOMETRY_PER_ARM..(arm + 1) * HAND_GEOMETRY_PER_ARM]
                 .copy_from_slice(&geometry);

@@ -10,7 +10,7 @@
 //! let spec = ModelSpec { architecture: Architecture::Dgv, hidden: 16, layers: 2, window: 4, modes: 3, horizon: 4, decoder_hidden: 32,
 //!                        temporal: true, local_update: true, joint_object_edges: true, joint_velocity: true,
 //!                        grasp_offset: false, hand_geometry: false,
-//!                        bernoulli_gripper: false, readout_layers: 0 };
+//!                        bernoulli_gripper: false, readout_layers: 0, object_slots: false };
 //! let settings = GraphSettings { perturbation_threshold: 0.05, operating_distance_m: 0.25,
 //!                                local_update: true, joint_object_edges: true, joint_velocity: true, grasp_offset: false,
 //!                                rebuild_period: 10 };

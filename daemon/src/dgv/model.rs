@@ -94,6 +94,10 @@ pub struct ModelSpec {
     /// directly. MLP-BC has its own two layers and takes 0. Files without the key
     /// (`dgv.readout_layers`) have none.
     pub readout_layers: usize,
+    /// The readout also gets, per arm, the embedding of its nearest graspable object (the one
+    /// its hand geometry describes; zeros without one) in a slot of its own (DGV only). Files
+    /// without the key (`dgv.object_slots`) were trained without it.
+    pub object_slots: bool,
 }
 
 /// Most readout layers a model file may declare.
@@ -111,17 +115,18 @@ impl ModelSpec {
     }
 
     /// Width of the DGV graph readout before the readout layers: arm-0 joints, arm-1 joints,
-    /// pooled objects, proprioception, and with `hand_geometry` the two grasp nodes and the
-    /// hand geometry (0 for MLP-BC).
+    /// pooled objects, proprioception, with `hand_geometry` the two grasp nodes and the hand
+    /// geometry, with `object_slots` each arm's nearest graspable object (0 for MLP-BC).
     pub fn graph_readout(&self) -> usize {
         match self.architecture {
             Architecture::Dgv => {
-                let extra = if self.hand_geometry {
+                let geometry = if self.hand_geometry {
                     2 * self.hidden + HAND_GEOMETRY_DIMS
                 } else {
                     0
                 };
-                3 * self.hidden + PROPRIO_DIMS + extra
+                let objects = if self.object_slots { 2 * self.hidden } else { 0 };
+                3 * self.hidden + PROPRIO_DIMS + geometry + objects
             }
             Architecture::MlpBc => 0,
         }
@@ -246,6 +251,7 @@ impl ModelSpec {
         };
         put("gripper", gripper.to_string());
         put("readout_layers", self.readout_layers.to_string());
+        put("object_slots", self.object_slots.to_string());
         m
     }
 
@@ -330,6 +336,17 @@ impl ModelSpec {
                 (None, _) => 0,
                 (Some(_), Architecture::Dgv) => number("readout_layers", 0, MAX_READOUT_LAYERS)?,
                 (Some(_), Architecture::MlpBc) => number("readout_layers", 0, 0)?,
+            },
+            object_slots: match (m.get("dgv.object_slots"), architecture) {
+                (None, _) => false,
+                (Some(_), Architecture::Dgv) => flag("object_slots")?,
+                (Some(v), Architecture::MlpBc) if v == "false" => false,
+                (Some(_), Architecture::MlpBc) => {
+                    return Err(ModelError::Metadata {
+                        key: "dgv.object_slots".into(),
+                        problem: "must be false for architecture mlp_bc".into(),
+                    })
+                }
             },
         })
     }

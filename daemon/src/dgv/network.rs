@@ -15,8 +15,8 @@
 use dgv_ipc::limits::{ARM_COUNT, JOINT_COUNT};
 
 use super::graph::{
-    EdgeKind, GraphStep, GraphWindow, EDGE_KINDS, JOINT_FEATURES, JOINT_NODES, JOINT_NODES_PER_ARM,
-    OBJECT_FEATURES,
+    EdgeKind, GraphStep, GraphWindow, EDGE_KINDS, HAND_GEOMETRY_DIMS, JOINT_FEATURES, JOINT_NODES,
+    JOINT_NODES_PER_ARM, OBJECT_FEATURES,
 };
 use super::linalg::{relu, softmax, Dense};
 use super::model::{Architecture, ModelSpec, ModelWeights, ACTION_DIMS, MLP_OBJECT_SLOTS, PROPRIO_DIMS};
@@ -542,7 +542,19 @@ impl DgvNetwork {
                             1,
                         ));
                     }
-                    out[from + 2 * d..].copy_from_slice(&newest.hand_geometry);
+                    out[from + 2 * d..from + 2 * d + HAND_GEOMETRY_DIMS]
+                        .copy_from_slice(&newest.hand_geometry);
+                }
+                if self.spec.object_slots {
+                    // Each arm's nearest graspable object in its own slot (zeros: none).
+                    let from = out.len() - 2 * d;
+                    for (arm, object) in newest.hand_objects.iter().enumerate() {
+                        let slot = &mut out[from + arm * d..from + (arm + 1) * d];
+                        match object {
+                            Some(o) => slot.copy_from_slice(rows(&self.attended, d, JOINT_NODES + o, 1)),
+                            None => slot.fill(0.0),
+                        }
+                    }
                 }
                 readout_layers(
                     &g.readout_layers,
@@ -672,7 +684,6 @@ pub fn mlp_input(
     geometry.copy_from_slice(&step.hand_geometry[..geometry.len()]);
 }
 
-/// `y = W₂ · ReLU(W₁ · x + b₁) + b₂` for one input vector.
 /// `y` = the ReLU layers `layers` applied to `x` in turn (`y` = `x` without layers); `scratch`
 /// holds each layer's input after the first.
 fn readout_layers(layers: &[Dense], x: &[f32], scratch: &mut [f32], y: &mut [f32]) {
@@ -689,6 +700,7 @@ fn readout_layers(layers: &[Dense], x: &[f32], scratch: &mut [f32], y: &mut [f32
     }
 }
 
+/// `y = W₂ · ReLU(W₁ · x + b₁) + b₂` for one input vector.
 fn two_layer_mlp(x: &[f32], first: &Dense, second: &Dense, hidden: &mut [f32], y: &mut [f32]) {
     first.apply(x, 1, hidden);
     relu(hidden);

@@ -72,6 +72,7 @@ fn measure(window: usize, objects: usize, ticks: usize, hidden: usize, increment
         hand_geometry: false,
         bernoulli_gripper: false,
         readout_layers: 0,
+        object_slots: false,
     };
     let settings = GraphSettings {
         perturbation_threshold: 0.05,

@@ -125,6 +125,7 @@ fn model(action: ModelAction) -> Result<(), Error> {
                 hand_geometry: false,
                 bernoulli_gripper: false,
                 readout_layers: 0,
+                object_slots: false,
             };
             let mut w = ModelWeights::random(spec, seed);
             w.get_mut("norm.action.std").fill(action_std);

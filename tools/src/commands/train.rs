@@ -64,6 +64,10 @@ pub struct Args {
     /// (the model's metadata `dgv.readout_layers`; 0 for MLP-BC, which has its own two).
     #[arg(long, default_value_t = 0)]
     readout_layers: usize,
+    /// The DGV readout also gets each arm's nearest graspable object (the node its hand
+    /// geometry describes) in a slot of its own (the model's metadata `dgv.object_slots`).
+    #[arg(long)]
+    object_slots: bool,
     /// Most epochs.
     #[arg(long, default_value_t = 60)]
     epochs: usize,
@@ -169,7 +173,11 @@ fn train(args: &Args) -> Result<(), Error> {
         hand_geometry: args.hand_geometry,
         bernoulli_gripper: args.bernoulli_gripper,
         readout_layers: args.readout_layers,
+        object_slots: args.object_slots,
     });
+    if spec.architecture == Architecture::MlpBc && spec.object_slots {
+        return Err("--object-slots is for the DGV variants: MLP-BC reads its objects in fixed slots".into());
+    }
     if spec.architecture == Architecture::MlpBc && spec.readout_layers > 0 {
         return Err(format!(
             "--readout-layers = {} is out of range for --variant mlp-bc: allowed 0 (MLP-BC has its own two layers)",

@@ -151,6 +151,9 @@ pub struct Batch {
     proprio: Tensor,
     /// Each sample's hand geometry `[S, HAND_GEOMETRY_DIMS]`.
     hand_geometry: Tensor,
+    /// Per sample and arm, the node row of its nearest graspable object (`nodes`: none, a
+    /// zero row), `[S·2]`.
+    hand_object_rows: Tensor,
     /// MLP-BC's flattened input `[S, in]` (built by the runtime's own function).
     flat_x: Option<Tensor>,
     /// Normalized chunk labels `[S, H·16]`.
@@ -282,6 +285,14 @@ impl Batch {
 
         let h = spec.horizon;
         let hand_geometry: Vec<f32> = steps.iter().flat_map(|st| st.hand_geometry).collect();
+        let hand_object_rows: Vec<u32> = steps
+            .iter()
+            .enumerate()
+            .flat_map(|(t, st)| {
+                st.hand_objects
+                    .map(|o| o.map_or(n, |o| global(t, JOINT_NODES + o)) as u32)
+            })
+            .collect();
         let mut proprio = Vec::with_capacity(s * PROPRIO_DIMS);
         let mut targets = Vec::with_capacity(s * h * ACTION_DIMS);
         let mut gripper_targets = Vec::with_capacity(s * h * ARM_COUNT);
@@ -348,6 +359,7 @@ impl Batch {
             object_step: u(object_step)?,
             proprio: f(proprio, &[s, PROPRIO_DIMS])?,
             hand_geometry: f(hand_geometry, &[s, HAND_GEOMETRY_DIMS])?,
+            hand_object_rows: u(hand_object_rows)?,
             targets: f(targets, &[s, h * ACTION_DIMS])?,
             gripper_targets: f(gripper_targets, &[s, h * ARM_COUNT])?,
             flat_x,
@@ -589,6 +601,12 @@ impl TrainNet {
         } else {
             Tensor::cat(&[&arms, &pooled, &b.proprio], 1)?
         };
+        if spec.object_slots {
+            // Each arm's nearest graspable object in its own slot (a zero row: none).
+            let padded = Tensor::cat(&[&attended, &zeros(1)?], 0)?;
+            let slots = padded.index_select(&b.hand_object_rows, 0)?.reshape((s, 2 * d))?;
+            readout = Tensor::cat(&[&readout, &slots], 1)?;
+        }
         for i in 0..spec.readout_layers {
             readout = linear(
                 &readout,
