@@ -33,8 +33,8 @@
 # With --task lift-long: the same inputs trained ten times longer (configs/models/README.md,
 # "The decision-label chain"): MLP-BC round 0 (600 epochs), DGV state only (400) and DGV full
 # without joint velocities (150) on data/lift, a DAgger round with MLP-BC driving (seeds
-# 1000..1049, 2000..2049 → data/lift_dagger_m_{a,b}), MLP-BC round 1 on all of it, into
-# results/lift_long/ (measured, not shipped).
+# 1000..1049, 2000..2049 → data/lift_dagger_m_{a,b}), MLP-BC round 1 on all of it, and the
+# full DGV with object slots (150) on data/lift, into results/lift_long/ (measured, not shipped).
 #
 # With --task lerobot-act-lift or lerobot-dp-lift: the LeRobot baselines (configs/models/README.md,
 # "LeRobot baselines"): data/lift exported as a LeRobot dataset (results/lerobot/lift_ds), then
@@ -216,6 +216,8 @@ if [ "$task" = lift-long ]; then
   wait
   target/release/dgv train data/lift data/lift_dagger_m_a data/lift_dagger_m_b --include-failures "${mlp[@]}" \
     --out "$out/mlp_round1.safetensors"
+  target/release/dgv train data/lift --variant full --epochs 150 --patience 150 "${common[@]}" --object-slots \
+    --out "$out/dgv_full_slots_round0.safetensors"
   exit 0
 fi
 [ "$task" = lift ] || { echo "--task: lift, lift-state, lift-offset, lift-decision, lift-long, handover, handover-state, peg-in-hole or transport" >&2; exit 2; }

@@ -54,14 +54,14 @@ pub use management::{
     check_global_management_in, check_global_management_segment, ManagementSegmentError,
     GLOBAL_MANAGEMENT_SEGMENT_BYTES,
 };
-pub use validate::{MAX_GRIPPER_WIDTH_M, MAX_OBJECT_EXTENT_M, QUATERNION_NORM_TOLERANCE};
 pub use messages::{
     ActionIncrements, ActionProposal, Diagnostics, JointState, ObjectPrior, PerceptionPriors, TaskCommand,
 };
 pub use services::{
-    count_dead_nodes, qos, open_publisher, open_subscriber, publisher_count, remove_dead_nodes, DeadNodeCleanup,
-    NamespaceError, OpenPortError, ServiceNames, Topic,
+    count_dead_nodes, open_publisher, open_subscriber, publisher_count, qos, remove_dead_nodes,
+    DeadNodeCleanup, NamespaceError, OpenPortError, ServiceNames, Topic,
 };
+pub use validate::{MAX_GRIPPER_WIDTH_M, MAX_OBJECT_EXTENT_M, QUATERNION_NORM_TOLERANCE};
 
 /// Version of the wire contract; part of every iceoryx2 type name (`dgv.v1.…`).
 pub const CONTRACT_VERSION: u32 = 1;
