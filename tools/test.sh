@@ -14,5 +14,5 @@ cargo test --release --workspace
 bash tools/package/test-deb.sh
 bash rt-tests/fuzz/run.sh 20
 (cd tools/python && "$root/.venv/bin/ruff" check .)
-(cd tools/python && "$root/.venv/bin/python" -m unittest discover -s . -p 'test_*.py' -v)
+(cd tools/python && "$root/.venv/bin/python" -m unittest discover -s tests -p 'test_*.py' -v)
 echo "all tests passed"

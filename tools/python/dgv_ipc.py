@@ -2,7 +2,7 @@
 
 One ``ctypes.Structure`` per message, with the same field names, order and iceoryx2 type
 names (``dgv.v1.*``) as the Rust types, plus helpers that open services with the contract's
-quality of service. ``tools/python/test_layout.py`` checks every size and offset against
+quality of service. ``tools/python/tests/test_layout.py`` checks every size and offset against
 ``dgv schema --json`` so the two cannot drift apart.
 
     import dgv_ipc

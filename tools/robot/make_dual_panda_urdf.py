@@ -6,7 +6,7 @@ hand and a grasp frame.
 Base placements are robosuite 1.5.2's layouts (read off env.sim for env_configuration
 "opposed" and "parallel"): robot0 / robot1 base position and yaw. Each task has its own pair,
 except that TwoArmTransport's equal TwoArmHandover's (`dgv_sim.env.robot_urdf` maps a task and
-layout to its file; `tools/python/test_robot_placement.py` checks every one against robosuite).
+layout to its file; `tools/python/tests/test_robot_placement.py` checks every one against robosuite).
 The hands carry the gripper's "fingers" capsules (two per finger, covering it over its travel;
 dgvd checks them against the arm itself, the mounts and the other arm, not against objects).
 TwoArmPegInHole's Pandas carry no gripper (the peg and the plate are fixed to the hands): no

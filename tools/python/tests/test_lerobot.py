@@ -15,7 +15,7 @@ from mcap.reader import make_reader
 
 import dgv_ipc
 
-ROOT = pathlib.Path(__file__).resolve().parents[2]
+ROOT = pathlib.Path(__file__).resolve().parents[3]
 DGV = ROOT / "target" / "release" / "dgv"
 LEROBOT_PYTHON = ROOT / ".venv-lerobot" / "bin" / "python"
 FIXTURE = ROOT / "rt-tests" / "fixtures" / "lift_expert_seed3.mcap"

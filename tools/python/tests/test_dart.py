@@ -54,7 +54,7 @@ class DartNoiseTest(unittest.TestCase):
         self.assertLess(float(out.min()), float(UPPER[0] - LIMIT_MARGIN_RAD))
 
 
-ROOT = pathlib.Path(__file__).resolve().parents[2]
+ROOT = pathlib.Path(__file__).resolve().parents[3]
 
 
 class DartRecordingTest(unittest.TestCase):

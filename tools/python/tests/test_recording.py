@@ -12,7 +12,7 @@ import unittest
 
 import dgv_ipc
 
-ROOT = pathlib.Path(__file__).resolve().parents[2]
+ROOT = pathlib.Path(__file__).resolve().parents[3]
 DGV = ROOT / "target" / "release" / "dgv"
 
 

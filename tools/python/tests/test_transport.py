@@ -6,12 +6,12 @@ unreached."""
 import unittest
 
 import numpy as np
+from test_peg_in_hole import box_corners, inside
 
 from dgv_sim import env as simenv
 from dgv_sim.driver import TrajectoryDriver, expert_step
 from dgv_sim.expert import TransportExpert
 from dgv_sim.perception import BIN_PART_IDS, PerceptionEmulator, PerceptionSettings, bin_parts
-from test_peg_in_hole import box_corners, inside
 
 QUIET = PerceptionSettings(position_noise_m=0.0, dropout=0.0, latency_steps=0, false_detection_rate=0.0)
 

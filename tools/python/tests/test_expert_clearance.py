@@ -10,7 +10,7 @@ import sys
 import tempfile
 import unittest
 
-ROOT = pathlib.Path(__file__).resolve().parents[2]
+ROOT = pathlib.Path(__file__).resolve().parents[3]
 DGV = ROOT / "target" / "release" / "dgv"
 def margins(output):
     """{kind: metres} of the margins check-recording checked against ("within the margins

@@ -2,7 +2,7 @@
 puts them: the base joints' origins equal robosuite's base bodies (position and yaw), read off
 env.sim for each of the four tasks in both layouts.
 
-    .venv/bin/python -m unittest tools/python/test_robot_placement.py
+    .venv/bin/python -m unittest tools/python/tests/test_robot_placement.py
 """
 import math
 import pathlib
@@ -12,7 +12,7 @@ import xml.etree.ElementTree as ET
 
 import numpy as np
 
-ROOT = pathlib.Path(__file__).resolve().parents[2]
+ROOT = pathlib.Path(__file__).resolve().parents[3]
 sys.path.insert(0, str(ROOT / "tools" / "python"))
 from dgv_sim import env as simenv  # noqa: E402
 

@@ -2,7 +2,7 @@
 element types and array shapes, and the same constants (limits, QoS, codes, flags, dgvd's
 gripper width and joint-limit margin), compared with `dgv schema --json`.
 
-    python3 -m unittest discover -s tools/python -p 'test_*.py'
+    .venv/bin/python -m unittest discover -s tools/python/tests -p 'test_*.py'
 """
 import ctypes
 import json
@@ -13,7 +13,7 @@ import unittest
 
 import dgv_ipc
 
-ROOT = pathlib.Path(__file__).resolve().parents[2]
+ROOT = pathlib.Path(__file__).resolve().parents[3]
 DGV = os.environ.get("DGV_BIN", str(ROOT / "target" / "release" / "dgv"))
 
 ELEMENTS = {"u8": ctypes.c_uint8, "u32": ctypes.c_uint32, "u64": ctypes.c_uint64, "f64": ctypes.c_double}

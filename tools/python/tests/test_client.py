@@ -7,7 +7,7 @@ import sys
 import tempfile
 import unittest
 
-ROOT = pathlib.Path(__file__).resolve().parents[2]
+ROOT = pathlib.Path(__file__).resolve().parents[3]
 DGVD = os.environ.get("DGVD_BIN", str(ROOT / "target" / "release" / "dgvd"))
 
 

@@ -2,7 +2,7 @@
 from the model's metadata (the config the tools write leaves them out, `dgv_sim.daemon_config`)
 and refuses a config that sets one against the model.
 
-    .venv/bin/python -m unittest tools/python/test_benchmark.py
+    .venv/bin/python -m unittest tools/python/tests/test_benchmark.py
 """
 import json
 import os
@@ -16,7 +16,7 @@ import uuid
 import benchmark
 from dgv_sim import daemon_config
 
-ROOT = pathlib.Path(__file__).resolve().parents[2]
+ROOT = pathlib.Path(__file__).resolve().parents[3]
 
 NO_STG = ROOT / "configs" / "models" / "ablation" / "dgv_handover_no_stg.safetensors"
 

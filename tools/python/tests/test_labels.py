@@ -16,7 +16,7 @@ import bridge
 import dgv_ipc
 from dgv_sim.driver import DECISION_PERIODS, DECISION_SPEED_FRACTION, VELOCITY_MAX_RAD_S, chunk_towards
 
-ROOT = pathlib.Path(__file__).resolve().parents[2]
+ROOT = pathlib.Path(__file__).resolve().parents[3]
 PERIOD_S = bridge.PERIOD_S
 
 

@@ -40,7 +40,7 @@ WORKER = object()
 
 def orphan_after_killing_its_parent(linked, starter=None):
     """Starts parent → child, SIGKILLs the parent, returns (child pid, child alive 5 s later)."""
-    here = os.path.dirname(os.path.abspath(__file__))
+    here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))  # tools/python
     source = WORKER_STARTER.format(path=here) if starter is WORKER else STARTER.format(path=here, linked=linked)
     parent = subprocess.Popen([sys.executable, "-c", source],
                               stdout=subprocess.PIPE, text=True)

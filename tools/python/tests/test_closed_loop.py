@@ -13,7 +13,7 @@ import unittest
 
 from dgv_sim import env as simenv
 
-ROOT = pathlib.Path(__file__).resolve().parents[2]
+ROOT = pathlib.Path(__file__).resolve().parents[3]
 BIN = ROOT / "target" / "release"
 
 

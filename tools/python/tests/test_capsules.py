@@ -2,13 +2,13 @@
 (their convex hulls, which is what MuJoCo collides), their mount boxes the mount each Panda
 stands on, and the shipped URDFs are what the generator writes from those tables.
 
-    .venv/bin/python -m unittest tools/python/test_capsules.py
+    .venv/bin/python -m unittest tools/python/tests/test_capsules.py
 """
 import pathlib
 import sys
 import unittest
 
-ROOT = pathlib.Path(__file__).resolve().parents[2]
+ROOT = pathlib.Path(__file__).resolve().parents[3]
 sys.path.insert(0, str(ROOT / "tools" / "robot"))
 import fit_capsules  # noqa: E402
 import make_dual_panda_urdf  # noqa: E402

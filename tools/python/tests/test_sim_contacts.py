@@ -1,14 +1,11 @@
 """sim_contacts finds the contacts MuJoCo's own geometry has at a measured state, and none
 where the robot stands free.
 
-    .venv/bin/python -m unittest tools/python/test_sim_contacts.py
+    .venv/bin/python -m unittest tools/python/tests/test_sim_contacts.py
 """
-import pathlib
-import sys
 import unittest
 
-sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
-import sim_contacts  # noqa: E402
+import sim_contacts
 
 # Arm 0 folded down beside its base: the measured state of a DGV TwoArmHandover episode
 # (seed 103016, joint state 16277) whose finger touched its own pedestal.
