@@ -36,13 +36,13 @@
 # 1000..1049, 2000..2049 → data/lift_dagger_m_{a,b}), MLP-BC round 1 on all of it, and the
 # full DGV with object slots (150) on data/lift, into results/lift_long/ (measured, not shipped).
 #
-# With --task lerobot-act-lift or lerobot-dp-lift: the LeRobot baselines (configs/models/README.md,
-# "LeRobot baselines"): data/lift exported as a LeRobot dataset (results/lerobot/lift_ds), then
-# ACT or Diffusion Policy trained on it with lerobot-train on the CPU, sized for 2 cores, into
-# results/lerobot/{act,dp}_lift (`--steps N` overrides the steps; the policy is
-# checkpoints/last/pretrained_model there).
+# With --task lerobot-{act,dp}-{lift,handover}: the LeRobot baselines (configs/models/README.md,
+# "LeRobot baselines"): data/lift or data/handover exported as a LeRobot dataset
+# (results/lerobot/{lift,handover}_ds), then ACT or Diffusion Policy trained on it with
+# lerobot-train on the CPU, sized for 2 cores, into results/lerobot/{act,dp}_{lift,handover}
+# (`--steps N` overrides the steps; the policy is checkpoints/last/pretrained_model there).
 #
-#   bash tools/train-models.sh [--task lift|lift-state|lift-offset|lift-decision|lift-long|lerobot-act-lift|lerobot-dp-lift|handover|handover-state|peg-in-hole|transport] [--ablations] [--epochs N] [--steps N]
+#   bash tools/train-models.sh [--task lift|lift-state|lift-offset|lift-decision|lift-long|lerobot-act-lift|lerobot-dp-lift|lerobot-act-handover|lerobot-dp-handover|handover|handover-state|peg-in-hole|transport] [--ablations] [--epochs N] [--steps N]
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 cd "$root"
@@ -68,10 +68,15 @@ case "$task" in
     bash tools/setup-lerobot.sh
     name=${task#lerobot-}   # act-lift
     policy=${name%%-*}      # act | dp
-    demos=${name#*-}        # lift
-    $py tools/python/record_demos.py --task TwoArmLift --episodes 200 --out "data/$demos"
+    demos=${name#*-}        # lift | handover
+    case "$demos" in
+      lift) sim_task=TwoArmLift urdf=configs/robots/dual_panda.urdf ;;
+      handover) sim_task=TwoArmHandover urdf=configs/robots/dual_panda_handover.urdf ;;
+      *) echo "--task lerobot-{act,dp}-{lift,handover}" >&2; exit 2 ;;
+    esac
+    $py tools/python/record_demos.py --task "$sim_task" --episodes 200 --out "data/$demos"
     ds="results/lerobot/${demos}_ds"
-    [ -d "$ds" ] || target/release/dgv export --lerobot "data/$demos" "$ds" --urdf configs/robots/dual_panda.urdf
+    [ -d "$ds" ] || target/release/dgv export --lerobot "data/$demos" "$ds" --urdf "$urdf"
     common=(--dataset.repo_id="local/${demos}_ds" --dataset.root="$ds" --policy.device=cpu --policy.push_to_hub=false
             --wandb.enable=false --num_workers=0 --eval_freq=0 --log_freq=200 --batch_size=64 --seed=1
             --output_dir="results/lerobot/${policy}_${demos}")
