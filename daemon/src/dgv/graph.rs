@@ -432,9 +432,8 @@ impl GraphWindow {
 
         for arm in 0..ARM_COUNT {
             let grasp = &frames[self.nodes.frame[arm * JOINT_NODES_PER_ARM + JOINTS_PER_ARM]];
-            let hand = grasp.translation.vector.map(|v| v as f32);
-            next.hand_objects[arm] = nearest_graspable(next, [hand.x, hand.y, hand.z]);
-            let geometry = hand_geometry(grasp, next);
+            let (object, geometry) = hand_geometry(grasp, next);
+            next.hand_objects[arm] = object;
             next.hand_geometry[arm * HAND_GEOMETRY_PER_ARM..(arm + 1) * HAND_GEOMETRY_PER_ARM]
                 .copy_from_slice(&geometry);
         }
@@ -577,6 +576,7 @@ fn nearest_graspable(step: &GraphStep, hand: [f32; 3]) -> Option<usize> {
 /// of the object's x axis minus that of the grasp frame's x axis. Doubling the angle makes the
 /// encoding continuous and blind to half turns, which neither a box nor the two fingers can
 /// tell apart. All zero without a graspable object (a pair `sin, cos = 0, 0` no angle gives).
+/// Returned beside it: that object's index in `step`, `None` without one.
 ///
 /// ```
 /// use dgv_daemon::dgv::graph::hand_geometry_of;
@@ -587,15 +587,18 @@ fn nearest_graspable(step: &GraphStep, hand: [f32; 3]) -> Option<usize> {
 /// assert!((g[2] + 1.0).abs() < 1e-6 && g[0].abs() < 1e-6);
 /// assert!(g[3].abs() < 1e-6 && (g[4] + 1.0).abs() < 1e-6);
 /// ```
-pub fn hand_geometry(grasp: &Isometry3<f64>, step: &GraphStep) -> [f32; HAND_GEOMETRY_PER_ARM] {
+pub fn hand_geometry(
+    grasp: &Isometry3<f64>,
+    step: &GraphStep,
+) -> (Option<usize>, [f32; HAND_GEOMETRY_PER_ARM]) {
     let hand = grasp.translation.vector.map(|v| v as f32);
     let Some(o) = nearest_graspable(step, [hand.x, hand.y, hand.z]) else {
-        return [0.0; HAND_GEOMETRY_PER_ARM];
+        return (None, [0.0; HAND_GEOMETRY_PER_ARM]);
     };
     let f = step.object(o);
     let position = [f[0] as f64, f[1] as f64, f[2] as f64];
     let quaternion = [f[3] as f64, f[4] as f64, f[5] as f64, f[6] as f64];
-    hand_geometry_of(grasp, position, quaternion)
+    (Some(o), hand_geometry_of(grasp, position, quaternion))
 }
 
 /// [`hand_geometry`] of one object at `position` (m, world) with orientation `quaternion`
