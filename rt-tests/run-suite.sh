@@ -15,7 +15,7 @@ stress=0
 mkdir -p "$out"
 need() { command -v "$1" >/dev/null || { apt-get update -qq && apt-get install -y -qq "$2" >/dev/null; }; }
 need cyclictest rt-tests
-cargo build --release --quiet -p dgv-daemon -p dgv-rt-tests
+cargo build --release --quiet -p dgvd -p dgv-rt-tests
 bin=target/release
 model="$root/configs/models/dgv_lift.safetensors"
 jitter() { # name rate extra...

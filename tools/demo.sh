@@ -14,7 +14,7 @@ root=$(cd "$(dirname "$0")/.." && pwd)
 cd "$root"
 seed=${1:-0}
 bash tools/setup-python.sh
-cargo build --release --quiet -p dgv-daemon -p dgv-tools
+cargo build --release --quiet -p dgvd -p dgv-tools
 namespace="demo$$"
 config=$(mktemp --suffix=.toml)
 model="$root/configs/models/dgv_lift_state.safetensors"

@@ -13,7 +13,7 @@ cd "$root"
 minutes=${1:-60}
 out=${2:-results/soak}
 mkdir -p "$out"
-[ -n "${SKIP_BUILD:-}" ] || cargo build --release --quiet -p dgv-daemon -p dgv-tools
+[ -n "${SKIP_BUILD:-}" ] || cargo build --release --quiet -p dgvd -p dgv-tools
 ns="soak$$"
 config="$out/dgvd.toml"
 printf '[daemon]\nnamespace = "%s"\nrate_hz = 20.0\n[model]\npath = "%s"\n' "$ns" "$root/configs/models/dgv_lift.safetensors" > "$config"

@@ -61,7 +61,7 @@ while [ $# -gt 0 ]; do
   shift
 done
 bash tools/setup-python.sh
-cargo build --release --quiet -p dgv-daemon -p dgv-tools
+cargo build --release --quiet -p dgvd -p dgv-tools
 py=.venv/bin/python
 case "$task" in
   lerobot-act-*|lerobot-dp-*)

@@ -9,11 +9,11 @@
 //!
 //! ```
 //! let ns = format!("doc-lock-{}", std::process::id());
-//! let first = dgv_daemon::namespace_lock::NamespaceLock::acquire(&ns).unwrap();
-//! let second = dgv_daemon::namespace_lock::NamespaceLock::acquire(&ns).unwrap_err();
+//! let first = dgvd::namespace_lock::NamespaceLock::acquire(&ns).unwrap();
+//! let second = dgvd::namespace_lock::NamespaceLock::acquire(&ns).unwrap_err();
 //! assert!(second.to_string().contains(&format!("pid {}", std::process::id())));
 //! drop(first);
-//! assert!(dgv_daemon::namespace_lock::NamespaceLock::acquire(&ns).is_ok());
+//! assert!(dgvd::namespace_lock::NamespaceLock::acquire(&ns).is_ok());
 //! ```
 
 use std::fmt;

@@ -5,7 +5,7 @@
 
 use std::fmt;
 
-use crate::config::RealtimeSection;
+use dgv_core::config::RealtimeSection;
 
 /// A real-time setting that could not be applied.
 #[derive(Debug, Clone, PartialEq, Eq)]

@@ -12,7 +12,7 @@
 //! falls back to the wrapped allocator and is counted in [`PoolStats::fallbacks`].
 //!
 //! ```
-//! use dgv_daemon::rt_pool::{stats, use_pool_on_this_thread};
+//! use dgvd::rt_pool::{stats, use_pool_on_this_thread};
 //! // (In a binary: `#[global_allocator] static A: RtPoolAllocator<System> = RtPoolAllocator::new(System);`
 //! // without it, as here in a doctest, nothing is routed through the pool.)
 //! use_pool_on_this_thread(true);

@@ -15,15 +15,15 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 
-use crate::clock::{monotonic_ns, LoopClock, Overrun, Wakeup};
-use crate::config::Config;
-use crate::config::ConfigError;
-use crate::dgv::model::{ModelError, ModelWeights};
-use crate::dgv::DgvPlanner;
-use crate::inputs::{InputLimits, InputTracker};
-use crate::pipeline::{CycleContext, Pipeline, PlanReport};
-use crate::robot::{JointLimits, RobotModel, RobotModelError};
 use crate::rt::{self, RtWarning};
+use dgv_core::clock::{monotonic_ns, LoopClock, Overrun, Wakeup};
+use dgv_core::config::Config;
+use dgv_core::config::ConfigError;
+use dgv_core::dgv::model::ModelError;
+use dgv_core::inputs::{InputLimits, InputTracker};
+use dgv_core::pipeline::{CycleContext, Pipeline, PlanReport};
+use dgv_core::startup::{build_pipeline, BuildError};
+use dgv_robot::robot::RobotModelError;
 
 /// Why the daemon could not start.
 #[derive(Debug)]
@@ -76,20 +76,14 @@ impl StartError {
     }
 }
 
-/// Loads the robot model (twice: the planner and the safety filter each own one) and the model
-/// file, checks them against the config and sizes the pipeline. Also what `--check` runs.
-pub fn build_pipeline(config: &Config) -> Result<(Pipeline, JointLimits), StartError> {
-    let load = || RobotModel::load(&config.robot.urdf, config.graph.max_objects).map_err(StartError::Robot);
-    let robot = load()?;
-    let limits = robot.limits.clone();
-    let planner = match (&config.model.path, config.planner.source) {
-        (None, _) | (_, crate::config::PlannerSource::Proposal) => None,
-        (Some(path), crate::config::PlannerSource::Model) => {
-            let weights = ModelWeights::load(path).map_err(StartError::Model)?;
-            Some(DgvPlanner::from_config(config, weights, load()?).map_err(StartError::Config)?)
+impl From<BuildError> for StartError {
+    fn from(e: BuildError) -> Self {
+        match e {
+            BuildError::Robot(e) => StartError::Robot(e),
+            BuildError::Model(e) => StartError::Model(e),
+            BuildError::Config(e) => StartError::Config(e),
         }
-    };
-    Ok((Pipeline::new(config, robot, planner), limits))
+    }
 }
 
 impl From<OpenPortError> for StartError {
@@ -373,22 +367,4 @@ impl<S: iceoryx2::service::Service> Daemon<S> {
             pipeline.stop(&cycle, inputs, out, PlannerStatus::Hold, StatusReason::Shutdown)
         });
     }
-}
-
-/// A flag set by SIGINT or SIGTERM.
-pub fn termination_flag() -> &'static AtomicBool {
-    static STOP: AtomicBool = AtomicBool::new(false);
-    extern "C" fn on_signal(_: libc::c_int) {
-        STOP.store(true, Ordering::SeqCst);
-    }
-    // SAFETY: the handler only stores to an atomic, which is async-signal-safe; sa_flags
-    // without SA_RESTART so the loop's sleep returns EINTR.
-    unsafe {
-        let mut action: libc::sigaction = core::mem::zeroed();
-        action.sa_sigaction = on_signal as extern "C" fn(libc::c_int) as usize;
-        libc::sigemptyset(&mut action.sa_mask);
-        libc::sigaction(libc::SIGINT, &action, core::ptr::null_mut());
-        libc::sigaction(libc::SIGTERM, &action, core::ptr::null_mut());
-    }
-    &STOP
 }

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-use dgv_daemon::clock::monotonic_ns;
+use dgv_core::clock::monotonic_ns;
 use dgv_ipc::{
     open_publisher, open_subscriber, ActionIncrements, Arms, Diagnostics, JointState, PlannerStatus,
     ServiceNames, StatusReason, TaskCommand, TaskCommandKind,

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use dgv_daemon::clock::monotonic_ns;
+use dgv_core::clock::monotonic_ns;
 use dgv_ipc::{
     open_publisher, open_subscriber, ActionIncrements, JointState, PlannerStatus, ServiceNames, StatusReason,
 };

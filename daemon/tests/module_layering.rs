@@ -1,5 +1,7 @@
-//! The daemon's and the dgv tool's modules form layers: no file reaches (through `crate::…` paths) a module that
-//! reaches back to it. A circle makes a reader hold two files in mind to understand either.
+//! The crates form layers (contract ← robot ← core ← daemon; the tools beside the daemon, on
+//! core), and inside each crate the modules do too: no file reaches (through `crate::…`
+//! paths) a module that reaches back to it. A circle makes a reader hold two files in mind
+//! to understand either.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
@@ -78,10 +80,86 @@ fn find_circle(graph: &BTreeMap<String, BTreeSet<String>>) -> Option<Vec<String>
 }
 
 #[test]
-fn the_daemon_modules_have_no_import_circle() {
-    let graph = module_graph(&Path::new(env!("CARGO_MANIFEST_DIR")).join("src"));
-    assert!(graph.contains_key("robot") && graph.contains_key("kinematics"));
-    assert_eq!(find_circle(&graph), None, "{graph:#?}");
+fn the_modules_of_every_crate_have_no_import_circle() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    for (src, module) in [
+        ("robot/src", "kinematics"),
+        ("core/src", "pipeline"),
+        ("src", "runtime"),
+        ("../ipc/src", "messages"),
+    ] {
+        let graph = module_graph(&root.join(src));
+        assert!(graph.contains_key(module), "{src}: {graph:#?}");
+        assert_eq!(find_circle(&graph), None, "{src}: {graph:#?}");
+    }
+}
+
+/// The `[dependencies]` of a crate's manifest: name → its table (or version string).
+fn dependencies(manifest: &str) -> BTreeMap<String, toml::Value> {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(manifest);
+    let text = std::fs::read_to_string(&path).unwrap();
+    let value: toml::Table = text.parse().unwrap();
+    value
+        .get("dependencies")
+        .and_then(|d| d.as_table())
+        .map(|t| t.iter().map(|(k, v)| (k.clone(), v.clone())).collect())
+        .unwrap_or_default()
+}
+
+fn features_of(dependency: &toml::Value) -> Vec<String> {
+    dependency
+        .get("features")
+        .and_then(|f| f.as_array())
+        .map(|a| a.iter().filter_map(|f| f.as_str().map(str::to_owned)).collect())
+        .unwrap_or_default()
+}
+
+#[test]
+fn the_planning_core_sees_the_contract_but_not_the_transport() {
+    let core = dependencies("core/Cargo.toml");
+    assert!(core.keys().all(|d| !d.starts_with("iceoryx2")), "{core:#?}");
+    assert!(
+        !core.contains_key("dgvd") && !core.contains_key("dgv-tools"),
+        "{core:#?}"
+    );
+    assert!(features_of(&core["dgv-ipc"]).is_empty(), "{core:#?}");
+    let robot = dependencies("robot/Cargo.toml");
+    assert!(
+        robot
+            .keys()
+            .all(|d| !d.starts_with("iceoryx2") && !d.starts_with("dgv-core")),
+        "{robot:#?}"
+    );
+    assert!(features_of(&robot["dgv-ipc"]).is_empty(), "{robot:#?}");
+    // The contract crate must not switch its transport on by default.
+    let ipc: toml::Table =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../ipc/Cargo.toml"))
+            .unwrap()
+            .parse()
+            .unwrap();
+    assert!(ipc["features"].get("default").is_none(), "{ipc:#?}");
+    // The workspace's entry adds no feature either: crates opt in where they talk IPC.
+    let workspace: toml::Table =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../Cargo.toml"))
+            .unwrap()
+            .parse()
+            .unwrap();
+    assert!(features_of(&workspace["workspace"]["dependencies"]["dgv-ipc"]).is_empty());
+}
+
+#[test]
+fn the_trainer_and_the_cli_do_not_depend_on_the_runtime() {
+    let tools = dependencies("../tools/Cargo.toml");
+    assert!(
+        tools.contains_key("dgv-core") && !tools.contains_key("dgvd"),
+        "{tools:#?}"
+    );
+    // `dgv echo` and the other IPC clients build without candle and Foxglove
+    // (`cargo build -p dgv-tools --no-default-features`, run by tools/test.sh).
+    for heavy in ["candle-core", "candle-nn", "foxglove"] {
+        let optional = tools[heavy].get("optional").and_then(|o| o.as_bool());
+        assert_eq!(optional, Some(true), "{heavy} must sit behind a feature");
+    }
 }
 
 #[test]

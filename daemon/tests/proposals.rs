@@ -7,7 +7,7 @@
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
-use dgv_daemon::clock::monotonic_ns;
+use dgv_core::clock::monotonic_ns;
 use dgv_ipc::limits::JOINT_COUNT;
 use dgv_ipc::{
     open_publisher, open_subscriber, ActionIncrements, ActionProposal, Arms, Diagnostics, JointState,

@@ -5,21 +5,19 @@
 // Joint-indexed loops over parallel limit arrays read better than zipped iterators here.
 #![allow(clippy::needless_range_loop)]
 
-use dgv_daemon::clock::monotonic_ns;
-use dgv_daemon::collision::{CollisionModel, ObjectBox};
-use dgv_daemon::config::Config;
-use dgv_daemon::inputs::{InputLimits, InputTracker};
-use dgv_daemon::kinematics::Kinematics;
-use dgv_daemon::pipeline::{
-    parameterize_checked, CycleContext, PathCheck, Pipeline, PlanRefusal, PlanReport,
-};
-use dgv_daemon::robot::{JointLimits, RobotModel};
-use dgv_daemon::safety::{CollisionMargins, FilteredChunk, SafetyFilter, POSITION_MARGIN_RAD};
-use dgv_daemon::time_parameterization::{commanded_path, PlanStart, TimeParameterizer};
+use dgv_core::clock::monotonic_ns;
+use dgv_core::config::Config;
+use dgv_core::inputs::{InputLimits, InputTracker};
+use dgv_core::pipeline::{parameterize_checked, CycleContext, PathCheck, Pipeline, PlanRefusal, PlanReport};
+use dgv_core::safety::{CollisionMargins, FilteredChunk, SafetyFilter, POSITION_MARGIN_RAD};
+use dgv_core::time_parameterization::{commanded_path, PlanStart, TimeParameterizer};
 use dgv_ipc::{
     open_publisher, open_subscriber, ActionIncrements, Diagnostics, JointState, PerceptionPriors,
     PlannerStatus, SafetyReason, ServiceNames, StatusReason,
 };
+use dgv_robot::collision::{CollisionModel, ObjectBox};
+use dgv_robot::kinematics::Kinematics;
+use dgv_robot::robot::{JointLimits, RobotModel};
 use iceoryx2::prelude::*;
 use nalgebra::{Isometry3, Vector3};
 use std::time::{Duration, Instant};

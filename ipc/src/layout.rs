@@ -11,8 +11,6 @@
 
 use core::mem::{align_of, offset_of, size_of};
 
-use iceoryx2::prelude::ZeroCopySend;
-
 use crate::messages::{
     ActionIncrements, ActionProposal, Diagnostics, JointState, ObjectPrior, PerceptionPriors, TaskCommand,
 };
@@ -89,8 +87,7 @@ macro_rules! describe {
     ($ty:ident { $($field:ident),+ $(,)? }) => {
         TypeLayout {
             rust_name: stringify!($ty),
-            // SAFETY: `type_name` is unsafe only because a wrong name breaks interop; we read it.
-            type_name: unsafe { <$ty as ZeroCopySend>::type_name() },
+            type_name: <$ty>::TYPE_NAME,
             size: size_of::<$ty>(),
             align: align_of::<$ty>(),
             fields: vec![$(field(|m: &$ty| &m.$field, stringify!($field), offset_of!($ty, $field)),)+],

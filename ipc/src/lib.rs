@@ -19,15 +19,18 @@
 //! interoperates. [`layout`] describes every field (offset, size, element type) so that mirrors
 //! in other languages can be checked against it (`dgv schema --json`).
 //!
-//! Who may exchange these messages is the access model ([`access`]): iceoryx2's own
-//! owner-only service type, or [`access::GroupService`] under a deployment directory shared
-//! with one group.
+//! The contract itself is plain data and needs no transport. The `transport` feature adds
+//! what peers need to exchange it over iceoryx2: the `ZeroCopySend` impls, [`ServiceNames`]
+//! and the port openers, and the access model (`access`): iceoryx2's own owner-only
+//! service type, or `access::GroupService` under a deployment directory shared with one
+//! group. The planning core (`dgv-core`) uses the contract without it, so the compiler
+//! keeps IPC out of the stages.
 //!
 //! ```
-//! use dgv_ipc::{JointState, ServiceNames, limits::JOINT_COUNT};
+//! use dgv_ipc::{JointState, Topic, limits::JOINT_COUNT};
 //!
-//! let names = ServiceNames::new("dgv").unwrap();
-//! assert_eq!(names.joint_state.as_str(), "dgv/joint_state");
+//! assert_eq!(Topic::JointState.suffix(), "joint_state");
+//! assert!(dgv_ipc::check_namespace("cell-3/dgv").is_ok());
 //!
 //! let mut state = JointState::zeroed();
 //! state.position_rad = [0.1; JOINT_COUNT];
@@ -37,19 +40,24 @@
 //! assert_eq!(state.validate(), Err(dgv_ipc::RejectReason::NonFinite));
 //! ```
 
+#[cfg(feature = "transport")]
 pub mod access;
 pub mod codes;
 pub mod layout;
 pub mod limits;
+#[cfg(feature = "transport")]
 mod management;
 mod messages;
+#[cfg(feature = "transport")]
 mod services;
+mod topics;
 mod validate;
 
 pub use codes::{
     Affordance, Arms, InputFlags, PlannerStatus, RejectReason, SafetyReason, Stage, StatusReason,
     TaskCommandKind,
 };
+#[cfg(feature = "transport")]
 pub use management::{
     check_global_management_in, check_global_management_segment, ManagementSegmentError,
     GLOBAL_MANAGEMENT_SEGMENT_BYTES,
@@ -57,10 +65,12 @@ pub use management::{
 pub use messages::{
     ActionIncrements, ActionProposal, Diagnostics, JointState, ObjectPrior, PerceptionPriors, TaskCommand,
 };
+#[cfg(feature = "transport")]
 pub use services::{
-    count_dead_nodes, open_publisher, open_subscriber, publisher_count, qos, remove_dead_nodes,
-    DeadNodeCleanup, NamespaceError, OpenPortError, ServiceNames, Topic,
+    count_dead_nodes, open_publisher, open_subscriber, publisher_count, remove_dead_nodes, DeadNodeCleanup,
+    OpenPortError, ServiceNames,
 };
+pub use topics::{check_namespace, qos, NamespaceError, Topic};
 pub use validate::{MAX_GRIPPER_WIDTH_M, MAX_OBJECT_EXTENT_M, QUATERNION_NORM_TOLERANCE};
 
 /// Version of the wire contract; part of every iceoryx2 type name (`dgv.v1.…`).

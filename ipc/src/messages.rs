@@ -1,6 +1,7 @@
 //! The message types. Units are in the field names; all times are `CLOCK_MONOTONIC`
 //! nanoseconds of the robot PC, all poses are in the world frame of the robot cell.
 
+#[cfg(feature = "transport")]
 use iceoryx2::prelude::ZeroCopySend;
 
 use crate::limits::{
@@ -11,6 +12,10 @@ use crate::limits::{
 macro_rules! zeroed_constructor {
     ($($ty:ty),+) => {$(
         impl $ty {
+            /// The type name peers announce to iceoryx2 (`dgv.v1.<type>`); the `transport`
+            /// feature's `ZeroCopySend` derive carries the same string.
+            pub const TYPE_NAME: &'static str = concat!("dgv.v1.", stringify!($ty));
+
             /// A message with every field zero (for the output types: a valid "hold").
             pub const fn zeroed() -> Self {
                 // SAFETY: the type is repr(C) and made only of integers and floats, for which
@@ -50,8 +55,8 @@ macro_rules! zeroed_constructor {
 /// velocity and acceleration), else at the measured position and velocity; see
 /// [`ActionIncrements`] for what a plan means.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("dgv.v1.JointState")]
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "transport", derive(ZeroCopySend), type_name("dgv.v1.JointState"))]
 pub struct JointState {
     /// Increases by one per message from one publisher.
     pub sequence: u64,
@@ -81,8 +86,8 @@ pub struct JointState {
 
 /// One object from the VLM (paper §4.1): geometry, manipulation semantics, alignment.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("dgv.v1.ObjectPrior")]
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "transport", derive(ZeroCopySend), type_name("dgv.v1.ObjectPrior"))]
 pub struct ObjectPrior {
     /// Stable track id of the object across messages.
     pub id: u32,
@@ -110,8 +115,12 @@ pub struct ObjectPrior {
 
 /// The VLM's object list for one perception update.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("dgv.v1.PerceptionPriors")]
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(
+    feature = "transport",
+    derive(ZeroCopySend),
+    type_name("dgv.v1.PerceptionPriors")
+)]
 pub struct PerceptionPriors {
     /// Increases by one per message.
     pub sequence: u64,
@@ -127,8 +136,8 @@ pub struct PerceptionPriors {
 
 /// Operator / task-sequencer command.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("dgv.v1.TaskCommand")]
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "transport", derive(ZeroCopySend), type_name("dgv.v1.TaskCommand"))]
 pub struct TaskCommand {
     /// Increases by one per message.
     pub sequence: u64,
@@ -177,8 +186,12 @@ pub struct TaskCommand {
 /// position is `start_position_rad + Σ_{i ≤ k} position_increment_rad[i]`. A driver that misses
 /// the next message keeps executing the remaining samples, which end in the brake, then holds.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("dgv.v1.ActionIncrements")]
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(
+    feature = "transport",
+    derive(ZeroCopySend),
+    type_name("dgv.v1.ActionIncrements")
+)]
 pub struct ActionIncrements {
     /// Planning cycle that produced this message.
     pub cycle_sequence: u64,
@@ -220,8 +233,12 @@ pub struct ActionIncrements {
 /// computed from an older joint state is re-aligned in time: dgvd skips the steps that have
 /// already elapsed.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("dgv.v1.ActionProposal")]
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(
+    feature = "transport",
+    derive(ZeroCopySend),
+    type_name("dgv.v1.ActionProposal")
+)]
 pub struct ActionProposal {
     /// Increases by one per message from one publisher.
     pub sequence: u64,
@@ -245,8 +262,8 @@ pub struct ActionProposal {
 
 /// Per-cycle health of the daemon. Counters ending in `_total` are cumulative since start.
 #[repr(C)]
-#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
-#[type_name("dgv.v1.Diagnostics")]
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[cfg_attr(feature = "transport", derive(ZeroCopySend), type_name("dgv.v1.Diagnostics"))]
 pub struct Diagnostics {
     /// Planning cycle this report belongs to.
     pub cycle_sequence: u64,
@@ -368,6 +385,30 @@ impl PerceptionPriors {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[cfg(feature = "transport")]
+    #[test]
+    fn the_transport_type_names_are_the_contract_constants() {
+        // SAFETY: reading the names only.
+        unsafe {
+            assert_eq!(<JointState as ZeroCopySend>::type_name(), JointState::TYPE_NAME);
+            assert_eq!(<ObjectPrior as ZeroCopySend>::type_name(), ObjectPrior::TYPE_NAME);
+            assert_eq!(
+                <PerceptionPriors as ZeroCopySend>::type_name(),
+                PerceptionPriors::TYPE_NAME
+            );
+            assert_eq!(<TaskCommand as ZeroCopySend>::type_name(), TaskCommand::TYPE_NAME);
+            assert_eq!(
+                <ActionIncrements as ZeroCopySend>::type_name(),
+                ActionIncrements::TYPE_NAME
+            );
+            assert_eq!(
+                <ActionProposal as ZeroCopySend>::type_name(),
+                ActionProposal::TYPE_NAME
+            );
+            assert_eq!(<Diagnostics as ZeroCopySend>::type_name(), Diagnostics::TYPE_NAME);
+        }
+    }
 
     #[test]
     fn wire_bytes_give_back_the_message_written_and_refuse_a_wrong_length() {

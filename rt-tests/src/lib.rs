@@ -166,12 +166,12 @@ pub fn latency_header() -> String {
 /// Writes random (untrained) model weights of `spec` to a temporary file, with the action
 /// normalization std set to `action_std` (the scale of the increments), for tests and benches.
 pub fn random_model_file(
-    spec: dgv_daemon::dgv::model::ModelSpec,
+    spec: dgv_core::dgv::model::ModelSpec,
     seed: u64,
     action_std: f32,
     name: &str,
 ) -> std::path::PathBuf {
-    let mut weights = dgv_daemon::dgv::model::ModelWeights::random(spec, seed);
+    let mut weights = dgv_core::dgv::model::ModelWeights::random(spec, seed);
     weights.get_mut("norm.action.std").fill(action_std);
     let path = std::env::temp_dir().join(format!("dgv-{name}-{}.safetensors", std::process::id()));
     weights.save(&path).expect("write a model file to the temp dir");

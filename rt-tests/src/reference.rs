@@ -5,13 +5,13 @@
 use std::path::Path;
 
 use candle_core::{DType, Device};
-use dgv_daemon::clock::monotonic_ns;
-use dgv_daemon::config::Config;
-use dgv_daemon::dgv::model::{ModelSpec, ModelWeights};
-use dgv_daemon::dgv::{graph_settings, DgvPlanner};
-use dgv_daemon::robot::RobotModel;
+use dgv_core::clock::monotonic_ns;
+use dgv_core::config::Config;
+use dgv_core::dgv::model::{ModelSpec, ModelWeights};
+use dgv_core::dgv::{graph_settings, DgvPlanner};
+use dgv_robot::robot::RobotModel;
+use dgv_tools::dataset::Episode;
 use dgv_tools::train::config_for_spec;
-use dgv_tools::train::dataset::Episode;
 use dgv_tools::train::net::{Batch, Normalization, TrainNet};
 
 /// Per-tick times (ns) of both, over `repeats` passes of the episode.

@@ -1,11 +1,11 @@
 //! Recorded inputs offered to dgvd's input tracker, the way the replays of recorded episodes
 //! (the determinism and work-bound tests, `bench-cycle`) feed the pipeline.
 
-use dgv_daemon::clock::monotonic_ns;
-use dgv_daemon::config::Config;
-use dgv_daemon::inputs::{InputLimits, InputTracker};
-use dgv_daemon::pipeline::{CycleContext, Pipeline, PlanReport};
-use dgv_daemon::runtime::{build_pipeline, StartError};
+use dgv_core::clock::monotonic_ns;
+use dgv_core::config::Config;
+use dgv_core::inputs::{InputLimits, InputTracker};
+use dgv_core::pipeline::{CycleContext, Pipeline, PlanReport};
+use dgv_core::startup::{build_pipeline, BuildError};
 use dgv_ipc::{ActionIncrements, ActionProposal, JointState, PerceptionPriors, TaskCommand, Topic};
 use dgv_tools::recording::{RecordedMessage, Recording};
 
@@ -44,7 +44,7 @@ pub struct Replay {
 
 impl Replay {
     /// The pipeline and input tracker dgvd builds from `config`.
-    pub fn new(config: &Config) -> Result<Self, StartError> {
+    pub fn new(config: &Config) -> Result<Self, BuildError> {
         let (pipeline, limits) = build_pipeline(config)?;
         Ok(Self {
             pipeline,

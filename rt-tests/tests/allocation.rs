@@ -1,17 +1,17 @@
 //! The real-time loop allocates nothing after start-up: counted, not argued.
 
-use dgv_daemon::clock::{monotonic_ns, Wakeup};
-use dgv_daemon::config::Config;
-use dgv_daemon::inputs::{InputLimits, InputTracker};
-use dgv_daemon::pipeline::{CycleContext, Pipeline};
-use dgv_daemon::robot::JointLimits;
-use dgv_daemon::rt_pool::{self, RtPoolAllocator};
-use dgv_daemon::runtime::Daemon;
+use dgv_core::clock::{monotonic_ns, Wakeup};
+use dgv_core::config::Config;
+use dgv_core::inputs::{InputLimits, InputTracker};
+use dgv_core::pipeline::{CycleContext, Pipeline};
 use dgv_ipc::{
     open_publisher, ActionIncrements, ActionProposal, Arms, JointState, PerceptionPriors, ServiceNames,
     TaskCommand, TaskCommandKind,
 };
+use dgv_robot::robot::JointLimits;
 use dgv_rt_tests::{count_allocations, CountingAllocator};
+use dgvd::rt_pool::{self, RtPoolAllocator};
+use dgvd::runtime::Daemon;
 use iceoryx2::prelude::*;
 
 // The pool allocator dgvd installs, over the counting allocator: what reaches the counter is
@@ -83,7 +83,7 @@ fn the_daemon_cycle_allocates_nothing_over_10000_cycles_with_16_objects_and_pert
     let mut inputs = InputTracker::new(InputLimits::new(&config, limits.clone()));
     let mut pipeline = Pipeline::new(
         &config,
-        dgv_daemon::robot::RobotModel::load(&config.robot.urdf, 32).unwrap(),
+        dgv_robot::robot::RobotModel::load(&config.robot.urdf, 32).unwrap(),
         None,
     );
     let mut out = Box::new(ActionIncrements::zeroed());
@@ -140,14 +140,14 @@ fn the_daemon_cycle_allocates_nothing_over_10000_cycles_with_16_objects_and_pert
 fn forward_kinematics_of_both_arms_allocates_nothing() {
     let config = Config::embedded_default().unwrap();
     let robot = urdf_rs::read_file(&config.robot.urdf).unwrap();
-    let fk = dgv_daemon::kinematics::Kinematics::from_urdf(&robot).unwrap();
+    let fk = dgv_robot::kinematics::Kinematics::from_urdf(&robot).unwrap();
     let mut frames = fk.frame_buffer();
     let states: Vec<_> = (1..=CYCLES).map(|k| joint_state(k, 0).position_rad).collect();
     let (checksum, count) = count_allocations(|| {
         let mut checksum = 0.0;
         for q in &states {
             fk.compute(q, &mut frames);
-            checksum += dgv_daemon::kinematics::pose_xyz_rpy(&frames[frames.len() - 1])[0];
+            checksum += dgv_robot::kinematics::pose_xyz_rpy(&frames[frames.len() - 1])[0];
         }
         checksum
     });
@@ -157,10 +157,10 @@ fn forward_kinematics_of_both_arms_allocates_nothing() {
 
 #[test]
 fn collision_distances_with_16_objects_allocate_nothing() {
-    use dgv_daemon::collision::{CollisionModel, ObjectBox};
+    use dgv_robot::collision::{CollisionModel, ObjectBox};
     let config = Config::embedded_default().unwrap();
     let robot = urdf_rs::read_file(&config.robot.urdf).unwrap();
-    let fk = dgv_daemon::kinematics::Kinematics::from_urdf(&robot).unwrap();
+    let fk = dgv_robot::kinematics::Kinematics::from_urdf(&robot).unwrap();
     let mut model = CollisionModel::from_urdf(&robot, &fk, 64).unwrap();
     let mut frames = fk.frame_buffer();
     // Objects sweep through the workspace, so separated, touching and penetrating pairs occur.
@@ -192,11 +192,11 @@ fn collision_distances_with_16_objects_allocate_nothing() {
 
 #[test]
 fn the_safety_filter_allocates_nothing() {
-    use dgv_daemon::collision::{CollisionModel, ObjectBox};
-    use dgv_daemon::safety::{CollisionMargins, SafetyFilter};
+    use dgv_core::safety::{CollisionMargins, SafetyFilter};
+    use dgv_robot::collision::{CollisionModel, ObjectBox};
     let config = Config::embedded_default().unwrap();
     let robot = urdf_rs::read_file(&config.robot.urdf).unwrap();
-    let fk = dgv_daemon::kinematics::Kinematics::from_urdf(&robot).unwrap();
+    let fk = dgv_robot::kinematics::Kinematics::from_urdf(&robot).unwrap();
     let collision = CollisionModel::from_urdf(&robot, &fk, 64).unwrap();
     let limits = JointLimits::from_urdf(&robot).unwrap();
     let mut filter = SafetyFilter::new(limits, CollisionMargins::uniform(0.02), fk, collision, 16);
@@ -220,12 +220,12 @@ fn the_safety_filter_allocates_nothing() {
     assert!(interventions > 0, "some chunks were corrected");
 }
 
-fn assert_inference_allocates_nothing(architecture: dgv_daemon::dgv::model::Architecture) {
-    use dgv_daemon::dgv::graph::GraphSettings;
-    use dgv_daemon::dgv::model::{ModelSpec, ModelWeights};
-    use dgv_daemon::dgv::DgvPlanner;
+fn assert_inference_allocates_nothing(architecture: dgv_core::dgv::model::Architecture) {
+    use dgv_core::dgv::graph::GraphSettings;
+    use dgv_core::dgv::model::{ModelSpec, ModelWeights};
+    use dgv_core::dgv::DgvPlanner;
     let config = Config::embedded_default().unwrap();
-    let robot = dgv_daemon::robot::RobotModel::load(&config.robot.urdf, 32).unwrap();
+    let robot = dgv_robot::robot::RobotModel::load(&config.robot.urdf, 32).unwrap();
     let spec = ModelSpec {
         architecture,
         hidden: 32,
@@ -271,12 +271,12 @@ fn assert_inference_allocates_nothing(architecture: dgv_daemon::dgv::model::Arch
 
 #[test]
 fn dgv_inference_allocates_nothing_over_10000_ticks_with_16_objects_w8_and_perturbations() {
-    assert_inference_allocates_nothing(dgv_daemon::dgv::model::Architecture::Dgv);
+    assert_inference_allocates_nothing(dgv_core::dgv::model::Architecture::Dgv);
 }
 
 #[test]
 fn mlp_bc_inference_allocates_nothing_over_10000_ticks() {
-    assert_inference_allocates_nothing(dgv_daemon::dgv::model::Architecture::MlpBc);
+    assert_inference_allocates_nothing(dgv_core::dgv::model::Architecture::MlpBc);
 }
 
 #[test]
@@ -291,7 +291,7 @@ fn the_planning_pipeline_with_temporal_ensembling_allocates_nothing_over_10000_c
 
 /// 10,000 planning cycles of a random model (horizon 8), `model_keys` added to `[model]`.
 fn assert_model_pipeline_allocates_nothing(model_keys: &str) {
-    use dgv_daemon::dgv::model::{Architecture, ModelSpec};
+    use dgv_core::dgv::model::{Architecture, ModelSpec};
     let spec = ModelSpec {
         architecture: Architecture::Dgv,
         hidden: 32,
@@ -322,7 +322,7 @@ fn assert_model_pipeline_allocates_nothing(model_keys: &str) {
         None,
     )
     .unwrap();
-    let (mut pipeline, limits) = dgv_daemon::runtime::build_pipeline(&config).unwrap();
+    let (mut pipeline, limits) = dgv_core::startup::build_pipeline(&config).unwrap();
     let mut inputs = InputTracker::new(InputLimits::new(&config, limits));
     let mut out = Box::new(ActionIncrements::zeroed());
     let t0 = 10 * PERIOD_NS;
@@ -356,7 +356,7 @@ fn assert_model_pipeline_allocates_nothing(model_keys: &str) {
 #[test]
 fn the_proposal_path_allocates_nothing_over_10000_cycles() {
     let config = Config::from_toml_str("[planner]\nsource = \"proposal\"\n", None).unwrap();
-    let (mut pipeline, limits) = dgv_daemon::runtime::build_pipeline(&config).unwrap();
+    let (mut pipeline, limits) = dgv_core::startup::build_pipeline(&config).unwrap();
     let mut inputs = InputTracker::new(InputLimits::new(&config, limits));
     let mut out = Box::new(ActionIncrements::zeroed());
     let t0 = 10 * PERIOD_NS;
@@ -474,7 +474,7 @@ fn the_whole_cycle_with_iceoryx2_allocates_only_iceoryx2s_48_byte_loan_bookkeepi
     );
     assert_eq!(daemon.inputs().joint_states_received_total, CYCLES + 1);
     assert_eq!(daemon.publish_failures(), 0);
-    // DESIGN.md: iceoryx2 0.10 `loan_uninit` makes one 48-byte allocation per loan; the cycle
+    // docs/dependency-facts.md: iceoryx2 0.10 `loan_uninit` makes one 48-byte allocation per loan; the cycle
     // loans twice (increments, diagnostics). Anything beyond that would be ours.
     assert!(total.allocations <= 2 * CYCLES, "{total:?}");
     assert_eq!(total.bytes, 48 * total.allocations, "{total:?}");

@@ -3,9 +3,9 @@
 
 use std::path::Path;
 
-use dgv_daemon::config::Config;
-use dgv_daemon::dgv::model::{Architecture, ModelSpec};
-use dgv_daemon::pipeline::CycleContext;
+use dgv_core::config::Config;
+use dgv_core::dgv::model::{Architecture, ModelSpec};
+use dgv_core::pipeline::CycleContext;
 use dgv_ipc::{ActionIncrements, ActionProposal, PlannerStatus, Topic};
 use dgv_rt_tests::replay::{offer_recorded_input, Replay};
 use dgv_tools::recording::Recording;

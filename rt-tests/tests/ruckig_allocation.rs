@@ -5,7 +5,7 @@
 use std::ffi::c_void;
 use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 
-use dgv_daemon::ruckig_shim::{Ruckig, RuckigInput};
+use dgv_core::ruckig_shim::{Ruckig, RuckigInput};
 use dgv_rt_tests::{count_allocations, CountingAllocator};
 
 #[global_allocator]
@@ -114,7 +114,8 @@ fn calculate_at_time_and_update_allocate_nothing_in_rust_or_cpp() {
 
 #[test]
 fn the_interposer_sees_cpp_allocations_made_by_the_ruckig_crate() {
-    // The official crate allocates per call (DESIGN.md): if the interposer is wired, it sees them.
+    // The official crate allocates per call (docs/dependency-facts.md): if the interposer is
+    // wired, it sees them.
     let mut otg = ruckig::Ruckig::new_direct(7, 0.001);
     let mut input = ruckig::InputParameter::new(7);
     input.max_velocity = vec![2.0; 7];

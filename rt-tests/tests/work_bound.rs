@@ -4,9 +4,9 @@
 
 use std::path::Path;
 
-use dgv_daemon::config::Config;
-use dgv_daemon::pipeline::{CycleWorkBound, PlanReport};
-use dgv_daemon::runtime::build_pipeline;
+use dgv_core::config::Config;
+use dgv_core::pipeline::{CycleWorkBound, PlanReport};
+use dgv_core::startup::build_pipeline;
 use dgv_ipc::PlannerStatus;
 use dgv_rt_tests::replay::Replay;
 use dgv_tools::recording::Recording;

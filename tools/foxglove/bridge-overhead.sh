@@ -7,7 +7,7 @@ set -euo pipefail
 root="$(cd "$(dirname "$0")/../.." && pwd)"
 cd "$root"
 seconds=${1:-30}
-cargo build --release --quiet -p dgv-daemon -p dgv-tools --example foxglove_client
+cargo build --release --quiet -p dgvd -p dgv-tools --example foxglove_client
 out=$(mktemp -d)
 pids=()
 trap 'kill ${pids[@]} 2>/dev/null || true; rm -rf "$out"' EXIT

@@ -1,6 +1,6 @@
 //! Decoding and printing shared by the commands: one line per message, status names, ages.
 
-use dgv_daemon::clock::monotonic_ns;
+use dgv_core::clock::monotonic_ns;
 use dgv_ipc::limits::{JOINTS_PER_ARM, JOINT_COUNT};
 use dgv_ipc::{
     ActionIncrements, ActionProposal, Affordance, Diagnostics, JointState, PerceptionPriors, PlannerStatus,

@@ -17,7 +17,7 @@
 //!
 //! ```
 //! use dgv_tools::foxglove::FoxgloveChannels;
-//! let robot = dgv_daemon::robot::RobotModel::load(
+//! let robot = dgv_robot::robot::RobotModel::load(
 //!     std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../configs/robots/dual_panda.urdf")),
 //!     8,
 //! )
@@ -30,13 +30,13 @@
 
 use std::sync::Arc;
 
-use dgv_daemon::collision::PartShape;
-use dgv_daemon::robot::{joint_name, RobotModel};
 use dgv_ipc::limits::{ARM_COUNT, JOINT_COUNT};
 use dgv_ipc::{
     ActionIncrements, Diagnostics, JointState, PerceptionPriors, PlannerStatus, RejectReason, SafetyReason,
     Stage, StatusReason, TaskCommand, TaskCommandKind, Topic,
 };
+use dgv_robot::collision::PartShape;
+use dgv_robot::robot::{joint_name, RobotModel};
 
 use crate::recording::WireMessage;
 use foxglove::messages::{

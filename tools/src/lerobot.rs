@@ -8,7 +8,7 @@
 //!   columns of its rotation matrix (a continuous orientation, no wrap).
 //! - `observation.environment_state` ([`environment_dims`]): the first `objects` objects of the
 //!   newest priors, [`OBJECT_DIMS`] each (zero rows where there are fewer), then each hand's
-//!   geometry against its nearest graspable object ([`hand_geometry`](dgv_daemon::dgv::graph::hand_geometry)).
+//!   geometry against its nearest graspable object ([`hand_geometry`](dgv_core::dgv::graph::hand_geometry)).
 //! - `action` ([`ACTION_DIMS`]): the label the DGV trainer fits for the step's first period
 //!   ([`Episode::label`]): 14 joint position increments (rad per control period) and the 2
 //!   gripper commands in [0, 1].
@@ -19,14 +19,14 @@
 //! assert_eq!(environment_dims(4), 4 * 27 + 10);
 //! ```
 
-use dgv_daemon::dgv::graph::{GraphStep, HAND_GEOMETRY_DIMS, JOINT_FEATURES, JOINT_NODES_PER_ARM};
-use dgv_daemon::dgv::model::ACTION_DIMS as DGV_ACTION_DIMS;
+use dgv_core::dgv::graph::{GraphStep, HAND_GEOMETRY_DIMS, JOINT_FEATURES, JOINT_NODES_PER_ARM};
+use dgv_core::dgv::model::ACTION_DIMS as DGV_ACTION_DIMS;
 use dgv_ipc::codes::Affordance;
 use dgv_ipc::limits::{AFFORDANCE_COUNT, ARM_COUNT, JOINTS_PER_ARM, JOINT_COUNT};
 use dgv_ipc::{JointState, ObjectPrior, PerceptionPriors};
 use nalgebra::UnitQuaternion;
 
-use crate::train::dataset::Episode;
+use crate::dataset::Episode;
 
 /// Values per hand pose: position (3) and the rotation matrix's first two columns (6).
 pub const HAND_POSE_DIMS: usize = 9;
@@ -189,9 +189,9 @@ pub fn episode_frames(episode: &Episode, objects: usize) -> EpisodeFrames {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use dgv_daemon::config::Config;
-    use dgv_daemon::dgv::{graph_settings, GraphStage};
-    use dgv_daemon::robot::RobotModel;
+    use dgv_core::config::Config;
+    use dgv_core::dgv::{graph_settings, GraphStage};
+    use dgv_robot::robot::RobotModel;
 
     fn stage() -> GraphStage {
         let config = Config::embedded_default().unwrap();

@@ -50,7 +50,7 @@ enum Command {
     /// Publish a recording back onto the topics, with its original timing.
     Replay(commands::replay::Args),
     /// Safety invariants over recordings: every published sample within the URDF's position,
-    /// velocity, acceleration and jerk limits (`dgv_daemon::invariants`), and no published
+    /// velocity, acceleration and jerk limits (`dgv_core::invariants`), and no published
     /// configuration (every 10th sample and the last) that enters a collision or deepens one
     /// the measured start already had, checked against the priors each message was planned
     /// with. Contact no deeper than the measured start is counted apart. Exits 1 on a
@@ -63,6 +63,7 @@ enum Command {
     /// Model files: `info FILE`, or `init --out FILE` (random, untrained weights for tests).
     Model(commands::model::Args),
     /// Train a DGV model (behavioural cloning, candle CPU) on recorded episodes.
+    #[cfg(feature = "train")]
     Train(commands::train::Args),
     /// Live cycle statistics from the daemon's diagnostics.
     Top(commands::top::Args),
@@ -74,6 +75,7 @@ enum Command {
     /// `environment_state`, as `dgv export --lerobot` writes them).
     Observe(commands::observe::Args),
     /// Serve a running dgvd's topics live to Foxglove (WebSocket, 127.0.0.1:8765 by default).
+    #[cfg(feature = "foxglove")]
     Foxglove(commands::foxglove::Args),
 }
 
@@ -102,10 +104,12 @@ fn run(cli: Cli) -> Result<(), Error> {
         Command::CheckRecording(args) => commands::check_recording::exec(&args),
         Command::CycleReport(args) => commands::cycle_report::exec(&args),
         Command::Model(args) => commands::model::exec(args),
+        #[cfg(feature = "train")]
         Command::Train(args) => commands::train::exec(&args),
         Command::Top(args) => commands::top::exec(&names()?, &access, &args),
         Command::Export(args) => commands::export::exec(&args),
         Command::Observe(args) => commands::observe::exec(&names()?, &access, &args),
+        #[cfg(feature = "foxglove")]
         Command::Foxglove(args) => {
             owner_only("foxglove")?;
             commands::foxglove::exec(&names()?, &args)

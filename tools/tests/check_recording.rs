@@ -123,8 +123,9 @@ fn cycle_report_names_the_cycle_that_missed_and_its_slowest_stage() {
 
 #[test]
 fn a_safety_hold_is_attributed_to_the_pair_it_was_close_to_and_measured_states_get_their_closest_approach() {
-    use dgv_daemon::{config::Config, robot::RobotModel};
+    use dgv_core::config::Config;
     use dgv_ipc::{JointState, ObjectPrior, PerceptionPriors, StatusReason};
+    use dgv_robot::robot::RobotModel;
     let config = Config::embedded_default().unwrap();
     let robot = RobotModel::load(&config.robot.urdf, dgv_ipc::limits::MAX_OBJECTS).unwrap();
     let mut frames = robot.kinematics.frame_buffer();

@@ -6,8 +6,8 @@ use std::collections::HashMap;
 use std::path::PathBuf;
 use std::process::Command;
 
-use dgv_daemon::robot::RobotModel;
 use dgv_ipc::{ActionIncrements, JointState, PerceptionPriors, PlannerStatus, Topic};
+use dgv_robot::robot::RobotModel;
 use dgv_tools::recording::Recording;
 use foxglove::messages::{FrameTransforms, JointStates, SceneUpdate};
 use foxglove::Decode;

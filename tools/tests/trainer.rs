@@ -6,12 +6,12 @@
 use std::path::{Path, PathBuf};
 
 use candle_core::{DType, Device, Tensor};
-use dgv_daemon::config::Config;
-use dgv_daemon::dgv::graph_settings;
-use dgv_daemon::dgv::model::{Architecture, ModelSpec, ModelWeights};
-use dgv_daemon::dgv::DgvPlanner;
-use dgv_daemon::robot::RobotModel;
-use dgv_tools::train::dataset::Episode;
+use dgv_core::config::Config;
+use dgv_core::dgv::graph_settings;
+use dgv_core::dgv::model::{Architecture, ModelSpec, ModelWeights};
+use dgv_core::dgv::DgvPlanner;
+use dgv_robot::robot::RobotModel;
+use dgv_tools::dataset::Episode;
 use dgv_tools::train::net::{denormalized_actions, loss, Batch, LossWeights, Normalization, TrainNet};
 use dgv_tools::train::{train, LearningRateSchedule, TrainOptions};
 

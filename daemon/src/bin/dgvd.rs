@@ -4,11 +4,12 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use clap::Parser;
-use dgv_daemon::config::Config;
-use dgv_daemon::namespace_lock::NamespaceLock;
-use dgv_daemon::rt_pool::RtPoolAllocator;
-use dgv_daemon::runtime::{termination_flag, Daemon};
+use dgv_core::config::Config;
+use dgv_core::signal::termination_flag;
 use dgv_ipc::access::{Access, WithService};
+use dgvd::namespace_lock::NamespaceLock;
+use dgvd::rt_pool::RtPoolAllocator;
+use dgvd::runtime::{Daemon, StartError};
 
 // The loop thread's allocations (iceoryx2's per-loan bookkeeping) come from a preallocated
 // TLSF pool instead of malloc; every other thread uses the system allocator.
@@ -32,7 +33,7 @@ struct Args {
     check: bool,
 }
 
-fn load(path: Option<&PathBuf>) -> Result<Config, dgv_daemon::config::ConfigError> {
+fn load(path: Option<&PathBuf>) -> Result<Config, dgv_core::config::ConfigError> {
     match path {
         Some(p) => Config::from_file(p),
         None => Config::embedded_default(),
@@ -51,18 +52,18 @@ fn main() -> ExitCode {
         }
     };
     if args.check {
-        return match dgv_daemon::runtime::build_pipeline(&config) {
+        return match dgv_core::startup::build_pipeline(&config) {
             Ok(_) => {
                 println!("dgvd: config, robot model and model file OK");
                 ExitCode::SUCCESS
             }
             Err(e) => {
                 eprintln!("dgvd: {e}");
-                ExitCode::from(e.exit_code())
+                ExitCode::from(StartError::from(e).exit_code())
             }
         };
     }
-    let access = config.access.access();
+    let access = Access::from_directory(config.access.directory.as_deref());
     if let Access::Group(dir) = &access {
         if let Err(e) = dgv_ipc::access::prepare_directory(dir) {
             eprintln!("dgvd: {e}");
@@ -86,11 +87,11 @@ fn main() -> ExitCode {
         eprintln!("dgvd: warning: {warning}");
     }
     // Held until dgvd exits; the kernel lets go of it if dgvd dies.
-    let _cpu_latency = match dgv_daemon::rt::hold_cpu_latency(&config.realtime) {
+    let _cpu_latency = match dgvd::rt::hold_cpu_latency(&config.realtime) {
         Some(Ok(hold)) => {
             eprintln!(
                 "dgvd: holding {} at {} µs",
-                dgv_daemon::rt::CPU_DMA_LATENCY,
+                dgvd::rt::CPU_DMA_LATENCY,
                 hold.latency_us()
             );
             Some(hold)
@@ -174,14 +175,14 @@ impl WithService for Serve<'_> {
         dgv_ipc::limits::MAX_INCREMENT_SAMPLES,
         config.output.sample_rate_hz,
         match (config.planner.source, config.model.path.as_ref()) {
-            (dgv_daemon::config::PlannerSource::Proposal, _) =>
+            (dgv_core::config::PlannerSource::Proposal, _) =>
                 format!("proposals on `{}/action_proposal`", config.daemon.namespace),
             (_, None) => "hold (no model.path configured)".to_owned(),
             (_, Some(p)) => format!("DGV model {}", p.display()),
         },
     );
         let summary = daemon.run(stop, cycles);
-        let pool = dgv_daemon::rt_pool::stats();
+        let pool = dgvd::rt_pool::stats();
         eprintln!(
             "dgvd: stopped after {} cycles ({} deadline misses, {} periods skipped); final hold published; \
          rt pool: {} loop allocations served, {} B in use, high-water {} B of {} B, {} fell back to malloc",
@@ -191,7 +192,7 @@ impl WithService for Serve<'_> {
             pool.served,
             pool.in_use_bytes,
             pool.high_water_bytes,
-            dgv_daemon::rt_pool::POOL_BYTES,
+            dgvd::rt_pool::POOL_BYTES,
             pool.fallbacks
         );
         ExitCode::SUCCESS

@@ -2,11 +2,11 @@
 //! the check that a planned message is safe.
 #![allow(dead_code)]
 
-use dgv_daemon::config::Config;
-use dgv_daemon::inputs::InputTracker;
-use dgv_daemon::invariants::check_increments;
-use dgv_daemon::pipeline::{CycleContext, Pipeline};
-use dgv_daemon::robot::JointLimits;
+use dgv_core::config::Config;
+use dgv_core::inputs::InputTracker;
+use dgv_core::invariants::check_increments;
+use dgv_core::pipeline::{CycleContext, Pipeline};
+use dgv_robot::robot::JointLimits;
 use dgv_ipc::limits::JOINT_COUNT;
 use dgv_ipc::{ActionIncrements, JointState, PerceptionPriors};
 

@@ -4,7 +4,7 @@
 
 mod common;
 
-use dgv_daemon::config::Config;
+use dgv_core::config::Config;
 use dgv_ipc::limits::MAX_INCREMENT_SAMPLES;
 use libfuzzer_sys::fuzz_target;
 

@@ -9,9 +9,9 @@ mod common;
 use std::sync::{Mutex, OnceLock};
 
 use common::*;
-use dgv_daemon::inputs::{InputLimits, InputTracker};
-use dgv_daemon::pipeline::Pipeline;
-use dgv_daemon::robot::{JointLimits, RobotModel};
+use dgv_core::inputs::{InputLimits, InputTracker};
+use dgv_core::pipeline::Pipeline;
+use dgv_robot::robot::{JointLimits, RobotModel};
 use dgv_ipc::{ActionIncrements, Arms, JointState, PerceptionPriors, TaskCommand, TaskCommandKind};
 use libfuzzer_sys::fuzz_target;
 

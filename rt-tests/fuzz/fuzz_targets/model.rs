@@ -6,11 +6,11 @@
 mod common;
 
 use common::*;
-use dgv_daemon::dgv::model::ModelWeights;
-use dgv_daemon::dgv::{graph_settings, DgvPlanner};
-use dgv_daemon::inputs::{InputLimits, InputTracker};
-use dgv_daemon::pipeline::Pipeline;
-use dgv_daemon::robot::RobotModel;
+use dgv_core::dgv::model::ModelWeights;
+use dgv_core::dgv::{graph_settings, DgvPlanner};
+use dgv_core::inputs::{InputLimits, InputTracker};
+use dgv_core::pipeline::Pipeline;
+use dgv_robot::robot::RobotModel;
 use dgv_ipc::{ActionIncrements, Arms, TaskCommand, TaskCommandKind};
 use libfuzzer_sys::fuzz_target;
 

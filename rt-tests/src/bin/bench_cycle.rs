@@ -20,7 +20,7 @@
 
 use std::path::Path;
 
-use dgv_daemon::config::Config;
+use dgv_core::config::Config;
 use dgv_ipc::{PlannerStatus, Stage};
 use dgv_rt_tests::reference::tick_against_candle;
 use dgv_rt_tests::replay::Replay;

@@ -10,12 +10,12 @@
 //! Model: random weights of the shipped shape (D = 64, L = 2, M = 5, H = 8, decoder 256);
 //! timing does not depend on the values. Perturbations: the target jumps every 10 ticks.
 
-use dgv_daemon::clock::monotonic_ns;
-use dgv_daemon::dgv::graph::GraphSettings;
-use dgv_daemon::dgv::model::{Architecture, ModelSpec, ModelWeights};
-use dgv_daemon::dgv::DgvPlanner;
-use dgv_daemon::robot::RobotModel;
+use dgv_core::clock::monotonic_ns;
+use dgv_core::dgv::graph::GraphSettings;
+use dgv_core::dgv::model::{Architecture, ModelSpec, ModelWeights};
+use dgv_core::dgv::DgvPlanner;
 use dgv_ipc::{JointState, PerceptionPriors};
+use dgv_robot::robot::RobotModel;
 use dgv_rt_tests::LatencySummary;
 use dgv_tools::plot::{Chart, Series};
 
@@ -104,7 +104,7 @@ fn measure(window: usize, objects: usize, ticks: usize, hidden: usize, increment
 fn main() {
     let ticks = arg("--ticks", 300);
     let hidden = arg("--hidden", 64);
-    println!("dgv tick (FK + graph step + δ_v + GAT + GCN + temporal attention + GMM + refinement), {ticks} ticks per cell, D = {hidden}, kernel {}", dgv_daemon::dgv::linalg::kernel_name());
+    println!("dgv tick (FK + graph step + δ_v + GAT + GCN + temporal attention + GMM + refinement), {ticks} ticks per cell, D = {hidden}, kernel {}", dgv_core::dgv::linalg::kernel_name());
     println!(
         "{:>7} {:>3} | {:>12} {:>12} | {:>12} {:>12} | {:>8}",
         "objects", "W", "cached p50", "cached p99", "full p50", "full p99", "full/cached"
@@ -158,7 +158,7 @@ fn main() {
             .series(Series::line(&format!("full W={window}"), full_points));
     }
     let json = serde_json::json!({
-        "ticks_per_cell": ticks, "hidden": hidden, "kernel": dgv_daemon::dgv::linalg::kernel_name(),
+        "ticks_per_cell": ticks, "hidden": hidden, "kernel": dgv_core::dgv::linalg::kernel_name(),
         "cells": cells.iter().map(|(objects, window, cached, full, ratio)| serde_json::json!({
             "objects": objects, "window": window, "cached": cached.to_json(), "full": full.to_json(),
             "full_over_cached_p50": ratio,

@@ -11,7 +11,7 @@ use std::path::PathBuf;
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
-use dgv_daemon::clock::monotonic_ns;
+use dgv_core::clock::monotonic_ns;
 use dgv_ipc::{
     open_publisher, open_subscriber, Arms, Diagnostics, JointState, ServiceNames, Stage, TaskCommand,
     TaskCommandKind,
@@ -99,7 +99,7 @@ fn main() {
             .arg(&config)
             .stderr(std::fs::File::create(dir.join("dgvd.log")).expect("dgvd log"))
             .spawn()
-            .expect("dgvd (build it: cargo build --release -p dgv-daemon)"),
+            .expect("dgvd (build it: cargo build --release -p dgvd)"),
     );
 
     // Optional background load for both phases: `stress-ng --cpu N` (apt install stress-ng).

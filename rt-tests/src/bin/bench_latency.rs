@@ -12,7 +12,7 @@ use std::path::PathBuf;
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
-use dgv_daemon::clock::monotonic_ns;
+use dgv_core::clock::monotonic_ns;
 use dgv_ipc::{open_publisher, open_subscriber, ActionIncrements, JointState, ServiceNames};
 use dgv_rt_tests::{latency_header, LatencySummary};
 use iceoryx2::prelude::*;

@@ -9,14 +9,14 @@
 //! ```
 //! These machines are shared VMs: read the medians and the ratios, not single maxima.
 
-use dgv_daemon::clock::monotonic_ns;
-use dgv_daemon::collision::{CollisionModel, ObjectBox};
-use dgv_daemon::kinematics::Kinematics;
-use dgv_daemon::pipeline::{parameterize_checked, PathCheck};
-use dgv_daemon::ruckig_shim::{Ruckig, RuckigInput};
-use dgv_daemon::safety::{CollisionMargins, SafetyFilter};
-use dgv_daemon::time_parameterization::{PlanStart, TimeParameterizer};
+use dgv_core::clock::monotonic_ns;
+use dgv_core::pipeline::{parameterize_checked, PathCheck};
+use dgv_core::ruckig_shim::{Ruckig, RuckigInput};
+use dgv_core::safety::{CollisionMargins, SafetyFilter};
+use dgv_core::time_parameterization::{PlanStart, TimeParameterizer};
 use dgv_ipc::{ActionIncrements, JointState};
+use dgv_robot::collision::{CollisionModel, ObjectBox};
+use dgv_robot::kinematics::Kinematics;
 use dgv_rt_tests::{latency_header, LatencySummary};
 use nalgebra::{Isometry3, Vector3};
 
@@ -124,7 +124,7 @@ fn main() {
             .collect()
     };
     let cuboid = parry3d_f64::shape::Cuboid::new(parry3d_f64::math::Vector::new(0.03, 0.03, 0.03));
-    let mut query = dgv_daemon::collision::CapsuleBoxQuery::new();
+    let mut query = dgv_robot::collision::CapsuleBoxQuery::new();
     let pairs = capsules.len() * objects.len();
     let (ours_pairs, _) = time(iterations / 10, |_| {
         let mut m = f64::INFINITY;
@@ -214,7 +214,7 @@ fn main() {
     println!("{}", c14.row("ruckig calculate, 14 DoF, ruckig crate"));
 
     // Sending a plan at dgvd's defaults: 100 samples of 1 ms, 2 periods of 50 ms.
-    let limits = dgv_daemon::robot::JointLimits::from_urdf(&robot).expect("limits");
+    let limits = dgv_robot::robot::JointLimits::from_urdf(&robot).expect("limits");
     let (sample_s, period_s, samples) = (0.001, 0.05, 100);
     let mut timing = TimeParameterizer::new(limits.clone(), sample_s, samples);
     let mut check = PathCheck::new(&limits, samples, sample_s);

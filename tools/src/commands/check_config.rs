@@ -4,8 +4,8 @@ use super::Error;
 
 use std::path::PathBuf;
 
-use dgv_daemon::config::Config;
-use dgv_daemon::robot::RobotModel;
+use dgv_core::config::Config;
+use dgv_robot::robot::RobotModel;
 
 /// The arguments of `dgv check-config`.
 #[derive(clap::Args, Debug)]

@@ -2,15 +2,17 @@
 //! recording, the form Foxglove decodes) or `--lerobot REC… OUT` (episodes as a LeRobot
 //! dataset, [`dgv_tools::lerobot`]).
 
+#[cfg(feature = "foxglove")]
 use dgv_tools::foxglove::FoxgloveChannels;
+#[cfg(feature = "foxglove")]
 use dgv_tools::recording;
 
 use super::Error;
 
 use std::path::PathBuf;
 
-use dgv_daemon::config::Config;
-use dgv_daemon::robot::RobotModel;
+use dgv_core::config::Config;
+use dgv_robot::robot::RobotModel;
 
 /// The arguments of `dgv export`.
 #[derive(clap::Args, Debug)]
@@ -56,6 +58,20 @@ pub fn exec(args: &Args) -> Result<(), Error> {
     let [input, output] = &args.foxglove[..] else {
         return Err("dgv export: --foxglove IN OUT".into());
     };
+    export_foxglove(urdf, input, output)
+}
+
+#[cfg(not(feature = "foxglove"))]
+fn export_foxglove(_: &std::path::Path, _: &std::path::Path, _: &std::path::Path) -> Result<(), Error> {
+    Err("dgv export --foxglove: this dgv was built without the `foxglove` feature".into())
+}
+
+#[cfg(feature = "foxglove")]
+fn export_foxglove(
+    urdf: &std::path::Path,
+    input: &std::path::Path,
+    output: &std::path::Path,
+) -> Result<(), Error> {
     let robot = RobotModel::load(urdf, dgv_ipc::limits::MAX_OBJECTS)?;
     let rec = recording::Recording::open_reporting(input)?;
     let written = export(&rec, robot, output)?;
@@ -70,6 +86,7 @@ pub fn exec(args: &Args) -> Result<(), Error> {
 
 /// Writes `rec` in Foxglove's form to `output`; returns the number of source messages
 /// converted.
+#[cfg(feature = "foxglove")]
 pub fn export(
     rec: &recording::Recording,
     robot: RobotModel,
@@ -110,7 +127,7 @@ fn export_lerobot(
     }
     let objects = usize::from(args.objects);
     let (python, writer) = lerobot_writer(args.python.as_deref())?;
-    let settings = dgv_daemon::dgv::graph_settings(config);
+    let settings = dgv_core::dgv::graph_settings(config);
     let max_objects = config.graph.max_objects;
     let mut child = std::process::Command::new(&python)
         .arg(&writer)
@@ -129,9 +146,9 @@ fn export_lerobot(
     });
     writeln!(stdin, "{header}")?;
     let (mut episodes, mut frames, mut skipped) = (0, 0, 0);
-    for path in dgv_tools::train::dataset::episode_files(recordings)? {
+    for path in dgv_tools::dataset::episode_files(recordings)? {
         let robot = RobotModel::load(urdf, max_objects)?;
-        let episode = dgv_tools::train::dataset::Episode::load(&path, robot, 1, max_objects, settings)?;
+        let episode = dgv_tools::dataset::Episode::load(&path, robot, 1, max_objects, settings)?;
         if !episode.success && !args.include_failures {
             skipped += 1;
             continue;

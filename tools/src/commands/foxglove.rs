@@ -8,12 +8,12 @@ use std::path::PathBuf;
 use std::sync::atomic::Ordering;
 use std::time::Duration;
 
-use dgv_daemon::config::Config;
-use dgv_daemon::robot::RobotModel;
+use dgv_core::config::Config;
 use dgv_ipc::{
     open_subscriber, ActionIncrements, Diagnostics, JointState, PerceptionPriors, ServiceNames, TaskCommand,
     Topic,
 };
+use dgv_robot::robot::RobotModel;
 use iceoryx2::prelude::*;
 
 /// The arguments of `dgv foxglove`.
@@ -38,7 +38,7 @@ pub fn exec(names: &ServiceNames, args: &Args) -> Result<(), Error> {
         None => Config::embedded_default()?,
     };
     let robot = RobotModel::load(&config.robot.urdf, dgv_ipc::limits::MAX_OBJECTS)?;
-    let stop = dgv_daemon::runtime::termination_flag();
+    let stop = dgv_core::signal::termination_flag();
     let node = NodeBuilder::new()
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<ipc::Service>()

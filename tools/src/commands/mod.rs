@@ -6,6 +6,7 @@ pub mod check_recording;
 pub mod cycle_report;
 pub mod echo;
 pub mod export;
+#[cfg(feature = "foxglove")]
 pub mod foxglove;
 pub mod model;
 pub mod observe;
@@ -14,6 +15,7 @@ pub mod record;
 pub mod replay;
 pub mod schema;
 pub mod top;
+#[cfg(feature = "train")]
 pub mod train;
 
 use std::sync::OnceLock;

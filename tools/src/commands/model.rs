@@ -5,7 +5,6 @@ use super::Error;
 use std::path::PathBuf;
 
 use clap::Subcommand;
-use dgv_daemon::config::Config;
 
 /// `dgv model …`
 #[derive(Subcommand, Debug)]
@@ -16,6 +15,7 @@ pub enum ModelAction {
         file: PathBuf,
     },
     /// Open-loop agreement with recorded episodes, through the runtime planner.
+    #[cfg(feature = "train")]
     Eval {
         /// The safetensors file.
         file: PathBuf,
@@ -63,19 +63,20 @@ pub fn exec(args: Args) -> Result<(), Error> {
 }
 
 fn model(action: ModelAction) -> Result<(), Error> {
-    use dgv_daemon::dgv::model::{Architecture, ModelSpec, ModelWeights};
+    use dgv_core::dgv::model::{Architecture, ModelSpec, ModelWeights};
     match action {
         ModelAction::Info { file } => {
             let w = ModelWeights::load(&file)?;
             println!("{}: {:?}", file.display(), w.spec);
             Ok(())
         }
+        #[cfg(feature = "train")]
         ModelAction::Eval { file, data, config } => {
             use dgv_tools::train::{evaluate_open_loop, load_episodes};
             let weights = ModelWeights::load(&file)?;
             let config = match &config {
-                Some(path) => Config::from_file(path)?,
-                None => Config::embedded_default()?,
+                Some(path) => dgv_core::config::Config::from_file(path)?,
+                None => dgv_core::config::Config::embedded_default()?,
             };
             let episodes = load_episodes(&data, &config, &weights.spec, true)?;
             let r = evaluate_open_loop(&weights, &episodes, &config)?;

@@ -11,13 +11,13 @@ use std::io::Write;
 use std::path::PathBuf;
 use std::time::Duration;
 
-use dgv_daemon::clock::monotonic_ns;
-use dgv_daemon::config::Config;
-use dgv_daemon::dgv::GraphStage;
-use dgv_daemon::robot::RobotModel;
+use dgv_core::clock::monotonic_ns;
+use dgv_core::config::Config;
+use dgv_core::dgv::GraphStage;
 use dgv_ipc::{
     open_subscriber, JointState, PerceptionPriors, ServiceNames, TaskCommand, TaskCommandKind, Topic,
 };
+use dgv_robot::robot::RobotModel;
 use dgv_tools::lerobot;
 
 /// The arguments of `dgv observe`.
@@ -52,7 +52,7 @@ pub fn exec(names: &ServiceNames, access: &Access, args: &Args) -> Result<(), Er
     let stage = GraphStage::new(
         1,
         config.graph.max_objects,
-        dgv_daemon::dgv::graph_settings(&config),
+        dgv_core::dgv::graph_settings(&config),
         robot,
     );
     with_access(access, Observe { names, args, stage })

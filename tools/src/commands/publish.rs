@@ -9,7 +9,7 @@ use std::io::BufRead;
 use std::path::PathBuf;
 use std::time::Duration;
 
-use dgv_daemon::clock::{monotonic_ns, sleep_until_ns};
+use dgv_core::clock::{monotonic_ns, sleep_until_ns};
 use dgv_ipc::limits::{JOINTS_PER_ARM, JOINT_COUNT};
 use dgv_ipc::{
     open_publisher, open_subscriber, ActionProposal, Affordance, JointState, PerceptionPriors, ServiceNames,

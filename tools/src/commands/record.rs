@@ -8,7 +8,7 @@ use dgv_ipc::access::{Access, WithService};
 use std::path::PathBuf;
 use std::time::Duration;
 
-use dgv_daemon::clock::monotonic_ns;
+use dgv_core::clock::monotonic_ns;
 use dgv_ipc::{
     open_subscriber, ActionIncrements, ActionProposal, Diagnostics, JointState, PerceptionPriors,
     ServiceNames, TaskCommand, Topic,
@@ -85,7 +85,7 @@ fn record<S: iceoryx2::service::Service>(
     meta_file: Option<&std::path::Path>,
 ) -> Result<(), Error> {
     use iceoryx2::port::subscriber::Subscriber;
-    let stop = dgv_daemon::runtime::termination_flag();
+    let stop = dgv_core::signal::termination_flag();
     let node = NodeBuilder::new()
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .config(super::iceoryx2_config())

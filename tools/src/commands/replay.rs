@@ -8,7 +8,7 @@ use super::{node, topic};
 use std::path::PathBuf;
 use std::time::Duration;
 
-use dgv_daemon::clock::{monotonic_ns, sleep_until_ns};
+use dgv_core::clock::{monotonic_ns, sleep_until_ns};
 use dgv_ipc::{
     open_publisher, ActionProposal, JointState, PerceptionPriors, ServiceNames, TaskCommand, Topic,
 };

@@ -106,8 +106,8 @@ fn constants() -> serde_json::Value {
         },
         "management": {"global_segment_bytes": dgv_ipc::GLOBAL_MANAGEMENT_SEGMENT_BYTES},
         "dgvd": {
-            "gripper_open_width_m": dgv_daemon::hold::GRIPPER_OPEN_WIDTH_M,
-            "position_margin_rad": dgv_daemon::safety::POSITION_MARGIN_RAD,
+            "gripper_open_width_m": dgv_core::hold::GRIPPER_OPEN_WIDTH_M,
+            "position_margin_rad": dgv_core::safety::POSITION_MARGIN_RAD,
         },
     })
 }

@@ -7,7 +7,7 @@ use dgv_ipc::access::{Access, WithService};
 use std::time::Duration;
 
 use crate::describe::*;
-use dgv_daemon::clock::monotonic_ns;
+use dgv_core::clock::monotonic_ns;
 use dgv_ipc::{open_subscriber, Diagnostics, ServiceNames, Stage};
 
 /// The arguments of `dgv top`.

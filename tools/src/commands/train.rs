@@ -4,7 +4,7 @@ use super::Error;
 
 use std::path::PathBuf;
 
-use dgv_daemon::config::Config;
+use dgv_core::config::Config;
 
 /// Arguments of `dgv train`.
 #[derive(clap::Args, Debug)]
@@ -114,7 +114,7 @@ pub fn exec(args: &Args) -> Result<(), Error> {
 }
 
 fn train(args: &Args) -> Result<(), Error> {
-    use dgv_daemon::dgv::model::{Architecture, ModelSpec, MAX_READOUT_LAYERS};
+    use dgv_core::dgv::model::{Architecture, ModelSpec, MAX_READOUT_LAYERS};
     use dgv_tools::train::{self as t, net::LossWeights, TrainOptions, Variant};
     let config = match &args.config {
         Some(path) => Config::from_file(path)?,

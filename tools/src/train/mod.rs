@@ -1,6 +1,6 @@
 //! `dgv train`: behavioural cloning of the DGV model (paper §4.4) with candle on the CPU.
 //!
-//! Recorded episodes ([`dataset`]) are replayed through the daemon's own graph stage; the
+//! Recorded episodes ([`crate::dataset`]) are replayed through the daemon's own graph stage; the
 //! network ([`net`]) is trained on the GMM negative log-likelihood of the normalized action
 //! chunk, an L2 term that trains the MLP refinement toward the label, and the paper's L2
 //! penalty on successive increments of the refined chunk. The split is by episode, the action
@@ -14,7 +14,6 @@
 //! joint–object edges; w/o DA: one GMM mode), and the MLP-BC baseline (the newest step's
 //! features flattened through two ReLU layers, same GMM head and refinement).
 
-pub mod dataset;
 pub mod net;
 
 use std::fmt;
@@ -24,13 +23,13 @@ use std::time::Instant;
 
 use candle_core::{DType, Device, Tensor};
 use candle_nn::{AdamW, Optimizer, ParamsAdamW};
-use dgv_daemon::config::Config;
-use dgv_daemon::dgv::graph_settings;
-use dgv_daemon::dgv::model::{ModelSpec, ModelWeights};
-use dgv_daemon::robot::RobotModel;
+use dgv_core::config::Config;
+use dgv_core::dgv::graph_settings;
+use dgv_core::dgv::model::{ModelSpec, ModelWeights};
+use dgv_robot::robot::RobotModel;
 
+use crate::dataset::{episode_files, DatasetError, Episode};
 use crate::plot::{Chart, Series};
-use dataset::{episode_files, DatasetError, Episode};
 use net::{loss, Batch, LossWeights, Normalization, TrainNet};
 
 /// Which model the run trains.
@@ -72,7 +71,7 @@ impl Variant {
             Self::NoLocalUpdate => spec.local_update = false,
             Self::NoJointObject => spec.joint_object_edges = false,
             Self::SingleMode => spec.modes = 1,
-            Self::MlpBc => spec.architecture = dgv_daemon::dgv::model::Architecture::MlpBc,
+            Self::MlpBc => spec.architecture = dgv_core::dgv::model::Architecture::MlpBc,
         }
         spec
     }
@@ -582,7 +581,7 @@ pub fn evaluate_open_loop(
     episodes: &[Episode],
     config: &Config,
 ) -> Result<OpenLoopReport, TrainError> {
-    use dgv_daemon::dgv::DgvPlanner;
+    use dgv_core::dgv::DgvPlanner;
     use dgv_ipc::limits::{JOINTS_PER_ARM, JOINT_COUNT};
     let config = config_for_spec(config, &weights.spec);
     let robot = || {

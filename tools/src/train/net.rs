@@ -1,5 +1,5 @@
 //! The DGV network in candle, for training: the same computation as the daemon's
-//! allocation-free [`DgvNetwork`](dgv_daemon::dgv::network::DgvNetwork), written with
+//! allocation-free [`DgvNetwork`](dgv_core::dgv::network::DgvNetwork), written with
 //! differentiable tensor ops and batched over whole episodes.
 //!
 //! Batching follows the runtime's caching: the spatial part (encoders, GAT fusion of the
@@ -16,15 +16,15 @@
 use std::collections::BTreeMap;
 
 use candle_core::{DType, Device, Result, Tensor, Var, D};
-use dgv_daemon::dgv::graph::{
+use dgv_core::dgv::graph::{
     GraphStep, EDGE_KINDS, HAND_GEOMETRY_DIMS, JOINT_FEATURES, JOINT_NODES, JOINT_NODES_PER_ARM,
     OBJECT_FEATURES,
 };
-use dgv_daemon::dgv::model::{Architecture, ModelSpec, ModelWeights, ACTION_DIMS, PROPRIO_DIMS};
-use dgv_daemon::dgv::network::{mlp_input, GAT_NEGATIVE_SLOPE};
+use dgv_core::dgv::model::{Architecture, ModelSpec, ModelWeights, ACTION_DIMS, PROPRIO_DIMS};
+use dgv_core::dgv::network::{mlp_input, GAT_NEGATIVE_SLOPE};
 use dgv_ipc::limits::{ARM_COUNT, JOINT_COUNT};
 
-use super::dataset::Episode;
+use crate::dataset::Episode;
 
 /// Feature and action normalization (mean, std), stored in the model file.
 #[derive(Debug, Clone, PartialEq)]
