@@ -18,6 +18,10 @@
 //!
 //! The runtime sums a chunk from the plan's start and passes through it period by period, so a
 //! chunk the trainer fits is the plan the runtime executes.
+//!
+//! An episode starts at its own start command: what a recorder received on joining from
+//! before it (the previous episode's newest joint state, priors and applied action, iceoryx2
+//! history) is left out.
 
 use std::fmt;
 use std::path::{Path, PathBuf};
@@ -57,7 +61,7 @@ pub struct Episode {
     pub priors_messages: Vec<PerceptionPriors>,
     /// Robosuite's success check at the end of the episode.
     pub success: bool,
-    /// The instruction of the episode's first task start (empty without one).
+    /// The instruction of the episode's own task start (the last in the file; empty without one).
     pub instruction: String,
 }
 
@@ -123,7 +127,25 @@ impl Episode {
             success,
             instruction: String::new(),
         };
-        for message in &recording.messages {
+        // A recorder that joins running services first receives each topic's newest sample
+        // from before it started (iceoryx2 history): the previous episode's last joint state,
+        // priors, command and applied action. The episode starts at its own start command;
+        // whatever was published before it is not part of it.
+        let start = |m: &&crate::recording::RecordedMessage| {
+            m.decode::<TaskCommand>()
+                .filter(|c| c.command == TaskCommandKind::Start.as_u32())
+                .map(|c| (m.publish_time_ns, c))
+        };
+        let episode_start = recording.messages.iter().filter_map(|m| start(&m)).last();
+        let episode_start_ns = episode_start.map_or(0, |(t, _)| t);
+        if let Some((_, command)) = episode_start {
+            episode.instruction = String::from_utf8_lossy(command.instruction_bytes()).into_owned();
+        }
+        for message in recording
+            .messages
+            .iter()
+            .filter(|m| m.publish_time_ns >= episode_start_ns)
+        {
             match message.topic {
                 Topic::JointState => {
                     if let Some(js) = message.decode::<JointState>() {
@@ -133,14 +155,6 @@ impl Episode {
                 Topic::PerceptionPriors => {
                     if let Some(p) = message.decode::<PerceptionPriors>() {
                         priors_messages.push(p);
-                    }
-                }
-                Topic::TaskCommand if episode.instruction.is_empty() => {
-                    if let Some(c) = message
-                        .decode::<TaskCommand>()
-                        .filter(|c| c.command == TaskCommandKind::Start.as_u32())
-                    {
-                        episode.instruction = String::from_utf8_lossy(c.instruction_bytes()).into_owned();
                     }
                 }
                 Topic::AppliedActions => {
