@@ -20,7 +20,14 @@ rm -rf "$stage"
 install -d "$stage/DEBIAN" "$stage/usr/bin" "$stage/etc/dgv" "$stage/usr/share/dgv/robots" \
   "$stage/usr/share/dgv/models" "$stage/lib/systemd/system" "$stage/usr/share/doc/dgv"
 install -m 755 target/release/dgvd target/release/dgv "$stage/usr/bin/"
-strip --strip-debug "$stage/usr/bin/dgvd" "$stage/usr/bin/dgv"
+# As dh_strip does: no symbols, no .comment or .note sections (the build keeps debug info).
+strip --strip-unneeded --remove-section=.comment --remove-section=.note "$stage/usr/bin/dgvd" "$stage/usr/bin/dgv"
+# Manual pages rendered from the clap definitions (dgv manpages, dgvd --manpage).
+man="$stage/usr/share/man/man1"
+install -d "$man"
+target/release/dgv manpages "$man"
+target/release/dgvd --manpage > "$man/dgvd.1"
+gzip -9n "$man"/*.1
 # The service's access model: its files in /run/dgv (the unit's RuntimeDirectory=), shared
 # with the dgv-clients group.
 sed -e 's|^urdf = "robots/|urdf = "/usr/share/dgv/robots/|' -e 's|^directory = ""|directory = "/run/dgv"|' \
@@ -31,6 +38,37 @@ install -m 644 configs/robots/*.urdf "$stage/usr/share/dgv/robots/"
 install -m 644 configs/models/dgv_lift.safetensors "$stage/usr/share/dgv/models/"
 install -m 644 configs/systemd/dgvd.service "$stage/lib/systemd/system/"
 install -m 644 README.md "$stage/usr/share/doc/dgv/README.md"
+# Packagers set DGV_MAINTAINER to themselves; the default is the project's placeholder.
+maintainer=${DGV_MAINTAINER:-"dgv developers <dgv@example.org>"}
+# The date of the commit built (reproducible), else now.
+date=$(git -C "$root" log -1 --format=%aD 2>/dev/null || date -R)
+cat > "$stage/usr/share/doc/dgv/copyright" <<COPYRIGHT
+Format: https://www.debian.org/doc/packaging-manuals/copyright-format/1.0/
+Upstream-Name: dgv
+Source: the dgv repository (LICENSE at its top level)
+
+Files: *
+Copyright: 2026 the dgv developers
+License: Apache-2.0
+ Licensed under the Apache License, Version 2.0 (the "License"); you may not use this
+ software except in compliance with the License. You may obtain a copy of the License at
+ http://www.apache.org/licenses/LICENSE-2.0
+ .
+ Unless required by applicable law or agreed to in writing, software distributed under the
+ License is distributed on an "AS IS" BASIS, WITHOUT WARRANTIES OR CONDITIONS OF ANY KIND,
+ either express or implied. See the License for the specific language governing permissions
+ and limitations under the License.
+ .
+ On Debian systems, the complete text of the Apache License 2.0 is in
+ /usr/share/common-licenses/Apache-2.0.
+COPYRIGHT
+{
+  echo "dgv ($version) unstable; urgency=medium"
+  echo
+  echo "  * Release $version of dgvd and dgv."
+  echo
+  echo " -- $maintainer  $date"
+} | gzip -9n > "$stage/usr/share/doc/dgv/changelog.gz"
 # iceoryx2's registry directory, which the unit's ReadWritePaths names, after every boot.
 install -d "$stage/usr/lib/tmpfiles.d"
 echo 'd /tmp/iceoryx2 1777 root root -' > "$stage/usr/lib/tmpfiles.d/dgv.conf"
@@ -43,12 +81,12 @@ cat > "$stage/DEBIAN/control" <<CONTROL
 Package: dgv
 Version: $version
 Architecture: $arch
-Maintainer: dgv developers <dgv@localhost>
+Maintainer: $maintainer
 Depends: libc6, libstdc++6, libgcc-s1, adduser
 Installed-Size: $size_kb
 Section: misc
 Priority: optional
-Description: DGV real-time dual-arm task planner (dgvd) and its tools (dgv)
+Description: real-time dual-arm task planner (DGV) daemon and its tools
  dgvd reads joint states, perception priors and task commands from shared memory
  (iceoryx2), plans with the DGV graph network, filters for safety and publishes
  time-parameterized action increments for the arm drivers.
@@ -64,7 +102,6 @@ if [ "$1" = configure ]; then
   fi
   adduser --quiet dgv dgv-clients >/dev/null
   if command -v systemd-tmpfiles >/dev/null; then systemd-tmpfiles --create dgv.conf || true; fi
-  [ -d /tmp/iceoryx2 ] || install -d -m 1777 /tmp/iceoryx2
   if command -v udevadm >/dev/null && [ -d /run/udev ]; then
     udevadm control --reload-rules || true
     udevadm trigger --sysname-match=cpu_dma_latency || true

@@ -2,7 +2,8 @@
 # Builds the Debian package and checks it on this machine (needs root; tools/test.sh runs it
 # when it is root, as CI is): dpkg -i installs it, the `dgv` user exists, `dgvd --check`
 # passes on the installed config, systemd-analyze verifies the installed unit and scores its
-# exposure at most 2.0, then dpkg --purge removes every file and the user.
+# exposure at most 2.0, then dpkg --purge removes every file and the user. lintian first: 0
+# errors, 0 warnings.
 set -euo pipefail
 root=$(cd "$(dirname "$0")/../.." && pwd)
 if [ "$(id -u)" != 0 ]; then
@@ -14,6 +15,12 @@ if dpkg -s dgv >/dev/null 2>&1; then
   exit 1
 fi
 deb=$(bash "$root/tools/package/build-deb.sh" | tail -1)
+# As a Debian packager would check it: no lintian error or warning.
+if ! findings=$(lintian --fail-on error,warning "$deb" 2>&1); then
+  echo "$findings" >&2
+  echo "package test: lintian reports the findings above" >&2
+  exit 1
+fi
 trap 'dpkg --purge dgv >/dev/null 2>&1 || true' EXIT
 dpkg -i "$deb" >/dev/null
 fail() { echo "package test: $*" >&2; exit 1; }

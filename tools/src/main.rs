@@ -16,7 +16,7 @@ mod json;
 
 use std::process::ExitCode;
 
-use clap::{Parser, Subcommand};
+use clap::{CommandFactory, Parser, Subcommand};
 use commands::Error;
 use dgv_ipc::access::Access;
 use dgv_ipc::ServiceNames;
@@ -77,6 +77,10 @@ enum Command {
     /// Serve a running dgvd's topics live to Foxglove (WebSocket, 127.0.0.1:8765 by default).
     #[cfg(feature = "foxglove")]
     Foxglove(commands::foxglove::Args),
+    /// Write the manual pages (roff, from these definitions): dgv.1 and one dgv-<command>.1
+    /// per subcommand, into DIR; what the Debian package installs.
+    #[command(hide = true)]
+    Manpages(commands::manpages::Args),
 }
 
 fn run(cli: Cli) -> Result<(), Error> {
@@ -109,6 +113,7 @@ fn run(cli: Cli) -> Result<(), Error> {
         Command::Top(args) => commands::top::exec(&names()?, &access, &args),
         Command::Export(args) => commands::export::exec(&args),
         Command::Observe(args) => commands::observe::exec(&names()?, &access, &args),
+        Command::Manpages(args) => commands::manpages::exec(Cli::command(), &args),
         #[cfg(feature = "foxglove")]
         Command::Foxglove(args) => {
             owner_only("foxglove")?;

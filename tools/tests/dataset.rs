@@ -45,18 +45,29 @@ fn the_previous_episodes_last_samples_a_recorder_receives_on_joining_are_not_tra
     // History from the previous episode, published a second before this one started, then
     // this episode's own messages: its start command, three steps.
     let old = joint_state(900, 1_000_000, 0.3);
-    r.write(Topic::TaskCommand, &start(500_000, "the previous task"), 2_000_000_000).unwrap();
+    r.write(
+        Topic::TaskCommand,
+        &start(500_000, "the previous task"),
+        2_000_000_000,
+    )
+    .unwrap();
     r.write(Topic::JointState, &old, 2_000_000_000).unwrap();
-    r.write(Topic::AppliedActions, &applied(&old, 1_000_000, [0.0, 1.0]), 2_000_000_000)
-        .unwrap();
+    r.write(
+        Topic::AppliedActions,
+        &applied(&old, 1_000_000, [0.0, 1.0]),
+        2_000_000_000,
+    )
+    .unwrap();
     let t0 = 2_000_000_000;
-    r.write(Topic::TaskCommand, &start(t0, "lift the pot"), t0).unwrap();
+    r.write(Topic::TaskCommand, &start(t0, "lift the pot"), t0)
+        .unwrap();
     let mut fresh = Vec::new();
     for k in 0..3u64 {
         let t = t0 + 1_000_000 + k * 50_000_000;
         let js = joint_state(k + 1, t, 0.01 * k as f64);
         r.write(Topic::JointState, &js, t).unwrap();
-        r.write(Topic::AppliedActions, &applied(&js, t, [1.0, 1.0]), t + 1_000).unwrap();
+        r.write(Topic::AppliedActions, &applied(&js, t, [1.0, 1.0]), t + 1_000)
+            .unwrap();
         fresh.push(js);
     }
     r.finish(Default::default()).unwrap();
@@ -68,5 +79,9 @@ fn the_previous_episodes_last_samples_a_recorder_receives_on_joining_are_not_tra
     assert_eq!(episode.len(), 3, "only this episode's steps");
     assert_eq!(episode.instruction, "lift the pot");
     assert_eq!(episode.joint_states[0].sequence, 1);
-    assert!(episode.gripper.iter().all(|g| *g == [1.0, 1.0]), "{:?}", episode.gripper);
+    assert!(
+        episode.gripper.iter().all(|g| *g == [1.0, 1.0]),
+        "{:?}",
+        episode.gripper
+    );
 }

@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use clap::Parser;
+use clap::{CommandFactory, Parser};
 use dgv_core::config::Config;
 use dgv_core::signal::termination_flag;
 use dgv_ipc::access::{Access, WithService};
@@ -31,6 +31,10 @@ struct Args {
     /// Validate the config and the files it names, then exit.
     #[arg(long)]
     check: bool,
+    /// Print this command's manual page (roff, from these definitions) and exit: what the
+    /// Debian package installs as dgvd(1).
+    #[arg(long, hide = true)]
+    manpage: bool,
 }
 
 fn load(path: Option<&PathBuf>) -> Result<Config, dgv_core::config::ConfigError> {
@@ -42,6 +46,15 @@ fn load(path: Option<&PathBuf>) -> Result<Config, dgv_core::config::ConfigError>
 
 fn main() -> ExitCode {
     let args = Args::parse();
+    if args.manpage {
+        return match clap_mangen::Man::new(Args::command()).render(&mut std::io::stdout()) {
+            Ok(()) => ExitCode::SUCCESS,
+            Err(e) => {
+                eprintln!("dgvd: {e}");
+                ExitCode::from(1)
+            }
+        };
+    }
     // iceoryx2 warns when no iceoryx2.toml is installed; its defaults are what dgv expects.
     iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
     let config = match load(args.config.as_ref()) {

@@ -8,6 +8,7 @@ pub mod echo;
 pub mod export;
 #[cfg(feature = "foxglove")]
 pub mod foxglove;
+pub mod manpages;
 pub mod model;
 pub mod observe;
 pub mod publish;

@@ -48,6 +48,14 @@ class HandoverExpert:
     # the handover point: arms moving in together stall at dgvd's inter-arm margin.
     CARRY_STANDOFF_M = 0.12
     CARRY_SETTLED_M = 0.03
+    # Arm 0 lets go once arm 1's fingers have closed onto the handle (its width within this
+    # much of the handle's thickness), and backs off once its own fingers are open within
+    # OPENED_SLACK_M: both are states a policy sees, where a step count was not (a learner saw
+    # the same still scene labelled "hold" and "let go").
+    CLOSED_SLACK_M = 0.004
+    OPENED_SLACK_M = 0.01
+    TAKE_TIMEOUT_STEPS = 30
+    RELEASE_TIMEOUT_STEPS = 20
 
     def __init__(self, env):
         self.env = env
@@ -133,6 +141,10 @@ class HandoverExpert:
         near = np.linalg.norm(eef_pos(self.env, arm) - centre) < self.env.hammer.handle_length / 2 + 0.03
         return near and simenv.gripper_widths(self.env)[arm] >= self.min_held_width_m
 
+    def closed_on_handle(self, arm):
+        """Arm `arm`'s fingers have closed as far as the handle lets them (or past it)."""
+        return simenv.gripper_widths(self.env)[arm] <= 2 * self.env.hammer.handle_radius + self.CLOSED_SLACK_M
+
     def handover_point(self):
         """Where arm 0 brings its grasp point: the handle centred between the arms."""
         table_z = self.env.sim.data.site_xpos[self.env.table_top_id][2]
@@ -217,13 +229,14 @@ class HandoverExpert:
             self._set("receive")
         elif p == "receive" and (errors[1] < 0.008 or self.phase_steps > 40):
             self._set("take")
-        elif p == "take" and self.phase_steps > 14:
+        elif p == "take" and (self.closed_on_handle(1) or self.phase_steps > self.TAKE_TIMEOUT_STEPS):
             # Fingers that closed well below the handle's width caught an edge or nothing:
             # open and take it again rather than let arm 0 drop the hammer.
             missed = not self.holds(1)
             self._set("carry" if missed and self.regrasps < 3 else "release")
             self.regrasps += int(missed)
-        elif p == "release" and self.phase_steps > 8:
+        elif p == "release" and (simenv.gripper_widths(env)[0] >= simenv.GRIPPER_OPEN_WIDTH_M - self.OPENED_SLACK_M
+                                 or self.phase_steps > self.RELEASE_TIMEOUT_STEPS):
             self._set("retreat")
             self.retreat_from = None
         return inside_joint_limits(env, q_target), np.array(grip)
