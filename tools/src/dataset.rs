@@ -136,7 +136,7 @@ impl Episode {
                 .filter(|c| c.command == TaskCommandKind::Start.as_u32())
                 .map(|c| (m.publish_time_ns, c))
         };
-        let episode_start = recording.messages.iter().filter_map(|m| start(&m)).last();
+        let episode_start = recording.messages.iter().rev().find_map(|m| start(&m));
         let episode_start_ns = episode_start.map_or(0, |(t, _)| t);
         if let Some((_, command)) = episode_start {
             episode.instruction = String::from_utf8_lossy(command.instruction_bytes()).into_owned();
