@@ -12,7 +12,7 @@ cargo clippy --release --workspace --all-targets -- -D warnings
 cargo build --release --workspace
 # Layers the compiler enforces: the planning core without iceoryx2, the IPC clients without
 # candle and Foxglove (a workspace build unifies features, so these build on their own).
-RUSTFLAGS="-D warnings" cargo check --release -p dgv-core -p dgv-robot
+RUSTFLAGS="-D warnings" cargo check --release -p dgv-core -p dgv-robot -p dgv-recording
 RUSTFLAGS="-D warnings" cargo check --release -p dgv-tools --no-default-features --bin dgv
 cargo test --release --workspace
 bash tools/package/test-deb.sh

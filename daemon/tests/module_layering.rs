@@ -123,6 +123,14 @@ fn the_planning_core_sees_the_contract_but_not_the_transport() {
         "{core:#?}"
     );
     assert!(features_of(&core["dgv-ipc"]).is_empty(), "{core:#?}");
+    let recording = dependencies("../tools/recording/Cargo.toml");
+    assert!(
+        recording
+            .keys()
+            .all(|d| !d.starts_with("iceoryx2") && d != "dgv-core"),
+        "{recording:#?}"
+    );
+    assert!(features_of(&recording["dgv-ipc"]).is_empty(), "{recording:#?}");
     let robot = dependencies("robot/Cargo.toml");
     assert!(
         robot
@@ -175,6 +183,6 @@ fn the_circle_finder_finds_a_circle() {
 #[test]
 fn the_dgv_tool_modules_have_no_import_circle() {
     let graph = module_graph(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../tools/src"));
-    assert!(graph.contains_key("commands") && graph.contains_key("recording"));
+    assert!(graph.contains_key("commands") && graph.contains_key("dataset"));
     assert_eq!(find_circle(&graph), None, "{graph:#?}");
 }

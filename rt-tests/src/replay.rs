@@ -7,7 +7,7 @@ use dgv_core::inputs::{InputLimits, InputTracker};
 use dgv_core::pipeline::{CycleContext, Pipeline, PlanReport};
 use dgv_core::startup::{build_pipeline, BuildError};
 use dgv_ipc::{ActionIncrements, ActionProposal, JointState, PerceptionPriors, TaskCommand, Topic};
-use dgv_tools::recording::{RecordedMessage, Recording};
+use dgv_recording::{RecordedMessage, Recording};
 
 /// Offers a recorded joint state, perception priors or task command to `inputs` at the
 /// message's log time (so a replay does not depend on the clock; the tracker's own rejections

@@ -7,8 +7,8 @@ use dgv_core::config::Config;
 use dgv_core::dgv::model::{Architecture, ModelSpec};
 use dgv_core::pipeline::CycleContext;
 use dgv_ipc::{ActionIncrements, ActionProposal, PlannerStatus, Topic};
+use dgv_recording::Recording;
 use dgv_rt_tests::replay::{offer_recorded_input, Replay};
-use dgv_tools::recording::Recording;
 
 const FIXTURE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/fixtures/lift_expert_seed3.mcap");
 const CONTACT_FIXTURE: &str = concat!(

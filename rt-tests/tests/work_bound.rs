@@ -8,8 +8,8 @@ use dgv_core::config::Config;
 use dgv_core::pipeline::{CycleWorkBound, PlanReport};
 use dgv_core::startup::build_pipeline;
 use dgv_ipc::PlannerStatus;
+use dgv_recording::Recording;
 use dgv_rt_tests::replay::Replay;
-use dgv_tools::recording::Recording;
 
 const CONTACT_FIXTURE: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),

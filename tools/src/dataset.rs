@@ -33,7 +33,7 @@ use dgv_ipc::limits::{ARM_COUNT, JOINT_COUNT};
 use dgv_ipc::{ActionIncrements, JointState, PerceptionPriors, TaskCommand, TaskCommandKind, Topic};
 use dgv_robot::robot::RobotModel;
 
-use crate::recording::{Recording, RecordingError};
+use dgv_recording::{Recording, RecordingError};
 
 /// One recorded episode, as training samples.
 #[derive(Debug, Clone)]
@@ -131,7 +131,7 @@ impl Episode {
         // from before it started (iceoryx2 history): the previous episode's last joint state,
         // priors, command and applied action. The episode starts at its own start command;
         // whatever was published before it is not part of it.
-        let start = |m: &&crate::recording::RecordedMessage| {
+        let start = |m: &&dgv_recording::RecordedMessage| {
             m.decode::<TaskCommand>()
                 .filter(|c| c.command == TaskCommandKind::Start.as_u32())
                 .map(|c| (m.publish_time_ns, c))

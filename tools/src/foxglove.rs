@@ -38,7 +38,7 @@ use dgv_ipc::{
 use dgv_robot::collision::PartShape;
 use dgv_robot::robot::{joint_name, RobotModel};
 
-use crate::recording::WireMessage;
+use dgv_recording::WireMessage;
 use foxglove::messages::{
     Color, CubePrimitive, CylinderPrimitive, Duration, FrameTransform, FrameTransforms, JointStates, Pose,
     Quaternion, SceneEntity, SceneEntityDeletion, SceneUpdate, SpherePrimitive, TextPrimitive, Timestamp,

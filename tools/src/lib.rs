@@ -1,9 +1,10 @@
 //! # dgv-tools — clients of the dgvd contract
 //!
-//! The `dgv` binary (echo, pub, top, record, replay, check-config, schema, model, train, export,
-//! foxglove), the [`recording`] format the recorder, the replayer, the [`train`]er and the
-//! determinism and safety-invariant checks share, the [`dataset`] of training episodes, and the
-//! `foxglove` form of dgv's messages.
+//! The `dgv` binary (echo, pub, top, record, replay, check-config, check-recording, schema,
+//! model, train, export, foxglove) and the library its commands call: the [`dataset`] of
+//! training episodes, the LeRobot export ([`lerobot`]), the [`safety_check`] over recordings,
+//! loss [`plot`]s, the trainer (`train`) and the `foxglove` form of dgv's messages. Recordings
+//! themselves are the `dgv-recording` crate.
 //!
 //! Features (both default): `train` (the trainer and `dgv model eval`, candle) and `foxglove`
 //! (`dgv foxglove`, `dgv export --foxglove`). Without them `dgv` is the plain IPC client:
@@ -14,7 +15,6 @@ pub mod dataset;
 pub mod foxglove;
 pub mod lerobot;
 pub mod plot;
-pub mod recording;
 pub mod safety_check;
 #[cfg(feature = "train")]
 pub mod train;

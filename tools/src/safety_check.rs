@@ -27,7 +27,7 @@ use dgv_ipc::{ActionIncrements, JointState, PerceptionPriors, StatusReason, Topi
 use dgv_robot::collision::{Clearance, ObjectBox};
 use dgv_robot::robot::{RobotModel, RobotModelError};
 
-use crate::recording::{Recording, RecordingError};
+use dgv_recording::{Recording, RecordingError};
 
 /// How much closer than its measured start a published configuration in contact may be
 /// before it counts as deepening the contact (m): ruckig's path between the safety filter's

@@ -4,7 +4,7 @@
 use std::process::Command;
 
 use dgv_ipc::{ActionIncrements, Topic};
-use dgv_tools::recording::Recorder;
+use dgv_recording::Recorder;
 
 const HOME: [f64; 7] = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785];
 

@@ -8,7 +8,7 @@ use std::process::{Child, Command, Stdio};
 use std::time::Duration;
 
 use dgv_ipc::{JointState, Topic};
-use dgv_tools::recording::{Recorder, Recording, FLUSH_INTERVAL_NS};
+use dgv_recording::{Recorder, Recording, FLUSH_INTERVAL_NS};
 
 fn temp(name: &str) -> PathBuf {
     std::env::temp_dir().join(format!("dgv-crash-{}-{name}.mcap", std::process::id()))

@@ -6,9 +6,9 @@ use std::path::PathBuf;
 use dgv_core::config::Config;
 use dgv_core::dgv::graph_settings;
 use dgv_ipc::{ActionIncrements, Arms, JointState, TaskCommand, TaskCommandKind, Topic};
+use dgv_recording::Recorder;
 use dgv_robot::robot::RobotModel;
 use dgv_tools::dataset::Episode;
-use dgv_tools::recording::Recorder;
 
 const HOME: [f64; 7] = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785];
 

@@ -7,8 +7,8 @@ use std::path::PathBuf;
 use std::process::Command;
 
 use dgv_ipc::{ActionIncrements, JointState, PerceptionPriors, PlannerStatus, Topic};
+use dgv_recording::Recording;
 use dgv_robot::robot::RobotModel;
-use dgv_tools::recording::Recording;
 use foxglove::messages::{FrameTransforms, JointStates, SceneUpdate};
 use foxglove::Decode;
 

@@ -2,9 +2,7 @@
 //! record or refused with an error; never a panic, and every message read decodes whole.
 #![no_main]
 
-#[allow(dead_code)]
-#[path = "../../../tools/src/recording.rs"]
-mod recording;
+use dgv_recording as recording;
 
 use libfuzzer_sys::fuzz_target;
 

@@ -22,10 +22,10 @@ use std::path::Path;
 
 use dgv_core::config::Config;
 use dgv_ipc::{PlannerStatus, Stage};
+use dgv_recording::Recording;
 use dgv_rt_tests::reference::tick_against_candle;
 use dgv_rt_tests::replay::Replay;
 use dgv_rt_tests::LatencySummary;
-use dgv_tools::recording::Recording;
 
 const FIXTURE: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),

@@ -1,6 +1,6 @@
 //! `dgv cycle-report`: Deadline misses and the slowest cycles of recordings.
 
-use dgv_tools::recording;
+use dgv_recording as recording;
 
 use super::Error;
 

@@ -3,9 +3,9 @@
 //! dataset, [`dgv_tools::lerobot`]).
 
 #[cfg(feature = "foxglove")]
-use dgv_tools::foxglove::FoxgloveChannels;
+use dgv_recording as recording;
 #[cfg(feature = "foxglove")]
-use dgv_tools::recording;
+use dgv_tools::foxglove::FoxgloveChannels;
 
 use super::Error;
 

@@ -1,6 +1,6 @@
 //! `dgv record`: Record every topic into one MCAP file, or recover a truncated one.
 
-use dgv_tools::recording;
+use dgv_recording as recording;
 
 use super::{with_access, Error};
 use dgv_ipc::access::{Access, WithService};

@@ -1,6 +1,6 @@
 //! `dgv replay`: Publish a recording back onto the topics.
 
-use dgv_tools::recording;
+use dgv_recording as recording;
 
 use super::Error;
 use super::{node, topic};

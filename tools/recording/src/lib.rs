@@ -1,3 +1,5 @@
+//! # dgv-recording
+//!
 //! Recordings: one MCAP file per episode holding the same messages as the live shared-memory
 //! traffic, byte for byte (the `repr(C)` layout of the contract), plus an `episode` metadata
 //! record (task, seed, success, perturbations, …).
@@ -17,7 +19,7 @@
 //! salvaged, and a torn record is never read. [`Recording::write_complete`] rewrites it whole.
 //!
 //! ```
-//! use dgv_tools::recording::{Recorder, Recording};
+//! use dgv_recording::{Recorder, Recording};
 //! let path = std::env::temp_dir().join("dgv-doc-recording.mcap");
 //! let task = [("task".to_string(), "TwoArmLift".to_string())].into();
 //! let mut r = Recorder::create(&path, &task).unwrap();
