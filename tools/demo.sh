@@ -6,7 +6,7 @@
 #
 #   bash tools/demo.sh [seed]
 #
-# With the trained model shipped in configs/models/dgv_lift_state.safetensors, dgvd drives the arms.
+# With the trained model shipped in configs/models/dgv_lift_full.safetensors, dgvd drives the arms.
 # Without one the scripted expert proposes ΔΠ chunks and dgvd executes them
 # (planner.source = "proposal").
 set -euo pipefail
@@ -17,7 +17,7 @@ bash tools/setup-python.sh
 cargo build --release --quiet -p dgvd -p dgv-tools
 namespace="demo$$"
 config=$(mktemp --suffix=.toml)
-model="$root/configs/models/dgv_lift_state.safetensors"
+model="$root/configs/models/dgv_lift_full.safetensors"
 trap 'rm -f "$config"; kill $dgvd_pid 2>/dev/null || true' EXIT
 printf '[daemon]\nnamespace = "%s"\n' "$namespace" > "$config"
 if [ -f "$model" ]; then

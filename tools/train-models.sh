@@ -42,7 +42,9 @@
 # lerobot-train on the CPU, sized for 2 cores, into results/lerobot/{act,dp}_{lift,handover}
 # (`--steps N` overrides the steps; the policy is checkpoints/last/pretrained_model there).
 #
-#   bash tools/train-models.sh [--task lift|lift-state|lift-offset|lift-decision|lift-long|lerobot-act-lift|lerobot-dp-lift|lerobot-act-handover|lerobot-dp-handover|handover|handover-state|peg-in-hole|transport] [--ablations] [--epochs N] [--steps N]
+# With --task lift-full: the demo's model, configs/models/dgv_lift_full (the full DGV with object
+# slots, round 0, one DAgger round with it driving into data/lift_dagger_os_{a,b}, round 1).
+#   bash tools/train-models.sh [--task lift|lift-full|lift-state|lift-offset|lift-decision|lift-long|lerobot-act-lift|lerobot-dp-lift|lerobot-act-handover|lerobot-dp-handover|handover|handover-state|peg-in-hole|transport] [--ablations] [--epochs N] [--steps N]
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 cd "$root"
@@ -202,6 +204,23 @@ if [ "$task" = lift-decision ]; then
     --lr-schedule cosine --batch-episodes 2 --patience 100 --out "$out/round1.safetensors"
   exit 0
 fi
+if [ "$task" = lift-full ]; then
+  # The demo's model: the full DGV with object slots, round 0 on the demonstrations, one DAgger
+  # round (round 0 driving, mix 0.5), round 1 on all of it.
+  common=(--variant full --epochs 150 --patience 150 --no-joint-velocity --hand-geometry --bernoulli-gripper
+          --modes 1 --lr-schedule cosine --seed 1 --object-slots)
+  mkdir -p results/lift_full
+  $py tools/python/record_demos.py --task TwoArmLift --episodes 200 --out data/lift
+  target/release/dgv train data/lift "${common[@]}" --out results/lift_full/round0.safetensors
+  for part in a:1000 b:2000; do
+    $py tools/python/record_demos.py --task TwoArmLift --model results/lift_full/round0.safetensors --mix 0.5 \
+      --first-seed "${part#*:}" --episodes 50 --out "data/lift_dagger_os_${part%%:*}" &
+  done
+  wait
+  target/release/dgv train data/lift data/lift_dagger_os_a data/lift_dagger_os_b --include-failures "${common[@]}" \
+    --out configs/models/dgv_lift_full.safetensors
+  exit 0
+fi
 if [ "$task" = lift-long ]; then
   out=results/lift_long
   mkdir -p "$out"
@@ -225,7 +244,7 @@ if [ "$task" = lift-long ]; then
     --out "$out/dgv_full_slots_round0.safetensors"
   exit 0
 fi
-[ "$task" = lift ] || { echo "--task: lift, lift-state, lift-offset, lift-decision, lift-long, handover, handover-state, peg-in-hole or transport" >&2; exit 2; }
+[ "$task" = lift ] || { echo "--task: lift, lift-full, lift-state, lift-offset, lift-decision, lift-long, handover, handover-state, peg-in-hole or transport" >&2; exit 2; }
 $py tools/python/record_demos.py --task TwoArmLift --episodes 200 --out data/lift
 round0=configs/models/dgv_lift_round0.safetensors
 target/release/dgv train data/lift --epochs "$epochs" --patience 10 --seed 1 --out "$round0"
