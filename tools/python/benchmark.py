@@ -365,7 +365,7 @@ def report(out, records, kept_rows=()):
     for r in rows:
         per = r["episodes"] // max(r["seed_groups"], 1)
         steps = f"{r['mean_steps_when_successful']:.0f}" if r["mean_steps_when_successful"] else "–"
-        t = r["tracking_error_rad"]
+        t = r.get("tracking_error_rad")  # rows of tables older than the tracking measurement have none
         tracking = f"{t['p50'] * 1e3:.2f} / {t['p99'] * 1e3:.2f} / {t['max'] * 1e3:.1f}" if t else "–"
         lines.append(f"| {r['config']} | {r['task']} | {r['layout']} | {perturbation_label(r)} | "
                      f"{r['seed_groups']} × {per} | {r['success_mean_pct']:.1f} ± {r['success_std_pct']:.1f} | {steps} | "
