@@ -94,12 +94,15 @@ fn the_modules_of_every_crate_have_no_import_circle() {
     }
 }
 
+/// A manifest, by its path from this crate's directory.
+fn manifest(path: &str) -> toml::Table {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(path);
+    std::fs::read_to_string(&path).unwrap().parse().unwrap()
+}
+
 /// The `[dependencies]` of a crate's manifest: name → its table (or version string).
-fn dependencies(manifest: &str) -> BTreeMap<String, toml::Value> {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(manifest);
-    let text = std::fs::read_to_string(&path).unwrap();
-    let value: toml::Table = text.parse().unwrap();
-    value
+fn dependencies(path: &str) -> BTreeMap<String, toml::Value> {
+    manifest(path)
         .get("dependencies")
         .and_then(|d| d.as_table())
         .map(|t| t.iter().map(|(k, v)| (k.clone(), v.clone())).collect())
@@ -140,18 +143,10 @@ fn the_planning_core_sees_the_contract_but_not_the_transport() {
     );
     assert!(features_of(&robot["dgv-ipc"]).is_empty(), "{robot:#?}");
     // The contract crate must not switch its transport on by default.
-    let ipc: toml::Table =
-        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../ipc/Cargo.toml"))
-            .unwrap()
-            .parse()
-            .unwrap();
+    let ipc = manifest("../ipc/Cargo.toml");
     assert!(ipc["features"].get("default").is_none(), "{ipc:#?}");
     // The workspace's entry adds no feature either: crates opt in where they talk IPC.
-    let workspace: toml::Table =
-        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("../Cargo.toml"))
-            .unwrap()
-            .parse()
-            .unwrap();
+    let workspace = manifest("../Cargo.toml");
     assert!(features_of(&workspace["workspace"]["dependencies"]["dgv-ipc"]).is_empty());
 }
 

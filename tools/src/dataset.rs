@@ -131,12 +131,11 @@ impl Episode {
         // from before it started (iceoryx2 history): the previous episode's last joint state,
         // priors, command and applied action. The episode starts at its own start command;
         // whatever was published before it is not part of it.
-        let start = |m: &&dgv_recording::RecordedMessage| {
+        let episode_start = recording.messages.iter().rev().find_map(|m| {
             m.decode::<TaskCommand>()
                 .filter(|c| c.command == TaskCommandKind::Start.as_u32())
                 .map(|c| (m.publish_time_ns, c))
-        };
-        let episode_start = recording.messages.iter().rev().find_map(|m| start(&m));
+        });
         let episode_start_ns = episode_start.map_or(0, |(t, _)| t);
         if let Some((_, command)) = episode_start {
             episode.instruction = String::from_utf8_lossy(command.instruction_bytes()).into_owned();

@@ -183,6 +183,13 @@ fn pairs_within(
         .collect()
 }
 
+/// Adds a violation in words, while fewer than [`MAX_DETAILS`] are; `text` runs only then.
+fn push_detail(details: &mut Vec<String>, text: impl FnOnce() -> String) {
+    if details.len() < MAX_DETAILS {
+        details.push(text());
+    }
+}
+
 /// Names of the collision parts: a capsule by its link (the fingers as "<link> fingers"), a
 /// fixed shape as "<link> <name>" (its URDF collision name, else "fixed <k>").
 fn part_names(robot: &RobotModel) -> Vec<String> {
@@ -239,12 +246,6 @@ impl Checker {
                 hold_pairs: BTreeMap::new(),
                 details: Vec::new(),
             },
-        }
-    }
-
-    fn detail(&mut self, text: impl FnOnce() -> String) {
-        if self.report.details.len() < MAX_DETAILS {
-            self.report.details.push(text());
         }
     }
 
@@ -328,12 +329,12 @@ impl Checker {
         boxes: &[ObjectBox],
         ids: &[u32],
     ) {
-        let l = self.robot.limits.clone();
+        let l = &self.robot.limits;
         let n = (a.sample_count as usize).min(a.position_increment_rad.len());
         let mut end = [0.0; JOINT_COUNT];
-        let lv = check_increments(a, &l, &mut end);
+        let lv = check_increments(a, l, &mut end);
         if lv.total() > 0 {
-            self.detail(|| {
+            push_detail(&mut self.report.details, || {
                 let mut text = format!(
                     "{}: cycle {} (status {}, reason {}): {lv:?}",
                     file.display(),
@@ -342,7 +343,11 @@ impl Checker {
                     a.reason
                 );
                 if let Some((k, j)) = lv.first_position {
-                    let q_j = a.start_position_rad[j] + a.position_increment_rad[..=k].iter().map(|inc| inc[j]).sum::<f64>();
+                    let q_j = a.start_position_rad[j]
+                        + a.position_increment_rad[..=k]
+                            .iter()
+                            .map(|inc| inc[j])
+                            .sum::<f64>();
                     text += &format!(
                         "\n  first beyond its range: sample {k}, joint {j} at {q_j:.5} rad, range {:.5}..{:.5}, velocity {:.4} rad/s (start {:.5} rad)",
                         l.position_min_rad[j], l.position_max_rad[j], a.velocity_rad_s[k][j], a.start_position_rad[j]
@@ -393,7 +398,7 @@ impl Checker {
                     in_contact = true;
                     if *d < d_start - DEEPENING_TOLERANCE_M {
                         deepened = true;
-                        self.detail(|| {
+                        push_detail(&mut self.report.details, || {
                             format!(
                                 "{}: cycle {} sample {k}: {kind} clearance {d:.4} m, {d_start:.4} m at the measured start",
                                 file.display(),
