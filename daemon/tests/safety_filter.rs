@@ -8,7 +8,8 @@
 use dgv_core::clock::monotonic_ns;
 use dgv_core::config::Config;
 use dgv_core::inputs::{InputLimits, InputTracker};
-use dgv_core::pipeline::{parameterize_checked, CycleContext, PathCheck, Pipeline, PlanRefusal, PlanReport};
+use dgv_core::pipeline::{CycleContext, Pipeline, PlanReport};
+use dgv_core::plan_check::{parameterize_checked, PathCheck, PlanRefusal};
 use dgv_core::safety::{CollisionMargins, FilteredChunk, SafetyFilter, POSITION_MARGIN_RAD};
 use dgv_core::time_parameterization::{commanded_path, PlanStart, TimeParameterizer};
 use dgv_ipc::{

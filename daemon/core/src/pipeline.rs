@@ -7,8 +7,8 @@
 //! ```
 //!
 //! Before any planning, [`Pipeline::plan`] decides whether the inputs allow a new plan at all
-//! (fresh joint state, an active task, usable priors, a model); if not, it writes a hold or
-//! brake with the reason. Until the planning core is configured (`model.path`), every cycle
+//! (fresh joint state, an active task, usable priors, a model); if not, the stop path
+//! ([`crate::stop`]) writes a hold or brake with the reason. Until the planning core is configured (`model.path`), every cycle
 //! ends in that fallback. The pipeline sees plain data only — never IPC — and allocates
 //! nothing after [`Pipeline::new`].
 //!
@@ -34,122 +34,13 @@ use crate::clock::monotonic_ns;
 use crate::config::{Config, PlannerSource};
 use crate::dgv::model::ACTION_DIMS;
 use crate::dgv::DgvPlanner;
-use crate::hold::{write_hold, HoldAnchor};
 use crate::inputs::{InputStatus, InputTracker};
-use crate::ruckig_shim::RuckigResult;
+use crate::plan_check::{parameterize_checked, PathCheck, PlanRefusal};
 use crate::safety::{CollisionMargins, SafetyFilter};
-use crate::time_parameterization::{commanded_path, PlanStart, TimeParameterizer};
+use crate::stop::{StopPath, StopStages};
+use crate::time_parameterization::{PlanStart, TimeParameterizer};
 use dgv_robot::collision::ObjectBox;
 use dgv_robot::robot::RobotModel;
-
-/// Commanded paths are checked for collision at least this often (s).
-pub const PATH_CHECK_STRIDE_S: f64 = 0.01;
-
-/// Why [`parameterize_checked`] sends no plan.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum PlanRefusal {
-    /// Even the shortest plan, or the brake after it, comes closer than this class's margin.
-    Collision(dgv_ipc::SafetyReason),
-    /// ruckig refused the state or target.
-    Ruckig(RuckigResult),
-}
-
-/// Scratch for [`parameterize_checked`], sized at start-up.
-pub struct PathCheck {
-    path: Vec<[f64; JOINT_COUNT]>,
-    stride_samples: usize,
-    stride_s: f64,
-}
-
-impl PathCheck {
-    /// Room for `samples` message samples `sample_period_s` apart and the longest brake the
-    /// `limits` allow, both checked every [`PATH_CHECK_STRIDE_S`].
-    pub fn new(limits: &dgv_robot::robot::JointLimits, samples: usize, sample_period_s: f64) -> Self {
-        let stride_samples = ((PATH_CHECK_STRIDE_S / sample_period_s).floor() as usize).max(1);
-        let stride_s = stride_samples as f64 * sample_period_s;
-        // Braking from full speed and acceleration: ramp the acceleration down and up again,
-        // then decelerate (generous: the brake path is sampled more coarsely if it is longer).
-        let brake_s = (0..JOINT_COUNT)
-            .map(|j| {
-                let (v, a, jerk) = (
-                    limits.velocity_max_rad_s[j],
-                    limits.acceleration_max_rad_s2[j],
-                    limits.jerk_max_rad_s3[j],
-                );
-                if a > 0.0 && jerk > 0.0 {
-                    v / a + 3.0 * a / jerk
-                } else {
-                    0.0
-                }
-            })
-            .fold(0.0, f64::max);
-        let capacity = samples.div_ceil(stride_samples) + (brake_s / stride_s).ceil() as usize + 2;
-        Self {
-            path: vec![[0.0; JOINT_COUNT]; capacity],
-            stride_samples,
-            stride_s,
-        }
-    }
-}
-
-/// Time-parameterizes the chunk the safety filter just let through from `start` (see
-/// [`TimeParameterizer::along_chunk`]) and checks what would be commanded: the message's
-/// samples (its brake included), and the brake from where the next cycle takes over
-/// (`period_s` in), must keep the margins. Tries the chunk's first `max_steps` steps (each
-/// `period_s` long), then fewer. Returns the steps used, and the collision classes of the
-/// tries it dropped in `dropped` (one count per call, for the first).
-#[allow(clippy::too_many_arguments)]
-pub fn parameterize_checked(
-    safety: &mut SafetyFilter,
-    timing: &mut TimeParameterizer,
-    check: &mut PathCheck,
-    start: &PlanStart,
-    max_steps: usize,
-    period_s: f64,
-    objects: &[ObjectBox],
-    out: &mut ActionIncrements,
-    dropped: &mut [u32; SAFETY_REASON_COUNT],
-) -> Result<usize, PlanRefusal> {
-    let mut refusal = None;
-    let longest = max_steps.min(safety.steps());
-    for m in (1..=longest).rev() {
-        // Shorter plans keep the longer one's first steps: only the brake is planned again.
-        let takeover = if m == longest {
-            timing.along_chunk(start, safety.targets(), m, period_s, out)
-        } else {
-            timing.shorten_chunk(m, out)
-        }
-        .map_err(PlanRefusal::Ruckig)?;
-        match check_commanded(safety, timing, check, &takeover, objects, out).map_err(PlanRefusal::Ruckig)? {
-            None => return Ok(m),
-            Some(reason) => {
-                if refusal.is_none() {
-                    dropped[reason as usize] += 1;
-                }
-                refusal = refusal.or(Some(reason));
-            }
-        }
-    }
-    Err(PlanRefusal::Collision(
-        refusal.unwrap_or(dgv_ipc::SafetyReason::ObjectCollision),
-    ))
-}
-
-/// Checks what the plan just written to `out` commands, and the brake from `takeover` (where
-/// the next cycle takes over), against the clearance of the safety filter's last reference
-/// (see [`SafetyFilter::check_path`]): the first class that comes too close, or `None`.
-fn check_commanded(
-    safety: &mut SafetyFilter,
-    timing: &mut TimeParameterizer,
-    check: &mut PathCheck,
-    takeover: &PlanStart,
-    objects: &[ObjectBox],
-    out: &ActionIncrements,
-) -> Result<Option<dgv_ipc::SafetyReason>, RuckigResult> {
-    let n = commanded_path(out, check.stride_samples, &mut check.path);
-    let b = timing.brake_path_from(takeover, check.stride_s, &mut check.path[n..])?;
-    Ok(safety.check_path(&check.path[..n + b], objects))
-}
 
 /// Timing and identity of one cycle.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -230,7 +121,7 @@ pub struct Pipeline {
     increments: Vec<[f64; JOINT_COUNT]>,
     boxes: Vec<ObjectBox>,
     task: Option<u64>,
-    anchor: HoldAnchor,
+    stop: StopPath,
 }
 
 /// Why no plan can be made from `status`, in priority order; `None` when planning may run.
@@ -316,53 +207,28 @@ impl Pipeline {
             increments: vec![[0.0; JOINT_COUNT]; horizon],
             boxes: Vec::with_capacity(config.graph.max_objects),
             task: None,
-            anchor: HoldAnchor::default(),
+            stop: StopPath::new(samples, config.period_ns() as f64 * 1e-9),
         }
     }
 
-    /// Writes a stop into `out`. A hold brakes from the measured state to standstill as fast as
-    /// the acceleration and jerk limits allow (zero increments when already at rest) and
-    /// latches where it comes to rest (inside the position box); the holds after it plan back
-    /// to that point (checked like a plan, against the last known objects) while the arms are
-    /// within [`HOLD_RETURN_MAX_RAD`](crate::hold::HOLD_RETURN_MAX_RAD) of it, and keep the
-    /// grippers as the last plan of the task commanded them. Other stops only brake. A brake
-    /// that would enter or deepen a contact is replaced by the hold at the measured position;
-    /// its class is returned for the diagnostics. Without a
-    /// measured state, or if ruckig refuses the state, no motion is commanded at all.
-    pub fn write_stop(
+    /// Writes the stop of this cycle into `out` ([`StopPath::write`]); returns the contact
+    /// class of a brake it replaced by the hold at the measured position.
+    fn write_stop(
         &mut self,
         out: &mut ActionIncrements,
         measured: Option<&JointState>,
         status: PlannerStatus,
         reason: StatusReason,
     ) -> Option<dgv_ipc::SafetyReason> {
-        write_hold(out, measured, self.samples_per_message, status, reason);
-        let Some(state) = measured else {
-            self.anchor.release();
-            return None;
+        let stages = StopStages {
+            timing: &mut self.timing,
+            safety: &mut self.safety,
+            check: &mut self.path_check,
+            objects: &self.boxes,
         };
-        if status != PlannerStatus::Hold {
-            self.anchor.release();
-            return self.brake_checked(state, status, reason, out).err();
-        }
-        if let Some(gripper) = self.anchor.gripper_command() {
-            out.gripper_command = gripper;
-        }
-        if let Some(anchor) = self.anchor.return_target(&state.position_rad) {
-            if self.return_to(state, &anchor, out) {
-                return None;
-            }
-            // Refused: the hold written above stands until the brake replaces it.
-            self.rewrite_hold(out, state, status, reason);
-        }
-        // Where the brake comes to rest, kept inside the position box like every target (a
-        // brake towards a limit may end beyond it).
-        let (rest, refused) = match self.brake_checked(state, status, reason, out) {
-            Ok(rest) => (rest, None),
-            Err(reason) => (state.position_rad, Some(reason)),
-        };
-        self.anchor.latch(self.safety.inside_position_box(&rest));
-        refused
+        self.stop
+            .write(stages, out, measured, status, reason)
+            .brake_replaced
     }
 
     /// The objects a stop's brake or a hold's return is checked against: the newest known
@@ -376,79 +242,6 @@ impl Pipeline {
         if let Some(state) = inputs.joint_state() {
             self.safety.carry_held(&state.position_rad, &mut self.boxes);
         }
-    }
-
-    /// Brakes from `state` into `out` (which holds the measured position) and returns where
-    /// the brake comes to rest. A brake that would enter or deepen a contact is not sent: the
-    /// measured state can lag the plan the last brake was checked from, so the brake from it
-    /// may run on into a contact that one kept clear of. The hold in `out` then stands; it
-    /// stops the arms on their position controllers harder than the limits allow (a velocity
-    /// step), which is why a brake that only comes into a margin is still sent. The class is
-    /// returned for the diagnostics. A brake ruckig refuses writes nothing and the hold stands.
-    fn brake_checked(
-        &mut self,
-        state: &JointState,
-        status: PlannerStatus,
-        reason: StatusReason,
-        out: &mut ActionIncrements,
-    ) -> Result<[f64; JOINT_COUNT], dgv_ipc::SafetyReason> {
-        let Ok(duration_s) = self.timing.brake(state, out) else {
-            return Ok(state.position_rad);
-        };
-        let rest = self.timing.position_at(duration_s);
-        self.safety.set_reference(&state.position_rad, &self.boxes);
-        let n = commanded_path(out, self.path_check.stride_samples, &mut self.path_check.path);
-        let contact = CollisionMargins::uniform(0.0);
-        match self
-            .safety
-            .check_path_within(&self.path_check.path[..n], &self.boxes, contact)
-        {
-            None => Ok(rest),
-            Some(class) => {
-                self.rewrite_hold(out, state, status, reason);
-                Err(class)
-            }
-        }
-    }
-
-    /// Writes the hold at the measured `state` into `out` again, keeping its gripper commands.
-    fn rewrite_hold(
-        &self,
-        out: &mut ActionIncrements,
-        state: &JointState,
-        status: PlannerStatus,
-        reason: StatusReason,
-    ) {
-        let gripper = out.gripper_command;
-        write_hold(out, Some(state), self.samples_per_message, status, reason);
-        out.gripper_command = gripper;
-    }
-
-    /// Plans from `state` back to the hold's `anchor` into `out`; `false` (with `out` partly
-    /// written) when ruckig refuses it or the path or the brake after it comes closer than a
-    /// margin and closer than the arms are now.
-    fn return_to(
-        &mut self,
-        state: &JointState,
-        anchor: &[f64; JOINT_COUNT],
-        out: &mut ActionIncrements,
-    ) -> bool {
-        if self.timing.to_target(state, anchor, 0.0, out).is_err() {
-            return false;
-        }
-        let takeover = self.timing.state_at(self.period_s);
-        self.safety.set_reference(&state.position_rad, &self.boxes);
-        matches!(
-            check_commanded(
-                &mut self.safety,
-                &mut self.timing,
-                &mut self.path_check,
-                &takeover,
-                &self.boxes,
-                out,
-            ),
-            Ok(None)
-        )
     }
 
     /// The most work one cycle does ([`CycleWorkBound`]).
@@ -571,7 +364,7 @@ impl Pipeline {
                 planner.reset();
             }
             self.task = current_task;
-            self.anchor.clear();
+            self.stop.new_task();
         }
         self.refresh_boxes(inputs);
 
@@ -723,7 +516,7 @@ impl Pipeline {
         }
         out.status = PlannerStatus::Planning.as_u32();
         out.reason = StatusReason::None.as_u32();
-        self.anchor.planned(out.gripper_command);
+        self.stop.planned(out.gripper_command);
         (PlannerStatus::Planning, StatusReason::None)
     }
 }

@@ -163,10 +163,24 @@ impl TimeParameterizer {
         min_duration_s: f64,
         out: &mut ActionIncrements,
     ) -> Result<f64, RuckigResult> {
+        let duration_s = self.plan_to_target(measured, target_rad, min_duration_s)?;
+        self.write_planned(measured, out);
+        Ok(duration_s)
+    }
+
+    /// [`to_target`](Self::to_target) without writing: the trajectory becomes the last
+    /// planned one, for [`planned_path`](Self::planned_path) and
+    /// [`write_planned`](Self::write_planned).
+    pub fn plan_to_target(
+        &mut self,
+        measured: &JointState,
+        target_rad: &[f64; JOINT_COUNT],
+        min_duration_s: f64,
+    ) -> Result<f64, RuckigResult> {
         let mut input = self.input_from(&PlanStart::measured(measured));
         input.target_position = *target_rad;
         input.minimum_duration = min_duration_s;
-        self.plan_and_sample(&input, measured, out)
+        self.plan(&input)
     }
 
     /// Writes the trajectory that executes the first `steps` of `targets_rad` (the chunk's
@@ -296,8 +310,15 @@ impl TimeParameterizer {
 
     /// Brakes from the measured velocity to standstill, each joint as fast as it can.
     pub fn brake(&mut self, measured: &JointState, out: &mut ActionIncrements) -> Result<f64, RuckigResult> {
+        let duration_s = self.plan_brake(measured)?;
+        self.write_planned(measured, out);
+        Ok(duration_s)
+    }
+
+    /// [`brake`](Self::brake) without writing (see [`plan_to_target`](Self::plan_to_target)).
+    pub fn plan_brake(&mut self, measured: &JointState) -> Result<f64, RuckigResult> {
         let input = self.brake_input(&PlanStart::measured(measured));
-        self.plan_and_sample(&input, measured, out)
+        self.plan(&input)
     }
 
     /// The configurations of the brake from the last planned trajectory's state at `from_s`
@@ -345,16 +366,20 @@ impl TimeParameterizer {
         self.otg.at_time(time_s).0
     }
 
-    fn plan_and_sample(
-        &mut self,
-        input: &RuckigInput<JOINT_COUNT>,
-        measured: &JointState,
-        out: &mut ActionIncrements,
-    ) -> Result<f64, RuckigResult> {
+    /// Calculates the trajectory of `input`; returns its duration.
+    fn plan(&mut self, input: &RuckigInput<JOINT_COUNT>) -> Result<f64, RuckigResult> {
         let (result, duration) = self.calculate(input);
-        if !result.is_ok() {
-            return Err(result);
+        if result.is_ok() {
+            Ok(duration)
+        } else {
+            Err(result)
         }
+    }
+
+    /// Writes the message's samples of the last planned trajectory (a brake or a plan to a
+    /// target, from `measured`) into `out`: start position, increments, velocities and the
+    /// sample count.
+    pub fn write_planned(&self, measured: &JointState, out: &mut ActionIncrements) {
         out.start_position_rad = measured.position_rad;
         let mut previous = measured.position_rad;
         let n = self.samples.min(out.position_increment_rad.len());
@@ -363,7 +388,21 @@ impl TimeParameterizer {
             write_sample(out, k, &mut previous, &p, &v);
         }
         out.sample_count = n as u32;
-        Ok(duration)
+    }
+
+    /// The configurations [`write_planned`](Self::write_planned) would command, every
+    /// `stride`-th sample and the last one (as [`commanded_path`] reads them from a message);
+    /// returns how many were written to `path`.
+    pub fn planned_path(&self, stride: usize, path: &mut [[f64; JOINT_COUNT]]) -> usize {
+        let stride = stride.max(1);
+        let mut written = 0;
+        for k in 0..self.samples {
+            if ((k + 1) % stride == 0 || k + 1 == self.samples) && written < path.len() {
+                path[written] = self.otg.at_time((k + 1) as f64 * self.sample_period_s).0;
+                written += 1;
+            }
+        }
+        written
     }
 }
 

@@ -463,10 +463,18 @@ fn with_grasp_offset_each_grasp_node_holds_its_offset_to_the_nearest_graspable_o
 }
 
 #[test]
-fn each_arms_hand_geometry_is_its_nearest_graspable_object_seen_from_its_grasp_frame() {
+fn each_arms_hand_geometry_is_the_graspable_object_nearest_its_base_seen_from_its_grasp_frame() {
     use dgv_core::dgv::graph::{HAND_GEOMETRY_PER_ARM, HAND_GEOMETRY_SCALE_M};
     use nalgebra::{Rotation3, Vector3};
     let s = state(3);
+    let robot = RobotModel::load(URDF.as_ref(), 32).unwrap();
+    let mut frames = robot.kinematics.frame_buffer();
+    robot.kinematics.compute(&s.position_rad, &mut frames);
+    let base = |arm: usize| {
+        frames[robot.kinematics.frame_index(&format!("arm{arm}_link0")).unwrap()]
+            .translation
+            .vector
+    };
     let mut pr = priors(3);
     pr.objects[7].affordance[0] = 0.95; // a second graspable object (id 8)
                                         // Turn it 30° about z: its yaw enters the encoding.
@@ -476,6 +484,7 @@ fn each_arms_hand_geometry_is_its_nearest_graspable_object_seen_from_its_grasp_f
     let mut p = planner(spec(), settings(), 4);
     p.push(&s, Some(&pr));
     let step = p.window().step(0).clone();
+    let mut hand_nearer_another = false;
     for (arm, node) in [7usize, 15].into_iter().enumerate() {
         let f = &step.joint_features[node * 12..node * 12 + 6];
         let hand = Vector3::new(f[0] as f64, f[1] as f64, f[2] as f64);
@@ -488,14 +497,19 @@ fn each_arms_hand_geometry_is_its_nearest_graspable_object_seen_from_its_grasp_f
             .filter(|&o| step.object(o)[13] >= 0.5)
             .collect();
         assert_eq!(graspable.len(), 2);
-        let distance = |o: usize| {
-            let f = step.object(o);
-            (Vector3::new(f[0] as f64, f[1] as f64, f[2] as f64) - hand).norm()
+        let nearest_to = |from: Vector3<f64>| {
+            let distance = |o: usize| {
+                let f = step.object(o);
+                (Vector3::new(f[0] as f64, f[1] as f64, f[2] as f64) - from).norm()
+            };
+            *graspable
+                .iter()
+                .min_by(|a, b| distance(**a).total_cmp(&distance(**b)))
+                .unwrap()
         };
-        let nearest = *graspable
-            .iter()
-            .min_by(|a, b| distance(**a).total_cmp(&distance(**b)))
-            .unwrap();
+        let nearest = nearest_to(base(arm));
+        // Here arm 0's hand is nearer the other part: the base, not the hand, decides.
+        hand_nearer_another |= nearest_to(hand) != nearest;
         let o = step.object(nearest);
         let object = Vector3::new(o[0] as f64, o[1] as f64, o[2] as f64);
         assert!(
@@ -515,6 +529,7 @@ fn each_arms_hand_geometry_is_its_nearest_graspable_object_seen_from_its_grasp_f
             "arm {arm}: {g:?}"
         );
     }
+    assert!(hand_nearer_another, "the case tells the base from the hand");
     // Without a graspable object in view: all zero (no angle gives sin = cos = 0).
     let mut p = planner(spec(), settings(), 4);
     p.push(&s, None);

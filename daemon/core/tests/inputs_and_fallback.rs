@@ -394,3 +394,65 @@ fn a_proposal_from_a_joint_state_dgvd_never_received_is_placed_in_time_between_i
         dgv_ipc::StatusReason::ProposalStale
     );
 }
+
+/// What a consumer reads of `out`: the header, the stop, and the first `sample_count` samples.
+fn commanded(out: &ActionIncrements) -> String {
+    let n = out.sample_count as usize;
+    format!(
+        "{} {} {} {:?} {:?} {n} {:?} {:?}",
+        out.cycle_sequence,
+        out.status,
+        out.reason,
+        out.start_position_rad,
+        out.gripper_command,
+        &out.position_increment_rad[..n],
+        &out.velocity_rad_s[..n]
+    )
+}
+
+#[test]
+fn a_stop_commands_the_same_whatever_the_message_buffer_held_before() {
+    // A hold streak that brakes an arm in motion, holds it, then returns it from a sag: each
+    // message is written whole by the stop path, so a loaned buffer's old contents never leak.
+    let run = |garbage: bool| {
+        let (mut t, mut p) = tracker();
+        let mut messages = Vec::new();
+        for k in 1..=4u64 {
+            let now = 1_000 * MS + k * 50 * MS;
+            let mut s = state(k, now);
+            if k == 1 {
+                s.velocity_rad_s[1] = 0.4;
+                s.velocity_rad_s[10] = -0.3;
+            }
+            if k >= 3 {
+                s.position_rad[1] += 0.004 * (k - 2) as f64;
+            }
+            s.gripper_width_m = [0.03, 0.07];
+            t.offer_joint_state(&s, now).unwrap();
+            let mut out = ActionIncrements::zeroed();
+            if garbage {
+                out.status = 7;
+                out.reason = 99;
+                out.start_position_rad = [f64::NAN; 14];
+                out.gripper_command = [0.9, 0.1];
+                out.sample_count = 3;
+                for k in 0..out.position_increment_rad.len() {
+                    out.position_increment_rad[k] = [f64::NAN; 14];
+                    out.velocity_rad_s[k] = [1.0; 14];
+                }
+            }
+            let cycle = CycleContext {
+                cycle_sequence: k,
+                t0_ns: now,
+                now_ns: now,
+            };
+            let r = p.plan(&cycle, &t, &mut out);
+            assert_eq!((r.status, r.reason), (PlannerStatus::Hold, StatusReason::NoTask));
+            messages.push(commanded(&out));
+        }
+        messages
+    };
+    let clean = run(false);
+    assert!(!clean.iter().any(|m| m.contains("NaN")));
+    assert_eq!(run(true), clean);
+}

@@ -10,7 +10,7 @@
 //! These machines are shared VMs: read the medians and the ratios, not single maxima.
 
 use dgv_core::clock::monotonic_ns;
-use dgv_core::pipeline::{parameterize_checked, PathCheck};
+use dgv_core::plan_check::{parameterize_checked, PathCheck};
 use dgv_core::ruckig_shim::{Ruckig, RuckigInput};
 use dgv_core::safety::{CollisionMargins, SafetyFilter};
 use dgv_core::time_parameterization::{PlanStart, TimeParameterizer};

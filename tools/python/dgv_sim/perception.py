@@ -94,13 +94,7 @@ class PerceptionEmulator:
                                     half=np.array([0.045, 0.012, 0.012]),
                                     target=1, alpha=0.85, aff={"graspable": 0.95, "liftable": 0.6}))
         elif self.task == "TwoArmHandover":
-            handle = dict(target=1, alpha=0.9, aff={"graspable": 0.95, "hand_over": 0.9, "liftable": 0.5})
-            head = dict(target=1, alpha=0.6, aff={"graspable": 0.4, "hand_over": 0.5})
-            for oid, (geom, extra) in enumerate([("hammer_handle", handle), ("hammer_head", head)], start=2):
-                g = sim.model.geom_name2id(geom)
-                objects.append(dict(id=oid, class_id=oid + 1, pos=np.array(sim.data.geom_xpos[g]),
-                                    quat=_mat_quat_xyzw(sim.data.geom_xmat[g]), half=np.array(sim.model.geom_size[g]),
-                                    **extra))
+            objects += self._handover(env, sim)
         elif self.task == "TwoArmPegInHole":
             # The peg (a cylinder along its body z, fixed to arm 0's hand) and the plate with the
             # hole (fixed to arm 1's hand; one box over its four bars, centred on the hole), each
@@ -129,6 +123,26 @@ class PerceptionEmulator:
         objects.append(dict(id=10, class_id=10, pos=table_pos - np.array([0, 0, 0.025]), quat=[0, 0, 0, 1],
                             half=np.array([table_size[0] / 2, table_size[1] / 2, 0.025]), target=0, alpha=0.05,
                             aff={"support": 1.0, "obstacle": 0.3}))
+        return objects
+
+    def _handover(self, env, sim):
+        """TwoArmHandover: the hammer's handle as its two halves (ids 2 and 4), each graspable,
+        so that each hand's nearest graspable part is the end it takes (arm 0 the end nearer
+        to itself, arm 1 the other), and the head (id 3). Every part is reported held by the
+        hand whose fingers grasp the handle, the receiving arm while both do."""
+        held = self._held_by("hammer", env.hammer.handle_geoms)
+        g = sim.model.geom_name2id("hammer_handle")
+        centre, mat = np.array(sim.data.geom_xpos[g]), np.array(sim.data.geom_xmat[g]).reshape(3, 3)
+        radius, _, half_length = sim.model.geom_size[g]
+        quat = _mat_quat_xyzw(mat)
+        half = np.array([radius, radius, half_length / 2])
+        handle = dict(target=1, alpha=0.9, held_by=held, aff={"graspable": 0.95, "hand_over": 0.9, "liftable": 0.5})
+        objects = [dict(id=oid, class_id=3, pos=centre + sign * (half_length / 2) * mat[:, 2], quat=quat, half=half,
+                        **handle) for oid, sign in ((2, -1.0), (4, 1.0))]
+        h = sim.model.geom_name2id("hammer_head")
+        objects.insert(1, dict(id=3, class_id=4, pos=np.array(sim.data.geom_xpos[h]), quat=_mat_quat_xyzw(sim.data.geom_xmat[h]),
+                               half=np.array(sim.model.geom_size[h]), target=1, alpha=0.6, held_by=held,
+                               aff={"graspable": 0.4, "hand_over": 0.5}))
         return objects
 
     def _transport(self, env, sim):

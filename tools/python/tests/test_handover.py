@@ -8,8 +8,10 @@ import numpy as np
 from dgv_sim import env as simenv
 from dgv_sim.driver import TrajectoryDriver, expert_step
 from dgv_sim.expert import HandoverExpert
-from dgv_sim.perception import PerceptionEmulator, PerceptionSettings
+from dgv_sim.perception import AFF, PerceptionEmulator, PerceptionSettings
 from dgv_sim.perturb import displace_target, table_half_extent
+
+QUIET = PerceptionSettings(position_noise_m=0.0, dropout=0.0, latency_steps=0, false_detection_rate=0.0)
 
 
 class HandoverTest(unittest.TestCase):
@@ -58,19 +60,55 @@ class HandoverTest(unittest.TestCase):
         displace_target(env, "TwoArmHandover", rng)
         self.assert_every_part_over_the_table(env, np.array(env.table_offset[:2]), table_half_extent(env))
 
-    def test_priors_carry_handle_head_and_table_at_their_simulated_poses(self):
+    def test_priors_carry_both_handle_halves_the_head_and_the_table_at_their_simulated_poses(self):
         env = simenv.make_env("TwoArmHandover", "opposed", seed=5)
         env.reset()
-        quiet = PerceptionSettings(position_noise_m=0.0, dropout=0.0, latency_steps=0, false_detection_rate=0.0)
-        msg = PerceptionEmulator(env, "TwoArmHandover", quiet).observe()
-        self.assertEqual(msg.object_count, 3)
-        handle = msg.objects[0]
-        np.testing.assert_allclose(list(handle.pose[:3]), env._handle_xpos, atol=1e-9)
-        self.assertEqual(handle.target, 1)
-        quat = np.array(handle.pose[3:7])
-        self.assertAlmostEqual(float(np.linalg.norm(quat)), 1.0, places=9)
-        table = msg.objects[2]
+        msg = PerceptionEmulator(env, "TwoArmHandover", QUIET).observe()
+        self.assertEqual([o.id for o in msg.objects[: msg.object_count]], [2, 3, 4, 10])
+        halves = [msg.objects[0], msg.objects[2]]
+        np.testing.assert_allclose(np.mean([list(h.pose[:3]) for h in halves], axis=0), env._handle_xpos, atol=1e-9)
+        gap = np.linalg.norm(np.subtract(halves[0].pose[:3], halves[1].pose[:3]))
+        self.assertAlmostEqual(gap, env.hammer.handle_length / 2, places=6)
+        for h in halves:
+            self.assertEqual(h.target, 1)
+            self.assertAlmostEqual(h.box_m[5], env.hammer.handle_length / 4, places=6)
+            self.assertGreater(h.affordance[AFF["graspable"]], 0.5)
+            self.assertAlmostEqual(float(np.linalg.norm(list(h.pose[3:7]))), 1.0, places=9)
+        self.assertLess(msg.objects[1].affordance[AFF["graspable"]], 0.5)  # the head
+        table = msg.objects[3]
         self.assertAlmostEqual(table.box_m[4], 0.15, places=9)  # the 0.3 m wide table
+
+    def test_each_arm_s_grasp_point_lies_in_the_handle_half_nearest_its_base(self):
+        # What a policy's hand geometry points each arm at (the part nearest the arm's base)
+        # is where the expert takes the handle, for hammers lying any way on the table.
+        env = simenv.make_env("TwoArmHandover", "opposed", seed=7)
+        bases = [np.array(env.sim.data.body_xpos[env.sim.model.body_name2id(r.robot_model.root_body)])
+                 for r in env.robots]
+        for seed in range(12):
+            env.reset()
+            displace_target(env, "TwoArmHandover", np.random.default_rng(seed))
+            expert = HandoverExpert(env)
+            msg = PerceptionEmulator(env, "TwoArmHandover", QUIET).observe()
+            halves = [np.array(o.pose[:3]) for o in msg.objects[: msg.object_count] if o.id in (2, 4)]
+            for arm, grasp in enumerate(expert.grasp_points()[:2]):
+                nearest_base = np.argmin([np.linalg.norm(bases[arm] - c) for c in halves])
+                nearest_grasp = np.argmin([np.linalg.norm(grasp - c) for c in halves])
+                self.assertEqual(nearest_base, nearest_grasp, f"seed {seed}, arm {arm}")
+
+    def test_the_hammer_is_reported_held_by_the_hand_that_grasps_its_handle(self):
+        env = simenv.make_env("TwoArmHandover", "opposed", seed=101, horizon=310)
+        env.reset()
+        expert, driver = HandoverExpert(env), TrajectoryDriver(env)
+        perception = PerceptionEmulator(env, "TwoArmHandover", QUIET)
+        seen = set()
+        for _step in range(300):
+            expert_step(driver, expert)
+            msg = perception.observe()
+            seen.add(tuple(o.held_by for o in msg.objects[: msg.object_count] if o.id in (2, 3, 4)))
+            if env._check_success():
+                break
+        self.assertTrue(env._check_success())
+        self.assertEqual(seen, {(0, 0, 0), (1, 1, 1), (2, 2, 2)})
 
 
 if __name__ == "__main__":

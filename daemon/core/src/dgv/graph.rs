@@ -15,8 +15,8 @@
 //!   f³, alignment α, confidence.
 //!
 //! Hand geometry (every step, [`HAND_GEOMETRY_DIMS`]; the readout reads it when the model was
-//! trained with `hand_geometry`): per arm, the vector from its grasp frame to the nearest
-//! graspable object, in the grasp frame, and that object's yaw against the fingers as a
+//! trained with `hand_geometry`): per arm, the vector from its grasp frame to the graspable
+//! object nearest the arm's base (the part on its side of a shared object), in the grasp frame, and that object's yaw against the fingers as a
 //! continuous encoding — see [`hand_geometry`].
 //!
 //! Edges: joint–joint (the chain link1–…–link7–grasp of each arm, both directions, plus the
@@ -45,7 +45,7 @@ pub const JOINT_NODES: usize = ARM_COUNT * JOINT_NODES_PER_ARM;
 pub const JOINT_FEATURES: usize = 12;
 /// Object node feature width.
 pub const OBJECT_FEATURES: usize = 24;
-/// Hand-geometry values per arm: the grasp frame → nearest graspable object vector (3, in the
+/// Hand-geometry values per arm: the grasp frame → the arm's graspable object vector (3, in the
 /// grasp frame, over [`HAND_GEOMETRY_SCALE_M`]), then sin and cos of twice the object's yaw
 /// relative to the grasp frame's x axis (2).
 pub const HAND_GEOMETRY_PER_ARM: usize = 5;
@@ -105,7 +105,7 @@ pub struct GraphStep {
     pub edges: Vec<Edge>,
     /// Objects that vanished since the previous step.
     pub vanished: usize,
-    /// Per arm, the grasp frame against the nearest graspable object (see [`hand_geometry`]).
+    /// Per arm, the grasp frame against its graspable object (see [`hand_geometry`]).
     pub hand_geometry: [f32; HAND_GEOMETRY_DIMS],
     /// Per arm, that nearest graspable object (its index among this step's objects), `None`
     /// without one.
@@ -227,6 +227,8 @@ fn object_box(features: &[f32]) -> ObjectBox {
 #[derive(Debug, Clone)]
 struct JointNodeMap {
     frame: [usize; JOINT_NODES],
+    /// Each arm's base frame (`arm{a}_link0`).
+    base: [usize; ARM_COUNT],
     capsule: [Option<usize>; JOINT_NODES],
 }
 
@@ -254,6 +256,11 @@ impl GraphWindow {
     ) -> Self {
         let mut frame = [0; JOINT_NODES];
         let mut capsule = [None; JOINT_NODES];
+        let base = core::array::from_fn(|arm| {
+            let name = format!("arm{arm}_link0");
+            fk.frame_index(&name)
+                .unwrap_or_else(|| panic!("kinematics has frame {name}"))
+        });
         for arm in 0..ARM_COUNT {
             for j in 0..JOINT_NODES_PER_ARM {
                 let name = if j < JOINTS_PER_ARM {
@@ -280,7 +287,7 @@ impl GraphWindow {
             newest: 0,
             pushed: 0,
             settings,
-            nodes: JointNodeMap { frame, capsule },
+            nodes: JointNodeMap { frame, base, capsule },
             boxes: Vec::with_capacity(max_objects),
             scratch: GraphStep::new(max_objects),
         }
@@ -432,7 +439,8 @@ impl GraphWindow {
 
         for arm in 0..ARM_COUNT {
             let grasp = &frames[self.nodes.frame[arm * JOINT_NODES_PER_ARM + JOINTS_PER_ARM]];
-            let (object, geometry) = hand_geometry(grasp, next);
+            let base = &frames[self.nodes.base[arm]];
+            let (object, geometry) = hand_geometry(grasp, base, next);
             next.hand_objects[arm] = object;
             next.hand_geometry[arm * HAND_GEOMETRY_PER_ARM..(arm + 1) * HAND_GEOMETRY_PER_ARM]
                 .copy_from_slice(&geometry);
@@ -548,9 +556,9 @@ fn grasp_offset_m(step: &GraphStep, node: usize) -> [f32; 2] {
     [(dx * dx + dy * dy).sqrt().min(limit), dz.clamp(-limit, limit)]
 }
 
-/// The object of `step` (objects in place) nearest `hand` (m, world) by centre distance among
+/// The object of `step` (objects in place) nearest `point` (m, world) by centre distance among
 /// those whose `graspable` affordance is at least 0.5; the first of equals.
-fn nearest_graspable(step: &GraphStep, hand: [f32; 3]) -> Option<usize> {
+fn nearest_graspable(step: &GraphStep, point: [f32; 3]) -> Option<usize> {
     let graspable = 13 + Affordance::Graspable as usize;
     let mut nearest = None;
     let mut best = f32::INFINITY;
@@ -559,7 +567,7 @@ fn nearest_graspable(step: &GraphStep, hand: [f32; 3]) -> Option<usize> {
         if f[graspable] < 0.5 {
             continue;
         }
-        let (dx, dy, dz) = (hand[0] - f[0], hand[1] - f[1], hand[2] - f[2]);
+        let (dx, dy, dz) = (point[0] - f[0], point[1] - f[1], point[2] - f[2]);
         let distance = (dx * dx + dy * dy + dz * dz).sqrt();
         if distance < best {
             best = distance;
@@ -569,8 +577,11 @@ fn nearest_graspable(step: &GraphStep, hand: [f32; 3]) -> Option<usize> {
     nearest
 }
 
-/// One arm's hand geometry: the grasp frame `grasp` against the nearest object of `step`
-/// (objects in place) whose `graspable` affordance is at least 0.5, by centre distance.
+/// One arm's hand geometry: the grasp frame `grasp` against the object of `step` (objects in
+/// place) nearest the arm's base frame `base`, by centre distance, among those whose
+/// `graspable` affordance is at least 0.5. Measured from the base, not the hand, so each arm
+/// keeps the part on its own side of a shared object (a handle half, a pot handle) whichever
+/// part its hand passes nearer on the way.
 /// `[x, y, z]`: the object's centre in the grasp frame over [`HAND_GEOMETRY_SCALE_M`], each
 /// clamped to ±[`HAND_GEOMETRY_LIMIT`]; then `sin 2Δψ, cos 2Δψ`, Δψ the yaw (about world z)
 /// of the object's x axis minus that of the grasp frame's x axis. Doubling the angle makes the
@@ -589,10 +600,11 @@ fn nearest_graspable(step: &GraphStep, hand: [f32; 3]) -> Option<usize> {
 /// ```
 pub fn hand_geometry(
     grasp: &Isometry3<f64>,
+    base: &Isometry3<f64>,
     step: &GraphStep,
 ) -> (Option<usize>, [f32; HAND_GEOMETRY_PER_ARM]) {
-    let hand = grasp.translation.vector.map(|v| v as f32);
-    let Some(o) = nearest_graspable(step, [hand.x, hand.y, hand.z]) else {
+    let origin = base.translation.vector.map(|v| v as f32);
+    let Some(o) = nearest_graspable(step, [origin.x, origin.y, origin.z]) else {
         return (None, [0.0; HAND_GEOMETRY_PER_ARM]);
     };
     let f = step.object(o);

@@ -80,7 +80,7 @@ pub struct ModelSpec {
     /// without it.
     pub grasp_offset: bool,
     /// The readout also gets each arm's grasp node in a slot of its own and both hands'
-    /// geometry against their nearest graspable objects
+    /// geometry against their graspable objects (each nearest its arm's base)
     /// ([`GraphStep::hand_geometry`](super::graph::GraphStep::hand_geometry)); MLP-BC gets the
     /// geometry appended to its input. Files without the key were trained without it.
     pub hand_geometry: bool,
@@ -94,7 +94,7 @@ pub struct ModelSpec {
     /// directly. MLP-BC has its own two layers and takes 0. Files without the key
     /// (`dgv.readout_layers`) have none.
     pub readout_layers: usize,
-    /// The readout also gets, per arm, the embedding of its nearest graspable object (the one
+    /// The readout also gets, per arm, the embedding of its graspable object (the one
     /// its hand geometry describes; zeros without one) in a slot of its own (DGV only). Files
     /// without the key (`dgv.object_slots`) were trained without it.
     pub object_slots: bool,
@@ -116,7 +116,7 @@ impl ModelSpec {
 
     /// Width of the DGV graph readout before the readout layers: arm-0 joints, arm-1 joints,
     /// pooled objects, proprioception, with `hand_geometry` the two grasp nodes and the hand
-    /// geometry, with `object_slots` each arm's nearest graspable object (0 for MLP-BC).
+    /// geometry, with `object_slots` each arm's graspable object (0 for MLP-BC).
     pub fn graph_readout(&self) -> usize {
         match self.architecture {
             Architecture::Dgv => {

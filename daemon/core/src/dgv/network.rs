@@ -546,7 +546,7 @@ impl DgvNetwork {
                         .copy_from_slice(&newest.hand_geometry);
                 }
                 if self.spec.object_slots {
-                    // Each arm's nearest graspable object in its own slot (zeros: none).
+                    // Each arm's graspable object (nearest its base) in its own slot (zeros: none).
                     let from = out.len() - 2 * d;
                     for (arm, object) in newest.hand_objects.iter().enumerate() {
                         let slot = &mut out[from + arm * d..from + (arm + 1) * d];

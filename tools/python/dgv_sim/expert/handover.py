@@ -6,7 +6,7 @@ from .ik import eef_mat, eef_pos, fingers_along, ik_step, inside_joint_limits, l
 
 
 class HandoverExpert:
-    """TwoArmHandover: arm 0 picks the hammer up by the handle, at the end nearer to itself,
+    """TwoArmHandover: arm 0 picks the hammer up by the handle, at the half nearer its base,
     carries it to a point between the arms while turning it so the handle points at arm 1,
     arm 1 takes the other end of the handle (its hand leaning back, so the wrists stay outside
     dgvd's inter-arm margin), arm 0 lets go and backs off. Both grasps are
@@ -80,18 +80,23 @@ class HandoverExpert:
         self.carry_mat = None
         self.near_base_shift_m = 0.0
         self.arm0_settled = False
+        self.head_sign = 1.0
 
     def handle_frame(self):
         """Handle centre, the unit vector along the handle and its horizontal part (unit),
         both signed to point from arm 0's end of the handle to arm 1's, and whether the head
-        is at arm 1's end."""
+        is at arm 1's end. Arm 0's end is the handle half whose centre is nearer arm 0's base,
+        decided until the grasp and then kept: the part the perception reports and a policy's
+        hand geometry points arm 0 at (`dgv_core::dgv::graph::hand_geometry`)."""
         centre = np.array(self.env._handle_xpos)
         head = np.array(self.env.sim.data.geom_xpos[self.head_geom])
         axis = head - centre
         axis /= np.linalg.norm(axis) + 1e-9
         u = np.array([axis[0], axis[1], 0.0])
         u /= np.linalg.norm(u) + 1e-9
-        sign = 1.0 if u @ self.towards_arm1 > 0 else -1.0
+        if self.phase in ("approach", "descend", "grasp"):
+            self.head_sign = 1.0 if (self.base0 - centre) @ axis < 0 else -1.0
+        sign = self.head_sign
         return centre, sign * axis, sign * u, sign > 0
 
     def grasp_points(self):
