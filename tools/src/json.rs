@@ -1,4 +1,4 @@
-//! JSON-lines forms of the input messages for `dgv pub`, and readable forms for `dgv echo`.
+//! JSON-lines forms of the input messages for `dgv pub`.
 //! Missing fields take safe defaults; `sequence` and `timestamp_ns` are filled by the
 //! publisher when absent.
 

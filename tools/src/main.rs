@@ -12,7 +12,6 @@
 
 mod commands;
 mod describe;
-mod json;
 
 use std::process::ExitCode;
 
