@@ -42,9 +42,12 @@
 # lerobot-train on the CPU, sized for 2 cores, into results/lerobot/{act,dp}_{lift,handover}
 # (`--steps N` overrides the steps; the policy is checkpoints/last/pretrained_model there).
 #
+# With --task handover-full: MLP-BC and the full DGV with object slots on the current Handover
+# demonstrations (data/handover), round 0, into results/handover_full/.
+#
 # With --task lift-full: the demo's model, configs/models/dgv_lift_full (the full DGV with object
 # slots, round 0, one DAgger round with it driving into data/lift_dagger_os_{a,b}, round 1).
-#   bash tools/train-models.sh [--task lift|lift-full|lift-state|lift-offset|lift-decision|lift-long|lerobot-act-lift|lerobot-dp-lift|lerobot-act-handover|lerobot-dp-handover|handover|handover-state|peg-in-hole|transport] [--ablations] [--epochs N] [--steps N]
+#   bash tools/train-models.sh [--task lift|lift-full|lift-state|lift-offset|lift-decision|lift-long|lerobot-act-lift|lerobot-dp-lift|lerobot-act-handover|lerobot-dp-handover|handover|handover-full|handover-state|peg-in-hole|transport] [--ablations] [--epochs N] [--steps N]
 set -euo pipefail
 root=$(cd "$(dirname "$0")/.." && pwd)
 cd "$root"
@@ -219,6 +222,24 @@ if [ "$task" = lift-full ]; then
   wait
   target/release/dgv train data/lift data/lift_dagger_os_a data/lift_dagger_os_b --include-failures "${common[@]}" \
     --out configs/models/dgv_lift_full.safetensors
+  exit 0
+fi
+if [ "$task" = handover-full ]; then
+  # TwoArmHandover on the current demonstrations (each arm's handle half in the priors): the
+  # full DGV with object slots and MLP-BC, round 0, into results/handover_full/.
+  out=results/handover_full
+  mkdir -p "$out"
+  common=(--config configs/handover.toml --no-joint-velocity --hand-geometry --bernoulli-gripper --modes 1
+          --lr-schedule cosine --seed 1)
+  for part in 0 100; do
+    $py tools/python/record_demos.py --task TwoArmHandover --episodes 100 --first-seed $part --out data/handover &
+  done
+  wait
+  target/release/dgv train data/handover --variant mlp-bc --hidden 128 --epochs 600 --patience 600 "${common[@]}" \
+    --out "$out/mlp_round0.safetensors" &
+  target/release/dgv train data/handover --variant full --epochs 150 --patience 150 --object-slots "${common[@]}" \
+    --out "$out/dgv_full_round0.safetensors" &
+  wait
   exit 0
 fi
 if [ "$task" = lift-long ]; then
