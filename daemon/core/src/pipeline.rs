@@ -84,7 +84,7 @@ pub struct PlanReport {
 /// the re-parameterization never loop on data. Per cycle, with H the chunk's steps (the
 /// model's horizon, or `MAX_PROPOSAL_STEPS` for proposals), C = ⌈`output.coverage_periods`⌉
 /// plan lengths tried, P the path check's capacity (a message's samples and the longest
-/// brake, every [`PATH_CHECK_STRIDE_S`]) and J = 14 joints:
+/// brake, every [`PATH_CHECK_STRIDE_S`](crate::plan_check::PATH_CHECK_STRIDE_S)) and J = 14 joints:
 ///
 /// - clearance queries ≤ (1 + H) filtering + (2·S + 1) sliding (S =
 ///   [`SLIDE_ITERATIONS`](crate::safety::SLIDE_ITERATIONS) projections, each checked, each
@@ -92,7 +92,8 @@ pub struct PlanReport {
 ///   + 2·(1 + P) for the stop that follows a refused plan (a hold's return, then its brake);
 /// - ruckig calculations ≤ (C + 2) for the longest plan (C periods, the brake after them, the
 ///   brake from the takeover point) + 2·(C − 1) for the shorter ones (each keeps the longest
-///   plan's periods and plans its two brakes) + 3 for the stop.
+///   plan's periods and plans its two brakes) + 3 for the stop (a hold's return, the brake from
+///   its takeover point, then the brake when the return is refused).
 ///
 /// The graph stage adds one arm–object pass of its own. With the embedded default config
 /// (P = 52) and a model of horizon 4: 222 clearance queries and 9 ruckig calculations; with

@@ -200,23 +200,12 @@ impl StopPath {
             Some(gripper) if hold => gripper,
             _ => core::array::from_fn(|arm| gripper_command_for_width(state.gripper_width_m[arm])),
         };
+        // The checked trajectory is ruckig's last (brake paths have their own): written as is.
         let written = match motion {
-            // The brake is ruckig's last trajectory; the return was checked, then replaced by
-            // the brake path after it, and is planned again (ruckig is deterministic).
-            StopMotion::Brake => {
+            StopMotion::Brake | StopMotion::Return(_) => {
                 timing.write_planned(state, out);
                 motion
             }
-            StopMotion::Return(anchor) => match timing.plan_to_target(state, &anchor, 0.0) {
-                Ok(_) => {
-                    timing.write_planned(state, out);
-                    motion
-                }
-                Err(_) => {
-                    write_hold_samples(out, Some(state), self.samples_per_message);
-                    StopMotion::HoldMeasured
-                }
-            },
             StopMotion::HoldMeasured | StopMotion::Nothing => {
                 write_hold_samples(out, Some(state), self.samples_per_message);
                 StopMotion::HoldMeasured

@@ -81,6 +81,8 @@ struct StepEnd {
 /// Samples ruckig trajectories into driver-rate increments. Sized at start-up.
 pub struct TimeParameterizer {
     otg: Ruckig<JOINT_COUNT>,
+    /// Brake paths' own trajectory, so checking one keeps the plan it brakes from.
+    brake_otg: Ruckig<JOINT_COUNT>,
     limits: JointLimits,
     sample_period_s: f64,
     samples: usize,
@@ -97,6 +99,7 @@ impl TimeParameterizer {
     pub fn new(limits: JointLimits, sample_period_s: f64, samples: usize) -> Self {
         Self {
             otg: Ruckig::<JOINT_COUNT>::new(sample_period_s),
+            brake_otg: Ruckig::<JOINT_COUNT>::new(sample_period_s),
             limits,
             sample_period_s,
             samples,
@@ -298,7 +301,8 @@ impl TimeParameterizer {
         Ok(())
     }
 
-    /// The planned state of the last trajectory (a plan, a brake or a brake path) at `time_s`.
+    /// The planned state of the last trajectory (a plan or a brake; brake paths have their own)
+    /// at `time_s`.
     pub fn state_at(&self, time_s: f64) -> PlanStart {
         let (p, v, a) = self.otg.at_time(time_s);
         PlanStart {
@@ -344,7 +348,8 @@ impl TimeParameterizer {
         if path.is_empty() {
             return Ok(0);
         }
-        let (result, duration) = self.calculate(&self.brake_input(from));
+        self.calculations += 1;
+        let (result, duration) = self.brake_otg.calculate(&self.brake_input(from));
         if !result.is_ok() {
             return Err(result);
         }
@@ -352,15 +357,15 @@ impl TimeParameterizer {
         let mut n = 0;
         let mut t = stride_s;
         while t < duration && n + 1 < path.len() {
-            path[n] = self.otg.at_time(t).0;
+            path[n] = self.brake_otg.at_time(t).0;
             n += 1;
             t += stride_s;
         }
-        path[n] = self.otg.at_time(duration).0;
+        path[n] = self.brake_otg.at_time(duration).0;
         Ok(n + 1)
     }
 
-    /// Position of the last planned trajectory (a plan, a brake or a brake path) at `time_s`;
+    /// Position of the last planned trajectory (a plan or a brake) at `time_s`;
     /// at its duration, where it comes to rest.
     pub fn position_at(&self, time_s: f64) -> [f64; JOINT_COUNT] {
         self.otg.at_time(time_s).0

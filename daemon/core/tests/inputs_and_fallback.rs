@@ -266,6 +266,10 @@ fn a_streak_of_holds_keeps_the_arms_where_it_began_while_a_load_drags_them() {
             &mut out,
         );
         assert_eq!((r.status, r.reason), (PlannerStatus::Hold, StatusReason::NoTask));
+        // A streak's first hold (and one after a move) brakes: one ruckig calculation; a
+        // return plans once and brakes from its takeover point once, and is sent as checked.
+        let returns = k > 1 && k != 5;
+        assert_eq!(r.ruckig_calculations, if returns { 2 } else { 1 }, "cycle {k}");
         assert_eq!(
             out.start_position_rad, position,
             "every message starts at the measured state"
