@@ -1,6 +1,6 @@
 //! The hold message: the safe fallback every other mode falls back to. [`write_hold`] commands
 //! the measured position (zero increments, zero velocity) and keeps the grippers where they
-//! are. The stop path ([`crate::stop`]) decides when a hold is sent rather than a brake or a
+//! are. The stop path (the `stop` module) decides when a hold is sent rather than a brake or a
 //! return to where a streak of holds began.
 
 use dgv_ipc::limits::{ARM_COUNT, JOINT_COUNT};

@@ -8,8 +8,8 @@
 //!
 //! Before any planning, [`Pipeline::plan`] decides whether the inputs allow a new plan at all
 //! (fresh joint state, an active task, usable priors, a model); if not, the stop path
-//! ([`crate::stop`]) writes a hold or brake with the reason. Until the planning core is configured (`model.path`), every cycle
-//! ends in that fallback. The pipeline sees plain data only — never IPC — and allocates
+//! ([`crate::stop`]) writes a hold or brake with the reason. Until the planning core is
+//! configured (`model.path`), every cycle ends in that fallback. The pipeline sees plain data only — never IPC — and allocates
 //! nothing after [`Pipeline::new`].
 //!
 //! ```

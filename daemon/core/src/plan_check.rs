@@ -1,7 +1,7 @@
 //! The checked re-parameterization: the chunk the safety filter let through, time-parameterized
 //! by ruckig, and sent only if what it commands keeps the margins — the message's samples (its
 //! brake included) and the brake from where the next cycle takes over. A plan that does not is
-//! shortened, one period at a time; the stop path ([`crate::stop`]) checks its own motions with
+//! shortened, one period at a time; the stop path (the `stop` module) checks its own motions with
 //! the same [`PathCheck`].
 //!
 //! ```
