@@ -140,9 +140,10 @@ class PerceptionEmulator:
         objects = [dict(id=oid, class_id=3, pos=centre + sign * (half_length / 2) * mat[:, 2], quat=quat, half=half,
                         **handle) for oid, sign in ((2, -1.0), (4, 1.0))]
         h = sim.model.geom_name2id("hammer_head")
-        objects.insert(1, dict(id=3, class_id=4, pos=np.array(sim.data.geom_xpos[h]), quat=_mat_quat_xyzw(sim.data.geom_xmat[h]),
-                               half=np.array(sim.model.geom_size[h]), target=1, alpha=0.6, held_by=held,
-                               aff={"graspable": 0.4, "hand_over": 0.5}))
+        head = dict(id=3, class_id=4, pos=np.array(sim.data.geom_xpos[h]), quat=_mat_quat_xyzw(sim.data.geom_xmat[h]),
+                    half=np.array(sim.model.geom_size[h]), target=1, alpha=0.6, held_by=held,
+                    aff={"graspable": 0.4, "hand_over": 0.5})
+        objects.insert(1, head)
         return objects
 
     def _transport(self, env, sim):
