@@ -42,8 +42,9 @@
 # lerobot-train on the CPU, sized for 2 cores, into results/lerobot/{act,dp}_{lift,handover}
 # (`--steps N` overrides the steps; the policy is checkpoints/last/pretrained_model there).
 #
-# With --task handover-full: MLP-BC and the full DGV with object slots on the current Handover
-# demonstrations (data/handover), round 0, into results/handover_full/.
+# With --task handover-full: on the current Handover demonstrations (data/handover), round 0,
+# the full DGV with object slots (configs/models/dgv_handover_full) and MLP-BC
+# (results/handover_full/).
 #
 # With --task lift-full: the demo's model, configs/models/dgv_lift_full (the full DGV with object
 # slots, round 0, one DAgger round with it driving into data/lift_dagger_os_{a,b}, round 1).
@@ -226,7 +227,7 @@ if [ "$task" = lift-full ]; then
 fi
 if [ "$task" = handover-full ]; then
   # TwoArmHandover on the current demonstrations (each arm's handle half in the priors): the
-  # full DGV with object slots and MLP-BC, round 0, into results/handover_full/.
+  # full DGV with object slots (the shipped dgv_handover_full) and MLP-BC, round 0.
   out=results/handover_full
   mkdir -p "$out"
   common=(--config configs/handover.toml --no-joint-velocity --hand-geometry --bernoulli-gripper --modes 1
@@ -238,7 +239,7 @@ if [ "$task" = handover-full ]; then
   target/release/dgv train data/handover --variant mlp-bc --hidden 128 --epochs 600 --patience 600 "${common[@]}" \
     --out "$out/mlp_round0.safetensors" &
   target/release/dgv train data/handover --variant full --epochs 150 --patience 150 --object-slots "${common[@]}" \
-    --out "$out/dgv_full_round0.safetensors" &
+    --out configs/models/dgv_handover_full.safetensors &
   wait
   exit 0
 fi

@@ -122,7 +122,7 @@ pub fn parameterize_checked(
 /// Checks what the plan just written to `out` commands, and the brake from `takeover` (where
 /// the next cycle takes over), against the clearance of the safety filter's last reference
 /// (see [`SafetyFilter::check_path`]): the first class that comes too close, or `None`.
-pub(crate) fn check_commanded(
+fn check_commanded(
     safety: &mut SafetyFilter,
     timing: &mut TimeParameterizer,
     check: &mut PathCheck,
@@ -131,6 +131,19 @@ pub(crate) fn check_commanded(
     out: &ActionIncrements,
 ) -> Result<Option<dgv_ipc::SafetyReason>, RuckigResult> {
     let n = commanded_path(out, check.stride_samples, &mut check.path);
+    check_then_brake(safety, timing, check, n, takeover, objects)
+}
+
+/// Checks the first `n` configurations of `check` and the brake from `takeover` after them
+/// (see [`check_commanded`]).
+pub(crate) fn check_then_brake(
+    safety: &mut SafetyFilter,
+    timing: &mut TimeParameterizer,
+    check: &mut PathCheck,
+    n: usize,
+    takeover: &PlanStart,
+    objects: &[ObjectBox],
+) -> Result<Option<dgv_ipc::SafetyReason>, RuckigResult> {
     let b = timing.brake_path_from(takeover, check.stride_s, &mut check.path[n..])?;
     Ok(safety.check_path(&check.path[..n + b], objects))
 }

@@ -30,7 +30,7 @@ use dgv_ipc::limits::{ARM_COUNT, JOINT_COUNT};
 use dgv_ipc::{ActionIncrements, JointState, PlannerStatus, SafetyReason, StatusReason};
 
 use crate::hold::{gripper_command_for_width, write_hold, write_hold_samples};
-use crate::plan_check::PathCheck;
+use crate::plan_check::{check_then_brake, PathCheck};
 use crate::safety::{CollisionMargins, SafetyFilter};
 use crate::time_parameterization::TimeParameterizer;
 use dgv_robot::collision::ObjectBox;
@@ -201,21 +201,17 @@ impl StopPath {
             _ => core::array::from_fn(|arm| gripper_command_for_width(state.gripper_width_m[arm])),
         };
         // The checked trajectory is ruckig's last (brake paths have their own): written as is.
-        let written = match motion {
-            StopMotion::Brake | StopMotion::Return(_) => {
-                timing.write_planned(state, out);
-                motion
-            }
+        match motion {
+            StopMotion::Brake | StopMotion::Return(_) => timing.write_planned(state, out),
             StopMotion::HoldMeasured | StopMotion::Nothing => {
-                write_hold_samples(out, Some(state), self.samples_per_message);
-                StopMotion::HoldMeasured
+                write_hold_samples(out, Some(state), self.samples_per_message)
             }
-        };
+        }
         out.status = status.as_u32();
         out.reason = reason.as_u32();
         out.gripper_command = gripper_command;
         StopOutcome {
-            motion: written,
+            motion,
             brake_replaced,
         }
     }
@@ -236,11 +232,11 @@ impl StopPath {
         }
         let n = timing.planned_path(check.stride_samples, &mut check.path);
         let takeover = timing.state_at(self.period_s);
-        let Ok(b) = timing.brake_path_from(&takeover, check.stride_s, &mut check.path[n..]) else {
-            return false;
-        };
         safety.set_reference(&state.position_rad, objects);
-        safety.check_path(&check.path[..n + b], objects).is_none()
+        matches!(
+            check_then_brake(safety, timing, check, n, &takeover, objects),
+            Ok(None)
+        )
     }
 }
 

@@ -127,8 +127,8 @@ class PerceptionEmulator:
 
     def _handover(self, env, sim):
         """TwoArmHandover: the hammer's handle as its two halves (ids 2 and 4), each graspable,
-        so that each hand's nearest graspable part is the end it takes (arm 0 the end nearer
-        to itself, arm 1 the other), and the head (id 3). Every part is reported held by the
+        so that the part nearest each arm's base is the end the expert has it take, and the
+        head (id 3). Every part is reported held by the
         hand whose fingers grasp the handle, the receiving arm while both do."""
         held = self._held_by("hammer", env.hammer.handle_geoms)
         g = sim.model.geom_name2id("hammer_handle")

@@ -16,8 +16,9 @@
 //!
 //! Hand geometry (every step, [`HAND_GEOMETRY_DIMS`]; the readout reads it when the model was
 //! trained with `hand_geometry`): per arm, the vector from its grasp frame to the graspable
-//! object nearest the arm's base (the part on its side of a shared object), in the grasp frame, and that object's yaw against the fingers as a
-//! continuous encoding — see [`hand_geometry`].
+//! object nearest the arm's base (the part on its side of a shared object), in the grasp
+//! frame, and that object's yaw against the fingers as a continuous encoding — see
+//! [`hand_geometry`].
 //!
 //! Edges: joint–joint (the chain link1–…–link7–grasp of each arm, both directions, plus the
 //! inter-arm coupling grasp₀–grasp₁), joint–object (capsule–box distance below
@@ -107,8 +108,8 @@ pub struct GraphStep {
     pub vanished: usize,
     /// Per arm, the grasp frame against its graspable object (see [`hand_geometry`]).
     pub hand_geometry: [f32; HAND_GEOMETRY_DIMS],
-    /// Per arm, that nearest graspable object (its index among this step's objects), `None`
-    /// without one.
+    /// Per arm, that graspable object (its index among this step's objects), `None` without
+    /// one.
     pub hand_objects: [Option<usize>; ARM_COUNT],
 }
 
